@@ -1,0 +1,4 @@
+# Open water: nothing between start and goal.
+name: open
+params:
+  plane: horizontal

@@ -1,0 +1,328 @@
+"""Batched closed-loop episodes: many vehicles and scenarios stepped together as arrays, with metrics.
+
+A controller is any callable ``command = controller(sonar, target_angle, speed)``:
+
+=============  =======  ======  ======================================================================
+argument       shape    unit    meaning
+=============  =======  ======  ======================================================================
+sonar          (N, 5)   m       S1 front-left, S2 front-right, S3 forward, S4 forward-up, S5 forward-down
+target_angle   (N, 2)   deg     T_H (eq. 4, + = goal to the left), T_V (+ = goal above the nose)
+speed          (N, 1)   m/s     current speed
+command        (N, 3)   deg,    H heading change, P pitch change over the next period; V commanded speed
+                        m/s
+=============  =======  ======  ======================================================================
+
+Optional hooks: ``controller.reset(ctx: SimContext)`` before the first step and
+``controller.observe(state: VehicleState, t_s: float)`` before each call (privileged controllers only).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from fnn_torch.sim import planner
+from fnn_torch.sim.guidance import target_angles
+from fnn_torch.sim.scenarios import Scenario
+from fnn_torch.sim.sonar import SonarConfig, apply_faults, read_sonars
+from fnn_torch.sim.vehicle import PLANES, VehicleParams, VehicleState, limit_distance, step, wrap_angle
+from fnn_torch.sim.world import World
+
+AVOIDANCE_THRESHOLD_DEG = 2.0  # a command this far from pure pursuit of the goal counts as avoidance
+
+
+@dataclass(frozen=True)
+class SimContext:
+    """What a controller's ``reset`` hook is told about the batch it will fly."""
+
+    scenarios: tuple[Scenario, ...]  # one per vehicle
+    world: World  # environment i is scenarios[i].env
+    vehicle: VehicleParams
+    sonar: SonarConfig
+
+
+@dataclass
+class EpisodeBatch:
+    """Trajectories (time first) and per-episode metrics of one batched run."""
+
+    scenarios: tuple[Scenario, ...]
+    dt_s: float
+    pos: np.ndarray  # (T+1, N, 3) m
+    heading: np.ndarray  # (T+1, N) rad
+    pitch: np.ndarray  # (T+1, N) rad
+    speed: np.ndarray  # (T+1, N) m/s
+    clearance: np.ndarray  # (T+1, N) m, true distance to the nearest obstacle
+    sonar: np.ndarray  # (T, N, 5) m, what the controller saw
+    altitude: np.ndarray  # (T, N) m
+    target_angle: np.ndarray  # (T, N, 2) deg
+    command: np.ndarray  # (T, N, 3) as returned by the controller
+    n_steps: np.ndarray  # (N,) control periods flown before the episode ended
+    metrics: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def trajectory(self, i: int) -> np.ndarray:
+        """Positions (n_steps + 1, 3) of episode i up to its end."""
+        return self.pos[: self.n_steps[i] + 1, i]
+
+    def summary(self) -> dict[str, float]:
+        """Rates and means over the batch."""
+        m = self.metrics
+        return {
+            "episodes": len(self.scenarios),
+            "success_rate": float(np.mean(m["reached"])),
+            "collision_rate": float(np.mean(m["collided"])),
+            "timeout_rate": float(np.mean(m["timeout"])),
+            "mean_min_clearance_m": float(np.mean(m["min_clearance_m"])),
+            "mean_path_ratio": float(np.nanmean(m["path_ratio"])) if np.any(m["reached"]) else float("nan"),
+        }
+
+    def table(self) -> str:
+        """A markdown table, one row per episode."""
+        m = self.metrics
+        rows = ["| scenario | outcome | min clearance m | path ratio | time s | heading chg deg | "
+                "pitch chg deg | avoid from m |", "|---|---|---:|---:|---:|---:|---:|---:|"]
+        for i, s in enumerate(self.scenarios):
+            outcome = "goal" if m["reached"][i] else "collision" if m["collided"][i] else "timeout"
+            rows.append(
+                f"| {s.name} | {outcome} | {m['min_clearance_m'][i]:.1f} | {m['path_ratio'][i]:.2f} | "
+                f"{m['time_s'][i]:.0f} | {m['heading_change_deg'][i]:.0f} | {m['pitch_change_deg'][i]:.0f} | "
+                f"{m['avoidance_start_m'][i]:.1f} |"
+            )
+        return "\n".join(rows)
+
+
+def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehicleParams | None = None,
+                 sonar: SonarConfig | None = None, seed: int = 0, max_time_s: float | None = None,
+                 latency_steps: int = 0, world: World | None = None) -> EpisodeBatch:
+    """Fly ``controller`` once in each scenario, all vehicles stepped together.
+
+    Parameters
+    ----------
+    scenarios : one per vehicle (repeat a scenario to fly it several times, e.g. with noise)
+    controller : see the module docstring
+    vehicle, sonar : vehicle limits and sonar layout/faults (defaults: the paper's)
+    seed : seeds every random draw of the run (sonar faults); same seed, same rollout
+    max_time_s : overrides each scenario's own time limit
+    latency_steps : the command computed at step t is applied at step t + latency_steps (control latency);
+        until then the vehicle holds its course and speed
+    world : a prebuilt ``World.from_environments([s.env for s in scenarios])`` to skip the packing
+
+    Returns
+    -------
+    EpisodeBatch with trajectories and ``metrics``: reached, collided, timeout (bool); time_s (to the goal,
+    NaN if not reached); min_clearance_m; time_inside_sc_s (true clearance below S_c(V)); path_length_m;
+    shortest_path_m (grid planner in the plane of motion); path_ratio; heading_change_deg and
+    pitch_change_deg (total absolute); avoidance_start_m (nearest sonar range when the command first left
+    pure pursuit of the goal by more than 2 deg, NaN if never).
+    """
+    scenarios = tuple(scenarios)
+    if not scenarios:
+        raise ValueError("run_episodes needs at least one scenario")
+    vehicle = vehicle or VehicleParams()
+    sonar = sonar or SonarConfig()
+    n = len(scenarios)
+    world = world or World.from_environments([s.env for s in scenarios])
+    env = np.arange(n)
+    rng = np.random.default_rng(seed)
+
+    start = np.array([s.start for s in scenarios])
+    goal = np.array([s.goal for s in scenarios])
+    _check_starts(scenarios, world, env, start, vehicle)
+    state = VehicleState.create(start, np.deg2rad([s.heading_deg for s in scenarios]),
+                                np.deg2rad([s.pitch_deg for s in scenarios]), 0.0)
+    hold_heading = state.heading.copy()
+    planes = np.array([PLANES.index(s.plane) for s in scenarios])
+    tol = np.array([s.goal_tol_m for s in scenarios])
+    limits = np.array([max_time_s or s.max_time_s for s in scenarios])
+    max_steps = int(np.ceil(limits.max() / vehicle.dt_s))
+    step_limit = np.ceil(limits / vehicle.dt_s).astype(int)
+    dist = [s.disturbance for s in scenarios]
+    noise = np.array([np.hypot(d.noise_std_m, sonar.noise_std_m) for d in dist])
+    dropout = np.array([1 - (1 - d.dropout_prob) * (1 - sonar.dropout_prob) for d in dist])
+    spurious = np.array([1 - (1 - d.spurious_prob) * (1 - sonar.spurious_prob) for d in dist])
+    faulty = bool(np.any(noise > 0) or np.any(dropout > 0) or np.any(spurious > 0))
+    clean_sonar = SonarConfig(**{**sonar.__dict__, "noise_std_m": 0.0, "dropout_prob": 0.0, "spurious_prob": 0.0})
+    currents = [(i, d) for i, d in enumerate(dist) if any(d.current_mps) or d.current_swing_mps]
+
+    rec = _Recorder(max_steps, n)
+    rec.put_state(0, state, world.clearance(env, state.pos))
+    done = np.zeros(n, dtype=bool)
+    reached = np.zeros(n, dtype=bool)
+    collided = np.zeros(n, dtype=bool)
+    n_steps = np.zeros(n, dtype=int)
+    pending = [np.column_stack([np.zeros((n, 2)), state.speed])] * latency_steps
+
+    if hasattr(controller, "reset"):
+        controller.reset(SimContext(scenarios, world, vehicle, sonar))
+    for t in range(max_steps):
+        ranges, altitude = read_sonars(world, env, state.pos, state.heading, state.pitch, clean_sonar)
+        if faulty:
+            ranges = apply_faults(ranges, sonar.range_m, rng, noise, dropout, spurious, sonar.spurious_max_m)
+        target = target_angles(state.pos, goal, state.heading, state.pitch)
+        if hasattr(controller, "observe"):
+            controller.observe(state, t * vehicle.dt_s)
+        command = np.asarray(controller(ranges, target, state.speed[:, None]), dtype=float)
+        if command.shape != (n, 3):
+            raise ValueError(f"controller returned shape {command.shape}; expected ({n}, 3) (H deg, P deg, V m/s)")
+        rec.put_obs(t, ranges, altitude, target, command)
+        if latency_steps:
+            pending.append(command)
+            command = pending.pop(0)
+        current = None
+        if currents:
+            current = np.zeros((n, 3))
+            for i, d in currents:
+                current[i] = d.current_at(t * vehicle.dt_s)
+        new = step(state, command, vehicle, current=current, plane=planes, hold_heading=hold_heading)
+        hit = _segment_hits(world, env, state.pos, new.pos, vehicle.radius_m)
+        clearance = world.clearance(env, new.pos)
+        active = ~done
+        for name in ("pos", "heading", "pitch", "speed"):  # finished vehicles stay where they ended
+            old, upd = getattr(state, name), getattr(new, name)
+            setattr(new, name, np.where(active[:, None] if upd.ndim == 2 else active, upd, old))
+        state = new
+        n_steps += active
+        now_collided = active & (hit | (clearance < vehicle.radius_m))
+        now_reached = active & ~now_collided & (_segment_goal_distance(rec.pos[t], state.pos, goal) <= tol)
+        collided |= now_collided
+        reached |= now_reached
+        done |= now_collided | now_reached | (n_steps >= step_limit)
+        rec.put_state(t + 1, state, clearance)
+        if done.all():
+            break
+    batch = rec.finish(scenarios, vehicle.dt_s, n_steps)
+    batch.metrics = _metrics(batch, reached, collided, vehicle, sonar)
+    return batch
+
+
+def _check_starts(scenarios, world, env, start, vehicle) -> None:
+    clearance = world.clearance(env, start)
+    for i in np.flatnonzero(clearance < vehicle.radius_m):
+        raise ValueError(f"scenario {scenarios[i].name!r}: the start {tuple(start[i])} lies inside or within "
+                         f"the vehicle radius ({vehicle.radius_m} m) of an obstacle (clearance {clearance[i]:.2f} m)")
+
+
+def _segment_hits(world, env, a, b, radius) -> np.ndarray:
+    """True where the straight move a -> b passes through a solid (thin walls cannot be jumped)."""
+    d = b - a
+    length = np.linalg.norm(d, axis=1)
+    moving = length > 1e-9
+    hit = np.zeros(len(a), dtype=bool)
+    if moving.any():
+        idx = np.flatnonzero(moving)
+        t = world.ray_cast(env[idx], a[idx], d[idx] / length[idx, None], float(length.max()) + radius)
+        hit[idx] = t < length[idx]
+    return hit
+
+
+def _segment_goal_distance(a, b, goal) -> np.ndarray:
+    """Closest approach of the segment a -> b to the goal, so a fast vehicle cannot step over it."""
+    d = b - a
+    dd = np.einsum("ij,ij->i", d, d)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.clip(np.einsum("ij,ij->i", goal - a, d) / dd, 0.0, 1.0)
+    s = np.where(dd > 0, s, 1.0)
+    return np.linalg.norm(a + s[:, None] * d - goal, axis=1)
+
+
+class _Recorder:
+    """Preallocated trajectory arrays (no growing lists in the loop)."""
+
+    def __init__(self, max_steps: int, n: int) -> None:
+        t1 = max_steps + 1
+        self.pos = np.full((t1, n, 3), np.nan)
+        self.heading, self.pitch, self.speed, self.clearance = (np.full((t1, n), np.nan) for _ in range(4))
+        self.sonar = np.full((max_steps, n, 5), np.nan)
+        self.altitude = np.full((max_steps, n), np.nan)
+        self.target = np.full((max_steps, n, 2), np.nan)
+        self.command = np.full((max_steps, n, 3), np.nan)
+        self.last = 0
+
+    def put_state(self, t, state: VehicleState, clearance) -> None:
+        self.pos[t], self.heading[t], self.pitch[t], self.speed[t] = state.pos, state.heading, state.pitch, state.speed
+        self.clearance[t] = clearance
+        self.last = t
+
+    def put_obs(self, t, sonar, altitude, target, command) -> None:
+        self.sonar[t], self.altitude[t], self.target[t], self.command[t] = sonar, altitude, target, command
+
+    def finish(self, scenarios, dt_s, n_steps) -> EpisodeBatch:
+        t = self.last
+        return EpisodeBatch(scenarios, dt_s, self.pos[: t + 1], self.heading[: t + 1], self.pitch[: t + 1],
+                            self.speed[: t + 1], self.clearance[: t + 1], self.sonar[:t], self.altitude[:t],
+                            self.target[:t], self.command[:t], n_steps.copy())
+
+
+def _metrics(b: EpisodeBatch, reached, collided, vehicle: VehicleParams, sonar: SonarConfig) -> dict:
+    n = len(b.scenarios)
+    t_len = len(b.sonar)
+    steps = np.arange(t_len)[:, None]  # (T, 1)
+    alive = steps < b.n_steps[None, :]  # (T, N): periods each episode actually flew
+    alive1 = np.arange(t_len + 1)[:, None] <= b.n_steps[None, :]  # (T+1, N) states it visited
+    seg = np.linalg.norm(np.diff(b.pos, axis=0), axis=2)  # (T, N)
+    path = np.where(alive, seg, 0.0).sum(axis=0)
+    dh = np.abs(np.rad2deg(wrap_angle(np.diff(b.heading, axis=0))))
+    dp = np.abs(np.rad2deg(np.diff(b.pitch, axis=0)))
+    inside = (b.clearance[1:] < limit_distance(b.speed[1:], vehicle)) & alive
+    pursuit = np.clip(b.target_angle, -vehicle.max_heading_change_deg, vehicle.max_heading_change_deg)
+    planes = np.array([PLANES.index(s.plane) for s in b.scenarios])
+    dev_h = np.where(planes == PLANES.index("vertical"), 0.0, np.abs(b.command[..., 0] - pursuit[..., 0]))
+    dev_p = np.where(planes == PLANES.index("horizontal"), 0.0, np.abs(b.command[..., 1] - pursuit[..., 1]))
+    avoiding = (np.maximum(dev_h, dev_p) > AVOIDANCE_THRESHOLD_DEG) & alive & (b.sonar.min(axis=2) < sonar.range_m)
+    first = np.where(avoiding.any(axis=0), avoiding.argmax(axis=0), -1)
+    avoid_from = np.where(first >= 0, b.sonar.min(axis=2)[np.maximum(first, 0), np.arange(n)], np.nan)
+    shortest = np.array([shortest_path_length(s, vehicle.radius_m) for s in b.scenarios])
+    return {
+        "reached": reached.copy(),
+        "collided": collided.copy(),
+        "timeout": ~(reached | collided),
+        "time_s": np.where(reached, b.n_steps * b.dt_s, np.nan),
+        "min_clearance_m": np.where(alive1, b.clearance, np.inf).min(axis=0),
+        "time_inside_sc_s": inside.sum(axis=0) * b.dt_s,
+        "path_length_m": path,
+        "shortest_path_m": shortest,
+        "path_ratio": np.where(reached, path / shortest, np.nan),
+        "heading_change_deg": np.where(alive, dh, 0.0).sum(axis=0),
+        "pitch_change_deg": np.where(alive, dp, 0.0).sum(axis=0),
+        "avoidance_start_m": avoid_from,
+    }
+
+
+def shortest_path_length(scenario: Scenario, radius_m: float = 1.0, res_m: float = 2.0) -> float:
+    """Shortest collision-free path start -> within goal tolerance, in the scenario's plane of motion (m).
+
+    Computed on a grid (16-neighbour stencil, error < 3 % + a cell) with obstacles grown by the vehicle
+    radius. A free-plane scenario takes the shorter of the horizontal and the vertical plane through the
+    start, which bounds the 3-D shortest path from above.
+    """
+    planes = ("horizontal", "vertical") if scenario.plane == "free" else (scenario.plane,)
+    best = np.inf
+    for plane in planes:
+        grid, cost = plane_cost(scenario, plane, radius_m + 0.5 * res_m, res_m=res_m)
+        best = min(best, float(planner.sample(grid, cost, np.array([scenario.start]))[0]))
+    return max(best - scenario.goal_tol_m, 0.0) if np.isfinite(best) else np.nan
+
+
+def plane_cost(scenario: Scenario, plane: str, hard_m: float, res_m: float = 2.0, soft_m: float = 0.0,
+               soft_weight: float = 0.0):
+    """Grid and cost-to-go field of ``scenario`` in ``plane`` through its start (see ``planner``).
+
+    Cached on the geometry (not the name or the disturbance), so every controller and metric of a
+    process shares one computation per scenario.
+    """
+    return _plane_cost(scenario.env, scenario.start, scenario.goal, scenario.bounds_lo, scenario.bounds_hi,
+                       plane, float(hard_m), float(res_m), float(soft_m), float(soft_weight))
+
+
+@lru_cache(maxsize=512)
+def _plane_cost(env, start, goal, lo, hi, plane, hard_m, res_m, soft_m, soft_weight):
+    fixed = start[2] if plane == "horizontal" else start[1]
+    grid = planner.PlaneGrid.covering(plane, lo, hi, fixed, res_m)
+    pts = grid.points()
+    clearance = World.single(env).clearance(np.zeros(pts.shape[0] * pts.shape[1], dtype=np.intp),
+                                            pts.reshape(-1, 3)).reshape(grid.shape)
+    cost = planner.cost_to_go(grid, clearance, goal, hard_m, soft_m, soft_weight)
+    cost.flags.writeable = False  # shared by every caller of the cache
+    return grid, cost

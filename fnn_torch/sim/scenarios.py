@@ -1,0 +1,252 @@
+"""Scenarios: the paper's simulation (Section 4) in three planes of motion, and a suite that demands avoidance.
+
+All scenarios share the paper's frame: start (0, 250, 200), goal (500, 250, 200), initial heading and
+pitch 0, so a vehicle that ignores obstacles flies the line y = 250, z = 200 and every obstacle scenario
+puts something on that line. ``make_scenarios(name, ...)`` is what the Hydra ``scenario`` group selects.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from fnn_torch.sim.vehicle import PLANES
+from fnn_torch.sim.world import Box, Cylinder, Environment, Seabed, Sphere
+
+START = (0.0, 250.0, 200.0)
+GOAL = (500.0, 250.0, 200.0)
+# 100 m x 300 m x 50 m across the track. Its top is 15 m above the cruise depth: with |pitch| <= 30 deg
+# and a 50 m sonar, a climb of more than ~20 m is not possible once the face is detected.
+PAPER_BOX = Box(lo=(200.0, 100.0, 165.0), hi=(300.0, 400.0, 215.0))
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """Faults of one scenario, on top of the sonar config's own."""
+
+    noise_std_m: float = 0.0  # Gaussian sonar range noise
+    dropout_prob: float = 0.0  # sonar readings lost (read D)
+    spurious_prob: float = 0.0  # spurious short echoes
+    current_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)  # constant ocean current
+    current_swing_mps: float = 0.0  # amplitude of a slowly rotating horizontal component
+    current_period_s: float = 300.0
+
+    def __post_init__(self) -> None:
+        if self.noise_std_m < 0:
+            raise ValueError(f"Disturbance.noise_std_m must be >= 0, got {self.noise_std_m}")
+        for name in ("dropout_prob", "spurious_prob"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"Disturbance.{name} must be in [0, 1], got {getattr(self, name)}")
+        if self.current_period_s <= 0:
+            raise ValueError(f"Disturbance.current_period_s must be > 0, got {self.current_period_s}")
+
+    def current_at(self, t_s: float) -> np.ndarray:
+        """Water velocity (3,) in m/s at time t."""
+        phase = 2 * np.pi * t_s / self.current_period_s
+        swing = self.current_swing_mps * np.array([np.cos(phase), np.sin(phase), 0.0])
+        return np.asarray(self.current_mps, dtype=float) + swing
+
+    @property
+    def active(self) -> bool:
+        return bool(self.noise_std_m or self.dropout_prob or self.spurious_prob or any(self.current_mps)
+                    or self.current_swing_mps)
+
+
+#: the disturbance the suite's "+disturbed" variants carry: 1 m noise, 10 % dropouts, 0.3 m/s across the track
+STANDARD_DISTURBANCE = Disturbance(noise_std_m=1.0, dropout_prob=0.1, current_mps=(0.0, 0.3, 0.0))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One episode's world, start, goal and plane of motion."""
+
+    name: str
+    env: Environment
+    start: tuple[float, float, float] = START
+    goal: tuple[float, float, float] = GOAL
+    heading_deg: float = 0.0
+    pitch_deg: float = 0.0
+    plane: str = "horizontal"  # "horizontal" (pitch held 0), "vertical" (heading held), "free"
+    bounds_lo: tuple[float, float, float] = (-60.0, 0.0, 100.0)  # planner region
+    bounds_hi: tuple[float, float, float] = (560.0, 500.0, 300.0)
+    goal_tol_m: float = 10.0
+    max_time_s: float = 600.0
+    trap: bool = False  # a local minimum by design (U-shape): reactive controllers may fail it
+    disturbance: Disturbance = field(default_factory=Disturbance)
+
+    def __post_init__(self) -> None:
+        if self.plane not in PLANES:
+            raise ValueError(f"Scenario {self.name!r}: plane must be one of {PLANES}, got {self.plane!r}")
+        if self.goal_tol_m <= 0 or self.max_time_s <= 0:
+            raise ValueError(f"Scenario {self.name!r}: goal_tol_m and max_time_s must be > 0")
+        for p, what in ((self.start, "start"), (self.goal, "goal")):
+            if len(p) != 3 or not np.all(np.isfinite(p)):
+                raise ValueError(f"Scenario {self.name!r}: {what} must be 3 finite coordinates, got {p!r}")
+            if np.any(np.asarray(p) < self.bounds_lo) or np.any(np.asarray(p) > self.bounds_hi):
+                raise ValueError(f"Scenario {self.name!r}: {what} {p} lies outside the bounds "
+                                 f"{self.bounds_lo}..{self.bounds_hi}")
+
+    @property
+    def disturbed(self) -> bool:
+        return self.disturbance.active
+
+    def with_disturbance(self, disturbance: Disturbance = STANDARD_DISTURBANCE, suffix: str = "+disturbed"):
+        return replace(self, name=self.name + suffix, disturbance=disturbance)
+
+    def mirrored(self) -> Scenario:
+        """The scenario mirrored left-right across the track's vertical plane y = start y."""
+        y0 = self.start[1]
+
+        def flip(p):
+            return (p[0], 2 * y0 - p[1], p[2])
+
+        c = self.disturbance.current_mps
+        lo, hi = flip(self.bounds_lo), flip(self.bounds_hi)
+        return replace(
+            self, name=self.name + "+mirrored", env=self.env.mirrored_y(y0), start=flip(self.start),
+            goal=flip(self.goal), heading_deg=-self.heading_deg,
+            bounds_lo=(lo[0], min(lo[1], hi[1]), lo[2]), bounds_hi=(hi[0], max(lo[1], hi[1]), hi[2]),
+            disturbance=replace(self.disturbance, current_mps=(c[0], -c[1], c[2])),
+        )
+
+
+# --- builders -------------------------------------------------------------------------------------------
+
+def paper(plane: str = "horizontal") -> Scenario:
+    """Section 4: a 100 m x 300 m x 50 m box between start and goal; horizontal, vertical or free."""
+    return Scenario(name=f"paper_{plane}", env=Environment(obstacles=(PAPER_BOX,)), plane=plane)
+
+
+def single_obstacle(offset_m: float = 0.0, radius_m: float = 20.0) -> Scenario:
+    """One tall cylinder of radius r centred ``offset_m`` to the left of the track (negative: right)."""
+    cyl = Cylinder(x=250.0, y=START[1] + offset_m, radius=radius_m, z_min=120.0, z_max=280.0)
+    return Scenario(name=f"single_{offset_m:+.0f}", env=Environment(obstacles=(cyl,)))
+
+
+def sphere(plane: str = "vertical") -> Scenario:
+    """A sphere of radius 25 m on the track, to be passed over or under (vertical) or around (horizontal)."""
+    return Scenario(name=f"sphere_{plane}", env=Environment(obstacles=(Sphere((250.0, 250.0, 200.0), 25.0),)),
+                    plane=plane)
+
+
+def wall() -> Scenario:
+    """A 200 m wide, 10 m thick wall square across the track."""
+    return Scenario(name="wall", env=Environment(obstacles=(Box((240.0, 150.0, 120.0), (250.0, 350.0, 280.0)),)))
+
+
+def wall_gap(gap_centre_m: float = 20.0, gap_width_m: float = 30.0) -> Scenario:
+    """A 300 m wall with a gap ``gap_width_m`` wide centred ``gap_centre_m`` left of the track."""
+    lo_edge = START[1] + gap_centre_m - gap_width_m / 2
+    hi_edge = START[1] + gap_centre_m + gap_width_m / 2
+    return Scenario(name="wall_gap", env=Environment(obstacles=(
+        Box((240.0, 100.0, 120.0), (250.0, lo_edge, 280.0)),
+        Box((240.0, hi_edge, 120.0), (250.0, 400.0, 280.0)),
+    )))
+
+
+def corridor(n_steps: int = 6, exit_centre_m: float = 25.0, exit_width_m: float = 30.0) -> Scenario:
+    """A funnel of stepped walls narrowing from 160 m to ``exit_width_m``, its exit off the track."""
+    x0, x1 = 150.0, 300.0
+    xs = np.linspace(x0, x1, n_steps + 1)
+    left0, right0 = START[1] + 80.0, START[1] - 80.0
+    left1 = START[1] + exit_centre_m + exit_width_m / 2
+    right1 = START[1] + exit_centre_m - exit_width_m / 2
+    boxes = []
+    for i in range(n_steps):
+        f = (i + 1) / n_steps  # each step reaches the next station's width, so the funnel never widens
+        yl = left0 + f * (left1 - left0)
+        yr = right0 + f * (right1 - right0)
+        boxes.append(Box((xs[i], yl, 120.0), (xs[i + 1], yl + 10.0, 280.0)))
+        boxes.append(Box((xs[i], yr - 10.0, 120.0), (xs[i + 1], yr, 280.0)))
+    return Scenario(name="corridor", env=Environment(obstacles=tuple(boxes)))
+
+
+def u_trap() -> Scenario:
+    """A U open towards the start with the goal behind it: a local minimum for potential fields."""
+    return Scenario(name="u_trap", trap=True, env=Environment(obstacles=(
+        Box((300.0, 190.0, 120.0), (310.0, 310.0, 280.0)),  # the bottom of the U, across the track
+        Box((220.0, 190.0, 120.0), (310.0, 200.0, 280.0)),  # right arm
+        Box((220.0, 300.0, 120.0), (310.0, 310.0, 280.0)),  # left arm
+    )))
+
+
+def clutter(seed: int, n_obstacles: int = 10) -> Scenario:
+    """Seeded random cylinders, spheres and boxes between start and goal, one of them on the track."""
+    rng = np.random.default_rng(seed)
+    obstacles = []
+    for i in range(n_obstacles):
+        # the first obstacle sits on the track so that ignoring obstacles always collides
+        x = rng.uniform(120.0, 380.0)
+        y = START[1] + (rng.uniform(-5.0, 5.0) if i == 0 else rng.uniform(-90.0, 90.0))
+        r = rng.uniform(6.0, 15.0)
+        kind = rng.integers(3)
+        if kind == 0:
+            obstacles.append(Cylinder(x=x, y=y, radius=r, z_min=120.0, z_max=280.0))
+        elif kind == 1:
+            obstacles.append(Sphere((x, y, START[2] + rng.uniform(-5.0, 5.0)), r))
+        else:
+            half = rng.uniform(4.0, 12.0, size=2)
+            obstacles.append(Box((x - half[0], y - half[1], 120.0), (x + half[0], y + half[1], 280.0)))
+    return Scenario(name=f"clutter_{seed}", env=Environment(obstacles=tuple(obstacles)))
+
+
+def seabed_ridge(plane: str = "vertical", peak_z_m: float = 215.0) -> Scenario:
+    """A seabed at 150 m rising to a ridge across the track whose crest stands above the cruise depth."""
+    xs = np.arange(-60.0, 561.0, 5.0)
+    ys = np.arange(0.0, 501.0, 50.0)
+    profile = 150.0 + (peak_z_m - 150.0) * np.exp(-(((xs - 250.0) / 40.0) ** 2))  # (nx,)
+    heights = np.broadcast_to(profile, (len(ys), len(xs)))
+    return Scenario(name=f"seabed_{plane}", plane=plane,
+                    env=Environment(seabed=Seabed.heightfield(xs[0], ys[0], 5.0, 50.0, heights)))
+
+
+def open_water(plane: str = "horizontal") -> Scenario:
+    """Nothing between start and goal."""
+    return Scenario(name=f"open_{plane}", env=Environment(), plane=plane)
+
+
+def suite(clutter_seeds: int = 8, disturbed: bool = True, include_paper: bool = True) -> list[Scenario]:
+    """The evaluation suite: every scenario once calm and, with ``disturbed``, once with STANDARD_DISTURBANCE."""
+    base = [paper(p) for p in PLANES] if include_paper else []
+    base += [single_obstacle(o) for o in (-10.0, 0.0, 10.0)]
+    base += [sphere("vertical"), wall(), wall_gap(), corridor(), u_trap(), seabed_ridge("vertical"),
+             seabed_ridge("free")]
+    base += [clutter(s) for s in range(clutter_seeds)]
+    if disturbed:
+        base += [s.with_disturbance() for s in base]
+    return base
+
+
+_BUILDERS: dict[str, Callable[..., list[Scenario]]] = {
+    "paper": lambda plane="horizontal": [paper(plane)],
+    "single": lambda offset_m=0.0, radius_m=20.0: [single_obstacle(offset_m, radius_m)],
+    "sphere": lambda plane="vertical": [sphere(plane)],
+    "wall": lambda: [wall()],
+    "wall_gap": lambda gap_centre_m=20.0, gap_width_m=30.0: [wall_gap(gap_centre_m, gap_width_m)],
+    "corridor": lambda **kw: [corridor(**kw)],
+    "u_trap": lambda: [u_trap()],
+    "clutter": lambda seeds=(0,), n_obstacles=10: [clutter(s, n_obstacles) for s in seeds],
+    "seabed": lambda plane="vertical", peak_z_m=215.0: [seabed_ridge(plane, peak_z_m)],
+    "open": lambda plane="horizontal": [open_water(plane)],
+    "suite": suite,
+}
+
+
+def make_scenarios(name: str, disturbance: dict | Disturbance | None = None, **params) -> list[Scenario]:
+    """Build the scenarios a config names (``configs/scenario/*.yaml``: ``name`` plus the builder's params).
+
+    ``disturbance``, when given, is applied to every scenario built (a dict of ``Disturbance`` fields).
+    """
+    if name not in _BUILDERS:
+        raise ValueError(f"unknown scenario {name!r}; expected one of {sorted(_BUILDERS)}")
+    try:
+        scenarios = _BUILDERS[name](**params)
+    except TypeError as err:
+        raise ValueError(f"scenario {name!r}: bad parameters {params}: {err}") from None
+    if disturbance:
+        d = disturbance if isinstance(disturbance, Disturbance) else Disturbance(**{
+            k: (tuple(v) if k == "current_mps" else v) for k, v in dict(disturbance).items()})
+        scenarios = [s.with_disturbance(d) for s in scenarios]
+    return scenarios

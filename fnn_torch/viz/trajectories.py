@@ -1,0 +1,78 @@
+"""Trajectories in the horizontal (x-y) and vertical (x-z) projection with the obstacles drawn (paper Fig. 7)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from fnn_torch.viz import require_matplotlib
+
+
+def draw_obstacles(ax, env, plane: str, at: float) -> None:
+    """Draw the obstacles of ``env`` cut or projected onto ``plane`` ("horizontal": x-y, "vertical": x-z)."""
+    from matplotlib.patches import Circle, Rectangle
+
+    from fnn_torch.sim.world import Box, Cylinder, Sphere
+
+    style = {"facecolor": "0.75", "edgecolor": "0.3", "lw": 0.8}
+    for ob in env.obstacles:
+        if isinstance(ob, Box):
+            j = 1 if plane == "horizontal" else 2
+            ax.add_patch(Rectangle((ob.lo[0], ob.lo[j]), ob.hi[0] - ob.lo[0], ob.hi[j] - ob.lo[j], **style))
+        elif isinstance(ob, Cylinder):
+            if plane == "horizontal":
+                ax.add_patch(Circle((ob.x, ob.y), ob.radius, **style))
+            else:
+                ax.add_patch(Rectangle((ob.x - ob.radius, ob.z_min), 2 * ob.radius, ob.z_max - ob.z_min, **style))
+        elif isinstance(ob, Sphere):
+            c = ob.center
+            ax.add_patch(Circle((c[0], c[1] if plane == "horizontal" else c[2]), ob.radius, **style))
+    if env.seabed is not None and plane == "vertical":
+        x = np.linspace(*ax.get_xlim(), 400)
+        z = env.seabed.height(x, np.full_like(x, at))
+        ax.fill_between(x, np.minimum(z.min(), ax.get_ylim()[0]), z, color="tan", alpha=0.7, lw=0)
+
+
+def plot_trajectories(runs: dict, index: int, path: str | Path, title: str | None = None) -> Path:
+    """Save one figure: episode ``index`` of every run (``{label: EpisodeBatch}``) in both projections.
+
+    Dots mark each control period, so their spacing shows the speed as in the paper's Fig. 7.
+    """
+    plt = require_matplotlib()
+    first = next(iter(runs.values()))
+    scenario = first.scenarios[index]
+    lo, hi = scenario.bounds_lo, scenario.bounds_hi
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
+    for ax, plane, j, label in ((axes[0], "horizontal", 1, "y (m)"), (axes[1], "vertical", 2, "z (m)")):
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[j], hi[j])
+        draw_obstacles(ax, scenario.env, plane, scenario.start[1])
+        for name, batch in runs.items():
+            traj = batch.trajectory(index)
+            ax.plot(traj[:, 0], traj[:, j], ".-", ms=2.5, lw=0.8, label=name)
+        ax.plot(scenario.start[0], scenario.start[j], "k^", ms=7)
+        ax.plot(scenario.goal[0], scenario.goal[j], "k*", ms=10)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel(label)
+        ax.set_title(f"{plane} projection")
+        ax.set_aspect("equal", adjustable="box")
+    axes[0].legend(loc="upper left", fontsize=8)
+    fig.suptitle(title or scenario.name)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def save_figure(fig, path: str | Path) -> Path:
+    """Write a figure atomically (temp file + rename) and close it."""
+    import os
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    fig.savefig(tmp, dpi=120, format=path.suffix.lstrip(".") or "png")
+    os.replace(tmp, path)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return path
