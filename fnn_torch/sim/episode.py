@@ -176,7 +176,9 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
             for i, d in currents:
                 current[i] = d.current_at(t * vehicle.dt_s)
         new = step(state, command, vehicle, current=current, plane=planes, hold_heading=hold_heading)
-        hit = _segment_hits(world, env, state.pos, new.pos, vehicle.radius_m)
+        # only a vehicle whose clearance is below its step can pass through a solid within the step
+        near = rec.clearance[t] < vehicle.max_speed_mps * vehicle.dt_s * 2 + vehicle.radius_m
+        hit = _segment_hits(world, env, state.pos, new.pos, vehicle.radius_m, near)
         clearance = world.clearance(env, new.pos)
         active = ~done
         for name in ("pos", "heading", "pitch", "speed"):  # finished vehicles stay where they ended
@@ -204,11 +206,14 @@ def _check_starts(scenarios, world, env, start, vehicle) -> None:
                          f"the vehicle radius ({vehicle.radius_m} m) of an obstacle (clearance {clearance[i]:.2f} m)")
 
 
-def _segment_hits(world, env, a, b, radius) -> np.ndarray:
-    """True where the straight move a -> b passes through a solid (thin walls cannot be jumped)."""
+def _segment_hits(world, env, a, b, radius, candidates) -> np.ndarray:
+    """True where the straight move a -> b passes through a solid (thin walls cannot be jumped).
+
+    Only ``candidates`` (a bool mask of vehicles close enough to an obstacle) are ray cast.
+    """
     d = b - a
     length = np.linalg.norm(d, axis=1)
-    moving = length > 1e-9
+    moving = (length > 1e-9) & candidates
     hit = np.zeros(len(a), dtype=bool)
     if moving.any():
         idx = np.flatnonzero(moving)
