@@ -24,7 +24,7 @@ def beam_body_vectors(theta_deg: float) -> np.ndarray:
     return np.array([[c, s, 0.0], [c, -s, 0.0], [1.0, 0.0, 0.0], [c, 0.0, s], [c, 0.0, -s]])
 
 
-def _validated(sonar, target_angle, speed):
+def _validated(sonar, target_angle, speed, range_m: float = 50.0):
     sonar = np.asarray(sonar, dtype=float)
     target_angle = np.asarray(target_angle, dtype=float)
     speed = np.asarray(speed, dtype=float)
@@ -35,19 +35,21 @@ def _validated(sonar, target_angle, speed):
         raise ValueError(f"target_angle must have shape ({n}, 2), got {target_angle.shape}")
     if speed.shape != (n, 1):
         raise ValueError(f"speed must have shape ({n}, 1), got {speed.shape}")
-    # fail safe: an invalid reading is an obstacle at 0 m, never open water
-    sonar = np.where(np.isnan(sonar), 0.0, sonar)
+    # as in the controller contract: +inf is no return (D), -inf too close to measure (0 m), and NaN, an
+    # invalid reading, an obstacle at 0 m (fail safe, never open water)
+    sonar = np.clip(np.nan_to_num(sonar, nan=0.0, posinf=range_m, neginf=0.0), 0.0, range_m)
     return sonar, target_angle, speed
 
 
 class StraightToGoal:
     """H = clip(T_H), P = clip(T_V), V = max speed: what a vehicle without obstacle avoidance flies."""
 
-    def __init__(self, vehicle: VehicleParams | None = None) -> None:
+    def __init__(self, vehicle: VehicleParams | None = None, sonar: SonarConfig | None = None) -> None:
         self.vehicle = vehicle or VehicleParams()
+        self.sonar = sonar or SonarConfig()
 
     def __call__(self, sonar, target_angle, speed) -> np.ndarray:
-        sonar, target_angle, speed = _validated(sonar, target_angle, speed)
+        sonar, target_angle, speed = _validated(sonar, target_angle, speed, self.sonar.range_m)
         v = self.vehicle
         h = np.clip(target_angle[:, 0], -v.max_heading_change_deg, v.max_heading_change_deg)
         p = np.clip(target_angle[:, 1], -v.max_pitch_change_deg, v.max_pitch_change_deg)
@@ -73,7 +75,7 @@ class PotentialField:
         self.beams = beam_body_vectors(self.sonar.side_angle_deg)
 
     def __call__(self, sonar, target_angle, speed) -> np.ndarray:
-        sonar, target_angle, speed = _validated(sonar, target_angle, speed)
+        sonar, target_angle, speed = _validated(sonar, target_angle, speed, self.sonar.range_m)
         v = self.vehicle
         th, tv = np.deg2rad(target_angle[:, 0]), np.deg2rad(target_angle[:, 1])
         att = self.k_att * np.stack([np.cos(tv) * np.cos(th), np.cos(tv) * np.sin(th), np.sin(tv)], axis=1)
@@ -125,9 +127,12 @@ class Teacher:
         self._groups = [(plan, np.array(idx)) for plan, idx in groups.values()]
         self._goal = np.array([s.goal for s in ctx.scenarios])
         self._avoiding = np.zeros(len(ctx.scenarios), dtype=bool)
+        self._state = None
+        self._drifting = [(i, s.disturbance) for i, s in enumerate(ctx.scenarios)
+                          if any(s.disturbance.current_mps) or s.disturbance.current_swing_mps]
 
     def observe(self, state: VehicleState, t_s: float = 0.0) -> None:
-        self._state = state
+        self._state, self._t = state, t_s
 
     def _plan(self, scenario):
         """(plane, grid, cost) of the plane of motion with the cheaper path (see the class docstring)."""
@@ -145,7 +150,7 @@ class Teacher:
     def __call__(self, sonar, target_angle, speed) -> np.ndarray:
         if self._ctx is None or self._state is None:
             raise RuntimeError("Teacher is privileged: run it through run_episodes (reset/observe hooks)")
-        sonar, target_angle, speed = _validated(sonar, target_angle, speed)
+        sonar, target_angle, speed = _validated(sonar, target_angle, speed, self.sonar.range_m)
         v, st, world = self.vehicle, self._state, self._ctx.world
         n = len(st)
         env = np.arange(n)
@@ -157,12 +162,18 @@ class Teacher:
         near, whole = self._blocked(world, env, st)
         self._avoiding = (self._avoiding | near) & whole
         blocked = self._avoiding
+        current = np.zeros((n, 3))
+        for i, dist in self._drifting:
+            current[i] = dist.current_at(self._t)
         for (plane, grid, cost), idx in self._groups:
             sel = idx[blocked[idx]]
             if not len(sel):
                 continue
             la = planner.descend(grid, cost, st.pos[sel], self.lookahead)  # (k, 3)
-            d = la - st.pos[sel]
+            # privileged: aim off by the drift the current will cause on the way, so the ground track
+            # (not just the nose) heads for the look-ahead point
+            d = la - st.pos[sel] - current[sel] * (np.linalg.norm(la - st.pos[sel], axis=1)
+                                                   / np.maximum(st.speed[sel], self.min_speed))[:, None]
             if plane == "horizontal":
                 bearing = np.rad2deg(np.arctan2(d[:, 1], d[:, 0]) - st.heading[sel])
                 h[sel] = np.clip(wrap_deg(bearing), -v.max_heading_change_deg, v.max_heading_change_deg)

@@ -131,7 +131,8 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     goal = np.array([s.goal for s in scenarios])
     _check_starts(scenarios, world, env, start, vehicle)
     state = VehicleState.create(start, np.deg2rad([s.heading_deg for s in scenarios]),
-                                np.deg2rad([s.pitch_deg for s in scenarios]), 0.0)
+                                np.deg2rad([s.pitch_deg for s in scenarios]),
+                                np.clip([s.speed_mps for s in scenarios], vehicle.min_speed_mps, vehicle.max_speed_mps))
     hold_heading = state.heading.copy()
     planes = np.array([PLANES.index(s.plane) for s in scenarios])
     tol = np.array([s.goal_tol_m for s in scenarios])
@@ -152,6 +153,7 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     reached = np.zeros(n, dtype=bool)
     collided = np.zeros(n, dtype=bool)
     n_steps = np.zeros(n, dtype=int)
+    min_swept = rec.clearance[0].copy()  # smallest clearance along the path flown, between samples too
     pending = [np.column_stack([np.zeros((n, 2)), state.speed])] * latency_steps
 
     if hasattr(controller, "reset"):
@@ -176,50 +178,53 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
             for i, d in currents:
                 current[i] = d.current_at(t * vehicle.dt_s)
         new = step(state, command, vehicle, current=current, plane=planes, hold_heading=hold_heading)
-        # only a vehicle whose clearance is below its step can pass through a solid within the step
-        near = rec.clearance[t] < vehicle.max_speed_mps * vehicle.dt_s * 2 + vehicle.radius_m
-        hit = _segment_hits(world, env, state.pos, new.pos, vehicle.radius_m, near)
-        clearance = world.clearance(env, new.pos)
         active = ~done
         for name in ("pos", "heading", "pitch", "speed"):  # finished vehicles stay where they ended
             old, upd = getattr(state, name), getattr(new, name)
             setattr(new, name, np.where(active[:, None] if upd.ndim == 2 else active, upd, old))
+        clearance = world.clearance(env, new.pos)
+        swept = _swept_clearance(world, env, state.pos, new.pos, rec.clearance[t], clearance, vehicle.radius_m)
         state = new
         n_steps += active
-        now_collided = active & (hit | (clearance < vehicle.radius_m))
+        now_collided = active & (swept < vehicle.radius_m)
         now_reached = active & ~now_collided & (_segment_goal_distance(rec.pos[t], state.pos, goal) <= tol)
         collided |= now_collided
         reached |= now_reached
         done |= now_collided | now_reached | (n_steps >= step_limit)
+        min_swept = np.where(active, np.minimum(min_swept, swept), min_swept)
         rec.put_state(t + 1, state, clearance)
         if done.all():
             break
     batch = rec.finish(scenarios, vehicle.dt_s, n_steps)
-    batch.metrics = _metrics(batch, reached, collided, vehicle, sonar)
+    batch.metrics = _metrics(batch, reached, collided, min_swept, vehicle, sonar)
     return batch
 
 
 def _check_starts(scenarios, world, env, start, vehicle) -> None:
     clearance = world.clearance(env, start)
     for i in np.flatnonzero(clearance < vehicle.radius_m):
-        raise ValueError(f"scenario {scenarios[i].name!r}: the start {tuple(start[i])} lies inside or within "
+        raise ValueError(f"scenario {scenarios[i].name!r}: the start {tuple(start[i].tolist())} lies inside or within "
                          f"the vehicle radius ({vehicle.radius_m} m) of an obstacle (clearance {clearance[i]:.2f} m)")
 
 
-def _segment_hits(world, env, a, b, radius, candidates) -> np.ndarray:
-    """True where the straight move a -> b passes through a solid (thin walls cannot be jumped).
+def _swept_clearance(world, env, a, b, clear_a, clear_b, radius) -> np.ndarray:
+    """Smallest clearance along each move a -> b (so neither a thin wall nor a thin post can be jumped).
 
-    Only ``candidates`` (a bool mask of vehicles close enough to an obstacle) are ray cast.
+    Clearance is 1-Lipschitz, so along a segment of length L it stays >= (clear_a + clear_b - L) / 2: only
+    the moves where that bound drops below ``radius`` are sampled, every radius / 2, which finds the
+    minimum to within radius / 4.
     """
-    d = b - a
-    length = np.linalg.norm(d, axis=1)
-    moving = (length > 1e-9) & candidates
-    hit = np.zeros(len(a), dtype=bool)
-    if moving.any():
-        idx = np.flatnonzero(moving)
-        t = world.ray_cast(env[idx], a[idx], d[idx] / length[idx, None], float(length.max()) + radius)
-        hit[idx] = t < length[idx]
-    return hit
+    length = np.linalg.norm(b - a, axis=1)
+    out = np.minimum(clear_a, clear_b)
+    idx = np.flatnonzero((clear_a + clear_b - length) / 2 < radius)
+    if idx.size:
+        k = max(int(np.ceil(length[idx].max() / (0.5 * radius))), 1)
+        s = np.arange(1, k) / k  # (k-1,) interior points
+        pts = a[idx, None, :] + s[None, :, None] * (b[idx] - a[idx])[:, None, :]  # (M, k-1, 3)
+        if len(s):
+            inner = world.clearance(np.repeat(env[idx], len(s)), pts.reshape(-1, 3)).reshape(len(idx), -1)
+            out[idx] = np.minimum(out[idx], inner.min(axis=1))
+    return out
 
 
 def _segment_goal_distance(a, b, goal) -> np.ndarray:
@@ -260,18 +265,18 @@ class _Recorder:
                             self.target[:t], self.command[:t], n_steps.copy())
 
 
-def _metrics(b: EpisodeBatch, reached, collided, vehicle: VehicleParams, sonar: SonarConfig) -> dict:
+def _metrics(b: EpisodeBatch, reached, collided, min_clearance, vehicle: VehicleParams, sonar: SonarConfig) -> dict:
     n = len(b.scenarios)
     t_len = len(b.sonar)
     steps = np.arange(t_len)[:, None]  # (T, 1)
     alive = steps < b.n_steps[None, :]  # (T, N): periods each episode actually flew
-    alive1 = np.arange(t_len + 1)[:, None] <= b.n_steps[None, :]  # (T+1, N) states it visited
     seg = np.linalg.norm(np.diff(b.pos, axis=0), axis=2)  # (T, N)
     path = np.where(alive, seg, 0.0).sum(axis=0)
     dh = np.abs(np.rad2deg(wrap_angle(np.diff(b.heading, axis=0))))
     dp = np.abs(np.rad2deg(np.diff(b.pitch, axis=0)))
     inside = (b.clearance[1:] < limit_distance(b.speed[1:], vehicle)) & alive
-    pursuit = np.clip(b.target_angle, -vehicle.max_heading_change_deg, vehicle.max_heading_change_deg)
+    lim = np.array([vehicle.max_heading_change_deg, vehicle.max_pitch_change_deg])
+    pursuit = np.clip(b.target_angle, -lim, lim)
     planes = np.array([PLANES.index(s.plane) for s in b.scenarios])
     dev_h = np.where(planes == PLANES.index("vertical"), 0.0, np.abs(b.command[..., 0] - pursuit[..., 0]))
     dev_p = np.where(planes == PLANES.index("horizontal"), 0.0, np.abs(b.command[..., 1] - pursuit[..., 1]))
@@ -284,7 +289,7 @@ def _metrics(b: EpisodeBatch, reached, collided, vehicle: VehicleParams, sonar: 
         "collided": collided.copy(),
         "timeout": ~(reached | collided),
         "time_s": np.where(reached, b.n_steps * b.dt_s, np.nan),
-        "min_clearance_m": np.where(alive1, b.clearance, np.inf).min(axis=0),
+        "min_clearance_m": min_clearance,
         "time_inside_sc_s": inside.sum(axis=0) * b.dt_s,
         "path_length_m": path,
         "shortest_path_m": shortest,
@@ -317,13 +322,13 @@ def plane_cost(scenario: Scenario, plane: str, hard_m: float, res_m: float = 2.0
     Cached on the geometry (not the name or the disturbance), so every controller and metric of a
     process shares one computation per scenario.
     """
-    return _plane_cost(scenario.env, scenario.start, scenario.goal, scenario.bounds_lo, scenario.bounds_hi,
+    fixed = scenario.start[2] if plane == "horizontal" else scenario.start[1]
+    return _plane_cost(scenario.env, float(fixed), scenario.goal, scenario.bounds_lo, scenario.bounds_hi,
                        plane, float(hard_m), float(res_m), float(soft_m), float(soft_weight))
 
 
 @lru_cache(maxsize=512)
-def _plane_cost(env, start, goal, lo, hi, plane, hard_m, res_m, soft_m, soft_weight):
-    fixed = start[2] if plane == "horizontal" else start[1]
+def _plane_cost(env, fixed, goal, lo, hi, plane, hard_m, res_m, soft_m, soft_weight):
     grid = planner.PlaneGrid.covering(plane, lo, hi, fixed, res_m)
     pts = grid.points()
     clearance = World.single(env).clearance(np.zeros(pts.shape[0] * pts.shape[1], dtype=np.intp),

@@ -11,8 +11,8 @@ import numpy as np
 
 def wrap_deg(a):
     """Wrap degrees into (-180, 180]."""
-    a = np.asarray(a, dtype=float)
-    return 180.0 - np.mod(180.0 - a, 360.0)
+    r = np.mod(180.0 - np.asarray(a, dtype=float), 360.0)
+    return 180.0 - np.where(r >= 360.0, 0.0, r)  # mod can round up to exactly 360
 
 
 def target_course_distance(pos, goal) -> np.ndarray:
@@ -32,11 +32,12 @@ def target_course_angle(pos, goal) -> np.ndarray:
     dx, dy = d[..., 0], d[..., 1]
     with np.errstate(divide="ignore", invalid="ignore"):
         base = np.rad2deg(np.arctan(dy / dx))
-    return np.select(
+    angle = np.select(
         [dx > 0, (dx < 0) & (dy >= 0), dx < 0, dy > 0, dy < 0],
         [base, base + 180.0, base - 180.0, 90.0, -90.0],
         default=0.0,
     )
+    return wrap_deg(angle)  # arctan of a tiny negative ratio minus 180 rounds to exactly -180
 
 
 def horizontal_target_angle(pos, goal, heading_rad) -> np.ndarray:

@@ -32,8 +32,14 @@ class Disturbance:
     current_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)  # constant ocean current
     current_swing_mps: float = 0.0  # amplitude of a slowly rotating horizontal component
     current_period_s: float = 300.0
+    current_swing_ccw: bool = True  # sense of rotation of the swing (a mirrored world turns it clockwise)
 
     def __post_init__(self) -> None:
+        for name in ("noise_std_m", "dropout_prob", "spurious_prob", "current_swing_mps", "current_period_s"):
+            if not np.isfinite(getattr(self, name)):
+                raise ValueError(f"Disturbance.{name} must be finite, got {getattr(self, name)}")
+        if len(self.current_mps) != 3 or not np.all(np.isfinite(self.current_mps)):
+            raise ValueError(f"Disturbance.current_mps must be 3 finite components (m/s), got {self.current_mps!r}")
         if self.noise_std_m < 0:
             raise ValueError(f"Disturbance.noise_std_m must be >= 0, got {self.noise_std_m}")
         for name in ("dropout_prob", "spurious_prob"):
@@ -45,7 +51,8 @@ class Disturbance:
     def current_at(self, t_s: float) -> np.ndarray:
         """Water velocity (3,) in m/s at time t."""
         phase = 2 * np.pi * t_s / self.current_period_s
-        swing = self.current_swing_mps * np.array([np.cos(phase), np.sin(phase), 0.0])
+        turn = 1.0 if self.current_swing_ccw else -1.0
+        swing = self.current_swing_mps * np.array([np.cos(phase), turn * np.sin(phase), 0.0])
         return np.asarray(self.current_mps, dtype=float) + swing
 
     @property
@@ -54,8 +61,11 @@ class Disturbance:
                     or self.current_swing_mps)
 
 
-#: the disturbance the suite's "+disturbed" variants carry: 1 m noise, 10 % dropouts, 0.3 m/s across the track
+#: the disturbance of the suite's "+disturbed" variants: 1 m noise, 10 % dropouts, 0.3 m/s across the track
 STANDARD_DISTURBANCE = Disturbance(noise_std_m=1.0, dropout_prob=0.1, current_mps=(0.0, 0.3, 0.0))
+#: in the vertical plane the heading is held, so a cross current would carry the vehicle out of its plane
+#: for good: there the 0.3 m/s current comes head-on instead
+STANDARD_DISTURBANCE_VERTICAL = Disturbance(noise_std_m=1.0, dropout_prob=0.1, current_mps=(-0.3, 0.0, 0.0))
 
 
 @dataclass(frozen=True)
@@ -68,6 +78,7 @@ class Scenario:
     goal: tuple[float, float, float] = GOAL
     heading_deg: float = 0.0
     pitch_deg: float = 0.0
+    speed_mps: float = 0.0  # initial speed
     plane: str = "horizontal"  # "horizontal" (pitch held 0), "vertical" (heading held), "free"
     bounds_lo: tuple[float, float, float] = (-60.0, 0.0, 100.0)  # planner region
     bounds_hi: tuple[float, float, float] = (560.0, 500.0, 300.0)
@@ -92,8 +103,12 @@ class Scenario:
     def disturbed(self) -> bool:
         return self.disturbance.active
 
-    def with_disturbance(self, disturbance: Disturbance = STANDARD_DISTURBANCE, suffix: str = "+disturbed"):
-        return replace(self, name=self.name + suffix, disturbance=disturbance)
+    def with_disturbance(self, disturbance: Disturbance | None = None, suffix: str = "+disturbed"):
+        """A copy with ``disturbance`` (default: the standard one for the plane) replacing its own."""
+        if disturbance is None:
+            disturbance = STANDARD_DISTURBANCE_VERTICAL if self.plane == "vertical" else STANDARD_DISTURBANCE
+        base = self.name.removesuffix(suffix)
+        return replace(self, name=base + suffix, disturbance=disturbance)
 
     def mirrored(self) -> Scenario:
         """The scenario mirrored left-right across the track's vertical plane y = start y."""
@@ -108,7 +123,8 @@ class Scenario:
             self, name=self.name + "+mirrored", env=self.env.mirrored_y(y0), start=flip(self.start),
             goal=flip(self.goal), heading_deg=-self.heading_deg,
             bounds_lo=(lo[0], min(lo[1], hi[1]), lo[2]), bounds_hi=(hi[0], max(lo[1], hi[1]), hi[2]),
-            disturbance=replace(self.disturbance, current_mps=(c[0], -c[1], c[2])),
+            disturbance=replace(self.disturbance, current_mps=(c[0], -c[1], c[2]),
+                                current_swing_ccw=not self.disturbance.current_swing_ccw),
         )
 
 
@@ -122,7 +138,8 @@ def paper(plane: str = "horizontal") -> Scenario:
 def single_obstacle(offset_m: float = 0.0, radius_m: float = 20.0) -> Scenario:
     """One tall cylinder of radius r centred ``offset_m`` to the left of the track (negative: right)."""
     cyl = Cylinder(x=250.0, y=START[1] + offset_m, radius=radius_m, z_min=120.0, z_max=280.0)
-    return Scenario(name=f"single_{offset_m:+.0f}", env=Environment(obstacles=(cyl,)))
+    name = f"single_{offset_m:+g}" + ("" if radius_m == 20.0 else f"_r{radius_m:g}")
+    return Scenario(name=name, env=Environment(obstacles=(cyl,)))
 
 
 def sphere(plane: str = "vertical") -> Scenario:
@@ -246,7 +263,12 @@ def make_scenarios(name: str, disturbance: dict | Disturbance | None = None, **p
     except TypeError as err:
         raise ValueError(f"scenario {name!r}: bad parameters {params}: {err}") from None
     if disturbance:
-        d = disturbance if isinstance(disturbance, Disturbance) else Disturbance(**{
-            k: (tuple(v) if k == "current_mps" else v) for k, v in dict(disturbance).items()})
-        scenarios = [s.with_disturbance(d) for s in scenarios]
+        if not isinstance(disturbance, Disturbance):
+            try:
+                disturbance = Disturbance(**{k: (tuple(v) if k == "current_mps" else v)
+                                             for k, v in dict(disturbance).items()})
+            except TypeError as err:
+                raise ValueError(f"scenario {name!r}: bad disturbance {dict(disturbance)}: {err}") from None
+        by_name = {s.with_disturbance(disturbance).name: s.with_disturbance(disturbance) for s in scenarios}
+        scenarios = list(by_name.values())  # a suite's calm and disturbed variants become one
     return scenarios

@@ -117,8 +117,8 @@ def direction(heading, pitch) -> np.ndarray:
 
 def wrap_angle(a):
     """Wrap radians into (-pi, pi]."""
-    a = np.asarray(a, dtype=float)
-    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+    r = np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
+    return np.pi - np.where(r >= 2.0 * np.pi, 0.0, r)  # mod can round up to exactly 2 pi
 
 
 def plane_codes(plane, n: int) -> np.ndarray:

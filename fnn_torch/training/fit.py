@@ -1,0 +1,265 @@
+"""Supervised training of a FuzzyNeuralNetwork on E = 1/2 (target - output)^2 (eq. 9).
+
+Three methods: "gd" is the paper's gradient descent with separate rates, w += -eta_w dE/dw (eq. 10),
+c += -eta_c dE/dc (eq. 11), sigma += -eta_sigma dE/dsigma (eq. 12); "adam" uses the same three rates as
+Adam group learning rates; "hybrid" is Jang's (1993) ANFIS hybrid rule: each epoch the consequents w are
+solved by ridge-regularised least squares given the premises, then backprop (Adam) moves c and sigma.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import numbers
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+METHODS = ("gd", "adam", "hybrid")
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    """Optimiser, schedule and early stopping for ``fit``; validated on construction."""
+
+    method: str = "adam"  # "gd" (eq. 10-12), "adam", or "hybrid" (least squares for w + Adam for c, sigma)
+    lr_w: float = 0.05  # eta_w (eq. 10); unused by "hybrid", which solves w exactly
+    lr_c: float = 0.01  # eta_c (eq. 11)
+    lr_sigma: float = 0.01  # eta_sigma (eq. 12); acts on the raw width behind the softplus
+    epochs: int = 200  # upper bound on passes over the training set
+    batch_size: int | None = None  # None: full batch (one step per epoch, as in the paper's offline training)
+    patience: int | None = 20  # stop after this many epochs without validation improvement; None: never
+    min_delta: float = 0.0  # an improvement must beat the best validation loss by more than this
+    seed: int = 0  # validation split and minibatch order
+    val_fraction: float = 0.2  # held out when no x_val is given
+    ridge: float = 1e-6  # "hybrid": lambda in min mean (A w - y)^2 + lambda |w|^2; keeps sparse rules solvable
+    weight_decay: float = 0.0  # L2 on w only; decaying c or sigma towards 0 would have no meaning
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"FitConfig.method must be one of {METHODS}, got {self.method!r}")
+        for name in ("lr_w", "lr_c", "lr_sigma"):
+            value = getattr(self, name)
+            if not (isinstance(value, numbers.Real) and math.isfinite(value) and value > 0):
+                raise ValueError(f"FitConfig.{name} must be a finite number > 0, got {value!r}")
+        if not (isinstance(self.epochs, int) and self.epochs >= 1):
+            raise ValueError(f"FitConfig.epochs must be an int >= 1, got {self.epochs!r}")
+        if self.batch_size is not None and not (isinstance(self.batch_size, int) and self.batch_size >= 1):
+            raise ValueError(f"FitConfig.batch_size must be None or an int >= 1, got {self.batch_size!r}")
+        if self.patience is not None and not (isinstance(self.patience, int) and self.patience >= 1):
+            raise ValueError(f"FitConfig.patience must be None or an int >= 1, got {self.patience!r}")
+        if not (math.isfinite(self.min_delta) and self.min_delta >= 0):
+            raise ValueError(f"FitConfig.min_delta must be a finite number >= 0, got {self.min_delta!r}")
+        if not 0 < self.val_fraction < 1:
+            raise ValueError(f"FitConfig.val_fraction must be in (0, 1), got {self.val_fraction!r}")
+        if not (math.isfinite(self.ridge) and self.ridge >= 0):
+            raise ValueError(f"FitConfig.ridge must be a finite number >= 0, got {self.ridge!r}")
+        if not (math.isfinite(self.weight_decay) and self.weight_decay >= 0):
+            raise ValueError(f"FitConfig.weight_decay must be a finite number >= 0, got {self.weight_decay!r}")
+
+
+@dataclass
+class FitResult:
+    """What ``fit`` did; the model itself holds the best-on-validation parameters."""
+
+    history: list[dict[str, Any]] = field(default_factory=list)  # one record per epoch (see ``fit``)
+    best_epoch: int = 0  # 0: no epoch beat the untrained model, which was kept
+    best_val_loss: float = math.inf  # E (eq. 9) of the kept model on the validation set
+    initial_val_loss: float = math.inf  # E of the model before any training
+    epochs_run: int = 0
+    seconds: float = 0.0
+    stopped_early: bool = False  # True when patience or the callback ended training before `epochs`
+    stop_reason: str = "epochs"  # "epochs", "patience", "callback" or "diverged"
+
+
+def loss_fn(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """E = 1/2 mean (target - output)^2 (eq. 9), averaged over samples and outputs."""
+    return 0.5 * torch.mean((target - pred) ** 2)
+
+
+def _as_tensors(model: nn.Module, x: Any, y: Any, what: str) -> tuple[torch.Tensor, torch.Tensor]:
+    ref = next(model.parameters())
+    x = torch.as_tensor(np.asarray(x) if not torch.is_tensor(x) else x, dtype=ref.dtype, device=ref.device)
+    y = torch.as_tensor(np.asarray(y) if not torch.is_tensor(y) else y, dtype=ref.dtype, device=ref.device)
+    n_in, n_out = model.n_in, model.n_out
+    if x.ndim != 2 or x.shape[1] != n_in:
+        raise ValueError(f"fit: {what}x must have shape (N, {n_in}) for this model, got {tuple(x.shape)}")
+    if y.ndim == 1 and n_out == 1:
+        y = y[:, None]
+    if y.ndim != 2 or y.shape[1] != n_out:
+        raise ValueError(f"fit: {what}y must have shape (N,) or (N, {n_out}), got {tuple(y.shape)}")
+    if y.shape[0] != x.shape[0]:
+        raise ValueError(f"fit: {what}x has {x.shape[0]} rows but {what}y has {y.shape[0]}")
+    if x.shape[0] == 0:
+        raise ValueError(f"fit: {what}x is empty")
+    return x, y
+
+
+@torch.no_grad()
+def solve_consequents(model: nn.Module, x: torch.Tensor, y: torch.Tensor, ridge: float) -> None:
+    """Set w to argmin mean (A w - y)^2 + ridge |w|^2 with A = model.design_matrix(x) (Jang 1993, forward pass).
+
+    Solved in float64 on the normal equations (P x P, small for any rule base this package builds).
+    """
+    a = model.design_matrix(x).double()  # (N, P)
+    yd = y.double()  # (N, n_out)
+    n, p = a.shape
+    if ridge > 0:
+        gram = a.T @ a / n + ridge * torch.eye(p, dtype=a.dtype, device=a.device)  # (P, P)
+        w = torch.linalg.solve(gram, a.T @ yd / n)  # (P, n_out)
+    else:
+        w = torch.linalg.lstsq(a.cpu(), yd.cpu(), driver="gelsd").solution.to(a.device)  # (P, n_out)
+    model.w.copy_(w.reshape(model.w.shape).to(model.w.dtype))
+
+
+def _make_optimizer(model: nn.Module, cfg: FitConfig) -> torch.optim.Optimizer:
+    groups = model.param_groups()
+    spec = [
+        {"params": groups["c"], "lr": cfg.lr_c, "name": "c"},
+        {"params": groups["sigma"], "lr": cfg.lr_sigma, "name": "sigma"},
+    ]
+    if cfg.method != "hybrid":  # hybrid leaves w to least squares
+        spec.insert(0, {"params": groups["w"], "lr": cfg.lr_w, "weight_decay": cfg.weight_decay, "name": "w"})
+    if cfg.method == "gd":
+        return torch.optim.SGD(spec, lr=cfg.lr_w)
+    return torch.optim.Adam(spec, lr=cfg.lr_w)
+
+
+def fit(
+    model: nn.Module,
+    x: Any,
+    y: Any,
+    x_val: Any = None,
+    y_val: Any = None,
+    config: FitConfig | None = None,
+    callback: Callable[[dict[str, Any]], bool | None] | None = None,
+) -> FitResult:
+    """Train ``model`` on (x, y), keep the best-on-validation parameters and load them back into it.
+
+    Parameters
+    ----------
+    model : FuzzyNeuralNetwork
+        Trained in place; needs ``param_groups()``, ``design_matrix()``, ``w``, ``n_in``, ``n_out``.
+    x : (N, n_in) tensor or array
+    y : (N,) or (N, n_out) tensor or array
+    x_val, y_val : validation set, same layout; if None, ``config.val_fraction`` of (x, y) is held out
+        (seeded by ``config.seed``).
+    config : FitConfig, default FitConfig()
+    callback : called after every epoch with the epoch record {"epoch", "train_loss", "val_loss", "lr_w",
+        "lr_c", "lr_sigma", "seconds"}; returning True stops training.
+
+    Returns
+    -------
+    FitResult
+
+    Raises
+    ------
+    ValueError
+        On inconsistent shapes.
+    FloatingPointError
+        When a training or validation loss is NaN or inf; the best model so far is loaded first and the
+        partial ``FitResult`` is on the exception as ``.result``.
+    """
+    cfg = config if config is not None else FitConfig()
+    x, y = _as_tensors(model, x, y, "")
+    gen = torch.Generator().manual_seed(cfg.seed)
+    if (x_val is None) != (y_val is None):
+        raise ValueError("fit: pass both x_val and y_val, or neither")
+    if x_val is None:
+        n = x.shape[0]
+        n_val = round(cfg.val_fraction * n)
+        if n_val < 1 or n_val >= n:
+            raise ValueError(f"fit: {n} samples cannot be split with val_fraction={cfg.val_fraction}; pass x_val")
+        perm = torch.randperm(n, generator=gen).to(x.device)
+        x, y, x_val, y_val = x[perm[n_val:]], y[perm[n_val:]], x[perm[:n_val]], y[perm[:n_val]]
+    else:
+        x_val, y_val = _as_tensors(model, x_val, y_val, "validation ")
+
+    was_training = model.training
+    model.train()
+    optimizer = _make_optimizer(model, cfg)
+    n_train = x.shape[0]
+    batch = n_train if cfg.batch_size is None else min(cfg.batch_size, n_train)
+
+    def val_loss() -> float:
+        model.eval()
+        with torch.no_grad():
+            value = float(loss_fn(model(x_val), y_val))
+        model.train()
+        return value
+
+    result = FitResult()
+    result.initial_val_loss = result.best_val_loss = val_loss()
+    best_state = copy.deepcopy(model.state_dict())  # epoch 0: the untrained model
+    t_start = time.perf_counter()
+
+    def diverged(epoch: int, what: str, value: float) -> FloatingPointError:
+        model.load_state_dict(best_state)
+        model.train(was_training)
+        result.epochs_run, result.seconds = max(epoch - 1, 0), time.perf_counter() - t_start
+        result.stopped_early, result.stop_reason = True, "diverged"
+        err = FloatingPointError(
+            f"training diverged at epoch {epoch}: {what} loss is {value}; the best model "
+            f"(epoch {result.best_epoch}, val loss {result.best_val_loss:.6g}) was kept"
+        )
+        err.result = result
+        return err
+
+    if not math.isfinite(result.initial_val_loss):
+        raise diverged(0, "validation", result.initial_val_loss)
+
+    since_best = 0
+    for epoch in range(1, cfg.epochs + 1):
+        t0 = time.perf_counter()
+        if cfg.method == "hybrid":
+            solve_consequents(model, x, y, cfg.ridge)
+        order = torch.randperm(n_train, generator=gen).to(x.device) if batch < n_train else None
+        total = 0.0
+        for start in range(0, n_train, batch):
+            idx = slice(start, start + batch) if order is None else order[start : start + batch]
+            xb, yb = x[idx], y[idx]
+            loss = loss_fn(model(xb), yb)
+            value = loss.item()
+            if not math.isfinite(value):  # before the step, so no NaN ever reaches the parameters
+                raise diverged(epoch, "training", value)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            total += value * xb.shape[0]
+        train_loss = total / n_train
+        v = val_loss()
+        if not math.isfinite(v):
+            raise diverged(epoch, "validation", v)
+
+        if v < result.best_val_loss - cfg.min_delta:
+            result.best_val_loss, result.best_epoch, since_best = v, epoch, 0
+            best_state = copy.deepcopy(model.state_dict())
+        else:
+            since_best += 1
+        record = {
+            "epoch": epoch,
+            "train_loss": train_loss,
+            "val_loss": v,
+            "lr_w": cfg.lr_w,
+            "lr_c": cfg.lr_c,
+            "lr_sigma": cfg.lr_sigma,
+            "seconds": time.perf_counter() - t0,
+        }
+        result.history.append(record)
+        result.epochs_run = epoch
+        if callback is not None and callback(record) is True:
+            result.stopped_early, result.stop_reason = epoch < cfg.epochs, "callback"
+            break
+        if cfg.patience is not None and since_best >= cfg.patience:
+            result.stopped_early, result.stop_reason = epoch < cfg.epochs, "patience"
+            break
+
+    model.load_state_dict(best_state)
+    model.train(was_training)
+    result.seconds = time.perf_counter() - t_start
+    return result

@@ -1,0 +1,210 @@
+"""fit(): the three learning rules (eq. 10-12, Jang's hybrid), early stopping, restore, divergence, checks."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from fnn_torch.models import FuzzyNeuralNetwork
+from fnn_torch.training import FitConfig, FitResult, fit
+from fnn_torch.training.fit import loss_fn
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    # Tiny ops: with two threads on a busy 2-core machine, thread hand-offs cost more than the work.
+    prev = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(prev)
+
+
+@pytest.fixture(scope="module")
+def data():
+    g = torch.Generator().manual_seed(0)
+    x = torch.rand(400, 2, generator=g) * 6 - 3  # (400, 2) on [-3, 3]^2
+    y = torch.sin(x[:, 0]) * torch.cos(x[:, 1])  # (400,)
+    return x, y
+
+
+def net(order: int = 0) -> FuzzyNeuralNetwork:
+    return FuzzyNeuralNetwork(n_mfs=(5, 5), ranges=((-3.0, 3.0), (-3.0, 3.0)), order=order)
+
+
+def val_loss(model, x, y) -> float:
+    with torch.no_grad():
+        return float(loss_fn(model(x), y.reshape(len(y), -1)))
+
+
+@pytest.mark.parametrize(
+    ("cfg", "factor"),
+    [
+        (FitConfig(method="adam", lr_w=0.1, lr_c=0.03, lr_sigma=0.03, epochs=150), 0.02),
+        (FitConfig(method="gd", lr_w=20.0, lr_c=1.0, lr_sigma=1.0, epochs=200), 0.05),
+        (FitConfig(method="gd", lr_w=20.0, lr_c=1.0, lr_sigma=1.0, epochs=60, batch_size=64), 0.05),
+        (FitConfig(method="hybrid", epochs=10), 0.05),
+    ],
+    ids=["adam", "gd", "gd-minibatch", "hybrid"],
+)
+def test_fit_lowers_validation_loss(data, cfg, factor):
+    x, y = data
+    model = net()
+    result = fit(model, x, y, config=cfg)
+    assert isinstance(result, FitResult)
+    assert result.initial_val_loss == pytest.approx(0.5 * float(torch.mean(y**2)), rel=0.3)  # w = 0 at start
+    assert result.best_val_loss < factor * result.initial_val_loss
+    assert result.epochs_run == len(result.history) == cfg.epochs
+    assert not result.stopped_early
+
+
+@pytest.mark.parametrize("order", [0, 1])
+def test_hybrid_is_fast(data, order):
+    x, y = data
+    result = fit(net(order), x, y, config=FitConfig(method="hybrid", epochs=3))
+    assert result.best_val_loss < 0.05 * result.initial_val_loss
+    # the first epoch's least-squares solve alone already beats many epochs of plain descent
+    assert result.history[0]["val_loss"] < 0.1 * result.initial_val_loss
+
+
+def test_learning_rates_act_separately(data):
+    x, y = data
+    model = net()
+    with torch.no_grad():  # nonzero w so that dE/dc and dE/dsigma are nonzero from the first step
+        model.w.copy_(torch.randn(model.w.shape, generator=torch.Generator().manual_seed(1)))
+    c0, s0, w0 = model.c.detach().clone(), model.sigma.detach().clone(), model.w.detach().clone()
+    fit(model, x, y, config=FitConfig(method="adam", lr_w=0.05, lr_c=1e-9, lr_sigma=1e-9, epochs=20, patience=None))
+    assert (model.c - c0).abs().max() < 1e-6
+    assert (model.sigma - s0).abs().max() < 1e-6
+    assert (model.w - w0).abs().max() > 0.1
+
+    model.load_state_dict({**model.state_dict(), "consequent.w": w0})
+    c0, s0 = model.c.detach().clone(), model.sigma.detach().clone()
+    fit(model, x, y, config=FitConfig(method="adam", lr_w=1e-9, lr_c=0.05, lr_sigma=0.05, epochs=20, patience=None))
+    assert (model.w - w0).abs().max() < 1e-6
+    assert (model.c - c0).abs().max() > 0.1
+    assert (model.sigma - s0).abs().max() > 0.1
+
+
+def test_early_stopping_restores_best_state():
+    # Train towards 1 while validating against 0.5: validation improves while the output rises to 0.5,
+    # then worsens, so patience must stop training and the epoch closest to 0.5 must be restored.
+    x = torch.linspace(0, 1, 50)[:, None]
+    model = FuzzyNeuralNetwork(n_mfs=(2,), ranges=((0.0, 1.0),))
+    cfg = FitConfig(method="gd", lr_w=0.5, lr_c=1e-3, lr_sigma=1e-3, epochs=500, patience=5)
+    result = fit(model, x, torch.ones(50), x, torch.full((50,), 0.5), config=cfg)
+    assert result.stopped_early and result.stop_reason == "patience"
+    assert 1 < result.best_epoch < result.epochs_run == result.best_epoch + cfg.patience < cfg.epochs
+    losses = [r["val_loss"] for r in result.history]
+    assert result.best_val_loss == min(losses) == losses[result.best_epoch - 1]
+    assert losses[-1] > result.best_val_loss
+    assert val_loss(model, x, torch.full((50,), 0.5)) == pytest.approx(result.best_val_loss, rel=1e-6)
+
+
+def test_untrained_model_is_kept_when_nothing_improves():
+    x = torch.linspace(0, 1, 40)[:, None]
+    model = FuzzyNeuralNetwork(n_mfs=(3,), ranges=((0.0, 1.0),))
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    result = fit(model, x, torch.ones(40), x, torch.zeros(40), config=FitConfig(patience=3, epochs=100))
+    assert result.best_epoch == 0 and result.best_val_loss == result.initial_val_loss == 0.0
+    assert result.epochs_run == 3 and result.stopped_early
+    assert all(torch.equal(before[k], v) for k, v in model.state_dict().items())
+
+
+def test_callback_sees_every_epoch_and_can_stop(data):
+    x, y = data
+    seen = []
+    result = fit(net(), x, y, config=FitConfig(epochs=50), callback=lambda r: seen.append(r) or r["epoch"] == 4)
+    assert [r["epoch"] for r in seen] == [1, 2, 3, 4]
+    assert {"epoch", "train_loss", "val_loss", "lr_w", "seconds"} <= set(seen[0])
+    assert result.epochs_run == 4 and result.stopped_early and result.stop_reason == "callback"
+    assert result.history == seen
+
+
+def test_nan_target_raises_and_keeps_best_model(data):
+    x, y = data
+    y = y.clone()
+    y[7] = float("nan")
+    model = net()
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    msg = r"diverged at epoch 1: training loss is nan; the best model \(epoch 0"
+    with pytest.raises(FloatingPointError, match=msg):
+        fit(model, x[:300], y[:300], x[300:], y[300:], config=FitConfig(method="adam"))
+    assert all(torch.equal(before[k], v) for k, v in model.state_dict().items())
+
+
+@pytest.mark.parametrize(("absurd", "match"), [({"lr_w": 1e30}, "validation loss is inf"),
+                                               ({"lr_c": 1e30}, "validation loss is nan")])
+def test_absurd_learning_rate_raises_with_best_model_and_result(data, absurd, match):
+    x, y = data
+    model = net()
+    # a sane first phase, then continue from that state with an absurd rate: w explodes to inf outputs,
+    # c explodes until every rule's log firing is -inf and the softmax is 0/0
+    first = fit(model, x, y, config=FitConfig(method="adam", lr_w=0.1, lr_c=0.03, lr_sigma=0.03, epochs=30))
+    trained = {k: v.clone() for k, v in model.state_dict().items()}
+    with pytest.raises(FloatingPointError, match=rf"diverged at epoch 1: {match}; the best model \(epoch 0") as info:
+        fit(model, x, y, config=FitConfig(method="gd", epochs=50, **absurd))
+    result = info.value.result
+    assert isinstance(result, FitResult) and result.stop_reason == "diverged" and result.best_epoch == 0
+    assert result.initial_val_loss == pytest.approx(first.best_val_loss, rel=1e-5)
+    assert all(torch.equal(trained[k], v) for k, v in model.state_dict().items())
+
+
+@pytest.mark.parametrize("name", ["lr_w", "lr_c", "lr_sigma"])
+@pytest.mark.parametrize("value", [0.0, -0.1, float("nan"), float("inf")])
+def test_nonpositive_learning_rate_is_rejected(name, value):
+    with pytest.raises(ValueError, match=f"FitConfig.{name} must be a finite number > 0"):
+        FitConfig(**{name: value})
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [({"method": "sgd"}, "method must be one of"), ({"epochs": 0}, "epochs"), ({"batch_size": 0}, "batch_size"),
+     ({"patience": 0}, "patience"), ({"val_fraction": 1.0}, "val_fraction"), ({"ridge": -1.0}, "ridge")],
+)
+def test_config_validation(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        FitConfig(**kwargs)
+
+
+def test_shape_validation(data):
+    x, y = data
+    with pytest.raises(ValueError, match=r"x must have shape \(N, 2\)"):
+        fit(net(), x[:, :1], y)
+    with pytest.raises(ValueError, match=r"x must have shape \(N, 2\)"):
+        fit(net(), x[:, 0], y)
+    with pytest.raises(ValueError, match="x has 400 rows but y has 399"):
+        fit(net(), x, y[:-1])
+    with pytest.raises(ValueError, match=r"y must have shape \(N,\) or \(N, 1\)"):
+        fit(net(), x, torch.stack([y, y], 1))
+    with pytest.raises(ValueError, match="validation x has 10 rows but validation y has 9"):
+        fit(net(), x, y, x[:10], y[:9])
+    with pytest.raises(ValueError, match="both x_val and y_val"):
+        fit(net(), x, y, x_val=x)
+
+
+def test_numpy_inputs_and_multiple_outputs(data):
+    x, y = data
+    model = FuzzyNeuralNetwork(n_mfs=(5, 5), ranges=((-3.0, 3.0), (-3.0, 3.0)), n_out=2)
+    y2 = np.stack([y.numpy(), -2 * y.numpy()], axis=1)  # (N, 2)
+    result = fit(model, x.numpy().astype(np.float64), y2, config=FitConfig(method="hybrid", epochs=3))
+    assert result.best_val_loss < 0.05 * result.initial_val_loss
+
+
+def test_deterministic_given_seed(data):
+    x, y = data
+    cfg = FitConfig(method="adam", epochs=8, batch_size=50, seed=3)
+
+    def run(cfg):
+        model = net()
+        history = [{k: v for k, v in r.items() if k != "seconds"} for r in fit(model, x, y, config=cfg).history]
+        return history, model.state_dict()
+
+    (h1, s1), (h2, s2) = run(cfg), run(cfg)
+    assert h1 == h2
+    assert all(torch.equal(s1[k], s2[k]) for k in s1)
+    h3, _ = run(FitConfig(method="adam", epochs=8, batch_size=50, seed=4))
+    assert h3 != h1
+    assert not math.isnan(h1[-1]["val_loss"])

@@ -1,0 +1,317 @@
+"""Tests for fnn_torch.sim.scenarios: builders, the suite, disturbances, mirroring, make_scenarios, clutter seeds."""
+
+import math
+
+import numpy as np
+import pytest
+
+from fnn_torch.sim.scenarios import (
+    GOAL,
+    PAPER_BOX,
+    STANDARD_DISTURBANCE,
+    STANDARD_DISTURBANCE_VERTICAL,
+    START,
+    Disturbance,
+    Scenario,
+    clutter,
+    corridor,
+    make_scenarios,
+    open_water,
+    paper,
+    seabed_ridge,
+    single_obstacle,
+    sphere,
+    suite,
+    u_trap,
+    wall,
+    wall_gap,
+)
+from fnn_torch.sim.vehicle import PLANES
+from fnn_torch.sim.world import Environment, World
+
+SUITE = suite()
+BUILT = [paper(p) for p in PLANES] + [
+    single_obstacle(-10.0), single_obstacle(15.0, 5.0), sphere("vertical"), sphere("horizontal"), wall(),
+    wall_gap(), wall_gap(-30.0, 40.0), corridor(), corridor(4, -20.0, 40.0), u_trap(), clutter(0), clutter(99, 20),
+    seabed_ridge("vertical"), seabed_ridge("free", 230.0), open_water("horizontal"), open_water("free"),
+]
+
+
+def track_clearance(s: Scenario, n: int = 1001) -> np.ndarray:
+    """True clearance along the straight segment start -> goal."""
+    pts = np.linspace(s.start, s.goal, n)
+    return World.single(s.env).clearance(0, pts)
+
+
+@pytest.mark.parametrize("s", BUILT + SUITE, ids=lambda s: s.name)
+def test_every_scenario_is_valid(s):
+    assert isinstance(s.env, Environment)
+    assert s.plane in PLANES
+    lo, hi = np.array(s.bounds_lo), np.array(s.bounds_hi)
+    assert np.all(lo < hi)
+    for p in (s.start, s.goal):
+        assert np.all(np.asarray(p) >= lo) and np.all(np.asarray(p) <= hi)
+    w = World.single(s.env)
+    clear = w.clearance(0, np.array([s.start, s.goal]))
+    assert clear[0] > 10.0, "the start must be well clear of every obstacle"
+    assert clear[1] > s.goal_tol_m, "the goal must be reachable"
+    assert s.goal_tol_m > 0 and s.max_time_s > 0
+
+
+@pytest.mark.parametrize("s", SUITE, ids=lambda s: s.name)
+def test_suite_obstacles_block_the_straight_track(s):
+    """Every suite scenario puts something on the line start -> goal (so avoidance is needed)."""
+    assert track_clearance(s).min() < 1.0
+    assert s.start == START and s.goal == GOAL
+    assert s.heading_deg == 0.0 and s.pitch_deg == 0.0
+
+
+def test_suite_names_unique_and_complete():
+    names = [s.name for s in SUITE]
+    assert len(names) == len(set(names))
+    calm = [s for s in SUITE if not s.disturbed]
+    disturbed = [s for s in SUITE if s.disturbed]
+    assert len(calm) == len(disturbed) == len(SUITE) // 2
+    assert {s.name + "+disturbed" for s in calm} == {s.name for s in disturbed}
+    for kind in ("paper_horizontal", "paper_vertical", "paper_free", "wall", "wall_gap", "corridor", "u_trap",
+                 "seabed_vertical", "clutter_7", "single_+10", "single_-10"):
+        assert kind in names
+    assert [s.name for s in SUITE if s.trap] == ["u_trap", "u_trap+disturbed"]
+
+
+def test_suite_options():
+    assert len(suite(clutter_seeds=2, disturbed=False, include_paper=False)) == 10 + 2
+    assert not any(s.disturbed for s in suite(clutter_seeds=1, disturbed=False))
+    assert not any(s.name.startswith("paper") for s in suite(clutter_seeds=1, include_paper=False))
+
+
+def test_disturbed_variants_carry_the_standard_disturbance():
+    calm = {s.name: s for s in SUITE if not s.disturbed}
+    for s in SUITE:
+        if s.disturbed:
+            assert s.disturbance == (STANDARD_DISTURBANCE_VERTICAL if s.plane == "vertical" else STANDARD_DISTURBANCE)
+            base = calm[s.name.removesuffix("+disturbed")]
+            assert s.env == base.env and s.plane == base.plane and s.start == base.start
+        else:
+            assert s.disturbance == Disturbance()
+    assert STANDARD_DISTURBANCE.noise_std_m == 1.0
+    assert STANDARD_DISTURBANCE.dropout_prob == 0.1
+    assert STANDARD_DISTURBANCE.current_mps == (0.0, 0.3, 0.0)
+
+
+def test_paper_scenario_matches_section_4():
+    for plane in PLANES:
+        s = paper(plane)
+        assert s.plane == plane and s.name == f"paper_{plane}"
+        assert s.env.obstacles == (PAPER_BOX,)
+    assert np.subtract(PAPER_BOX.hi, PAPER_BOX.lo).tolist() == [100.0, 300.0, 50.0]
+    assert START == (0.0, 250.0, 200.0) and GOAL == (500.0, 250.0, 200.0)
+    # the box is centred across the track
+    assert (PAPER_BOX.lo[1] + PAPER_BOX.hi[1]) / 2 == START[1]
+
+
+def test_single_obstacle_offset():
+    s = single_obstacle(10.0, 20.0)
+    (cyl,) = s.env.obstacles
+    assert (cyl.x, cyl.y, cyl.radius) == (250.0, 260.0, 20.0)
+    assert single_obstacle(-10.0).env.obstacles[0].y == 240.0
+
+
+def test_wall_gap_geometry():
+    s = wall_gap(20.0, 30.0)
+    lo, hi = s.env.obstacles
+    assert lo.hi[1] == pytest.approx(255.0) and hi.lo[1] == pytest.approx(285.0)
+    w = World.single(s.env)
+    # the centre of the gap is open, the track is blocked
+    assert w.clearance(0, np.array([[245.0, 270.0, 200.0]]))[0] == pytest.approx(15.0)
+    assert w.clearance(0, np.array([[245.0, 250.0, 200.0]]))[0] < 0
+
+
+def test_corridor_funnel_never_widens_and_exits_off_track():
+    s = corridor(6, 25.0, 30.0)
+    boxes = s.env.obstacles
+    left = [b for b in boxes if b.lo[1] > START[1]]
+    right = [b for b in boxes if b.hi[1] < START[1] + 25.0 and b not in left]
+    widths = [lft.lo[1] - rgt.hi[1] for lft, rgt in zip(left, right, strict=True)]
+    assert widths == sorted(widths, reverse=True)
+    assert widths[-1] == pytest.approx(30.0)
+    assert (left[-1].lo[1] + right[-1].hi[1]) / 2 == pytest.approx(275.0)
+
+
+def test_u_trap_is_open_towards_the_start():
+    s = u_trap()
+    w = World.single(s.env)
+    # inside the U on the track is free, the bottom is behind it, the goal beyond
+    assert w.clearance(0, np.array([[260.0, 250.0, 200.0]]))[0] > 30.0
+    assert track_clearance(s).min() < 0
+    assert s.trap
+
+
+def test_seabed_ridge_crest_above_cruise_depth():
+    s = seabed_ridge("vertical", 215.0)
+    sb = s.env.seabed
+    assert float(sb.height(250.0, 250.0)) == pytest.approx(215.0)
+    assert float(sb.height(0.0, 250.0)) == pytest.approx(150.0, abs=1e-6)
+    assert float(sb.height(250.0, 0.0)) == float(sb.height(250.0, 500.0))  # a ridge across the track
+    assert s.plane == "vertical"
+
+
+def test_clutter_is_seeded():
+    a, b, c = clutter(3), clutter(3), clutter(4)
+    assert a.env == b.env
+    assert a.env != c.env
+    assert len(clutter(3, 25).env.obstacles) == 25
+    # the first obstacle sits on the track
+    first = a.env.obstacles[0]
+    assert World.single(Environment((first,))).clearance(0, np.linspace(START, GOAL, 501)).min() < 0
+
+
+def test_clutter_seeds_all_differ():
+    envs = [clutter(s).env for s in range(8)]
+    assert len(set(envs)) == 8
+
+
+@pytest.mark.parametrize("s", SUITE, ids=lambda s: s.name)
+def test_starts_not_inside_obstacles(s):
+    assert World.single(s.env).clearance(0, np.array([s.start]))[0] > 1.0
+
+
+# ---- disturbance -------------------------------------------------------------------------------------------
+
+
+def test_disturbance_current_at():
+    d = Disturbance(current_mps=(0.1, 0.2, 0.0), current_swing_mps=0.5, current_period_s=400.0)
+    assert d.current_at(0.0) == pytest.approx([0.6, 0.2, 0.0])
+    assert d.current_at(100.0) == pytest.approx([0.1, 0.7, 0.0])
+    assert d.current_at(200.0) == pytest.approx([-0.4, 0.2, 0.0])
+    assert d.current_at(400.0) == pytest.approx(d.current_at(0.0))
+    assert d.active and not Disturbance().active
+    assert Disturbance(noise_std_m=0.5).active and Disturbance(current_swing_mps=0.1).active
+
+
+@pytest.mark.parametrize(("kw", "match"), [
+    ({"noise_std_m": -1.0}, "noise_std_m must be >= 0"),
+    ({"dropout_prob": 1.1}, "dropout_prob must be in"),
+    ({"spurious_prob": -0.5}, "spurious_prob must be in"),
+    ({"current_period_s": 0.0}, "current_period_s must be > 0"),
+])
+def test_disturbance_validation(kw, match):
+    with pytest.raises(ValueError, match=match):
+        Disturbance(**kw)
+
+
+# ---- mirroring ---------------------------------------------------------------------------------------------
+
+
+def test_mirrored_scenario_mirrors_start_goal_current_and_world():
+    s = Scenario(name="x", env=single_obstacle(30.0).env, start=(0.0, 250.0, 200.0), goal=(500.0, 300.0, 210.0),
+                 heading_deg=15.0, pitch_deg=5.0,
+                 disturbance=Disturbance(noise_std_m=1.0, current_mps=(0.1, 0.3, -0.05)))
+    m = s.mirrored()
+    assert m.name == "x+mirrored"
+    assert m.start == (0.0, 250.0, 200.0)
+    assert m.goal == (500.0, 200.0, 210.0)
+    assert m.heading_deg == -15.0 and m.pitch_deg == 5.0
+    assert m.disturbance.current_mps == (0.1, -0.3, -0.05)
+    assert m.disturbance.noise_std_m == 1.0
+    assert m.env.obstacles[0].y == pytest.approx(220.0)
+    assert m.bounds_lo[1] <= m.bounds_hi[1]
+    assert m.bounds_lo[1] == pytest.approx(0.0) and m.bounds_hi[1] == pytest.approx(500.0)
+    # mirroring twice is the identity (up to the name)
+    mm = m.mirrored()
+    assert mm.env == s.env and mm.goal == s.goal and mm.disturbance == s.disturbance
+
+
+def test_mirrored_clearance_is_mirrored():
+    s = clutter(1)
+    m = s.mirrored()
+    rng = np.random.default_rng(0)
+    pts = np.column_stack([rng.uniform(0, 500, 500), rng.uniform(100, 400, 500), rng.uniform(150, 250, 500)])
+    mpts = pts * [1, -1, 1] + [0, 500, 0]
+    assert World.single(m.env).clearance(0, mpts) == pytest.approx(World.single(s.env).clearance(0, pts))
+
+
+def test_mirrored_swinging_current():
+    s = open_water().with_disturbance(Disturbance(current_swing_mps=0.2, current_period_s=100.0))
+    m = s.mirrored()
+    t = 25.0  # a quarter period: the swing points along +y
+    assert m.disturbance.current_at(t) == pytest.approx(s.disturbance.current_at(t) * [1, -1, 1])
+
+
+# ---- make_scenarios ----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("name", "params", "names"), [
+    ("paper", {"plane": "free"}, ["paper_free"]),
+    ("single", {"offset_m": -10.0}, ["single_-10"]),
+    ("sphere", {}, ["sphere_vertical"]),
+    ("wall", {}, ["wall"]),
+    ("wall_gap", {"gap_centre_m": 0.0}, ["wall_gap"]),
+    ("corridor", {"n_steps": 3}, ["corridor"]),
+    ("u_trap", {}, ["u_trap"]),
+    ("clutter", {"seeds": [1, 2, 5]}, ["clutter_1", "clutter_2", "clutter_5"]),
+    ("seabed", {"plane": "free"}, ["seabed_free"]),
+    ("open", {}, ["open_horizontal"]),
+])
+def test_make_scenarios_builders(name, params, names):
+    assert [s.name for s in make_scenarios(name, **params)] == names
+
+
+def test_make_scenarios_suite_equals_suite():
+    assert make_scenarios("suite", clutter_seeds=2) == suite(clutter_seeds=2)
+
+
+def test_make_scenarios_applies_a_disturbance():
+    (s,) = make_scenarios("wall", disturbance={"noise_std_m": 2.0, "current_mps": [0.0, -0.1, 0.0]})
+    assert s.name == "wall+disturbed"
+    assert s.disturbance == Disturbance(noise_std_m=2.0, current_mps=(0.0, -0.1, 0.0))
+    (s,) = make_scenarios("wall", disturbance=STANDARD_DISTURBANCE)
+    assert s.disturbance == STANDARD_DISTURBANCE
+    (s,) = make_scenarios("wall", disturbance={})
+    assert not s.disturbed
+
+
+def test_make_scenarios_errors():
+    with pytest.raises(ValueError, match=r"unknown scenario 'nope'; expected one of \[.*'paper'.*\]"):
+        make_scenarios("nope")
+    with pytest.raises(ValueError, match="scenario 'wall': bad parameters"):
+        make_scenarios("wall", height=3.0)
+    with pytest.raises(ValueError, match="scenario 'paper': bad parameters"):
+        make_scenarios("paper", planes="free")
+    with pytest.raises(ValueError, match="plane must be one of"):
+        make_scenarios("paper", plane="diagonal")
+    with pytest.raises(ValueError, match="radius must be > 0"):
+        make_scenarios("single", radius_m=-1.0)
+
+
+def test_make_scenarios_bad_disturbance_key_is_a_value_error():
+    with pytest.raises(ValueError, match="noise"):
+        make_scenarios("wall", disturbance={"noise": 1.0})
+
+
+@pytest.mark.parametrize("kw", [{"noise_std_m": math.nan}, {"current_mps": (0.3, 0.0)},
+                                {"current_mps": (0.0, math.inf, 0.0)}, {"current_swing_mps": math.nan}],
+                         ids=["nan-noise", "2d-current", "inf-current", "nan-swing"])
+def test_disturbance_rejects_malformed_values(kw):
+    with pytest.raises(ValueError):
+        Disturbance(**kw)
+
+
+def test_scenario_validation():
+    env = Environment()
+    with pytest.raises(ValueError, match="plane must be one of"):
+        Scenario(name="a", env=env, plane="up")
+    with pytest.raises(ValueError, match="goal_tol_m and max_time_s must be > 0"):
+        Scenario(name="a", env=env, goal_tol_m=0.0)
+    with pytest.raises(ValueError, match="start must be 3 finite coordinates"):
+        Scenario(name="a", env=env, start=(0.0, math.nan, 200.0))
+    with pytest.raises(ValueError, match=r"goal .* lies outside the bounds"):
+        Scenario(name="a", env=env, goal=(900.0, 250.0, 200.0))
+
+
+def test_with_disturbance_keeps_geometry():
+    s = wall()
+    d = s.with_disturbance()
+    assert d.name == "wall+disturbed" and d.disturbed and not s.disturbed
+    assert d.env is s.env
+    assert s.with_disturbance(Disturbance(dropout_prob=0.2), suffix="+drop").name == "wall+drop"
