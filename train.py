@@ -1,7 +1,8 @@
-"""Main job: ``python train.py [group=option ...] [key=value ...]`` (Hydra).
+"""Main job: ``python train.py [group=option ...] [key=value ...]`` (Hydra; ``-m`` for sweeps).
 
-Until the fuzzy networks land it flies the reference controllers (straight-to-goal, potential field,
-privileged teacher) through the configured scenario and writes metrics and figures into the run directory.
+Generates (or reuses) the typical-environment data, trains the heading, pitch and speed networks, and
+flies the result through the configured scenarios next to the baselines. Returns the validation
+objective (loss relative to the expert rules) for sweepers.
 """
 
 from __future__ import annotations
@@ -9,7 +10,7 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
-from fnn_torch.config import build, register
+from fnn_torch.config import build_job, register
 
 register()
 
@@ -18,15 +19,15 @@ register()
 def main(cfg: DictConfig) -> float:
     from hydra.core.hydra_config import HydraConfig
 
-    from fnn_torch.sim.demo import fly_baselines
+    from fnn_torch.training.pipeline import run
 
-    vehicle, sonar, scenarios = build(cfg)
+    job = build_job(cfg)  # every value is checked here, before any work starts
     out = HydraConfig.get().runtime.output_dir
-    summary = fly_baselines(scenarios, out, vehicle, sonar, seed=cfg.seed, plots=cfg.plots)
-    for name, s in summary.items():
+    result = run(job, out)
+    for name, s in result["eval"].items():
         print(f"{name:>9}: success {s['success_rate']:.0%}  collision {s['collision_rate']:.0%}")
-    print(f"wrote {out}")
-    return summary["teacher"]["success_rate"]
+    print(f"objective {result['objective']:.4f} ({result['seconds']:.0f} s); wrote {out}")
+    return result["objective"]
 
 
 if __name__ == "__main__":

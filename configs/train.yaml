@@ -1,13 +1,21 @@
 # python train.py [group=option ...] [key=value ...]
-# Until the training issue lands, the main job flies the reference controllers through the simulator.
+# The main job: typical-environment data -> the three fuzzy networks trained (+ DAgger) -> closed-loop
+# evaluation next to the baselines, everything in a new run directory under runs/.
 defaults:
   - train_schema
   - _self_
   - vehicle: default
   - sonar: default
-  - scenario: paper_horizontal
+  - net: default
+  - rule_base: expert
+  - optim: adam
+  - data: typical
+  - scenario: suite
   - hydra: default
   - experiment: null
+  - sweep: null
 
 seed: 0
+networks: [heading, pitch, speed]
+evaluate: true
 plots: true

@@ -1,9 +1,9 @@
 """Structured-config schemas for the Hydra entry points, derived from the library's own dataclasses.
 
-The library's parameter dataclasses are frozen (pure step functions over frozen params); OmegaConf makes
-frozen dataclasses read-only, so the schemas here are unfrozen copies with the same fields, types and
-defaults: one source of truth, and a typo or a wrong type in a YAML file or an override fails at compose
-time, before any work starts.
+The library's parameter dataclasses are frozen (pure functions over frozen params); OmegaConf makes frozen
+dataclasses read-only, so the schemas here are unfrozen copies with the same fields, types and defaults:
+one source of truth, and a typo or a wrong type in a YAML file or an override fails at compose time,
+before any work starts. Values are validated again by the dataclasses themselves when the job is built.
 """
 
 from __future__ import annotations
@@ -13,19 +13,33 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any
 
+from fnn_torch.data.typical import TypicalConfig
+from fnn_torch.models.auv import AUVNetConfig
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
+from fnn_torch.training.fit import FitConfig
 
 
-def schema_of(cls: type) -> type:
-    """An unfrozen dataclass with the fields, resolved types and defaults of the dataclass ``cls``."""
+def schema_of(cls: type, extra: tuple = ()) -> type:
+    """An unfrozen dataclass with the fields, resolved types and defaults of the dataclass ``cls``.
+
+    ``extra`` adds fields ``(name, type, default)`` that belong to the job rather than to ``cls``.
+    """
     hints = typing.get_type_hints(cls)
     fields = [(f.name, hints[f.name], field(default=f.default)) for f in dataclasses.fields(cls)]
+    fields += [(name, typ, field(default=default)) for name, typ, default in extra]
     return dataclasses.make_dataclass(f"{cls.__name__}Schema", fields)
 
 
 VehicleSchema = schema_of(VehicleParams)
 SonarSchema = schema_of(SonarConfig)
+NetSchema = schema_of(AUVNetConfig)
+OptimSchema = schema_of(FitConfig)
+DataSchema = schema_of(TypicalConfig, extra=(
+    ("dagger_rounds", int, 1),  # DAgger: fly the trained controller, label with the teacher, retrain
+    ("val_fraction", float, 0.2),  # rollouts held out for validation
+    ("root", str, "data"),  # where datasets are stored (relative to the working directory)
+))
 
 
 @dataclass
@@ -38,27 +52,55 @@ class ScenarioSchema:
 @dataclass
 class TrainSchema:
     seed: int = 0
+    networks: list[str] = field(default_factory=lambda: ["heading", "pitch", "speed"])  # the ones to train
+    evaluate: bool = True  # fly the result through ``scenario`` after training
+    plots: bool = True  # write figures (needs matplotlib)
     vehicle: VehicleSchema = field(default_factory=VehicleSchema)  # type: ignore[valid-type]
     sonar: SonarSchema = field(default_factory=SonarSchema)  # type: ignore[valid-type]
+    net: NetSchema = field(default_factory=NetSchema)  # type: ignore[valid-type]
+    optim: OptimSchema = field(default_factory=OptimSchema)  # type: ignore[valid-type]
+    data: DataSchema = field(default_factory=DataSchema)  # type: ignore[valid-type]
+    rule_base: dict[str, Any] = field(default_factory=dict)  # network -> rule table (checked by the parser)
     scenario: ScenarioSchema = field(default_factory=ScenarioSchema)
-    plots: bool = True  # write figures (needs matplotlib)
 
 
 def register() -> None:
-    """Register the schemas in Hydra's ConfigStore (``configs/train.yaml`` lists ``train_schema`` first)."""
+    """Register the schema in Hydra's ConfigStore (``configs/train.yaml`` lists ``train_schema`` first)."""
     from hydra.core.config_store import ConfigStore
 
     ConfigStore.instance().store(name="train_schema", node=TrainSchema)
 
 
-def build(cfg) -> tuple[VehicleParams, SonarConfig, list]:
-    """Library objects from a composed config: vehicle params, sonar config, scenarios."""
+def _plain(node) -> dict:
     from omegaconf import OmegaConf
 
+    return OmegaConf.to_container(node, resolve=True)
+
+
+def _tuples(d: dict) -> dict:
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+
+
+def build(cfg) -> tuple[VehicleParams, SonarConfig, list]:
+    """Vehicle params, sonar config and scenarios from a composed config."""
     from fnn_torch.sim.scenarios import make_scenarios
 
-    vehicle = VehicleParams(**OmegaConf.to_container(cfg.vehicle, resolve=True))
-    sonar = SonarConfig(**OmegaConf.to_container(cfg.sonar, resolve=True))
-    sc = OmegaConf.to_container(cfg.scenario, resolve=True)
+    sc = _plain(cfg.scenario)
     scenarios = make_scenarios(sc["name"], disturbance=sc.get("disturbance"), **sc.get("params", {}))
-    return vehicle, sonar, scenarios
+    return VehicleParams(**_plain(cfg.vehicle)), SonarConfig(**_plain(cfg.sonar)), scenarios
+
+
+def build_job(cfg):
+    """The library's ``TrainJob`` from a composed config (every value checked before any work starts)."""
+    from fnn_torch.training.pipeline import TrainJob
+
+    vehicle, sonar, scenarios = build(cfg)
+    data = _plain(cfg.data)
+    extra = {k: data.pop(k) for k in ("dagger_rounds", "val_fraction", "root")}
+    return TrainJob(
+        rule_base=_plain(cfg.rule_base), vehicle=vehicle, sonar=sonar, net=AUVNetConfig(**_tuples(_plain(cfg.net))),
+        optim=FitConfig(**_plain(cfg.optim)), data=TypicalConfig(**_tuples(data)),
+        dagger_rounds=extra["dagger_rounds"], val_fraction=extra["val_fraction"], data_root=extra["root"],
+        networks=tuple(cfg.networks), eval_scenarios=tuple(scenarios) if cfg.evaluate else (), seed=cfg.seed,
+        plots=cfg.plots,
+    )

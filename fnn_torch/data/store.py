@@ -14,6 +14,7 @@ import numpy as np
 from fnn_torch.io import atomic_write_bytes, atomic_write_json
 
 FIELDS = {"sonar": 5, "target_angle": 2, "speed": 1, "command": 3}
+INDEX_FIELDS = ("episode", "plane")
 FORMAT = "fnn_torch.samples/1"
 
 
@@ -26,6 +27,7 @@ class Dataset:
     speed: np.ndarray
     command: np.ndarray
     episode: np.ndarray  # (S,) which rollout a sample came from (for splits that keep rollouts whole)
+    plane: np.ndarray  # (S,) plane of motion of that rollout (index into fnn_torch.sim.vehicle.PLANES)
 
     def __post_init__(self) -> None:
         n = len(self.sonar)
@@ -33,8 +35,9 @@ class Dataset:
             a = getattr(self, name)
             if a.ndim != 2 or a.shape != (n, width):
                 raise ValueError(f"Dataset: {name} must have shape ({n}, {width}), got {a.shape}")
-        if self.episode.shape != (n,):
-            raise ValueError(f"Dataset: episode must have shape ({n},), got {self.episode.shape}")
+        for name in INDEX_FIELDS:
+            if getattr(self, name).shape != (n,):
+                raise ValueError(f"Dataset: {name} must have shape ({n},), got {getattr(self, name).shape}")
         if n == 0:
             raise ValueError("Dataset: no samples")
         if not all(np.isfinite(getattr(self, k)).all() for k in ("target_angle", "speed", "command")):
@@ -45,18 +48,18 @@ class Dataset:
 
     @classmethod
     def from_arrays(cls, arrays: dict) -> Dataset:
-        return cls(**{k: np.asarray(arrays[k], dtype=np.float64 if k != "episode" else np.int64)
-                      for k in (*FIELDS, "episode")})
+        return cls(**{k: np.asarray(arrays[k], dtype=np.int64 if k in INDEX_FIELDS else np.float64)
+                      for k in (*FIELDS, *INDEX_FIELDS)})
 
     def concat(self, other: Dataset) -> Dataset:
         shift = int(self.episode.max()) + 1
         return Dataset(*(np.concatenate([getattr(self, k), getattr(other, k) + (shift if k == "episode" else 0)])
-                         for k in (*FIELDS, "episode")))
+                         for k in (*FIELDS, *INDEX_FIELDS)))
 
     def save(self, path: str | Path) -> str:
         """Write an .npz atomically; returns its sha256."""
         buf = io.BytesIO()
-        np.savez_compressed(buf, **{k: getattr(self, k) for k in (*FIELDS, "episode")})
+        np.savez_compressed(buf, **{k: getattr(self, k) for k in (*FIELDS, *INDEX_FIELDS)})
         data = buf.getvalue()
         atomic_write_bytes(path, data)
         return hashlib.sha256(data).hexdigest()
@@ -69,7 +72,7 @@ class Dataset:
             raise FileNotFoundError(f"dataset file not found: {path}")
         try:
             with np.load(path) as z:
-                missing = [k for k in (*FIELDS, "episode") if k not in z.files]
+                missing = [k for k in (*FIELDS, *INDEX_FIELDS) if k not in z.files]
                 if missing:
                     raise ValueError(f"dataset {path} is missing array(s) {missing}")
                 arrays = {k: z[k] for k in z.files}

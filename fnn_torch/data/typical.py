@@ -19,7 +19,7 @@ from fnn_torch.sim.controllers import Teacher
 from fnn_torch.sim.episode import run_episodes
 from fnn_torch.sim.scenarios import Disturbance, Scenario
 from fnn_torch.sim.sonar import SonarConfig
-from fnn_torch.sim.vehicle import VehicleParams
+from fnn_torch.sim.vehicle import PLANES, VehicleParams
 from fnn_torch.sim.world import Box, Cylinder, Environment, Seabed, Sphere, World
 
 KINDS = ("open", "ahead", "side", "wall", "corner", "gap", "vertical", "seabed")
@@ -33,12 +33,13 @@ class TypicalConfig:
     seed: int = 0
     worlds_per_kind: int = 5  # seeded worlds of each kind in KINDS
     vehicles_per_world: int = 32  # starts per world (random offset, heading, speed)
-    episode_time_s: float = 80.0
+    episode_time_s: float = 70.0
     explore_prob: float = 0.3  # chance per step that the executed command is perturbed
     explore_deg: float = 5.0  # std of that perturbation (heading and pitch)
     noise_std_m: float = 0.0  # sonar noise in a third of the worlds (robustness to noisy readings)
     dropout_prob: float = 0.0  # sonar dropouts in the same worlds
     kinds: tuple[str, ...] = KINDS
+    open_water_fraction: float = 0.25  # keep at most this share of samples with no echo (they dominate rollouts)
 
     def __post_init__(self) -> None:
         bad = sorted(set(self.kinds) - set(KINDS))
@@ -60,7 +61,7 @@ class TypicalConfig:
 
 def _world(kind: str, rng: np.random.Generator) -> tuple[Environment, str]:
     """One randomised environment of ``kind`` and its plane of motion; obstacles start ~60-140 m ahead."""
-    x = rng.uniform(90.0, 160.0)
+    x = rng.uniform(50.0, 110.0)
     if kind == "open":
         return Environment(), str(rng.choice(["horizontal", "vertical"]))
     if kind in ("ahead", "side"):
@@ -82,7 +83,8 @@ def _world(kind: str, rng: np.random.Generator) -> tuple[Environment, str]:
         y_edge = _Y + side * rng.uniform(0.0, 40.0)
         across = Box((x, min(y_edge, _Y - side * 120), _Z - 80), (x + 10, max(y_edge, _Y - side * 120), _Z + 80))
         along_y = (y_edge, y_edge + side * 10)
-        along = Box((max(x - rng.uniform(40, 90), 70.0), min(along_y), _Z - 80), (x + 10, max(along_y), _Z + 80))
+        x0 = min(max(x - rng.uniform(40, 90), 70.0), x - 5)
+        along = Box((x0, min(along_y), _Z - 80), (x + 10, max(along_y), _Z + 80))
         return Environment(obstacles=(across, along)), "horizontal"
     if kind == "gap":
         centre, width = _Y + rng.uniform(-30.0, 30.0), rng.uniform(20.0, 40.0)
@@ -170,7 +172,8 @@ def label_rollouts(scenarios, vehicle: VehicleParams, sonar: SonarConfig, seed: 
     """Fly ``policy`` (the teacher itself when None) and label every visited state with the teacher.
 
     Returns arrays over samples: ``sonar`` (S, 5) m, ``target_angle`` (S, 2) deg, ``speed`` (S, 1) m/s,
-    ``command`` (S, 3) the teacher's (H deg, P deg, V m/s), and ``episode`` (S,) the scenario index.
+    ``command`` (S, 3) the teacher's (H deg, P deg, V m/s), ``episode`` (S,) the scenario index and
+    ``plane`` (S,) its plane of motion (index into ``PLANES``).
     """
     max_steps = int(np.ceil(max(s.max_time_s for s in scenarios) / vehicle.dt_s))
     lab = _Labeller(Teacher(vehicle, sonar), policy, max_steps, len(scenarios), np.random.default_rng(seed + 1),
@@ -183,6 +186,7 @@ def label_rollouts(scenarios, vehicle: VehicleParams, sonar: SonarConfig, seed: 
         "speed": batch.speed[:-1][alive][:, None],
         "command": lab.labels[: len(batch.sonar)][alive],
         "episode": np.broadcast_to(np.arange(len(scenarios)), alive.shape)[alive],
+        "plane": np.broadcast_to(np.array([PLANES.index(s.plane) for s in scenarios]), alive.shape)[alive],
     }
 
 
@@ -190,5 +194,16 @@ def generate(cfg: TypicalConfig, vehicle: VehicleParams | None = None,
              sonar: SonarConfig | None = None) -> dict[str, np.ndarray]:
     """All samples of the generator (see ``label_rollouts`` for the arrays)."""
     vehicle, sonar = vehicle or VehicleParams(), sonar or SonarConfig()
-    return label_rollouts(typical_scenarios(cfg), vehicle, sonar, seed=cfg.seed,
-                          explore_prob=cfg.explore_prob, explore_deg=cfg.explore_deg)
+    samples = label_rollouts(typical_scenarios(cfg), vehicle, sonar, seed=cfg.seed,
+                             explore_prob=cfg.explore_prob, explore_deg=cfg.explore_deg)
+    return balance(samples, sonar.range_m, cfg.open_water_fraction, np.random.default_rng(cfg.seed + 2))
+
+
+def balance(samples: dict, range_m: float, open_fraction: float, rng) -> dict:
+    """Drop samples with no echo at random until they are at most ``open_fraction`` of the total."""
+    open_water = (samples["sonar"] >= range_m).all(axis=1)
+    n_open, n_echo = int(open_water.sum()), int((~open_water).sum())
+    keep_open = min(n_open, int(open_fraction / max(1e-9, 1 - open_fraction) * n_echo))
+    chosen = rng.choice(np.flatnonzero(open_water), size=keep_open, replace=False)
+    keep = np.sort(np.concatenate([np.flatnonzero(~open_water), chosen]))
+    return {k: v[keep] for k, v in samples.items()}

@@ -66,8 +66,8 @@ class RuleBase:
         return f"{ante} -> {self.level_names[self.table[tuple(mf_index)]]}"
 
 
-def load_rule_base(path: str | Path) -> RuleBase:
-    """Read and parse a rule-base YAML file."""
+def load_rule_base(path: str | Path, network: str | None = None) -> RuleBase:
+    """Read and parse a rule-base YAML file; ``network`` picks one entry of a file holding several."""
     import yaml
 
     path = Path(path)
@@ -75,7 +75,21 @@ def load_rule_base(path: str | Path) -> RuleBase:
         raise FileNotFoundError(f"rule base file not found: {path}")
     with open(path) as f:
         spec = yaml.safe_load(f)
+    if network is not None:
+        if not isinstance(spec, dict) or network not in spec:
+            raise RuleError(f"rule base file {path} has no entry {network!r}")
+        return parse_rule_base(spec[network], name=f"{path.stem}.{network}")
     return parse_rule_base(spec, name=path.stem)
+
+
+def parse_rule_bases(spec: dict, networks, name: str = "rule_base") -> dict[str, RuleBase]:
+    """Parse the entry of each of ``networks`` in a mapping such as ``configs/rule_base/expert.yaml``."""
+    if not isinstance(spec, dict):
+        raise RuleError(f"rule base {name!r}: expected a mapping of network -> rule base")
+    missing = [n for n in networks if n not in spec]
+    if missing:
+        raise RuleError(f"rule base {name!r}: no rules for network(s) {missing}; it has {sorted(spec)}")
+    return {n: parse_rule_base(spec[n], name=f"{name}.{n}") for n in networks}
 
 
 def parse_rule_base(spec: dict, name: str = "rule_base") -> RuleBase:

@@ -8,61 +8,17 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
-from fnn_torch.io import atomic_write_json, atomic_write_text, new_run_dir
-from fnn_torch.sim.controllers import PotentialField, StraightToGoal, Teacher
-from fnn_torch.sim.episode import run_episodes
+from fnn_torch.evaluate import evaluate_controllers
+from fnn_torch.io import new_run_dir
 from fnn_torch.sim.scenarios import Scenario, make_scenarios
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
 
-MAX_FIGURES = 12
-
-
-def baselines(vehicle: VehicleParams, sonar: SonarConfig) -> dict:
-    """The reference controllers by name."""
-    return {
-        "straight": StraightToGoal(vehicle),
-        "apf": PotentialField(vehicle, sonar),
-        "teacher": Teacher(vehicle, sonar),
-    }
-
 
 def fly_baselines(scenarios: list[Scenario], out_dir: str | Path, vehicle: VehicleParams | None = None,
                   sonar: SonarConfig | None = None, seed: int = 0, plots: bool = True) -> dict:
-    """Fly every baseline in every scenario; write metrics.json, table.md and figures into ``out_dir``.
-
-    Returns ``{controller: summary}`` (success, collision and timeout rates, ...).
-    """
-    vehicle, sonar = vehicle or VehicleParams(), sonar or SonarConfig()
-    out_dir = Path(out_dir)
-    runs = {name: run_episodes(scenarios, ctrl, vehicle, sonar, seed=seed)
-            for name, ctrl in baselines(vehicle, sonar).items()}
-    metrics = {name: {"summary": b.summary(),
-                      "episodes": {s.name: {k: v[i] for k, v in b.metrics.items()} for i, s in enumerate(b.scenarios)}}
-               for name, b in runs.items()}
-    atomic_write_json(out_dir / "metrics.json", metrics)
-    atomic_write_text(out_dir / "table.md", suite_table(runs) + "\n\n" + "\n\n".join(
-        f"## {name}\n\n{b.table()}" for name, b in runs.items()) + "\n")
-    if plots:
-        from fnn_torch.viz.trajectories import plot_trajectories
-
-        for i, s in enumerate(scenarios[:MAX_FIGURES]):
-            plot_trajectories(runs, i, out_dir / f"trajectory_{i:02d}_{s.name}.png")
-    return {name: m["summary"] for name, m in metrics.items()}
-
-
-def suite_table(runs: dict) -> str:
-    """Markdown: one row per controller with success / collision / timeout counts."""
-    rows = ["| controller | episodes | goal | collision | timeout | mean min clearance m | mean path ratio |",
-            "|---|---:|---:|---:|---:|---:|---:|"]
-    for name, b in runs.items():
-        m = b.metrics
-        ratio = np.nanmean(m["path_ratio"]) if m["reached"].any() else float("nan")
-        rows.append(f"| {name} | {len(b.scenarios)} | {int(m['reached'].sum())} | {int(m['collided'].sum())} | "
-                    f"{int(m['timeout'].sum())} | {np.mean(m['min_clearance_m']):.1f} | {ratio:.2f} |")
-    return "\n".join(rows)
+    """Fly the reference controllers in every scenario; metrics.json, table.md and figures in ``out_dir``."""
+    return evaluate_controllers({}, scenarios, out_dir, vehicle, sonar, seed=seed, plots=plots, baselines=True)
 
 
 def main(argv=None) -> None:

@@ -1,0 +1,13 @@
+# Jang's hybrid learning: least squares for the consequents w, Adam for c and sigma.
+method: hybrid
+lr_w: 0.01
+lr_c: 0.002
+lr_sigma: 0.002
+epochs: 10
+batch_size: 1024
+patience: 5
+min_delta: 0.0
+seed: 0
+val_fraction: 0.2
+ridge: 1.0e-3
+weight_decay: 0.0

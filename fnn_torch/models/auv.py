@@ -1,0 +1,164 @@
+"""The paper's three networks H(S1, S2, S3, T_H), P(S3, S4, S5, T_V), V(S1..S5) and the preprocessing feeding them.
+
+Distances are fuzzified against the speed-dependent limit distance S_c(V) = R(V) + l (eq. 7) and the
+sonar range D. Each range d is mapped, with the current speed V, onto one normalised axis
+
+    u = d / S_c                          for d <  S_c   (label I: inside the limit distance, u in [0, 1))
+    u = 1 + (d - S_c) / (D - S_c)        for d >= S_c   (label O: outside S_c, inside D, u in [1, 2))
+    u = 2                                at d = D       (label D: no echo)
+
+so that the learnable Gaussian MFs I, O, D live on a fixed axis while their meaning follows the speed,
+as the paper's I/O/D levels do. Angles are wrapped to [-180, 180) and fuzzified into NB .. PB.
+
+Sonar conventions of the controller contract: +inf (no return) counts as D, -inf (too close) as 0 m, and
+NaN (an invalid reading) as an obstacle at 0 m: fail safe, never open water.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from fnn_torch.models.fnn import FNNConfig, FuzzyNeuralNetwork
+from fnn_torch.rules import RuleBase, RuleError
+from fnn_torch.sim.sonar import SonarConfig
+from fnn_torch.sim.vehicle import VehicleParams
+
+NETWORKS = {  # network -> (inputs, output column of the command)
+    "heading": (("S1", "S2", "S3", "T_H"), 0),
+    "pitch": (("S3", "S4", "S5", "T_V"), 1),
+    "speed": (("S1", "S2", "S3", "S4", "S5"), 2),
+}
+SONAR_INDEX = {"S1": 0, "S2": 1, "S3": 2, "S4": 3, "S5": 4}
+ANGLE_INDEX = {"T_H": 0, "T_V": 1}
+
+
+@dataclass(frozen=True)
+class AUVNetConfig:
+    """Initial membership functions of the three networks (configs/net/*.yaml)."""
+
+    distance_centres: tuple[float, ...] = (0.3, 1.4, 2.0)  # I, O, D on the normalised axis u in [0, 2]
+    distance_sigmas: tuple[float, ...] = (0.5, 0.4, 0.12)
+    angle_centres: tuple[float, ...] = (-90.0, -30.0, -10.0, 0.0, 10.0, 30.0, 90.0)  # NB .. PB, degrees
+    angle_sigmas: tuple[float, ...] = (40.0, 12.0, 6.0, 5.0, 6.0, 12.0, 40.0)
+    order: int = 0  # 0: the paper's consequent weights; 1: first-order TSK consequents
+
+    def __post_init__(self) -> None:
+        for c, s, what in ((self.distance_centres, self.distance_sigmas, "distance"),
+                           (self.angle_centres, self.angle_sigmas, "angle")):
+            if len(c) == 0 or len(c) != len(s):
+                raise ValueError(f"AUVNetConfig: {what}_centres and {what}_sigmas need the same number (>= 1) "
+                                 f"of MFs, got {len(c)} and {len(s)}")
+            if any(not math.isfinite(x) for x in (*c, *s)) or any(x <= 0 for x in s):
+                raise ValueError(f"AUVNetConfig: {what} MFs need finite centres and widths > 0")
+
+
+class AUVController(nn.Module):
+    """command (N, 3) = [H deg, P deg, V m/s] from sonar (N, 5) m, target_angle (N, 2) deg, speed (N, 1) m/s."""
+
+    def __init__(self, rule_bases: dict[str, RuleBase], vehicle: VehicleParams | None = None,
+                 sonar: SonarConfig | None = None, net: AUVNetConfig | None = None) -> None:
+        super().__init__()
+        self.vehicle, self.sonar = vehicle or VehicleParams(), sonar or SonarConfig()
+        self.net_config = net or AUVNetConfig()
+        v, n = self.vehicle, self.net_config
+        limits = {"heading": (-v.max_heading_change_deg, v.max_heading_change_deg),
+                  "pitch": (-v.max_pitch_change_deg, v.max_pitch_change_deg),
+                  "speed": (v.min_speed_mps, v.max_speed_mps)}
+        self.nets = nn.ModuleDict()
+        for name, (inputs, _) in NETWORKS.items():
+            if name not in rule_bases:
+                raise RuleError(f"AUVController: no rule base for the {name} network")
+            rb = rule_bases[name]
+            _check_rule_base(name, rb, inputs, n, limits[name])
+            angle = [i for i in inputs if i.startswith("T_")]
+            cfg = FNNConfig(
+                n_mfs=rb.n_mfs,
+                ranges=tuple((-180.0, 180.0) if i in angle else (0.0, 2.0) for i in inputs),
+                order=n.order,
+                centres=tuple(n.angle_centres if i in angle else n.distance_centres for i in inputs),
+                sigmas=tuple(n.angle_sigmas if i in angle else n.distance_sigmas for i in inputs),
+            )
+            fnn = FuzzyNeuralNetwork(cfg)
+            with torch.no_grad():  # the expert rules become the consequents: the untrained net is a controller
+                w0 = torch.as_tensor(rb.consequents(fnn.rule_table.numpy()), dtype=fnn.w.dtype)
+                if n.order == 0:
+                    fnn.w.copy_(w0[:, None])
+                else:
+                    fnn.w.zero_()
+                    fnn.w[:, -1, 0] = w0  # constant term only: the same expert controller
+            self.nets[name] = fnn
+        self.register_buffer("lo", torch.tensor([limits[k][0] for k in NETWORKS], dtype=torch.float32))
+        self.register_buffer("hi", torch.tensor([limits[k][1] for k in NETWORKS], dtype=torch.float32))
+        self.rule_bases = rule_bases
+
+    # --- preprocessing ------------------------------------------------------------------------------------
+    def limit_distance(self, speed: torch.Tensor) -> torch.Tensor:
+        """S_c(V) = V / omega_max + l (eq. 7), (N, 1) metres; a non-finite speed counts as the top speed."""
+        v = self.vehicle
+        speed = torch.where(torch.isfinite(speed), speed, torch.full_like(speed, v.max_speed_mps))
+        speed = speed.clamp(v.min_speed_mps, v.max_speed_mps)
+        return speed / math.radians(v.max_heading_rate_dps) + v.length_m
+
+    def distance_features(self, sonar: torch.Tensor, speed: torch.Tensor) -> torch.Tensor:
+        """Normalised distances u (N, 5) in [0, 2] (module docstring), fail-safe for inf / NaN readings."""
+        big = self.sonar.range_m
+        d = torch.nan_to_num(sonar, nan=0.0, posinf=big, neginf=0.0).clamp(0.0, big)  # (N, 5)
+        s_c = self.limit_distance(speed).clamp(max=0.999 * big)  # (N, 1)
+        inside = d / s_c
+        outside = 1.0 + (d - s_c) / (big - s_c)
+        return torch.where(d < s_c, inside, outside)
+
+    @staticmethod
+    def wrap(angle_deg: torch.Tensor) -> torch.Tensor:
+        """Degrees to [-180, 180); a non-finite angle counts as 0 (hold the course)."""
+        a = torch.where(torch.isfinite(angle_deg), angle_deg, torch.zeros_like(angle_deg))
+        return a - 360.0 * torch.floor((a + 180.0) / 360.0)
+
+    def features(self, sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor) -> dict:
+        """Inputs of each network: {'heading': (N, 4), 'pitch': (N, 4), 'speed': (N, 5)}."""
+        u = self.distance_features(sonar, speed)  # (N, 5)
+        ang = self.wrap(target_angle)  # (N, 2)
+        out = {}
+        for name, (inputs, _) in NETWORKS.items():
+            cols = [u[:, SONAR_INDEX[i]] if i in SONAR_INDEX else ang[:, ANGLE_INDEX[i]] for i in inputs]
+            out[name] = torch.stack(cols, dim=1)
+        return out
+
+    def forward(self, sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor) -> torch.Tensor:
+        feats = self.features(sonar, target_angle, speed)
+        raw = torch.cat([self.nets[name](feats[name]) for name in NETWORKS], dim=1)  # (N, 3)
+        return torch.minimum(torch.maximum(raw, self.lo), self.hi)
+
+
+def _check_rule_base(name, rb: RuleBase, inputs, net: AUVNetConfig, limits) -> None:
+    if tuple(rb.inputs) != inputs:
+        raise RuleError(f"rule base {rb.name!r} for the {name} network must have inputs {list(inputs)} in this "
+                        f"order, got {list(rb.inputs)}")
+    for inp, labels in zip(rb.inputs, rb.labels, strict=True):
+        want = len(net.angle_centres) if inp.startswith("T_") else len(net.distance_centres)
+        if len(labels) != want:
+            raise RuleError(f"rule base {rb.name!r}: input {inp} has {len(labels)} labels {list(labels)} but the "
+                            f"network config has {want} MFs for it")
+    lo, hi = limits
+    for label, value in rb.levels.items():
+        if not lo - 1e-9 <= value <= hi + 1e-9:
+            raise RuleError(f"rule base {rb.name!r}: output level {label} = {value} lies outside the vehicle's "
+                            f"limits [{lo:g}, {hi:g}] for the {name} network")
+
+
+class TorchController:
+    """The closed-loop controller signature (numpy in, numpy out) around an ``AUVController``."""
+
+    def __init__(self, model: AUVController) -> None:
+        self.model = model.eval()
+
+    @torch.no_grad()
+    def __call__(self, sonar, target_angle, speed):
+        import numpy as np
+
+        t = [torch.as_tensor(np.asarray(a, dtype=np.float32)) for a in (sonar, target_angle, speed)]
+        return self.model(*t).numpy().astype(np.float64)

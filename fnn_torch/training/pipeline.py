@@ -1,0 +1,199 @@
+"""The main job: typical-environment data -> the three networks trained (+ DAgger) -> closed-loop evaluation.
+
+Library code, called by ``train.py`` with plain dataclasses; every artifact goes into ``out_dir``:
+``metrics.csv`` (per epoch), ``expert.pt`` and ``model.pt`` (checkpoints), ``fit.json``, ``eval/``
+(closed-loop metrics and figures), figures of the learning curves (the paper's Fig. 6) and of the
+membership functions before and after training, and ``result.json`` (the value a sweeper optimises).
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import dataclasses
+import io
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from fnn_torch.data.store import Dataset, load_or_generate
+from fnn_torch.data.typical import TypicalConfig, balance, generate, label_rollouts, typical_scenarios
+from fnn_torch.io import atomic_write_json, atomic_write_text
+from fnn_torch.models.auv import NETWORKS, AUVController, AUVNetConfig, TorchController
+from fnn_torch.sim.scenarios import Scenario
+from fnn_torch.sim.sonar import SonarConfig
+from fnn_torch.sim.vehicle import PLANES, VehicleParams
+from fnn_torch.training.checkpoint import build_model, model_spec, save_checkpoint
+from fnn_torch.training.fit import FitConfig, fit
+
+#: which samples teach each network: its channel must be the one that flies in that plane
+TRAIN_PLANES = {"heading": ("horizontal", "free"), "pitch": ("vertical", "free"), "speed": PLANES}
+
+
+@dataclass(frozen=True)
+class TrainJob:
+    """Everything the main job needs, as library objects."""
+
+    rule_base: dict  # the rule-base mapping (configs/rule_base/*.yaml): network -> rules
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    sonar: SonarConfig = field(default_factory=SonarConfig)
+    net: AUVNetConfig = field(default_factory=AUVNetConfig)
+    optim: FitConfig = field(default_factory=FitConfig)
+    data: TypicalConfig = field(default_factory=TypicalConfig)
+    dagger_rounds: int = 1  # fly the trained controller in new typical worlds, label with the teacher, retrain
+    networks: tuple[str, ...] = ("heading", "pitch", "speed")  # which networks to train (others stay expert)
+    eval_scenarios: tuple[Scenario, ...] = ()  # closed-loop evaluation after training (empty: skip)
+    val_fraction: float = 0.2  # of the rollouts (whole rollouts, so neighbouring samples never straddle)
+    seed: int = 0
+    plots: bool = True
+    data_root: str = "data"
+
+    def __post_init__(self) -> None:
+        bad = [n for n in self.networks if n not in NETWORKS]
+        if bad or not self.networks:
+            raise ValueError(f"TrainJob.networks: unknown network(s) {bad}; expected a non-empty subset of "
+                             f"{list(NETWORKS)}")
+        if self.dagger_rounds < 0:
+            raise ValueError(f"TrainJob.dagger_rounds must be >= 0, got {self.dagger_rounds}")
+        if not 0 < self.val_fraction < 1:
+            raise ValueError(f"TrainJob.val_fraction must be in (0, 1), got {self.val_fraction}")
+
+
+class Progress:
+    """A progress bar on a terminal, a quiet line every few epochs elsewhere (CI logs)."""
+
+    def __init__(self, stream=None, every: int = 10) -> None:
+        self.stream = stream or sys.stderr
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.every = every
+
+    def epoch(self, label: str, rec: dict, total: int) -> None:
+        e = rec["epoch"]
+        text = f"{label} epoch {e}/{total} train {rec['train_loss']:.4g} val {rec['val_loss']:.4g}"
+        if self.tty:
+            done = int(20 * e / max(total, 1))
+            self.stream.write(f"\r[{'#' * done}{'.' * (20 - done)}] {text}   ")
+            self.stream.flush()
+        elif e % self.every == 0 or e == 1:
+            print(text, file=self.stream)
+
+    def done(self, text: str) -> None:
+        if self.tty:
+            self.stream.write("\r" + " " * 100 + "\r")
+        print(text, file=self.stream)
+
+
+def _tensor(a) -> torch.Tensor:
+    return torch.as_tensor(np.asarray(a, dtype=np.float32))
+
+
+def split_by_episode(ds: Dataset, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Boolean masks (train, val) over samples, holding out whole rollouts."""
+    episodes = np.unique(ds.episode)
+    rng = np.random.default_rng(seed)
+    n_val = max(1, round(val_fraction * len(episodes)))
+    val_eps = rng.choice(episodes, size=n_val, replace=False)
+    val = np.isin(ds.episode, val_eps)
+    if val.all() or not val.any():
+        raise ValueError(f"dataset has {len(episodes)} rollout(s): too few to hold out a validation set")
+    return ~val, val
+
+
+def train_networks(model: AUVController, ds: Dataset, job: TrainJob, round_: int, log_rows: list,
+                   progress: Progress) -> dict:
+    """One round of ``fit`` for each network in ``job.networks``; appends per-epoch rows to ``log_rows``."""
+    train_mask, val_mask = split_by_episode(ds, job.val_fraction, job.seed + round_)
+    feats = model.features(_tensor(ds.sonar), _tensor(ds.target_angle), _tensor(ds.speed))
+    results = {}
+    for name in job.networks:
+        col = NETWORKS[name][1]
+        planes = np.isin(ds.plane, [PLANES.index(p) for p in TRAIN_PLANES[name]])
+        tr, va = train_mask & planes, val_mask & planes
+        if not tr.any() or not va.any():
+            raise ValueError(f"no training or validation samples for the {name} network in planes "
+                             f"{TRAIN_PLANES[name]}; generate more data (data.worlds_per_kind)")
+        x, y = feats[name], _tensor(ds.command[:, col])
+
+        def callback(rec, name=name):
+            log_rows.append({"round": round_, "network": name, **rec})
+            progress.epoch(f"round {round_} {name}", rec, job.optim.epochs)
+
+        t0 = time.perf_counter()
+        r = fit(model.nets[name], x[tr], y[tr], x[va], y[va], config=job.optim, callback=callback)
+        results[name] = {"initial_val_loss": r.initial_val_loss, "best_val_loss": r.best_val_loss,
+                         "best_epoch": r.best_epoch, "epochs": r.epochs_run, "seconds": time.perf_counter() - t0,
+                         "train_samples": int(tr.sum()), "val_samples": int(va.sum()), "stop": r.stop_reason}
+        progress.done(f"round {round_} {name}: val loss {r.initial_val_loss:.4g} -> {r.best_val_loss:.4g} "
+                      f"({r.epochs_run} epochs, {results[name]['seconds']:.1f} s)")
+    return results
+
+
+def run(job: TrainJob, out_dir: str | Path, log=print) -> dict:
+    """The whole main job; returns the result (also written to ``out_dir/result.json``)."""
+    t_start = time.perf_counter()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(job.seed)
+    spec = model_spec(job.vehicle, job.sonar, job.net, job.rule_base)
+    model = build_model(spec)  # parses the rule bases: a bad rule fails here, before any work
+    expert = copy.deepcopy(model)
+    save_checkpoint(out / "expert.pt", expert, spec, {"kind": "expert"})
+
+    data_spec = {"typical": job.data.to_dict(), "vehicle": dataclasses.asdict(job.vehicle),
+                 "sonar": dataclasses.asdict(job.sonar)}
+    ds, data_dir = load_or_generate(data_spec, lambda: generate(job.data, job.vehicle, job.sonar), job.data_root, log)
+
+    progress, rows, rounds = Progress(), [], []
+    rounds.append(train_networks(model, ds, job, 0, rows, progress))
+    for k in range(1, job.dagger_rounds + 1):
+        worlds = typical_scenarios(dataclasses.replace(job.data, seed=job.data.seed + 1000 * k))
+        visited = label_rollouts(worlds, job.vehicle, job.sonar, seed=job.seed + 1000 * k,
+                                 policy=TorchController(model))
+        visited = balance(visited, job.sonar.range_m, job.data.open_water_fraction,
+                          np.random.default_rng(job.seed + k))
+        ds = ds.concat(Dataset.from_arrays(visited))
+        log(f"dagger round {k}: {len(visited['sonar'])} states visited by the trained controller, {len(ds)} in all")
+        rounds.append(train_networks(model, ds, job, k, rows, progress))
+    save_checkpoint(out / "model.pt", model, spec, {"kind": "trained", "rounds": rounds})
+    _write_csv(out / "metrics.csv", rows)
+
+    first, last = rounds[0], rounds[-1]
+    fit_summary = {name: {"expert_val_loss": first[name]["initial_val_loss"], "val_loss": last[name]["best_val_loss"],
+                          "epochs": sum(r[name]["epochs"] for r in rounds),
+                          "seconds": sum(r[name]["seconds"] for r in rounds)} for name in job.networks}
+    atomic_write_json(out / "fit.json", {"rounds": rounds, "summary": fit_summary, "data": str(data_dir),
+                                         "samples": len(ds)})
+    if job.plots:
+        from fnn_torch.viz.learning import plot_learning_curves, plot_memberships
+
+        plot_learning_curves(rows, out / "learning_curves.png")
+        for name in NETWORKS:
+            plot_memberships(expert.nets[name], model.nets[name], NETWORKS[name][0], out / f"mf_{name}.png",
+                             title=f"{name} network: membership functions before and after training")
+
+    evaluation = {}
+    if job.eval_scenarios:
+        from fnn_torch.evaluate import evaluate_controllers
+
+        evaluation = evaluate_controllers(
+            {"trained": TorchController(model), "expert": TorchController(expert)}, list(job.eval_scenarios),
+            out / "eval", job.vehicle, job.sonar, seed=job.seed, plots=job.plots, baselines=True)
+    # the sweeper's objective: validation loss relative to the expert rules, averaged over the networks
+    objective = float(np.mean([fit_summary[n]["val_loss"] / fit_summary[n]["expert_val_loss"] for n in job.networks]))
+    result = {"objective": objective, "fit": fit_summary, "eval": evaluation,
+              "seconds": time.perf_counter() - t_start, "samples": len(ds)}
+    atomic_write_json(out / "result.json", result)
+    return result
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    keys = ["round", "network", "epoch", "train_loss", "val_loss", "lr_w", "lr_c", "lr_sigma", "seconds"]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=keys, extrasaction="ignore")
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(path, buf.getvalue())

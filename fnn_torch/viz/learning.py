@@ -1,0 +1,65 @@
+"""Learning curves (the paper's Fig. 6) and membership functions before / after training."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from fnn_torch.viz import require_matplotlib
+from fnn_torch.viz.trajectories import save_figure
+
+
+def plot_learning_curves(rows: list[dict], path: str | Path, title: str = "Learning curves") -> Path:
+    """Validation (solid) and training (dashed) loss E = 1/2 (target - output)^2 per epoch, one panel per network.
+
+    ``rows`` are metrics.csv records: round, network, epoch, train_loss, val_loss. Rounds (DAgger) follow
+    each other on one epoch axis.
+    """
+    plt = require_matplotlib()
+    nets = list(dict.fromkeys(r["network"] for r in rows))
+    fig, axes = plt.subplots(1, len(nets), figsize=(4.5 * len(nets), 3.6), squeeze=False)
+    for ax, net in zip(axes[0], nets, strict=True):
+        mine = [r for r in rows if r["network"] == net]
+        offset, last_round, xs = 0, None, []
+        for r in mine:
+            if r["round"] != last_round:
+                offset = (xs[-1] if xs else 0) - (r["epoch"] - 1 if r["epoch"] > 0 else 0)
+                if last_round is not None:
+                    ax.axvline(offset, color="0.8", lw=0.8)
+                last_round = r["round"]
+            xs.append(offset + r["epoch"])
+        ax.semilogy(xs, [r["val_loss"] for r in mine], "-", label="validation")
+        ax.semilogy(xs, [r["train_loss"] for r in mine], "--", label="training")
+        ax.set_title(f"{net}")
+        ax.set_xlabel("epoch (DAgger rounds separated)")
+        ax.set_ylabel("E = 1/2 (t - y)^2")
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def plot_memberships(before, after, input_names, path: str | Path, title: str = "") -> Path:
+    """Gaussian MFs of every input of a FuzzyNeuralNetwork, before (dashed) and after (solid) training."""
+    import torch
+
+    plt = require_matplotlib()
+    n_in = len(input_names)
+    fig, axes = plt.subplots(1, n_in, figsize=(3.6 * n_in, 3.0), squeeze=False)
+    for i, (ax, name) in enumerate(zip(axes[0], input_names, strict=True)):
+        lo, hi = before.config.ranges[i]
+        x = torch.linspace(lo, hi, 400)
+        xs = torch.zeros(400, n_in)
+        xs[:, i] = x
+        for net, style in ((before, "--"), (after, "-")):
+            with torch.no_grad():
+                mu = net.memberships(xs)[:, i, : before.config.n_mfs[i]].numpy()
+            ax.set_prop_cycle(None)
+            ax.plot(x.numpy(), mu, style, lw=1.2)
+        ax.set_title(name)
+        ax.set_xlabel("u (0..1 inside S_c, 1..2 to D)" if not name.startswith("T_") else "degrees")
+        ax.set_ylim(-0.02, 1.05)
+    fig.suptitle(title or "membership functions (dashed: before, solid: after)")
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
