@@ -18,4 +18,5 @@ defaults:
 seed: 0
 networks: [heading, pitch, speed]
 evaluate: true
+select_closed_loop: true
 plots: true

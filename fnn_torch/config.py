@@ -54,6 +54,7 @@ class TrainSchema:
     seed: int = 0
     networks: list[str] = field(default_factory=lambda: ["heading", "pitch", "speed"])  # the ones to train
     evaluate: bool = True  # fly the result through ``scenario`` after training
+    select_closed_loop: bool = True  # keep the round (expert included) that flies best on the validation set
     plots: bool = True  # write figures (needs matplotlib)
     vehicle: VehicleSchema = field(default_factory=VehicleSchema)  # type: ignore[valid-type]
     sonar: SonarSchema = field(default_factory=SonarSchema)  # type: ignore[valid-type]
@@ -102,5 +103,5 @@ def build_job(cfg):
         optim=FitConfig(**_plain(cfg.optim)), data=TypicalConfig(**_tuples(data)),
         dagger_rounds=extra["dagger_rounds"], val_fraction=extra["val_fraction"], data_root=extra["root"],
         networks=tuple(cfg.networks), eval_scenarios=tuple(scenarios) if cfg.evaluate else (), seed=cfg.seed,
-        plots=cfg.plots,
+        plots=cfg.plots, select_closed_loop=cfg.select_closed_loop,
     )

@@ -12,3 +12,4 @@ open_water_fraction: 0.25
 dagger_rounds: 0
 val_fraction: 0.25
 root: data
+mirror: true

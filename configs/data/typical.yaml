@@ -11,4 +11,5 @@ kinds: [open, ahead, side, wall, corner, gap, vertical, seabed]
 open_water_fraction: 0.25
 dagger_rounds: 1
 val_fraction: 0.2
+mirror: true
 root: data

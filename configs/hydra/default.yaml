@@ -1,4 +1,5 @@
-# Every run gets its own new directory under runs/; sweeps under runs/multirun/.
+# Every run gets its own new directory under runs/; sweeps under runs/multirun/, one folder per job,
+# and a summary (table + overlaid learning curves) written when the sweep ends.
 run:
   dir: runs/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}
 sweep:
@@ -6,3 +7,6 @@ sweep:
   subdir: ${hydra.job.num}
 job:
   chdir: false
+callbacks:
+  sweep_summary:
+    _target_: fnn_torch.sweep.SweepSummary

@@ -40,6 +40,7 @@ class TypicalConfig:
     dropout_prob: float = 0.0  # sonar dropouts in the same worlds
     kinds: tuple[str, ...] = KINDS
     open_water_fraction: float = 0.25  # keep at most this share of samples with no echo (they dominate rollouts)
+    mirror: bool = True  # add the left-right mirror image of every horizontal / free sample (swap S1, S2; -T_H, -H)
 
     def __post_init__(self) -> None:
         bad = sorted(set(self.kinds) - set(KINDS))
@@ -196,7 +197,23 @@ def generate(cfg: TypicalConfig, vehicle: VehicleParams | None = None,
     vehicle, sonar = vehicle or VehicleParams(), sonar or SonarConfig()
     samples = label_rollouts(typical_scenarios(cfg), vehicle, sonar, seed=cfg.seed,
                              explore_prob=cfg.explore_prob, explore_deg=cfg.explore_deg)
-    return balance(samples, sonar.range_m, cfg.open_water_fraction, np.random.default_rng(cfg.seed + 2))
+    samples = balance(samples, sonar.range_m, cfg.open_water_fraction, np.random.default_rng(cfg.seed + 2))
+    return mirrored(samples) if cfg.mirror else samples
+
+
+def mirrored(samples: dict) -> dict:
+    """The samples plus the left-right mirror image of those not in the vertical plane.
+
+    Mirroring the world across the track swaps S1 and S2 and negates T_H and H; S3..S5, T_V, P and V stay.
+    The mirror images get their own episode numbers (so a validation split keeps both halves apart).
+    """
+    flip = samples["plane"] != PLANES.index("vertical")
+    m = {k: v[flip].copy() for k, v in samples.items()}
+    m["sonar"][:, [0, 1]] = m["sonar"][:, [1, 0]]
+    m["target_angle"][:, 0] *= -1.0
+    m["command"][:, 0] *= -1.0
+    m["episode"] = m["episode"] + int(samples["episode"].max()) + 1
+    return {k: np.concatenate([samples[k], m[k]]) for k in samples}
 
 
 def balance(samples: dict, range_m: float, open_fraction: float, rng) -> dict:

@@ -236,6 +236,14 @@ def suite(clutter_seeds: int = 8, disturbed: bool = True, include_paper: bool = 
     return base
 
 
+def validation_set(clutter_seeds: int = 6) -> list[Scenario]:
+    """Scenarios like the suite's but not in it (other offsets, sizes, gaps and seeds), for model selection."""
+    out = [single_obstacle(o, 15.0) for o in (-15.0, -5.0, 5.0, 15.0)]
+    out += [wall_gap(-25.0, 35.0), corridor(exit_centre_m=-20.0), sphere("horizontal"), seabed_ridge("free", 210.0)]
+    out += [clutter(100 + s) for s in range(clutter_seeds)]
+    return out + [s.with_disturbance() for s in out]
+
+
 _BUILDERS: dict[str, Callable[..., list[Scenario]]] = {
     "paper": lambda plane="horizontal": [paper(plane)],
     "single": lambda offset_m=0.0, radius_m=20.0: [single_obstacle(offset_m, radius_m)],
@@ -248,6 +256,7 @@ _BUILDERS: dict[str, Callable[..., list[Scenario]]] = {
     "seabed": lambda plane="vertical", peak_z_m=215.0: [seabed_ridge(plane, peak_z_m)],
     "open": lambda plane="horizontal": [open_water(plane)],
     "suite": suite,
+    "validation": validation_set,
 }
 
 

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from fnn_torch.data.store import Dataset, load_or_generate
-from fnn_torch.data.typical import TypicalConfig, balance, generate, label_rollouts, typical_scenarios
+from fnn_torch.data.typical import TypicalConfig, balance, generate, label_rollouts, mirrored, typical_scenarios
 from fnn_torch.io import atomic_write_json, atomic_write_text
 from fnn_torch.models.auv import NETWORKS, AUVController, AUVNetConfig, TorchController
 from fnn_torch.sim.scenarios import Scenario
@@ -45,6 +45,7 @@ class TrainJob:
     optim: FitConfig = field(default_factory=FitConfig)
     data: TypicalConfig = field(default_factory=TypicalConfig)
     dagger_rounds: int = 1  # fly the trained controller in new typical worlds, label with the teacher, retrain
+    select_closed_loop: bool = True  # keep the round (expert rules included) that flies best on validation_set()
     networks: tuple[str, ...] = ("heading", "pitch", "speed")  # which networks to train (others stay expert)
     eval_scenarios: tuple[Scenario, ...] = ()  # closed-loop evaluation after training (empty: skip)
     val_fraction: float = 0.2  # of the rollouts (whole rollouts, so neighbouring samples never straddle)
@@ -148,17 +149,22 @@ def run(job: TrainJob, out_dir: str | Path, log=print) -> dict:
     ds, data_dir = load_or_generate(data_spec, lambda: generate(job.data, job.vehicle, job.sonar), job.data_root, log)
 
     progress, rows, rounds = Progress(), [], []
+    candidates = [("expert", copy.deepcopy(model.state_dict()))]
     rounds.append(train_networks(model, ds, job, 0, rows, progress))
+    candidates.append(("round 0", copy.deepcopy(model.state_dict())))
     for k in range(1, job.dagger_rounds + 1):
         worlds = typical_scenarios(dataclasses.replace(job.data, seed=job.data.seed + 1000 * k))
         visited = label_rollouts(worlds, job.vehicle, job.sonar, seed=job.seed + 1000 * k,
                                  policy=TorchController(model))
         visited = balance(visited, job.sonar.range_m, job.data.open_water_fraction,
                           np.random.default_rng(job.seed + k))
+        visited = mirrored(visited) if job.data.mirror else visited
         ds = ds.concat(Dataset.from_arrays(visited))
         log(f"dagger round {k}: {len(visited['sonar'])} states visited by the trained controller, {len(ds)} in all")
         rounds.append(train_networks(model, ds, job, k, rows, progress))
-    save_checkpoint(out / "model.pt", model, spec, {"kind": "trained", "rounds": rounds})
+        candidates.append((f"round {k}", copy.deepcopy(model.state_dict())))
+    selection = select(model, candidates, job, log) if job.select_closed_loop else {"chosen": candidates[-1][0]}
+    save_checkpoint(out / "model.pt", model, spec, {"kind": "trained", "rounds": rounds, "selection": selection})
     _write_csv(out / "metrics.csv", rows)
 
     first, last = rounds[0], rounds[-1]
@@ -166,7 +172,7 @@ def run(job: TrainJob, out_dir: str | Path, log=print) -> dict:
                           "epochs": sum(r[name]["epochs"] for r in rounds),
                           "seconds": sum(r[name]["seconds"] for r in rounds)} for name in job.networks}
     atomic_write_json(out / "fit.json", {"rounds": rounds, "summary": fit_summary, "data": str(data_dir),
-                                         "samples": len(ds)})
+                                         "samples": len(ds), "selection": selection})
     if job.plots:
         from fnn_torch.viz.learning import plot_learning_curves, plot_memberships
 
@@ -188,6 +194,29 @@ def run(job: TrainJob, out_dir: str | Path, log=print) -> dict:
               "seconds": time.perf_counter() - t_start, "samples": len(ds)}
     atomic_write_json(out / "result.json", result)
     return result
+
+
+def select(model: AUVController, candidates: list, job: TrainJob, log=print) -> dict:
+    """Load into ``model`` the candidate state that flies best (success - collision rate) on validation_set().
+
+    Imitation loss is not closed-loop skill: a network can fit the teacher better and fly worse. The
+    validation scenarios are not in the evaluation suite.
+    """
+    from fnn_torch.sim.episode import run_episodes
+    from fnn_torch.sim.scenarios import validation_set
+
+    scenarios = validation_set()
+    scores = {}
+    for name, state in candidates:
+        model.load_state_dict(state)
+        m = run_episodes(scenarios, TorchController(model), job.vehicle, job.sonar, seed=job.seed).metrics
+        scores[name] = float(m["reached"].mean() - m["collided"].mean())
+        log(f"closed-loop validation, {name}: success - collision = {scores[name]:+.2f}")
+    order = [c[0] for c in candidates]
+    best = max(scores, key=lambda k: (scores[k], -order.index(k)))  # ties: the earlier (simpler) one
+    model.load_state_dict(dict(candidates)[best])
+    log(f"selected: {best}")
+    return {"chosen": best, "scores": scores, "scenarios": [s.name for s in scenarios]}
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:

@@ -1,0 +1,89 @@
+"""Sweep summary: after ``python train.py -m ...``, one table of every job's overrides and results, and one
+figure overlaying their learning curves (a Hydra callback, configured in configs/hydra/default.yaml)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+from fnn_torch.io import atomic_write_text
+
+try:  # the callback base class is only needed when Hydra is installed (training extras)
+    from hydra.experimental.callback import Callback
+except ImportError:  # pragma: no cover
+    Callback = object
+
+
+def summarise(sweep_dir: str | Path, plots: bool = True) -> Path:
+    """Write ``summary.md``, ``summary.csv`` and ``learning_curves.png`` into ``sweep_dir``; returns the table."""
+    sweep_dir = Path(sweep_dir)
+    jobs = []
+    for job in sorted((p for p in sweep_dir.iterdir() if p.is_dir() and (p / ".hydra").is_dir()),
+                      key=lambda p: int(p.name) if p.name.isdigit() else p.name):
+        overrides = _overrides(job)
+        result = json.loads((job / "result.json").read_text()) if (job / "result.json").is_file() else None
+        row = {"job": job.name, "overrides": " ".join(overrides), "status": "ok" if result else "failed"}
+        if result:
+            row["objective"] = f"{result['objective']:.4f}"
+            row["seconds"] = f"{result['seconds']:.0f}"
+            for net, f in result["fit"].items():
+                row[f"{net}_val_loss"] = f"{f['val_loss']:.4g}"
+            for name, s in result.get("eval", {}).items():
+                row[f"{name}_success"] = f"{s['success_rate']:.2f}"
+        jobs.append((job, row))
+    keys = list(dict.fromkeys(k for _, r in jobs for k in r))
+    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    lines += ["| " + " | ".join(str(r.get(k, "")) for k in keys) + " |" for _, r in jobs]
+    table = atomic_write_text(sweep_dir / "summary.md", f"# Sweep {sweep_dir}\n\n" + "\n".join(lines) + "\n")
+    with open(sweep_dir / ".summary.csv.tmp", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(r for _, r in jobs)
+    (sweep_dir / ".summary.csv.tmp").replace(sweep_dir / "summary.csv")
+    if plots and jobs:
+        _overlay(jobs, sweep_dir / "learning_curves.png")
+    return table
+
+
+def _overrides(job: Path) -> list[str]:
+    path = job / ".hydra" / "overrides.yaml"
+    if not path.is_file():
+        return []
+    import yaml
+
+    return [str(o) for o in (yaml.safe_load(path.read_text()) or [])]
+
+
+def _overlay(jobs, path: Path) -> None:
+    from fnn_torch.viz import require_matplotlib
+    from fnn_torch.viz.trajectories import save_figure
+
+    plt = require_matplotlib()
+    curves = {}
+    for job, row in jobs:
+        if not (job / "metrics.csv").is_file():
+            continue
+        with open(job / "metrics.csv") as f:
+            for r in csv.DictReader(f):
+                curves.setdefault(r["network"], {}).setdefault(row["overrides"] or job.name, []).append(
+                    float(r["val_loss"]))
+    if not curves:
+        return
+    fig, axes = plt.subplots(1, len(curves), figsize=(4.5 * len(curves), 3.6), squeeze=False)
+    for ax, (net, by_job) in zip(axes[0], curves.items(), strict=True):
+        for label, ys in by_job.items():
+            ax.semilogy(range(len(ys)), ys, label=label)
+        ax.set_title(f"{net}: validation loss")
+        ax.set_xlabel("epoch (all rounds)")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+class SweepSummary(Callback):
+    """Hydra callback: ``summarise`` the sweep directory when a multirun ends."""
+
+    def on_multirun_end(self, config, **kwargs) -> None:
+        table = summarise(config.hydra.sweep.dir, plots=bool(config.get("plots", True)))
+        print(f"sweep summary: {table}")
