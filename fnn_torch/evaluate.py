@@ -46,11 +46,66 @@ def evaluate_controllers(controllers: dict, scenarios: list[Scenario], out_dir: 
     atomic_write_text(out_dir / "table.md", "# Closed-loop evaluation\n\n" + suite_table(runs) + "\n\n" + "\n\n".join(
         f"## {name}\n\n{b.table()}" for name, b in runs.items()) + "\n")
     if plots:
-        from fnn_torch.viz.trajectories import plot_trajectories
-
-        for i, s in enumerate(scenarios[:MAX_FIGURES]):
-            plot_trajectories(runs, i, out_dir / f"trajectory_{i:02d}_{s.name}.png")
+        paper_figures(runs, out_dir, controllers)
     return {name: m["summary"] for name, m in metrics.items()}
+
+
+def paper_figures(runs: dict, out_dir: Path, controllers: dict) -> None:
+    """Trajectories (Fig. 7), V/P and V/H against time (Figs. 8-11), 3-D, and control surfaces."""
+    from fnn_torch.viz.paper import plot_3d, plot_control_surfaces, plot_time_series
+    from fnn_torch.viz.trajectories import plot_trajectories
+
+    scenarios = next(iter(runs.values())).scenarios
+    for i, s in enumerate(scenarios[:MAX_FIGURES]):
+        plot_trajectories(runs, i, out_dir / f"trajectory_{i:02d}_{s.name}.png")
+    names = [s.name for s in scenarios]
+    shown = {k: v for k, v in runs.items() if k != "straight"}
+    if "paper_vertical" in names:
+        plot_time_series(shown, names.index("paper_vertical"), "P", out_dir / "fig8_9_vertical_V_P.png",
+                         "vertical plane: speed V and pitch angle against time (Figs. 8-9)")
+    if "paper_horizontal" in names:
+        plot_time_series(shown, names.index("paper_horizontal"), "H", out_dir / "fig10_11_horizontal_V_H.png",
+                         "horizontal plane: speed V and heading angle against time (Figs. 10-11)")
+    if "paper_free" in names:
+        plot_3d(shown, names.index("paper_free"), out_dir / "trajectory_3d_paper_free.png")
+    for name, ctrl in controllers.items():
+        plot_control_surfaces(ctrl, out_dir / f"control_surfaces_{name}.png")
+
+
+def main(argv=None) -> None:
+    """``python -m fnn_torch.evaluate <controller.onnx> [--expert expert.onnx] [--scenario suite] [--out DIR]``."""
+    import argparse
+
+    from fnn_torch.io import new_run_dir
+    from fnn_torch.runtime import OnnxController
+    from fnn_torch.sim.scenarios import make_scenarios
+
+    ap = argparse.ArgumentParser(description="Fly an ONNX controller through scenarios next to the baselines.")
+    ap.add_argument("onnx", help="a controller.onnx (contract fnn_torch.controller/1)")
+    ap.add_argument("--expert", help="another ONNX controller to fly alongside (e.g. the run's expert.onnx)")
+    ap.add_argument("--scenario", default="suite", help="a scenarios.make_scenarios name (default: suite)")
+    ap.add_argument("--out", default="runs/eval", help="parent folder; a new dated folder is made inside")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-plots", action="store_true")
+    args = ap.parse_args(argv)
+    ctrl = OnnxController.load(args.onnx)
+    m = ctrl.metadata
+    vehicle = VehicleParams(max_speed_mps=m.max_speed_mps, max_accel_mps2=m.max_accel_mps2,
+                            max_heading_rate_dps=m.max_heading_change_deg / m.control_period_s,
+                            max_pitch_rate_dps=m.max_pitch_change_deg / m.control_period_s,
+                            max_pitch_deg=m.max_pitch_deg, length_m=m.vehicle_length_m, dt_s=m.control_period_s)
+    sonar = SonarConfig(range_m=m.sonar_range_m, side_angle_deg=m.sonar_side_angle_deg)
+    controllers = {"onnx": ctrl} | ({"expert": OnnxController.load(args.expert)} if args.expert else {})
+    out = new_run_dir(args.out)
+    summary = evaluate_controllers(controllers, make_scenarios(args.scenario), out, vehicle, sonar,
+                                   seed=args.seed, plots=not args.no_plots)
+    for name, s in summary.items():
+        print(f"{name:>9}: success {s['success_rate']:.0%}  collision {s['collision_rate']:.0%}")
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
 
 
 _baselines = baselines

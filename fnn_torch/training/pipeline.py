@@ -181,16 +181,24 @@ def run(job: TrainJob, out_dir: str | Path, log=print) -> dict:
             plot_memberships(expert.nets[name], model.nets[name], NETWORKS[name][0], out / f"mf_{name}.png",
                              title=f"{name} network: membership functions before and after training")
 
+    from fnn_torch.export.onnx import export_controller
+    from fnn_torch.runtime import OnnxController
+
+    exported = {name: export_controller(m, out / f"{name}.onnx", run=str(out))
+                for name, m in (("controller", model), ("expert", expert))}
+    log(f"exported {exported['controller']['path']} ({exported['controller']['nodes']} nodes, parity "
+        f"{exported['controller']['parity']})")
     evaluation = {}
-    if job.eval_scenarios:
+    if job.eval_scenarios:  # through the ONNX path, as another program would fly it
         from fnn_torch.evaluate import evaluate_controllers
 
+        onnx = {"trained": OnnxController.load(out / "controller.onnx"),
+                "expert": OnnxController.load(out / "expert.onnx")}
         evaluation = evaluate_controllers(
-            {"trained": TorchController(model), "expert": TorchController(expert)}, list(job.eval_scenarios),
-            out / "eval", job.vehicle, job.sonar, seed=job.seed, plots=job.plots, baselines=True)
+            onnx, list(job.eval_scenarios), out / "eval", job.vehicle, job.sonar, seed=job.seed, plots=job.plots)
     # the sweeper's objective: validation loss relative to the expert rules, averaged over the networks
     objective = float(np.mean([fit_summary[n]["val_loss"] / fit_summary[n]["expert_val_loss"] for n in job.networks]))
-    result = {"objective": objective, "fit": fit_summary, "eval": evaluation,
+    result = {"objective": objective, "fit": fit_summary, "eval": evaluation, "export": exported,
               "seconds": time.perf_counter() - t_start, "samples": len(ds)}
     atomic_write_json(out / "result.json", result)
     return result

@@ -1,0 +1,40 @@
+"""Export a trained controller to ONNX: ``python export.py <run dir or checkpoint> [-o out.onnx] [--per-network]``.
+
+Writes ``controller.onnx`` (contract fnn_torch.controller/1) beside the checkpoint after the parity
+check; never overwrites an existing file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("source", help="a run directory (uses its model.pt) or a checkpoint file")
+    ap.add_argument("-o", "--output", help="output path (default: controller.onnx beside the checkpoint)")
+    ap.add_argument("--per-network", action="store_true", help="also write heading.onnx, pitch.onnx, speed.onnx")
+    args = ap.parse_args(argv)
+    from fnn_torch.export.onnx import export_controller, export_networks
+    from fnn_torch.training.checkpoint import load_checkpoint
+
+    src = Path(args.source)
+    ckpt = src / "model.pt" if src.is_dir() else src
+    try:
+        model, _ = load_checkpoint(ckpt)
+        out = Path(args.output) if args.output else ckpt.with_name("controller.onnx")
+        info = export_controller(model, out, run=str(ckpt.parent))
+        print(f"wrote {info['path']} ({info['nodes']} nodes, opset {info['opset']}, parity {info['parity']})")
+        if args.per_network:
+            for p in export_networks(model, out.parent):
+                print(f"wrote {p}")
+    except (FileNotFoundError, FileExistsError, ValueError) as err:
+        print(f"export.py: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,77 @@
+"""A compact inference graph of the three zero-order networks: the same math in ~40 ONNX nodes.
+
+The training modules keep sigma behind a softplus, inputs behind a clamp, and each network's features
+gathered column by column; at inference all of that is constant. Here every membership unit k of all
+three networks (47 for the paper's 16 + 16 + 15 MFs) reads one column of the features X = [u, T] (N, 7),
+so layer 2 is one MatMul and a scale: z = (X @ P - c) * (1 / sigma), log mu = -z^2; layers 3-4 one MatMul
+with the block-diagonal incidence of all rules (47 x 621), then one Softmax per network; layer 5 one
+MatMul per network with its consequents w. No Gather anywhere.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from fnn_torch.models.auv import ANGLE_INDEX, NETWORKS, SONAR_INDEX, AUVController
+
+
+class CompactController(nn.Module):
+    """Inference-only twin of a zero-order ``AUVController`` (same inputs, same output)."""
+
+    def __init__(self, model: AUVController) -> None:
+        super().__init__()
+        v, s = model.vehicle, model.sonar
+        self.range_m = float(s.range_m)
+        self.v_min, self.v_max = float(v.min_speed_mps), float(v.max_speed_mps)
+        self.inv_omega = 1.0 / math.radians(v.max_heading_rate_dps)
+        self.length_m = float(v.length_m)
+        if self.v_max * self.inv_omega + self.length_m >= 0.999 * self.range_m:
+            raise ValueError("CompactController: the limit distance at top speed reaches the sonar range")
+        select, centre, inv_sigma, blocks, w, self.sizes = [], [], [], [], [], []
+        for name, (inputs, _) in NETWORKS.items():
+            net = model.nets[name]
+            if net.config.order != 0:
+                raise ValueError("CompactController handles zero-order networks; export the module itself")
+            with torch.no_grad():
+                sigma = net.sigma.detach()
+            units = []  # (input position, mf index) of each membership unit of this network
+            for i, inp in enumerate(inputs):
+                col = SONAR_INDEX[inp] if inp in SONAR_INDEX else 5 + ANGLE_INDEX[inp]
+                for j in range(net.config.n_mfs[i]):
+                    units.append((i, j))
+                    select.append(col)
+                    centre.append(float(net.c.detach()[i, j]))
+                    inv_sigma.append(1.0 / float(sigma[i, j]))
+            m = net.membership.c.shape[1]
+            inc = net.rules.incidence  # (n_in * M, R), rows i * M + j
+            blocks.append(torch.stack([inc[i * m + j] for i, j in units]))  # (units, R)
+            w.append(net.w.detach().clone())  # (R, 1)
+            self.sizes.append(inc.shape[1])
+        p = torch.zeros(7, len(select))
+        p[torch.tensor(select), torch.arange(len(select))] = 1.0
+        g = torch.tensor(inv_sigma)
+        self.register_buffer("p_scaled", p * g)  # (7, K): picks and scales each unit's feature
+        self.register_buffer("c_scaled", torch.tensor(centre) * g)  # (K,)
+        self.register_buffer("neg_incidence", -torch.block_diag(*blocks))  # (K, R_total); the sign makes -z^2
+        for k, wk in enumerate(w):
+            self.register_buffer(f"w{k}", wk)
+        self.register_buffer("lo", model.lo.clone())
+        self.register_buffer("hi", model.hi.clone())
+
+    def forward(self, sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor) -> torch.Tensor:
+        big = self.range_m
+        d = torch.where(torch.isnan(sonar), 0.0, sonar).clamp(0.0, big)  # NaN -> 0 m
+        v = torch.where(torch.isnan(speed), self.v_max, speed).clamp(self.v_min, self.v_max)
+        s_c = v * self.inv_omega + self.length_m  # (N, 1) eq. (7)
+        u = torch.where(d < s_c, d / s_c, 1.0 + (d - s_c) / (big - s_c))  # (N, 5)
+        a = torch.where(torch.isfinite(target_angle), target_angle, 0.0)
+        a = a - 360.0 * torch.floor((a + 180.0) / 360.0)  # (N, 2) in [-180, 180)
+        x = torch.cat([u, a], dim=1)  # (N, 7)
+        z = x @ self.p_scaled - self.c_scaled  # (N, K)
+        log_firing = (z * z) @ self.neg_incidence  # (N, R_total)
+        parts = torch.split(log_firing, self.sizes, dim=1)
+        out = torch.cat([torch.softmax(f, dim=1) @ getattr(self, f"w{k}") for k, f in enumerate(parts)], dim=1)
+        return torch.minimum(torch.maximum(out, self.lo), self.hi)

@@ -1,0 +1,132 @@
+"""Export an ``AUVController`` to one ONNX file holding the three networks and all preprocessing.
+
+The contract ``fnn_torch.controller/1`` (README): inputs ``sonar`` [N, 5] m, ``target_angle`` [N, 2] deg,
+``speed`` [N, 1] m/s, output ``command`` [N, 3] (H deg, P deg, V m/s), float32, dynamic batch N, and
+metadata_props describing the vehicle and sonar it was trained for.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import fnn_torch
+from fnn_torch.export.graph import CompactController
+from fnn_torch.io import atomic_write_bytes
+from fnn_torch.models.auv import AUVController
+
+CONTRACT = "fnn_torch.controller/1"
+INPUTS = (("sonar", 5), ("target_angle", 2), ("speed", 1))
+OUTPUT = "command"
+OPSET = 17
+PARITY_BATCHES = (1, 7, 1024)
+PARITY_TOL = 1e-5
+REFORMULATION_TOL = 1e-4
+
+
+def metadata(model: AUVController, run: str = "") -> dict[str, str]:
+    """The contract's metadata_props, all strings."""
+    v, s = model.vehicle, model.sonar
+    return {
+        "contract": CONTRACT,
+        "sonar_range_m": repr(s.range_m),
+        "sonar_side_angle_deg": repr(s.side_angle_deg),
+        "vehicle_length_m": repr(v.length_m),
+        "control_period_s": repr(v.dt_s),
+        "max_heading_change_deg": repr(v.max_heading_change_deg),
+        "max_pitch_change_deg": repr(v.max_pitch_change_deg),
+        "max_pitch_deg": repr(v.max_pitch_deg),
+        "max_speed_mps": repr(v.max_speed_mps),
+        "max_accel_mps2": repr(v.max_accel_mps2),
+        "package_version": fnn_torch.__version__,
+        "run": str(run),
+    }
+
+
+def to_onnx_bytes(model: AUVController, run: str = ""):
+    """The ONNX ModelProto of ``model`` (checked), metadata attached."""
+    import onnx
+
+    model = model.eval()
+    graph = CompactController(model) if model.net_config.order == 0 else model
+    args = tuple(torch.zeros(2, width) for _, width in INPUTS)
+    buf = io.BytesIO()
+    names = [n for n, _ in INPUTS]
+    torch.onnx.export(graph, args, buf, input_names=names, output_names=[OUTPUT], opset_version=OPSET,
+                      dynamic_axes={n: {0: "N"} for n in [*names, OUTPUT]}, dynamo=False, do_constant_folding=True)
+    proto = onnx.load_from_string(buf.getvalue())
+    present = [i.name for i in proto.graph.input]
+    if present != names:
+        # the exporter silently drops inputs the graph does not use; the contract needs all three
+        raise RuntimeError(f"exported graph has inputs {present}; the contract needs {names} (a configuration "
+                           f"that ignores an input must still consume it)")
+    del proto.metadata_props[:]
+    for k, v in metadata(model, run).items():
+        proto.metadata_props.add(key=k, value=v)
+    onnx.checker.check_model(proto)
+    return proto
+
+
+def parity_check(model: AUVController, onnx_bytes: bytes, batches=PARITY_BATCHES, tol: float = PARITY_TOL,
+                 seed: int = 0) -> dict:
+    """Max |ORT - torch| over random inputs (invalid readings included) at each batch size; raises if > tol.
+
+    Two comparisons: ORT against the torch module that was exported (``CompactController``: the same
+    float32 operations, so ``tol``), and that module against the training module (the same math arranged
+    differently, which float32 rounding alone moves by ~2e-5 on outputs of +-10: ``REFORMULATION_TOL``).
+    """
+    import onnxruntime as ort
+
+    sess = ort.InferenceSession(onnx_bytes, providers=["CPUExecutionProvider"])
+    graph = CompactController(model) if model.net_config.order == 0 else model
+    rng = np.random.default_rng(seed)
+    worst = {"ort_vs_exported": 0.0, "exported_vs_training": 0.0}
+    d = model.sonar.range_m
+    for n in batches:
+        sonar = rng.uniform(0.0, 1.2 * d, (n, 5)).astype(np.float32)
+        sonar[rng.random((n, 5)) < 0.05] = d
+        target = rng.uniform(-400.0, 400.0, (n, 2)).astype(np.float32)
+        speed = rng.uniform(-1.0, 1.2 * model.vehicle.max_speed_mps, (n, 1)).astype(np.float32)
+        got = sess.run([OUTPUT], {"sonar": sonar, "target_angle": target, "speed": speed})[0]
+        args = (torch.from_numpy(sonar), torch.from_numpy(target), torch.from_numpy(speed))
+        with torch.no_grad():
+            exported, training = graph(*args).numpy(), model(*args).numpy()
+        for key, err, limit in (("ort_vs_exported", np.max(np.abs(got - exported)), tol),
+                                ("exported_vs_training", np.max(np.abs(exported - training)), REFORMULATION_TOL)):
+            if not err <= limit:
+                raise RuntimeError(f"ONNX parity check failed at batch {n}: {key} max abs error {err:.3g} > {limit:g}")
+            worst[key] = max(worst[key], float(err))
+    return worst
+
+
+def export_controller(model: AUVController, path: str | Path, run: str = "", overwrite: bool = False) -> dict:
+    """Write ``path`` (atomically) after the parity check; returns {path, max_abs_error, nodes, opset}."""
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise FileExistsError(f"{path} exists; choose another output path (nothing was overwritten)")
+    proto = to_onnx_bytes(model, run)
+    data = proto.SerializeToString()
+    err = parity_check(model, data)
+    atomic_write_bytes(path, data)
+    return {"path": str(path), "parity": err, "nodes": len(proto.graph.node), "opset": OPSET}
+
+
+def export_networks(model: AUVController, folder: str | Path) -> list[Path]:
+    """One ONNX file per network (``heading.onnx`` ...): input ``x`` [N, n_in] features, output ``y`` [N, 1]."""
+    import onnx
+
+    out = []
+    for name, net in model.nets.items():
+        path = Path(folder) / f"{name}.onnx"
+        if path.exists():
+            raise FileExistsError(f"{path} exists; nothing was overwritten")
+        buf = io.BytesIO()
+        torch.onnx.export(net.eval(), (torch.zeros(2, net.n_in),), buf, input_names=["x"], output_names=["y"],
+                          opset_version=OPSET, dynamic_axes={"x": {0: "N"}, "y": {0: "N"}}, dynamo=False)
+        proto = onnx.load_from_string(buf.getvalue())
+        onnx.checker.check_model(proto)
+        out.append(atomic_write_bytes(path, proto.SerializeToString()))
+    return out

@@ -1,0 +1,136 @@
+"""``OnnxController``: load a ``controller.onnx`` (contract ``fnn_torch.controller/1``) and run it.
+
+Numpy and onnxruntime only. ``step`` takes one vehicle's readings (1-D arrays) or a batch (2-D arrays);
+the single-vehicle path reuses preallocated input buffers so a control loop allocates nothing per call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+CONTRACT = "fnn_torch.controller/1"
+INPUTS = (("sonar", 5), ("target_angle", 2), ("speed", 1))
+OUTPUT = ("command", 3)
+
+
+class ContractError(ValueError):
+    """The file is not a controller of the ``fnn_torch.controller/1`` contract; the message says why."""
+
+
+@dataclass(frozen=True)
+class ControllerMetadata:
+    """What the controller was trained for (the ONNX file's metadata_props)."""
+
+    contract: str
+    sonar_range_m: float
+    sonar_side_angle_deg: float
+    vehicle_length_m: float
+    control_period_s: float
+    max_heading_change_deg: float
+    max_pitch_change_deg: float
+    max_pitch_deg: float
+    max_speed_mps: float
+    max_accel_mps2: float
+    package_version: str
+    run: str
+
+    @classmethod
+    def from_props(cls, props: dict[str, str], path) -> ControllerMetadata:
+        missing = [f.name for f in fields(cls) if f.name not in props]
+        if missing:
+            raise ContractError(f"{path}: metadata_props lack {missing} (contract {CONTRACT})")
+        values = {}
+        for f in fields(cls):
+            raw = props[f.name]
+            if f.type in ("float", float):
+                try:
+                    values[f.name] = float(raw)
+                except ValueError:
+                    raise ContractError(f"{path}: metadata {f.name}={raw!r} is not a number") from None
+            else:
+                values[f.name] = raw
+        return cls(**values)
+
+
+class OnnxController:
+    """The trained controller as a callable: ``command = controller(sonar, target_angle, speed)``.
+
+    Use ``OnnxController.load(path)``. Inputs are ranges in metres (S1 front-left, S2 front-right, S3
+    forward, S4 forward-up, S5 forward-down; +inf = no return, -inf = too close, NaN = invalid, taken as
+    an obstacle at 0 m), target angles T_H, T_V in degrees, speed in m/s; the command is H deg, P deg,
+    V m/s.
+    """
+
+    def __init__(self, session, metadata: ControllerMetadata, path: str = "") -> None:
+        self.session, self.metadata, self.path = session, metadata, path
+        self._one = {name: np.zeros((1, width), dtype=np.float32) for name, width in INPUTS}
+        self._out = [OUTPUT[0]]
+
+    @classmethod
+    def load(cls, path: str | Path, threads: int = 1) -> OnnxController:
+        """Open and validate ``path``; ``threads`` = onnxruntime intra-op threads (1 suits a control loop)."""
+        import onnxruntime as ort
+
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"controller file not found: {path}")
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = threads
+        opts.inter_op_num_threads = 1
+        try:
+            session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        except Exception as err:  # onnxruntime raises its own exception types for unreadable files
+            raise ContractError(f"{path} is not a readable ONNX model ({type(err).__name__}: "
+                                f"{str(err).splitlines()[0][:200]})") from None
+        props = session.get_modelmeta().custom_metadata_map
+        if props.get("contract") != CONTRACT:
+            raise ContractError(f"{path}: contract is {props.get('contract')!r}, expected {CONTRACT!r}")
+        _check_io(session, path)
+        return cls(session, ControllerMetadata.from_props(props, path), str(path))
+
+    def __call__(self, sonar, target_angle, speed) -> np.ndarray:
+        return self.step(sonar, target_angle, speed)
+
+    def step(self, sonar, target_angle, speed) -> np.ndarray:
+        """Command(s) for one vehicle (1-D inputs -> (3,)) or a batch ((N, 5), (N, 2), (N, 1) -> (N, 3))."""
+        sonar = np.asarray(sonar)
+        if sonar.ndim == 1:
+            one = self._one
+            for (name, width), value in zip(INPUTS, (sonar, target_angle, speed), strict=True):
+                value = np.asarray(value)
+                if value.shape not in ((width,), () if width == 1 else (width,)):
+                    raise ValueError(f"{name} must have shape ({width},) for one vehicle, got {value.shape}")
+                _check_dtype(name, value)
+                one[name][0] = value
+            return self.session.run(self._out, one)[0][0]
+        feeds = {}
+        n = len(sonar)
+        for (name, width), value in zip(INPUTS, (sonar, target_angle, speed), strict=True):
+            value = np.asarray(value)
+            if value.shape != (n, width):
+                raise ValueError(f"{name} must have shape ({n}, {width}) for a batch of {n}, got {value.shape}")
+            _check_dtype(name, value)
+            feeds[name] = np.ascontiguousarray(value, dtype=np.float32)
+        return self.session.run(self._out, feeds)[0]
+
+
+def _check_dtype(name: str, value: np.ndarray) -> None:
+    if value.dtype.kind not in "fiu":
+        raise ValueError(f"{name} must hold real numbers (float32 preferred), got dtype {value.dtype}")
+
+
+def _check_io(session, path) -> None:
+    got_in = [(i.name, i.type, i.shape) for i in session.get_inputs()]
+    want = [name for name, _ in INPUTS]
+    if [g[0] for g in got_in] != want:
+        raise ContractError(f"{path}: inputs are {[g[0] for g in got_in]}, expected {want}")
+    for (name, typ, shape), (_, width) in zip(got_in, INPUTS, strict=True):
+        if typ != "tensor(float)" or len(shape) != 2 or shape[1] != width:
+            raise ContractError(f"{path}: input {name} is {typ} {shape}, expected float32 [N, {width}]")
+    outs = session.get_outputs()
+    if len(outs) != 1 or outs[0].name != OUTPUT[0] or outs[0].shape[1:] != [OUTPUT[1]]:
+        raise ContractError(f"{path}: output must be one float32 'command' [N, 3], got "
+                            f"{[(o.name, o.shape) for o in outs]}")
