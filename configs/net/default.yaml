@@ -1,6 +1,6 @@
 # Initial MFs: distances on the normalised axis u (I, O, D), angles in degrees (NB .. PB); zero-order.
-distance_centres: [0.3, 1.4, 2.0]
-distance_sigmas: [0.5, 0.4, 0.12]
+distance_centres: [0.3, 1.3, 2.0]
+distance_sigmas: [0.5, 0.35, 0.12]
 angle_centres: [-90.0, -30.0, -10.0, 0.0, 10.0, 30.0, 90.0]
 angle_sigmas: [40.0, 12.0, 6.0, 5.0, 6.0, 12.0, 40.0]
 order: 0

@@ -4,8 +4,8 @@ The training modules keep sigma behind a softplus, inputs behind a clamp, and ea
 gathered column by column; at inference all of that is constant. Here every membership unit k of all
 three networks (47 for the paper's 16 + 16 + 15 MFs) reads one column of the features X = [u, T] (N, 7),
 so layer 2 is one MatMul and a scale: z = (X @ P - c) * (1 / sigma), log mu = -z^2; layers 3-4 one MatMul
-with the block-diagonal incidence of all rules (47 x 621), then one Softmax per network; layer 5 one
-MatMul per network with its consequents w. No Gather anywhere.
+per network with its rule incidence (e.g. 16 x 189), then a Softmax; layer 5 one MatMul with its
+consequents w. No Gather anywhere.
 """
 
 from __future__ import annotations
@@ -55,9 +55,10 @@ class CompactController(nn.Module):
         g = torch.tensor(inv_sigma)
         self.register_buffer("p_scaled", p * g)  # (7, K): picks and scales each unit's feature
         self.register_buffer("c_scaled", torch.tensor(centre) * g)  # (K,)
-        self.register_buffer("neg_incidence", -torch.block_diag(*blocks))  # (K, R_total); the sign makes -z^2
-        for k, wk in enumerate(w):
-            self.register_buffer(f"w{k}", wk)
+        self.units = [b.shape[0] for b in blocks]  # membership units per network (16, 16, 15)
+        for k, (inc_k, wk) in enumerate(zip(blocks, w, strict=True)):
+            self.register_buffer(f"neg_incidence{k}", -inc_k)  # (K_k, R_k); the sign makes log mu = -z^2
+            self.register_buffer(f"w{k}", wk)  # (R_k, 1)
         self.register_buffer("lo", model.lo.clone())
         self.register_buffer("hi", model.hi.clone())
 
@@ -71,7 +72,7 @@ class CompactController(nn.Module):
         a = a - 360.0 * torch.floor((a + 180.0) / 360.0)  # (N, 2) in [-180, 180)
         x = torch.cat([u, a], dim=1)  # (N, 7)
         z = x @ self.p_scaled - self.c_scaled  # (N, K)
-        log_firing = (z * z) @ self.neg_incidence  # (N, R_total)
-        parts = torch.split(log_firing, self.sizes, dim=1)
-        out = torch.cat([torch.softmax(f, dim=1) @ getattr(self, f"w{k}") for k, f in enumerate(parts)], dim=1)
+        parts = torch.split(z * z, self.units, dim=1)  # per network (N, K_k)
+        out = torch.cat([torch.softmax(zz @ getattr(self, f"neg_incidence{k}"), dim=1) @ getattr(self, f"w{k}")
+                         for k, zz in enumerate(parts)], dim=1)  # (N, 3)
         return torch.minimum(torch.maximum(out, self.lo), self.hi)

@@ -40,8 +40,8 @@ ANGLE_INDEX = {"T_H": 0, "T_V": 1}
 class AUVNetConfig:
     """Initial membership functions of the three networks (configs/net/*.yaml)."""
 
-    distance_centres: tuple[float, ...] = (0.3, 1.4, 2.0)  # I, O, D on the normalised axis u in [0, 2]
-    distance_sigmas: tuple[float, ...] = (0.5, 0.4, 0.12)
+    distance_centres: tuple[float, ...] = (0.3, 1.3, 2.0)  # I, O, D on the normalised axis u in [0, 2]
+    distance_sigmas: tuple[float, ...] = (0.5, 0.35, 0.12)
     angle_centres: tuple[float, ...] = (-90.0, -30.0, -10.0, 0.0, 10.0, 30.0, 90.0)  # NB .. PB, degrees
     angle_sigmas: tuple[float, ...] = (40.0, 12.0, 6.0, 5.0, 6.0, 12.0, 40.0)
     order: int = 0  # 0: the paper's consequent weights; 1: first-order TSK consequents

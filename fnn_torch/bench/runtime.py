@@ -1,0 +1,151 @@
+"""Controller decision latency and throughput: OnnxController against onnxruntime's floor and numpy.
+
+    python -m fnn_torch.bench.runtime [controller.onnx]
+
+- latency at batch 1: ``OnnxController.step`` vs a one-node ONNX model (Identity on the same three inputs,
+  so the same feeds are bound) run by the same onnxruntime in the same process, vs torch eager;
+- throughput at batch 1, 64, 1024, 16384: onnxruntime vs a numpy implementation of the same math.
+Without a path it exports the untrained expert controller to a temporary file first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+BATCHES = (1, 64, 1024, 16384)
+
+
+class NumpyController:
+    """The compact graph's math in numpy (the reference for throughput): see fnn_torch.export.graph."""
+
+    def __init__(self, compact) -> None:
+        b = {k: v.detach().numpy().astype(np.float32) for k, v in compact.state_dict().items()}
+        self.p, self.c = b["p_scaled"], b["c_scaled"]
+        self.inc = [b[f"neg_incidence{k}"] for k in range(3)]
+        self.w = [b[f"w{k}"] for k in range(3)]
+        self.lo, self.hi = b["lo"], b["hi"]
+        self.units = np.cumsum(compact.units)[:-1]
+        self.big, self.vmin, self.vmax = compact.range_m, compact.v_min, compact.v_max
+        self.inv_omega, self.length = compact.inv_omega, compact.length_m
+
+    def __call__(self, sonar, target_angle, speed):
+        d = np.clip(np.where(np.isnan(sonar), 0.0, sonar), 0.0, self.big)
+        v = np.clip(np.where(np.isnan(speed), self.vmax, speed), self.vmin, self.vmax)
+        s_c = v * self.inv_omega + self.length
+        u = np.where(d < s_c, d / s_c, 1.0 + (d - s_c) / (self.big - s_c))
+        a = np.where(np.isfinite(target_angle), target_angle, 0.0)
+        a = a - 360.0 * np.floor((a + 180.0) / 360.0)
+        z = np.concatenate([u, a], axis=1).astype(np.float32) @ self.p - self.c
+        out = []
+        for zz, inc, w in zip(np.split(z * z, self.units, axis=1), self.inc, self.w, strict=True):
+            f = zz @ inc
+            e = np.exp(f - f.max(axis=1, keepdims=True))
+            out.append((e @ w) / e.sum(axis=1, keepdims=True))
+        return np.clip(np.concatenate(out, axis=1), self.lo, self.hi)
+
+
+def _one_node_model(path: Path) -> Path:
+    import onnx
+    from onnx import TensorProto, helper
+
+    ins = [helper.make_tensor_value_info(n, TensorProto.FLOAT, ["N", w]) for n, w in
+           (("sonar", 5), ("target_angle", 2), ("speed", 1))]
+    out = helper.make_tensor_value_info("command", TensorProto.FLOAT, ["N", 5])
+    node = helper.make_node("Identity", ["sonar"], ["command"])
+    graph = helper.make_graph([node], "floor", ins, [out])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    onnx.save(model, path)
+    return path
+
+
+def _best_per_call(fn, n_calls: int, repeats: int = 5) -> float:
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(n_calls):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / n_calls)
+    return best
+
+
+def bench_runtime(onnx_path: str | Path | None = None) -> dict:
+    import onnxruntime as ort
+    import torch
+
+    from fnn_torch.bench.sim import machine
+    from fnn_torch.export.graph import CompactController
+    from fnn_torch.runtime import OnnxController
+    from fnn_torch.training.checkpoint import build_model, model_spec
+
+    tmp = Path(tempfile.mkdtemp(prefix="fnn_bench_"))
+    if onnx_path is None:
+        import yaml
+
+        from fnn_torch.export.onnx import export_controller
+        from fnn_torch.models.auv import AUVNetConfig
+        from fnn_torch.sim.sonar import SonarConfig
+        from fnn_torch.sim.vehicle import VehicleParams
+
+        rules = yaml.safe_load((Path(__file__).parents[2] / "configs/rule_base/expert.yaml").read_text())
+        model = build_model(model_spec(VehicleParams(), SonarConfig(), AUVNetConfig(), rules))
+        onnx_path = export_controller(model, tmp / "controller.onnx")["path"]
+    else:
+        from fnn_torch.training.checkpoint import load_checkpoint
+
+        ckpt = Path(onnx_path).with_name("model.pt")
+        model = load_checkpoint(ckpt)[0] if ckpt.is_file() else None
+    ctrl = OnnxController.load(onnx_path)
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1
+    floor = ort.InferenceSession(str(_one_node_model(tmp / "floor.onnx")), opts, providers=["CPUExecutionProvider"])
+    s1, t1, v1 = np.full(5, 30.0, np.float32), np.zeros(2, np.float32), np.array([3.0], np.float32)
+    feeds1 = {"sonar": s1[None], "target_angle": t1[None], "speed": v1[None]}
+    lat = {
+        "onnx_controller_step_us": 1e6 * _best_per_call(lambda: ctrl.step(s1, t1, v1), 2000),
+        "one_node_onnx_us": 1e6 * _best_per_call(lambda: floor.run(["command"], feeds1), 2000),
+    }
+    if model is not None:
+        torch.set_num_threads(1)
+        ts = [torch.from_numpy(a[None]) for a in (s1, t1, v1)]
+        with torch.no_grad():
+            lat["torch_eager_us"] = 1e6 * _best_per_call(lambda: model(*ts), 300)
+    lat["ratio_step_to_one_node"] = lat["onnx_controller_step_us"] / lat["one_node_onnx_us"]
+    ref = NumpyController(CompactController(model)) if model is not None else None
+    rng = np.random.default_rng(0)
+    tput = {}
+    for n in BATCHES:
+        s = rng.uniform(0, 50, (n, 5)).astype(np.float32)
+        t = rng.uniform(-180, 180, (n, 2)).astype(np.float32)
+        v = rng.uniform(0, 4, (n, 1)).astype(np.float32)
+        calls = max(3, 20000 // n)
+        row = {"ort_per_s": n / _best_per_call(lambda s=s, t=t, v=v: ctrl.step(s, t, v), calls, 3)}
+        if ref is not None:
+            row["numpy_per_s"] = n / _best_per_call(lambda s=s, t=t, v=v: ref(s, t, v), calls, 3)
+            row["ratio"] = row["ort_per_s"] / row["numpy_per_s"]
+            row["max_abs_diff"] = float(np.abs(ctrl.step(s, t, v) - ref(s, t, v)).max())
+        tput[str(n)] = row
+    return {"machine": machine(), "onnx": str(onnx_path), "latency": lat, "throughput": tput}
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("onnx", nargs="?", help="controller.onnx (default: export the expert controller)")
+    r = bench_runtime(ap.parse_args(argv).onnx)
+    lat = r["latency"]
+    print(f"machine: {r['machine']}")
+    print(f"latency, batch 1: OnnxController.step {lat['onnx_controller_step_us']:.1f} us, one-node ONNX "
+          f"{lat['one_node_onnx_us']:.1f} us (ratio {lat['ratio_step_to_one_node']:.2f}, target <= 1.5)"
+          + (f", torch eager {lat['torch_eager_us']:.1f} us" if "torch_eager_us" in lat else ""))
+    for n, row in r["throughput"].items():
+        extra = f", numpy {row['numpy_per_s']:,.0f}/s (ORT/numpy {row['ratio']:.2f})" if "numpy_per_s" in row else ""
+        print(f"batch {n:>5}: ORT {row['ort_per_s']:,.0f} decisions/s{extra}")
+    return r
+
+
+if __name__ == "__main__":
+    main()
