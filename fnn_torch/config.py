@@ -36,7 +36,7 @@ SonarSchema = schema_of(SonarConfig)
 NetSchema = schema_of(AUVNetConfig)
 OptimSchema = schema_of(FitConfig)
 DataSchema = schema_of(TypicalConfig, extra=(
-    ("dagger_rounds", int, 1),  # DAgger: fly the trained controller, label with the teacher, retrain
+    ("dagger_rounds", int, 0),  # DAgger: fly the trained controller, label with the teacher, retrain
     ("val_fraction", float, 0.2),  # rollouts held out for validation
     ("root", str, "data"),  # where datasets are stored (relative to the working directory)
 ))

@@ -9,7 +9,7 @@ noise_std_m: 0.0
 dropout_prob: 0.0
 kinds: [open, ahead, side, wall, corner, gap, vertical, seabed]
 open_water_fraction: 0.25
-dagger_rounds: 1
+dagger_rounds: 0
 val_fraction: 0.2
 mirror: true
 root: data

@@ -8,6 +8,7 @@ metadata_props describing the vehicle and sonar it was trained for.
 from __future__ import annotations
 
 import io
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -55,8 +56,10 @@ def to_onnx_bytes(model: AUVController, run: str = ""):
     args = tuple(torch.zeros(2, width) for _, width in INPUTS)
     buf = io.BytesIO()
     names = [n for n, _ in INPUTS]
-    torch.onnx.export(graph, args, buf, input_names=names, output_names=[OUTPUT], opset_version=OPSET,
-                      dynamic_axes={n: {0: "N"} for n in [*names, OUTPUT]}, dynamo=False, do_constant_folding=True)
+    with warnings.catch_warnings():  # the TorchScript exporter is deprecated but gives the smallest graph here
+        warnings.simplefilter("ignore", DeprecationWarning)
+        torch.onnx.export(graph, args, buf, input_names=names, output_names=[OUTPUT], opset_version=OPSET,
+                          dynamic_axes={n: {0: "N"} for n in [*names, OUTPUT]}, dynamo=False, do_constant_folding=True)
     proto = onnx.load_from_string(buf.getvalue())
     present = [i.name for i in proto.graph.input]
     if present != names:
@@ -124,8 +127,10 @@ def export_networks(model: AUVController, folder: str | Path) -> list[Path]:
         if path.exists():
             raise FileExistsError(f"{path} exists; nothing was overwritten")
         buf = io.BytesIO()
-        torch.onnx.export(net.eval(), (torch.zeros(2, net.n_in),), buf, input_names=["x"], output_names=["y"],
-                          opset_version=OPSET, dynamic_axes={"x": {0: "N"}, "y": {0: "N"}}, dynamo=False)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            torch.onnx.export(net.eval(), (torch.zeros(2, net.n_in),), buf, input_names=["x"], output_names=["y"],
+                              opset_version=OPSET, dynamic_axes={"x": {0: "N"}, "y": {0: "N"}}, dynamo=False)
         proto = onnx.load_from_string(buf.getvalue())
         onnx.checker.check_model(proto)
         out.append(atomic_write_bytes(path, proto.SerializeToString()))

@@ -44,7 +44,7 @@ class TrainJob:
     net: AUVNetConfig = field(default_factory=AUVNetConfig)
     optim: FitConfig = field(default_factory=FitConfig)
     data: TypicalConfig = field(default_factory=TypicalConfig)
-    dagger_rounds: int = 1  # fly the trained controller in new typical worlds, label with the teacher, retrain
+    dagger_rounds: int = 0  # fly the trained controller in new typical worlds, label with the teacher, retrain
     select_closed_loop: bool = True  # keep the round (expert rules included) that flies best on validation_set()
     networks: tuple[str, ...] = ("heading", "pitch", "speed")  # which networks to train (others stay expert)
     eval_scenarios: tuple[Scenario, ...] = ()  # closed-loop evaluation after training (empty: skip)
@@ -163,7 +163,8 @@ def run(job: TrainJob, out_dir: str | Path, log=print) -> dict:
         log(f"dagger round {k}: {len(visited['sonar'])} states visited by the trained controller, {len(ds)} in all")
         rounds.append(train_networks(model, ds, job, k, rows, progress))
         candidates.append((f"round {k}", copy.deepcopy(model.state_dict())))
-    selection = select(model, candidates, job, log) if job.select_closed_loop else {"chosen": candidates[-1][0]}
+    selection = (select(model, candidates, job, log) if job.select_closed_loop
+                 else {"networks": dict.fromkeys(NETWORKS, candidates[-1][0])})
     save_checkpoint(out / "model.pt", model, spec, {"kind": "trained", "rounds": rounds, "selection": selection})
     _write_csv(out / "metrics.csv", rows)
 
@@ -205,26 +206,42 @@ def run(job: TrainJob, out_dir: str | Path, log=print) -> dict:
 
 
 def select(model: AUVController, candidates: list, job: TrainJob, log=print) -> dict:
-    """Load into ``model`` the candidate state that flies best (success - collision rate) on validation_set().
+    """Load into ``model`` the state that flies best (success - collision rate) on ``validation_set()``.
 
-    Imitation loss is not closed-loop skill: a network can fit the teacher better and fly worse. The
-    validation scenarios are not in the evaluation suite.
+    Imitation loss is not closed-loop skill: a network can fit the teacher better and fly worse. Each
+    candidate (the expert rules, then each training round) is flown whole; then, starting from the best,
+    each trained network of the last round is swapped in alone and kept if it flies better. Ties keep the
+    earlier, simpler choice. The validation scenarios are not in the evaluation suite.
     """
     from fnn_torch.sim.episode import run_episodes
     from fnn_torch.sim.scenarios import validation_set
 
     scenarios = validation_set()
-    scores = {}
-    for name, state in candidates:
+
+    def score(state) -> float:
         model.load_state_dict(state)
         m = run_episodes(scenarios, TorchController(model), job.vehicle, job.sonar, seed=job.seed).metrics
-        scores[name] = float(m["reached"].mean() - m["collided"].mean())
+        return float(m["reached"].mean() - m["collided"].mean())
+
+    scores = {}
+    for name, state in candidates:
+        scores[name] = score(state)
         log(f"closed-loop validation, {name}: success - collision = {scores[name]:+.2f}")
     order = [c[0] for c in candidates]
-    best = max(scores, key=lambda k: (scores[k], -order.index(k)))  # ties: the earlier (simpler) one
-    model.load_state_dict(dict(candidates)[best])
-    log(f"selected: {best}")
-    return {"chosen": best, "scores": scores, "scenarios": [s.name for s in scenarios]}
+    best = max(scores, key=lambda k: (scores[k], -order.index(k)))
+    state, best_score, parts = copy.deepcopy(dict(candidates)[best]), scores[best], {n: best for n in NETWORKS}
+    last_name, last = candidates[-1]
+    for net in job.networks:
+        if parts[net] == last_name:
+            continue
+        trial = {k: (last[k] if k.startswith(f"nets.{net}.") else v) for k, v in state.items()}
+        s = score(trial)
+        log(f"closed-loop validation, {parts[net]} with the {net} network of {last_name}: {s:+.2f}")
+        if s > best_score:
+            state, best_score, parts[net] = trial, s, last_name
+    model.load_state_dict(state)
+    log(f"selected: {parts}")
+    return {"networks": parts, "score": best_score, "scores": scores, "scenarios": [s.name for s in scenarios]}
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:

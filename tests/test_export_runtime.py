@@ -1,0 +1,163 @@
+"""ONNX export and the runtime controller: parity, the contract, fail-safe inputs, no torch on the vehicle."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import onnx
+import pytest
+import torch
+import yaml
+
+from fnn_torch.export.onnx import CONTRACT, export_controller, parity_check, to_onnx_bytes
+from fnn_torch.models.auv import AUVController, AUVNetConfig
+from fnn_torch.rules import parse_rule_bases
+from fnn_torch.runtime import ContractError, OnnxController
+from fnn_torch.sim.vehicle import VehicleParams
+
+ROOT = Path(__file__).parents[1]
+RULES = yaml.safe_load((ROOT / "configs/rule_base/expert.yaml").read_text())
+
+
+def expert(**vehicle) -> AUVController:
+    return AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), VehicleParams(**vehicle))
+
+
+def perturbed() -> AUVController:
+    """An expert controller with every parameter moved, so parity is not checked on a special point only."""
+    m = expert()
+    g = torch.Generator().manual_seed(0)
+    with torch.no_grad():
+        for p in m.parameters():
+            p.add_(0.1 * torch.randn(p.shape, generator=g) * p.abs().mean())
+    return m
+
+
+@pytest.fixture(scope="module")
+def onnx_file(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("onnx") / "controller.onnx"
+    export_controller(perturbed(), path, run="test-run")
+    return path
+
+
+@pytest.fixture(scope="module")
+def ctrl(onnx_file) -> OnnxController:
+    return OnnxController.load(onnx_file)
+
+
+@pytest.mark.parametrize("batch", [1, 7, 1024])
+def test_parity_with_torch_at_batch_1_and_above(ctrl, batch):
+    model = perturbed()
+    rng = np.random.default_rng(batch)
+    sonar = rng.uniform(0, 60, (batch, 5)).astype(np.float32)
+    target = rng.uniform(-300, 300, (batch, 2)).astype(np.float32)
+    speed = rng.uniform(0, 4, (batch, 1)).astype(np.float32)
+    with torch.no_grad():
+        want = model(torch.from_numpy(sonar), torch.from_numpy(target), torch.from_numpy(speed)).numpy()
+    assert np.abs(ctrl.step(sonar, target, speed) - want).max() <= 1e-4  # see parity_check for the two tolerances
+    worst = parity_check(model, to_onnx_bytes(model).SerializeToString())
+    assert worst["ort_vs_exported"] <= 1e-5
+
+
+def test_contract_names_shapes_and_metadata(onnx_file, ctrl):
+    proto = onnx.load(onnx_file)
+    assert [i.name for i in proto.graph.input] == ["sonar", "target_angle", "speed"]
+    assert [o.name for o in proto.graph.output] == ["command"]
+    dims = [[d.dim_param or d.dim_value for d in i.type.tensor_type.shape.dim] for i in proto.graph.input]
+    assert dims == [["N", 5], ["N", 2], ["N", 1]]
+    assert all(i.type.tensor_type.elem_type == onnx.TensorProto.FLOAT for i in proto.graph.input)
+    assert proto.opset_import[0].version >= 17
+    onnx.checker.check_model(proto)
+    m = ctrl.metadata
+    assert m.contract == CONTRACT and m.run == "test-run"
+    assert (m.sonar_range_m, m.sonar_side_angle_deg, m.vehicle_length_m, m.control_period_s) == (50.0, 30.0, 3.0, 1.0)
+    assert (m.max_heading_change_deg, m.max_pitch_change_deg, m.max_pitch_deg) == (10.0, 10.0, 30.0)
+    assert (m.max_speed_mps, m.max_accel_mps2) == (4.0, 0.5)
+    assert not any(n.op_type == "Gather" for n in proto.graph.node)  # built for speed: no large Gather
+
+
+def test_all_three_inputs_stay_in_the_graph_even_if_unused(tmp_path):
+    """The exporter drops unused inputs silently; export must refuse a graph without all three."""
+
+    class IgnoresTarget(AUVController):
+        def forward(self, sonar, target_angle, speed):
+            return super().forward(sonar, torch.zeros(sonar.shape[0], 2), speed)
+
+    m = IgnoresTarget(parse_rule_bases(RULES, ("heading", "pitch", "speed")), net=AUVNetConfig(order=1))
+    with pytest.raises(RuntimeError, match="inputs"):
+        export_controller(m, tmp_path / "c.onnx")
+    assert not (tmp_path / "c.onnx").exists()
+
+
+def test_fail_safe_nan_and_inf(ctrl):
+    clear = ctrl.step(np.full(5, 50.0), np.zeros(2), np.array([4.0]))
+    assert clear[2] > 3.5  # open water: full speed
+    for bad in (np.nan, -np.inf):
+        c = ctrl.step(np.array([50.0, 50.0, bad, 50.0, 50.0]), np.zeros(2), np.array([4.0]))
+        zero = ctrl.step(np.array([50.0, 50.0, 0.0, 50.0, 50.0]), np.zeros(2), np.array([4.0]))
+        assert c == pytest.approx(zero, abs=1e-6)  # an invalid / too-close reading is an obstacle at 0 m
+        assert c[2] < 1.5 and abs(c[0]) > 5.0  # slows and turns away: never treated as open water
+    no_return = ctrl.step(np.array([50.0, 50.0, np.inf, 50.0, 50.0]), np.zeros(2), np.array([4.0]))
+    assert no_return == pytest.approx(clear, abs=1e-6)  # +inf is no echo (reads D)
+    far = ctrl.step(np.array([50.0, 50.0, 1e9, 50.0, 50.0]), np.zeros(2), np.array([4.0]))
+    assert far == pytest.approx(clear, abs=1e-6)  # larger than D counts as D
+    wrapped = ctrl.step(np.full(5, 50.0), np.array([350.0, -370.0]), np.array([4.0]))
+    assert wrapped == pytest.approx(ctrl.step(np.full(5, 50.0), np.array([-10.0, -10.0]), np.array([4.0])), abs=1e-4)
+    extreme = ctrl.step(np.full((4, 5), 1e30), np.array([[1e30, -1e30]] * 4), np.array([[1e9], [-1e9], [np.nan], [0]]))
+    assert np.isfinite(extreme).all()
+    assert np.all(np.abs(extreme[:, :2]) <= 10.0) and np.all((extreme[:, 2] >= 0) & (extreme[:, 2] <= 4.0))
+
+
+def test_single_and_batch_agree(ctrl):
+    rng = np.random.default_rng(3)
+    s, t, v = rng.uniform(0, 50, (5, 5)), rng.uniform(-90, 90, (5, 2)), rng.uniform(0, 4, (5, 1))
+    batch = ctrl.step(s, t, v)
+    for i in range(5):
+        assert ctrl.step(s[i], t[i], v[i]) == pytest.approx(batch[i], abs=1e-6)
+    assert ctrl.step(s[0], t[0], float(v[0, 0])) == pytest.approx(batch[0], abs=1e-6)  # a scalar speed
+
+
+@pytest.mark.parametrize(("args", "match"), [
+    ((np.zeros(4), np.zeros(2), np.zeros(1)), r"sonar must have shape \(5,\)"),
+    ((np.zeros((3, 5)), np.zeros((3, 1)), np.zeros((3, 1))), r"target_angle must have shape \(3, 2\)"),
+    ((np.zeros((3, 5)), np.zeros((3, 2)), np.zeros(3)), r"speed must have shape \(3, 1\)"),
+    ((np.array(["a"] * 5), np.zeros(2), np.zeros(1)), "real numbers"),
+])
+def test_bad_shapes_and_dtypes_name_the_expected_shape(ctrl, args, match):
+    with pytest.raises(ValueError, match=match):
+        ctrl.step(*args)
+
+
+def test_bad_files(tmp_path, onnx_file):
+    with pytest.raises(FileNotFoundError, match="not found"):
+        OnnxController.load(tmp_path / "missing.onnx")
+    (tmp_path / "junk.onnx").write_bytes(b"not an onnx file")
+    with pytest.raises(ContractError, match="not a readable ONNX"):
+        OnnxController.load(tmp_path / "junk.onnx")
+    (tmp_path / "half.onnx").write_bytes(onnx_file.read_bytes()[:1000])
+    with pytest.raises(ContractError):
+        OnnxController.load(tmp_path / "half.onnx")
+    proto = onnx.load(onnx_file)
+    proto.metadata_props[0].value = "someone.else/2"
+    onnx.save(proto, tmp_path / "other.onnx")
+    with pytest.raises(ContractError, match="contract"):
+        OnnxController.load(tmp_path / "other.onnx")
+
+
+def test_export_never_overwrites(tmp_path):
+    path = tmp_path / "controller.onnx"
+    path.write_bytes(b"user's file")
+    with pytest.raises(FileExistsError):
+        export_controller(expert(), path)
+    assert path.read_bytes() == b"user's file"
+
+
+def test_runtime_and_sim_never_import_torch_hydra_or_matplotlib(onnx_file):
+    code = ("import sys, numpy as np\n"
+            "import fnn_torch.runtime, fnn_torch.sim.episode, fnn_torch.sim.controllers, fnn_torch.evaluate\n"
+            f"c = fnn_torch.runtime.OnnxController.load({str(onnx_file)!r})\n"
+            "c.step(np.full(5, 50.0), np.zeros(2), np.ones(1))\n"
+            "bad = [m for m in ('torch', 'hydra', 'matplotlib') if m in sys.modules]\n"
+            "assert not bad, bad\n")
+    subprocess.run([sys.executable, "-c", code], check=True)
