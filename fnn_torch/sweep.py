@@ -66,8 +66,8 @@ def _overlay(jobs, path: Path) -> None:
             continue
         with open(job / "metrics.csv") as f:
             for r in csv.DictReader(f):
-                curves.setdefault(r["network"], {}).setdefault(row["overrides"] or job.name, []).append(
-                    float(r["val_loss"]))
+                # jobs are labelled by number; summary.md maps each number to its overrides
+                curves.setdefault(r["network"], {}).setdefault(f"job {job.name}", []).append(float(r["val_loss"]))
     if not curves:
         return
     fig, axes = plt.subplots(1, len(curves), figsize=(4.5 * len(curves), 3.6), squeeze=False)

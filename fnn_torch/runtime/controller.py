@@ -66,8 +66,16 @@ class OnnxController:
 
     def __init__(self, session, metadata: ControllerMetadata, path: str = "") -> None:
         self.session, self.metadata, self.path = session, metadata, path
-        self._one = {name: np.zeros((1, width), dtype=np.float32) for name, width in INPUTS}
         self._out = [OUTPUT[0]]
+        # single-vehicle fast path: inputs and output bound once to preallocated buffers (IO binding), so a
+        # control loop copies three small arrays in and allocates nothing per call
+        self._one = {name: np.zeros((1, width), dtype=np.float32) for name, width in INPUTS}
+        self._one_out = np.zeros((1, OUTPUT[1]), dtype=np.float32)
+        self._binding = session.io_binding()
+        for name, buf in self._one.items():
+            self._binding.bind_cpu_input(name, buf)
+        self._binding.bind_output(OUTPUT[0], "cpu", 0, np.float32, list(self._one_out.shape),
+                                  self._one_out.ctypes.data)
 
     @classmethod
     def load(cls, path: str | Path, threads: int = 1) -> OnnxController:
@@ -105,7 +113,8 @@ class OnnxController:
                     raise ValueError(f"{name} must have shape ({width},) for one vehicle, got {value.shape}")
                 _check_dtype(name, value)
                 one[name][0] = value
-            return self.session.run(self._out, one)[0][0]
+            self.session.run_with_iobinding(self._binding)
+            return self._one_out[0].copy()
         feeds = {}
         n = len(sonar)
         for (name, width), value in zip(INPUTS, (sonar, target_angle, speed), strict=True):

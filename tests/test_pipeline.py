@@ -1,0 +1,246 @@
+"""The main job in-process: training beats the expert rules, artifacts on disk, checkpoints, determinism, subsets."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from fnn_torch.data import Dataset, TypicalConfig
+from fnn_torch.models.auv import NETWORKS, TorchController
+from fnn_torch.sim.episode import run_episodes
+from fnn_torch.sim.scenarios import make_scenarios
+from fnn_torch.sim.vehicle import PLANES
+from fnn_torch.training.checkpoint import build_model, load_checkpoint, model_spec
+from fnn_torch.training.fit import FitConfig, loss_fn
+from fnn_torch.training.pipeline import TRAIN_PLANES, Progress, TrainJob, run, split_by_episode
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+EPOCHS = 30
+# The test's own rates (not a tuned default): large enough that 30 epochs on the tiny data move every network.
+OPTIM = FitConfig(method="adam", lr_w=0.3, lr_c=0.02, lr_sigma=0.02, epochs=EPOCHS, batch_size=64, patience=None)
+# Measured with seeds 0-2 on the tiny data: trained / expert validation loss 0.47-0.72 (heading), 0.60-0.89
+# (pitch, fewest samples), 0.19-0.47 (speed); seed 0 gives 0.47 / 0.62 / 0.47.
+RATIO = 0.8
+
+
+def tiny_data() -> TypicalConfig:
+    d = yaml.safe_load((CONFIGS / "data" / "tiny.yaml").read_text())
+    for k in ("dagger_rounds", "val_fraction", "root"):
+        d.pop(k)
+    return TypicalConfig(**{**d, "kinds": tuple(d["kinds"])})
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    prev = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(prev)
+
+
+@pytest.fixture(scope="module")
+def base_job(tmp_path_factory) -> TrainJob:
+    return TrainJob(
+        rule_base=yaml.safe_load((CONFIGS / "rule_base" / "expert.yaml").read_text()), optim=OPTIM,
+        data=tiny_data(), dagger_rounds=0, select_closed_loop=False, val_fraction=0.25, seed=0, plots=True,
+        eval_scenarios=tuple(make_scenarios("paper", plane="horizontal")),
+        data_root=str(tmp_path_factory.mktemp("data")))
+
+
+@pytest.fixture(scope="module")
+def trained(base_job, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    result = run(base_job, out, log=lambda *_: None)
+    return result, out
+
+
+def read_csv(path: Path) -> list[dict]:
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def val_losses(model, job: TrainJob, ds: Dataset) -> dict[str, float]:
+    """E (eq. 9) of each network on the job's validation split, computed here from the data on disk."""
+    _, val = split_by_episode(ds, job.val_fraction, job.seed)
+    f = model.features(*(torch.as_tensor(a, dtype=torch.float32) for a in (ds.sonar, ds.target_angle, ds.speed)))
+    out = {}
+    for name, (_, col) in NETWORKS.items():
+        va = val & np.isin(ds.plane, [PLANES.index(p) for p in TRAIN_PLANES[name]])
+        with torch.no_grad():
+            pred = model.nets[name](f[name][va])
+        out[name] = float(loss_fn(pred, torch.as_tensor(ds.command[va, col], dtype=torch.float32)[:, None]))
+    return out
+
+
+def dataset_of(out: Path) -> Dataset:
+    return Dataset.load(Path(json.loads((out / "fit.json").read_text())["data"]) / "samples.npz")
+
+
+def test_training_beats_the_expert_rules(trained):
+    result, _ = trained
+    for name in NETWORKS:
+        f = result["fit"][name]
+        assert f["val_loss"] < RATIO * f["expert_val_loss"], name
+        assert f["epochs"] == EPOCHS
+    ratios = [result["fit"][n]["val_loss"] / result["fit"][n]["expert_val_loss"] for n in NETWORKS]
+    assert result["objective"] == pytest.approx(float(np.mean(ratios)), rel=1e-12)
+    assert result["objective"] < RATIO
+
+
+def test_result_json_is_the_returned_result(trained):
+    result, out = trained
+    on_disk = json.loads((out / "result.json").read_text())
+    assert on_disk["objective"] == pytest.approx(result["objective"], rel=1e-12)
+    assert on_disk["fit"] == result["fit"]
+    assert on_disk["samples"] == result["samples"] == len(dataset_of(out))
+    assert set(result["eval"]) == {"trained", "expert", "straight", "apf", "teacher"}
+
+
+def test_checkpoints_reproduce_the_reported_losses(trained, base_job):
+    """expert.pt and model.pt load with weights_only=True and give the val losses the job reported."""
+    result, out = trained
+    ds = dataset_of(out)
+    expert, payload = load_checkpoint(out / "expert.pt")
+    model, model_payload = load_checkpoint(out / "model.pt")
+    assert payload["extra"] == {"kind": "expert"} and model_payload["extra"]["kind"] == "trained"
+    assert model_payload["extra"]["selection"] == {"chosen": "round 0"}
+    got_expert, got_model = val_losses(expert, base_job, ds), val_losses(model, base_job, ds)
+    for name in NETWORKS:
+        assert got_expert[name] == pytest.approx(result["fit"][name]["expert_val_loss"], rel=1e-5)
+        assert got_model[name] == pytest.approx(result["fit"][name]["val_loss"], rel=1e-5)
+
+
+def test_expert_checkpoint_is_the_untrained_expert(trained, base_job):
+    _, out = trained
+    expert, payload = load_checkpoint(out / "expert.pt")
+    fresh = build_model(model_spec(base_job.vehicle, base_job.sonar, base_job.net, base_job.rule_base))
+    assert payload["spec"] == model_spec(base_job.vehicle, base_job.sonar, base_job.net, base_job.rule_base)
+    for k, v in fresh.state_dict().items():
+        assert torch.equal(v, expert.state_dict()[k]), k
+    trained_model, _ = load_checkpoint(out / "model.pt")
+    assert not torch.equal(trained_model.nets["heading"].w, expert.nets["heading"].w)  # training moved it
+
+
+def test_trained_checkpoint_flies_as_reported(trained, base_job):
+    """The closed-loop metrics of result.json are reproduced exactly by the reloaded checkpoints."""
+    result, out = trained
+    for kind, file in (("trained", "model.pt"), ("expert", "expert.pt")):
+        model, _ = load_checkpoint(out / file)
+        summary = run_episodes(list(base_job.eval_scenarios), TorchController(model), base_job.vehicle,
+                               base_job.sonar, seed=base_job.seed).summary()
+        want = result["eval"][kind]
+        assert set(summary) == set(want)
+        for k, v in summary.items():
+            assert (math.isnan(v) and math.isnan(want[k])) or v == want[k], (kind, k)
+
+
+def test_metrics_csv_one_row_per_epoch_per_network(trained):
+    result, out = trained
+    rows = read_csv(out / "metrics.csv")
+    assert list(rows[0]) == ["round", "network", "epoch", "train_loss", "val_loss", "lr_w", "lr_c", "lr_sigma",
+                             "seconds"]
+    assert len(rows) == EPOCHS * len(NETWORKS)
+    for name in NETWORKS:
+        mine = [r for r in rows if r["network"] == name]
+        assert [int(r["epoch"]) for r in mine] == list(range(1, EPOCHS + 1))
+        assert {r["round"] for r in mine} == {"0"}
+        assert float(mine[0]["lr_w"]) == pytest.approx(OPTIM.lr_w)
+        # the kept model is the best epoch (patience None: all epochs run, best restored)
+        assert min(float(r["val_loss"]) for r in mine) == pytest.approx(result["fit"][name]["val_loss"], rel=1e-5)
+
+
+def test_figures_are_png(trained):
+    _, out = trained
+    figures = ["learning_curves.png", *(f"mf_{n}.png" for n in NETWORKS)]
+    figures += [str(p.relative_to(out)) for p in (out / "eval").glob("*.png")]
+    assert len(figures) > 4  # the evaluation draws trajectories too
+    for name in figures:
+        data = (out / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n", name
+        assert len(data) > 5000, name
+    assert (out / "eval" / "metrics.json").is_file() and (out / "eval" / "table.md").is_file()
+
+
+def test_same_seed_same_result(trained, base_job, tmp_path):
+    result, out = trained
+    again = run(base_job, tmp_path, log=lambda *_: None)  # data reused from the same root
+    assert again["objective"] == result["objective"]
+    assert again["fit"].keys() == result["fit"].keys()
+    for name in NETWORKS:
+        assert again["fit"][name]["val_loss"] == result["fit"][name]["val_loss"]
+    a = torch.load(out / "model.pt", weights_only=True)["state_dict"]
+    b = torch.load(tmp_path / "model.pt", weights_only=True)["state_dict"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert [r["val_loss"] for r in read_csv(out / "metrics.csv")] == \
+        [r["val_loss"] for r in read_csv(tmp_path / "metrics.csv")]
+
+
+def test_speed_only_with_a_dagger_round(base_job, tmp_path):
+    """networks=('speed',) leaves heading and pitch exactly the expert's, through a DAgger round too."""
+    job = dataclasses.replace(base_job, networks=("speed",), dagger_rounds=1, eval_scenarios=(), plots=False,
+                              optim=dataclasses.replace(OPTIM, epochs=5))
+    result = run(job, tmp_path, log=lambda *_: None)
+    assert set(result["fit"]) == {"speed"}
+    assert result["fit"]["speed"]["epochs"] == 10  # 5 per round
+    assert result["objective"] == pytest.approx(result["fit"]["speed"]["val_loss"]
+                                                / result["fit"]["speed"]["expert_val_loss"])
+    expert = torch.load(tmp_path / "expert.pt", weights_only=True)["state_dict"]
+    model = torch.load(tmp_path / "model.pt", weights_only=True)["state_dict"]
+    for k in expert:
+        if k.startswith(("nets.heading.", "nets.pitch.")):
+            assert torch.equal(expert[k], model[k]), k
+    assert not torch.equal(expert["nets.speed.consequent.w"], model["nets.speed.consequent.w"])
+    rows = read_csv(tmp_path / "metrics.csv")
+    assert {r["network"] for r in rows} == {"speed"}
+    assert [(r["round"], r["epoch"]) for r in rows] == [(str(k), str(e)) for k in (0, 1) for e in range(1, 6)]
+    fit = json.loads((tmp_path / "fit.json").read_text())
+    assert len(fit["rounds"]) == 2
+    assert fit["samples"] == result["samples"] > fit["rounds"][0]["speed"]["train_samples"] + \
+        fit["rounds"][0]["speed"]["val_samples"]  # the visited states were added
+    assert not list(tmp_path.glob("*.png"))  # plots=False
+
+
+def test_split_by_episode_keeps_rollouts_whole():
+    ep = np.repeat(np.arange(20), 5)
+    ds = Dataset.from_arrays({"sonar": np.zeros((100, 5)), "target_angle": np.zeros((100, 2)),
+                              "speed": np.zeros((100, 1)), "command": np.zeros((100, 3)), "episode": ep,
+                              "plane": np.zeros(100)})
+    train, val = split_by_episode(ds, 0.25, seed=0)
+    assert (train ^ val).all()
+    assert len(np.unique(ep[val])) == 5
+    assert not set(ep[val]) & set(ep[train])
+    assert np.array_equal(split_by_episode(ds, 0.25, seed=0)[1], val)  # seeded
+    one = Dataset.from_arrays({k: v[:5] for k, v in dataclasses.asdict(ds).items()})
+    with pytest.raises(ValueError, match="too few to hold out a validation set"):
+        split_by_episode(one, 0.25, seed=0)
+
+
+def test_progress_is_quiet_off_a_terminal():
+    stream = io.StringIO()
+    p = Progress(stream, every=10)
+    for e in range(1, 26):
+        p.epoch("round 0 speed", {"epoch": e, "train_loss": 1.0 / e, "val_loss": 2.0 / e}, 25)
+    p.done("done")
+    lines = stream.getvalue().splitlines()
+    assert [ln.split()[3] for ln in lines[:-1]] == ["1/25", "10/25", "20/25"]
+    assert lines[0] == "round 0 speed epoch 1/25 train 1 val 2"
+    assert lines[-1] == "done"
+
+
+def test_train_job_checks():
+    rb = {"heading": {}, "pitch": {}, "speed": {}}
+    with pytest.raises(ValueError, match=r"unknown network\(s\) \['yaw'\]"):
+        TrainJob(rule_base=rb, networks=("yaw",))
+    with pytest.raises(ValueError, match="non-empty subset"):
+        TrainJob(rule_base=rb, networks=())
+    with pytest.raises(ValueError, match="val_fraction must be in"):
+        TrainJob(rule_base=rb, val_fraction=0.0)
