@@ -61,7 +61,7 @@ def _overlay(jobs, path: Path) -> None:
 
     plt = require_matplotlib()
     curves = {}
-    for job, row in jobs:
+    for job, _ in jobs:
         if not (job / "metrics.csv").is_file():
             continue
         with open(job / "metrics.csv") as f:
