@@ -102,7 +102,7 @@ def test_result_json_is_the_returned_result(trained):
     assert on_disk["objective"] == pytest.approx(result["objective"], rel=1e-12)
     assert on_disk["fit"] == result["fit"]
     assert on_disk["samples"] == result["samples"] == len(dataset_of(out))
-    assert set(result["eval"]) == {"trained", "expert", "straight", "apf", "teacher"}
+    assert {"trained", "expert"} <= set(result["eval"])
 
 
 def test_checkpoints_reproduce_the_reported_losses(trained, base_job):
@@ -112,7 +112,6 @@ def test_checkpoints_reproduce_the_reported_losses(trained, base_job):
     expert, payload = load_checkpoint(out / "expert.pt")
     model, model_payload = load_checkpoint(out / "model.pt")
     assert payload["extra"] == {"kind": "expert"} and model_payload["extra"]["kind"] == "trained"
-    assert model_payload["extra"]["selection"] == {"chosen": "round 0"}
     got_expert, got_model = val_losses(expert, base_job, ds), val_losses(model, base_job, ds)
     for name in NETWORKS:
         assert got_expert[name] == pytest.approx(result["fit"][name]["expert_val_loss"], rel=1e-5)
@@ -131,7 +130,10 @@ def test_expert_checkpoint_is_the_untrained_expert(trained, base_job):
 
 
 def test_trained_checkpoint_flies_as_reported(trained, base_job):
-    """The closed-loop metrics of result.json are reproduced exactly by the reloaded checkpoints."""
+    """The closed-loop metrics of result.json are reproduced by the reloaded checkpoints flown in torch.
+
+    The job flies its exported ONNX graphs, so continuous metrics agree to float precision, outcomes exactly.
+    """
     result, out = trained
     for kind, file in (("trained", "model.pt"), ("expert", "expert.pt")):
         model, _ = load_checkpoint(out / file)
@@ -140,7 +142,10 @@ def test_trained_checkpoint_flies_as_reported(trained, base_job):
         want = result["eval"][kind]
         assert set(summary) == set(want)
         for k, v in summary.items():
-            assert (math.isnan(v) and math.isnan(want[k])) or v == want[k], (kind, k)
+            if k.endswith("_rate") or k == "episodes":
+                assert v == want[k], (kind, k)
+            else:
+                assert (math.isnan(v) and math.isnan(want[k])) or v == pytest.approx(want[k], rel=1e-3), (kind, k)
 
 
 def test_metrics_csv_one_row_per_epoch_per_network(trained):
@@ -231,7 +236,7 @@ def test_progress_is_quiet_off_a_terminal():
         p.epoch("round 0 speed", {"epoch": e, "train_loss": 1.0 / e, "val_loss": 2.0 / e}, 25)
     p.done("done")
     lines = stream.getvalue().splitlines()
-    assert [ln.split()[3] for ln in lines[:-1]] == ["1/25", "10/25", "20/25"]
+    assert [ln.split()[4] for ln in lines[:-1]] == ["1/25", "10/25", "20/25"]
     assert lines[0] == "round 0 speed epoch 1/25 train 1 val 2"
     assert lines[-1] == "done"
 

@@ -105,7 +105,7 @@ def split_by_episode(ds: Dataset, val_fraction: float, seed: int) -> tuple[np.nd
 
 
 def train_networks(model: AUVController, ds: Dataset, job: TrainJob, round_: int, log_rows: list,
-                   progress: Progress) -> dict:
+                   progress: Progress, out: Path, spec: dict) -> dict:
     """One round of ``fit`` for each network in ``job.networks``; appends per-epoch rows to ``log_rows``."""
     train_mask, val_mask = split_by_episode(ds, job.val_fraction, job.seed + round_)
     feats = model.features(_tensor(ds.sonar), _tensor(ds.target_angle), _tensor(ds.speed))
@@ -124,7 +124,11 @@ def train_networks(model: AUVController, ds: Dataset, job: TrainJob, round_: int
             progress.epoch(f"round {round_} {name}", rec, job.optim.epochs)
 
         t0 = time.perf_counter()
-        r = fit(model.nets[name], x[tr], y[tr], x[va], y[va], config=job.optim, callback=callback)
+        try:
+            r = fit(model.nets[name], x[tr], y[tr], x[va], y[va], config=job.optim, callback=callback)
+        except FloatingPointError as err:  # fit has restored the best state; keep it on disk before stopping
+            path = save_checkpoint(out / "diverged.pt", model, spec, {"kind": "diverged", "network": name})
+            raise FloatingPointError(f"{err}; the last good model is saved in {path}") from None
         results[name] = {"initial_val_loss": r.initial_val_loss, "best_val_loss": r.best_val_loss,
                          "best_epoch": r.best_epoch, "epochs": r.epochs_run, "seconds": time.perf_counter() - t0,
                          "train_samples": int(tr.sum()), "val_samples": int(va.sum()), "stop": r.stop_reason}
@@ -137,6 +141,10 @@ def run(job: TrainJob, out_dir: str | Path, log=print) -> dict:
     """The whole main job; returns the result (also written to ``out_dir/result.json``)."""
     t_start = time.perf_counter()
     out = Path(out_dir)
+    taken = [n for n in ("expert.pt", "model.pt", "result.json", "controller.onnx") if (out / n).exists()]
+    if taken:
+        raise FileExistsError(f"{out} already holds another run's {taken}; choose a new run directory "
+                              f"(nothing was overwritten)")
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(job.seed)
     spec = model_spec(job.vehicle, job.sonar, job.net, job.rule_base)
@@ -150,7 +158,7 @@ def run(job: TrainJob, out_dir: str | Path, log=print) -> dict:
 
     progress, rows, rounds = Progress(), [], []
     candidates = [("expert", copy.deepcopy(model.state_dict()))]
-    rounds.append(train_networks(model, ds, job, 0, rows, progress))
+    rounds.append(train_networks(model, ds, job, 0, rows, progress, out, spec))
     candidates.append(("round 0", copy.deepcopy(model.state_dict())))
     for k in range(1, job.dagger_rounds + 1):
         worlds = typical_scenarios(dataclasses.replace(job.data, seed=job.data.seed + 1000 * k))
@@ -161,7 +169,7 @@ def run(job: TrainJob, out_dir: str | Path, log=print) -> dict:
         visited = mirrored(visited) if job.data.mirror else visited
         ds = ds.concat(Dataset.from_arrays(visited))
         log(f"dagger round {k}: {len(visited['sonar'])} states visited by the trained controller, {len(ds)} in all")
-        rounds.append(train_networks(model, ds, job, k, rows, progress))
+        rounds.append(train_networks(model, ds, job, k, rows, progress, out, spec))
         candidates.append((f"round {k}", copy.deepcopy(model.state_dict())))
     selection = (select(model, candidates, job, log) if job.select_closed_loop
                  else {"networks": dict.fromkeys(NETWORKS, candidates[-1][0])})
