@@ -21,7 +21,7 @@ def main(cfg: DictConfig) -> float:
 
     from fnn_torch.training.pipeline import run
 
-    job = build_job(cfg)  # every value is checked here, before any work starts
+    job = build_job(cfg)  # every value and the rule base are checked here, before any work starts
     out = HydraConfig.get().runtime.output_dir
     result = run(job, out)
     for name, s in result["eval"].items():

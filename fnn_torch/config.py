@@ -93,11 +93,26 @@ def build(cfg) -> tuple[VehicleParams, SonarConfig, list]:
 
 def build_job(cfg):
     """The library's ``TrainJob`` from a composed config (every value checked before any work starts)."""
-    from fnn_torch.training.pipeline import TrainJob
+
+    from fnn_torch.rules import parse_rule_bases
 
     vehicle, sonar, scenarios = build(cfg)
     data = _plain(cfg.data)
     extra = {k: data.pop(k) for k in ("dagger_rounds", "val_fraction", "root")}
+    parse_rule_bases(_plain(cfg.rule_base), ("heading", "pitch", "speed"), name="rule_base")  # fail early
+    try:
+        job = _job(cfg, vehicle, sonar, scenarios, data, extra)
+    except TypeError as err:  # a key forced in with '+' that the dataclass does not know
+        raise ValueError(f"bad configuration: {err}") from None
+    from fnn_torch.training.checkpoint import build_model, model_spec
+
+    build_model(model_spec(job.vehicle, job.sonar, job.net, job.rule_base))  # MF counts, level limits
+    return job
+
+
+def _job(cfg, vehicle, sonar, scenarios, data, extra):
+    from fnn_torch.training.pipeline import TrainJob
+
     return TrainJob(
         rule_base=_plain(cfg.rule_base), vehicle=vehicle, sonar=sonar, net=AUVNetConfig(**_tuples(_plain(cfg.net))),
         optim=FitConfig(**_plain(cfg.optim)), data=TypicalConfig(**_tuples(data)),

@@ -19,7 +19,7 @@ from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
 from fnn_torch.training.checkpoint import build_model, model_spec
 from fnn_torch.training.fit import FitConfig
-from fnn_torch.training.pipeline import TrainJob, run
+from fnn_torch.training.pipeline import TrainJob
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 GROUPS = ("vehicle", "sonar", "net", "rule_base", "optim", "data", "scenario", "experiment", "sweep")
@@ -128,7 +128,7 @@ def test_typos_and_wrong_types_fail_at_compose_time(override, match):
 
 def test_forced_new_key_fails_in_build_job():
     cfg = make_cfg(["+optim.lr_ww=1"])  # '+' forces a new key past the schema (Hydra's documented escape hatch)
-    with pytest.raises(TypeError, match="lr_ww"):
+    with pytest.raises(ValueError, match="lr_ww"):
         build_job(cfg)
 
 
@@ -159,8 +159,7 @@ def test_bad_values_fail_in_build_job(override, match):
     (["rule_base.heading.levels.TLL=20"], r"output level TLL = 20.0 lies outside the vehicle's limits"),
 ])
 def test_bad_rule_base_fails_before_any_work(tmp_path, overrides, match):
-    job = dataclasses.replace(build_job(make_cfg(["experiment=smoke", *overrides])), data_root=str(tmp_path / "data"))
+    cfg = make_cfg(["experiment=smoke", f"data.root={tmp_path / 'data'}", *overrides])
     with pytest.raises(RuleError, match=match):
-        run(job, tmp_path / "out", log=lambda *_: None)
+        build_job(cfg)  # the rule base is parsed with the rest of the config, before any work
     assert not (tmp_path / "data").exists()  # no data generated
-    assert not any((tmp_path / "out").iterdir())  # nothing written

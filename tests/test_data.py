@@ -119,7 +119,7 @@ def test_mirrored_by_hand():
     assert m["target_angle"][3:].tolist() == [[-30.0, 5.0], [-10.0, 1.0]]  # T_H negated, T_V kept
     assert m["command"][3:].tolist() == [[-5.0, 1.0, 2.0], [-4.0, 3.0, 3.0]]  # H negated, P and V kept
     assert m["speed"][3:].tolist() == [[1.0], [3.0]]
-    assert m["episode"][3:].tolist() == [3, 5]  # new episode numbers, after every original one
+    assert m["episode"][3:].tolist() == [0, 2]  # a twin keeps its rollout's number: a split keeps both together
     assert m["plane"][3:].tolist() == [H, F]
     assert s["sonar"][0].tolist() == [1.0, 2.0, 3.0, 4.0, 5.0]  # the input is not modified
 
@@ -265,8 +265,6 @@ def test_dataset_load_truncated_real_file(tmp_path):
         Dataset.load(path)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: store.py:74-79 a non-zip file (e.g. text or a pickle) raises numpy's "
-                                       "'pickled (object) data' ValueError, which does not name the file")
 def test_dataset_load_garbage_names_the_file(tmp_path):
     path = tmp_path / "bad.npz"
     path.write_bytes(b"not a zip at all\n" * 8)
@@ -283,8 +281,6 @@ def test_dataset_load_missing_arrays_and_missing_file(tmp_path):
         Dataset.load(tmp_path / "nope.npz")
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: store.py:98 a truncated manifest.json raises a bare JSONDecodeError "
-                                       "('Expecting value ...') that names neither the file nor the remedy")
 def test_load_or_generate_truncated_manifest_names_the_file(tmp_path):
     make = Maker()
     _, folder = load_or_generate(SPEC, make, tmp_path, log=lambda *_: None)

@@ -129,23 +129,28 @@ def test_expert_checkpoint_is_the_untrained_expert(trained, base_job):
     assert not torch.equal(trained_model.nets["heading"].w, expert.nets["heading"].w)  # training moved it
 
 
-def test_trained_checkpoint_flies_as_reported(trained, base_job):
-    """The closed-loop metrics of result.json are reproduced by the reloaded checkpoints flown in torch.
+def test_reported_flights_are_the_checkpoints(trained, base_job):
+    """result.json's closed-loop metrics come from the exported graphs of exactly these checkpoints.
 
-    The job flies its exported ONNX graphs, so continuous metrics agree to float precision, outcomes exactly.
+    The job flies the ONNX export; it agrees with the reloaded checkpoint to float precision on every sample
+    (closed loops amplify 1e-6 differences near obstacles, so torch flights are not compared metric by metric),
+    and flying the same graph again reproduces the reported metrics exactly.
     """
+    from fnn_torch.runtime import OnnxController
+
     result, out = trained
-    for kind, file in (("trained", "model.pt"), ("expert", "expert.pt")):
-        model, _ = load_checkpoint(out / file)
-        summary = run_episodes(list(base_job.eval_scenarios), TorchController(model), base_job.vehicle,
-                               base_job.sonar, seed=base_job.seed).summary()
+    ds = dataset_of(out)
+    for kind, ckpt, graph in (("trained", "model.pt", "controller.onnx"), ("expert", "expert.pt", "expert.onnx")):
+        model, _ = load_checkpoint(out / ckpt)
+        onnx = OnnxController.load(out / graph)
+        torch_cmd = TorchController(model)(ds.sonar, ds.target_angle, ds.speed)
+        assert onnx(ds.sonar, ds.target_angle, ds.speed) == pytest.approx(torch_cmd, abs=1e-4), kind
+        summary = run_episodes(list(base_job.eval_scenarios), onnx, base_job.vehicle, base_job.sonar,
+                               seed=base_job.seed).summary()
         want = result["eval"][kind]
-        assert set(summary) == set(want)
+        assert summary.keys() == want.keys()
         for k, v in summary.items():
-            if k.endswith("_rate") or k == "episodes":
-                assert v == want[k], (kind, k)
-            else:
-                assert (math.isnan(v) and math.isnan(want[k])) or v == pytest.approx(want[k], rel=1e-3), (kind, k)
+            assert (math.isnan(v) and math.isnan(want[k])) or v == want[k], (kind, k)
 
 
 def test_metrics_csv_one_row_per_epoch_per_network(trained):
@@ -177,7 +182,8 @@ def test_figures_are_png(trained):
 
 def test_same_seed_same_result(trained, base_job, tmp_path):
     result, out = trained
-    again = run(base_job, tmp_path, log=lambda *_: None)  # data reused from the same root
+    # data reused from the same root; no flights or figures (they do not feed back into training)
+    again = run(dataclasses.replace(base_job, eval_scenarios=(), plots=False), tmp_path, log=lambda *_: None)
     assert again["objective"] == result["objective"]
     assert again["fit"].keys() == result["fit"].keys()
     for name in NETWORKS:

@@ -70,14 +70,18 @@ class Dataset:
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"dataset file not found: {path}")
+        with open(path, "rb") as f:
+            is_zip = f.read(4) == b"PK\x03\x04"  # an .npz is a zip; anything else (text, a pickle) is not ours
+        if not is_zip:
+            raise ValueError(f"dataset {path} is empty or corrupt (not an .npz archive); delete it to regenerate")
         try:
-            with np.load(path) as z:
-                missing = [k for k in (*FIELDS, *INDEX_FIELDS) if k not in z.files]
-                if missing:
-                    raise ValueError(f"dataset {path} is missing array(s) {missing}")
+            with np.load(path, allow_pickle=False) as z:
                 arrays = {k: z[k] for k in z.files}
-        except (zipfile.BadZipFile, OSError, EOFError) as err:
+        except (zipfile.BadZipFile, OSError, EOFError, ValueError) as err:
             raise ValueError(f"dataset {path} is empty or corrupt ({err}); delete it to regenerate") from None
+        missing = [k for k in (*FIELDS, *INDEX_FIELDS) if k not in arrays]
+        if missing:
+            raise ValueError(f"dataset {path} is missing array(s) {missing}")
         return cls.from_arrays(arrays)
 
 
@@ -95,7 +99,10 @@ def load_or_generate(spec: dict, make, root: str | Path = "data", log=print) -> 
     folder = Path(root) / f"typical-{config_hash(spec)}"
     manifest_path, samples = folder / "manifest.json", folder / "samples.npz"
     if manifest_path.is_file():
-        manifest = json.loads(manifest_path.read_text())
+        try:
+            manifest = json.loads(manifest_path.read_text())
+        except json.JSONDecodeError as err:
+            raise ValueError(f"{manifest_path} is corrupt ({err}); delete {folder} to regenerate it") from None
         if manifest.get("spec") != json.loads(json.dumps(spec, default=str)):
             raise ValueError(f"{manifest_path} describes another config (hash collision?); move the folder away")
         digest = hashlib.sha256(samples.read_bytes()).hexdigest() if samples.is_file() else None

@@ -205,14 +205,14 @@ def mirrored(samples: dict) -> dict:
     """The samples plus the left-right mirror image of those not in the vertical plane.
 
     Mirroring the world across the track swaps S1 and S2 and negates T_H and H; S3..S5, T_V, P and V stay.
-    The mirror images get their own episode numbers (so a validation split keeps both halves apart).
+    A mirror image keeps its rollout's episode number, so a validation split holds out both halves
+    together (a mirrored twin in training would leak into the validation loss).
     """
     flip = samples["plane"] != PLANES.index("vertical")
     m = {k: v[flip].copy() for k, v in samples.items()}
     m["sonar"][:, [0, 1]] = m["sonar"][:, [1, 0]]
     m["target_angle"][:, 0] *= -1.0
     m["command"][:, 0] *= -1.0
-    m["episode"] = m["episode"] + int(samples["episode"].max()) + 1
     return {k: np.concatenate([samples[k], m[k]]) for k in samples}
 
 

@@ -105,7 +105,7 @@ def split_by_episode(ds: Dataset, val_fraction: float, seed: int) -> tuple[np.nd
 
 
 def train_networks(model: AUVController, ds: Dataset, job: TrainJob, round_: int, log_rows: list,
-                   progress: Progress, out: Path, spec: dict) -> dict:
+                   progress: Progress, out: Path, spec: dict, expert: AUVController) -> dict:
     """One round of ``fit`` for each network in ``job.networks``; appends per-epoch rows to ``log_rows``."""
     train_mask, val_mask = split_by_episode(ds, job.val_fraction, job.seed + round_)
     feats = model.features(_tensor(ds.sonar), _tensor(ds.target_angle), _tensor(ds.speed))
@@ -129,7 +129,10 @@ def train_networks(model: AUVController, ds: Dataset, job: TrainJob, round_: int
         except FloatingPointError as err:  # fit has restored the best state; keep it on disk before stopping
             path = save_checkpoint(out / "diverged.pt", model, spec, {"kind": "diverged", "network": name})
             raise FloatingPointError(f"{err}; the last good model is saved in {path}") from None
+        with torch.no_grad():  # the expert rules on this round's validation set: the objective's reference
+            expert_loss = float(0.5 * torch.mean((expert.nets[name](x[va])[:, 0] - y[va]) ** 2))
         results[name] = {"initial_val_loss": r.initial_val_loss, "best_val_loss": r.best_val_loss,
+                         "expert_val_loss": expert_loss,
                          "best_epoch": r.best_epoch, "epochs": r.epochs_run, "seconds": time.perf_counter() - t0,
                          "train_samples": int(tr.sum()), "val_samples": int(va.sum()), "stop": r.stop_reason}
         progress.done(f"round {round_} {name}: val loss {r.initial_val_loss:.4g} -> {r.best_val_loss:.4g} "
@@ -158,7 +161,7 @@ def run(job: TrainJob, out_dir: str | Path, log=print) -> dict:
 
     progress, rows, rounds = Progress(), [], []
     candidates = [("expert", copy.deepcopy(model.state_dict()))]
-    rounds.append(train_networks(model, ds, job, 0, rows, progress, out, spec))
+    rounds.append(train_networks(model, ds, job, 0, rows, progress, out, spec, expert))
     candidates.append(("round 0", copy.deepcopy(model.state_dict())))
     for k in range(1, job.dagger_rounds + 1):
         worlds = typical_scenarios(dataclasses.replace(job.data, seed=job.data.seed + 1000 * k))
@@ -169,15 +172,15 @@ def run(job: TrainJob, out_dir: str | Path, log=print) -> dict:
         visited = mirrored(visited) if job.data.mirror else visited
         ds = ds.concat(Dataset.from_arrays(visited))
         log(f"dagger round {k}: {len(visited['sonar'])} states visited by the trained controller, {len(ds)} in all")
-        rounds.append(train_networks(model, ds, job, k, rows, progress, out, spec))
+        rounds.append(train_networks(model, ds, job, k, rows, progress, out, spec, expert))
         candidates.append((f"round {k}", copy.deepcopy(model.state_dict())))
     selection = (select(model, candidates, job, log) if job.select_closed_loop
                  else {"networks": dict.fromkeys(NETWORKS, candidates[-1][0])})
     save_checkpoint(out / "model.pt", model, spec, {"kind": "trained", "rounds": rounds, "selection": selection})
     _write_csv(out / "metrics.csv", rows)
 
-    first, last = rounds[0], rounds[-1]
-    fit_summary = {name: {"expert_val_loss": first[name]["initial_val_loss"], "val_loss": last[name]["best_val_loss"],
+    last = rounds[-1]
+    fit_summary = {name: {"expert_val_loss": last[name]["expert_val_loss"], "val_loss": last[name]["best_val_loss"],
                           "epochs": sum(r[name]["epochs"] for r in rounds),
                           "seconds": sum(r[name]["seconds"] for r in rounds)} for name in job.networks}
     atomic_write_json(out / "fit.json", {"rounds": rounds, "summary": fit_summary, "data": str(data_dir),

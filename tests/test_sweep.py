@@ -1,0 +1,155 @@
+"""``python train.py`` end to end in temporary directories: one run, a typo, two-job sweeps with joblib and submitit."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+from omegaconf import OmegaConf
+
+from fnn_torch.sweep import SweepSummary, summarise
+
+ROOT = Path(__file__).resolve().parents[1]
+PNG = b"\x89PNG\r\n\x1a\n"
+# A sweep needs no flights to be summarised; the single run below does fly (experiment=smoke as it is).
+FAST = ["experiment=smoke", "evaluate=false"]
+
+
+def train(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    env = {**os.environ, "HYDRA_FULL_ERROR": "0", "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+    return subprocess.run([sys.executable, "train.py", *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout, env=env)
+
+
+@pytest.fixture(scope="module")
+def data_root(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("data")
+
+
+@pytest.fixture(scope="module")
+def single_run(tmp_path_factory, data_root):
+    """``python train.py experiment=smoke`` once; its tiny dataset is then reused by the sweeps."""
+    out = tmp_path_factory.mktemp("single") / "run"
+    proc = train("experiment=smoke", f"hydra.run.dir={out}", f"data.root={data_root}")
+    return proc, out
+
+
+def test_single_run_end_to_end(single_run, data_root):
+    proc, out = single_run
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads((out / "result.json").read_text())
+    assert set(result["fit"]) == {"heading", "pitch", "speed"}
+    ratios = [f["val_loss"] / f["expert_val_loss"] for f in result["fit"].values()]
+    assert result["objective"] == pytest.approx(sum(ratios) / 3)
+    assert all(r <= 1.0 for r in ratios)  # best-on-validation: never worse than the expert it starts from
+    assert all(f["epochs"] == 3 for f in result["fit"].values())  # experiment=smoke
+    assert f"objective {result['objective']:.4f}" in proc.stdout
+    assert "trained: success" in proc.stdout
+    overrides = yaml.safe_load((out / ".hydra" / "overrides.yaml").read_text())
+    assert overrides == ["experiment=smoke", f"data.root={data_root}"]  # hydra.* overrides go to hydra.yaml
+    assert (out / "metrics.csv").is_file() and (out / "model.pt").is_file()
+    assert len(list(data_root.glob("typical-*/samples.npz"))) == 1
+
+
+def test_typo_exits_non_zero_and_writes_nothing(tmp_path):
+    proc = train("experiment=smoke", "optim.lr_ww=1", f"hydra.run.dir={tmp_path / 'run'}",
+                 f"data.root={tmp_path / 'data'}")
+    assert proc.returncode != 0
+    assert "lr_ww" in proc.stderr
+    assert "Traceback" not in proc.stderr  # a readable error, not a stack dump
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bad_value_exits_non_zero_before_any_work(tmp_path):
+    proc = train("experiment=smoke", "optim.lr_w=-1", f"hydra.run.dir={tmp_path / 'run'}",
+                 f"data.root={tmp_path / 'data'}")
+    assert proc.returncode != 0
+    assert "lr_w must be a finite number > 0" in proc.stderr
+    assert not (tmp_path / "data").exists()
+    assert not (tmp_path / "run" / "result.json").exists()
+
+
+def check_sweep(sweep: Path, proc: subprocess.CompletedProcess) -> None:
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    jobs = sorted(p for p in sweep.iterdir() if (p / ".hydra").is_dir())
+    assert [p.name for p in jobs] == ["0", "1"]
+    objectives = {}
+    for job in jobs:
+        lr = yaml.safe_load((job / ".hydra" / "overrides.yaml").read_text())
+        objectives[next(o for o in lr if o.startswith("optim.lr_w="))] = \
+            json.loads((job / "result.json").read_text())["objective"]
+    assert set(objectives) == {"optim.lr_w=0.01", "optim.lr_w=0.05"}
+    assert objectives["optim.lr_w=0.01"] != objectives["optim.lr_w=0.05"]  # the override reached the job
+    table = (sweep / "summary.md").read_text()
+    for ov, obj in objectives.items():
+        line = next(ln for ln in table.splitlines() if ov in ln)
+        assert f"| {obj:.4f} |" in line
+        assert "| ok |" in line
+    with open(sweep / "summary.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["job"] for r in rows] == ["0", "1"]
+    assert (sweep / "learning_curves.png").read_bytes()[:8] == PNG
+    assert (sweep / "learning_curves.png").stat().st_size > 5000
+
+
+@pytest.mark.slow
+def test_multirun_joblib(tmp_path, data_root, single_run):
+    sweep = tmp_path / "sweep"
+    proc = train("-m", *FAST, "optim.lr_w=0.01,0.05", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2",
+                 f"hydra.sweep.dir={sweep}", f"data.root={data_root}")
+    check_sweep(sweep, proc)
+
+
+@pytest.mark.slow
+def test_multirun_submitit_local(tmp_path, data_root, single_run):
+    sweep = tmp_path / "sweep"
+    proc = train("-m", *FAST, "optim.lr_w=0.01,0.05", "hydra/launcher=submitit_local",
+                 "hydra.launcher.timeout_min=5", f"hydra.sweep.dir={sweep}", f"data.root={data_root}")
+    check_sweep(sweep, proc)
+
+
+# --- the summary itself, on hand-made job folders -------------------------------------------------------------
+
+
+def fake_job(sweep: Path, name: str, overrides: list[str], objective: float | None, curve=()) -> None:
+    job = sweep / name
+    (job / ".hydra").mkdir(parents=True)
+    (job / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(overrides))
+    if objective is not None:
+        (job / "result.json").write_text(json.dumps({
+            "objective": objective, "seconds": 12.3, "fit": {"speed": {"val_loss": objective / 2}},
+            "eval": {"trained": {"success_rate": 0.5}}}))
+    if curve:
+        rows = "".join(f"0,speed,{e + 1},1.0,{v},0.01,0.002,0.002,0.1\n" for e, v in enumerate(curve))
+        (job / "metrics.csv").write_text("round,network,epoch,train_loss,val_loss,lr_w,lr_c,lr_sigma,seconds\n" + rows)
+
+
+def test_summarise_by_hand(tmp_path):
+    fake_job(tmp_path, "10", ["optim.lr_w=0.3"], 0.25, curve=(2.0, 1.0))
+    fake_job(tmp_path, "2", ["optim.lr_w=0.1", "seed=1"], 0.5, curve=(2.0, 1.5))
+    fake_job(tmp_path, "3", ["optim.lr_w=9"], None)  # a job that failed
+    (tmp_path / ".submitit").mkdir()  # launcher folders are not jobs
+    table = summarise(tmp_path)
+    lines = table.read_text().splitlines()
+    assert lines[2] == "| job | overrides | status | objective | seconds | speed_val_loss | trained_success |"
+    assert lines[4:] == [
+        "| 2 | optim.lr_w=0.1 seed=1 | ok | 0.5000 | 12 | 0.25 | 0.50 |",
+        "| 3 | optim.lr_w=9 | failed |  |  |  |  |",  # numeric order: 2, 3, 10
+        "| 10 | optim.lr_w=0.3 | ok | 0.2500 | 12 | 0.125 | 0.50 |",
+    ]
+    with open(tmp_path / "summary.csv") as f:
+        assert [r["job"] for r in csv.DictReader(f)] == ["2", "3", "10"]
+    assert (tmp_path / "learning_curves.png").read_bytes()[:8] == PNG
+
+
+def test_sweep_callback_respects_plots(tmp_path):
+    fake_job(tmp_path, "0", ["optim.lr_w=0.1"], 0.5, curve=(1.0, 0.5))
+    SweepSummary().on_multirun_end(OmegaConf.create({"hydra": {"sweep": {"dir": str(tmp_path)}}, "plots": False}))
+    assert "| 0 | optim.lr_w=0.1 | ok | 0.5000 |" in (tmp_path / "summary.md").read_text()
+    assert not (tmp_path / "learning_curves.png").exists()
