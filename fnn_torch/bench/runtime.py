@@ -4,13 +4,15 @@
 
 - latency at batch 1: ``OnnxController.step`` vs a one-node ONNX model (Identity on the same three inputs,
   so the same feeds are bound) run by the same onnxruntime in the same process, vs torch eager;
-- throughput at batch 1, 64, 1024, 16384: onnxruntime vs a numpy implementation of the same math.
+- throughput at batch 1, 64, 1024, 16384: onnxruntime (one intra-op thread per core) vs a numpy
+  implementation of the same math (numpy's BLAS uses every core too).
 Without a path it exports the untrained expert controller to a temporary file first.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -116,6 +118,7 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
             lat["torch_eager_us"] = 1e6 * _best_per_call(lambda: model(*ts), 300)
     lat["ratio_step_to_one_node"] = lat["onnx_controller_step_us"] / lat["one_node_onnx_us"]
     ref = NumpyController(CompactController(model)) if model is not None else None
+    batched = OnnxController.load(onnx_path, threads=os.cpu_count() or 1)  # throughput: every core
     rng = np.random.default_rng(0)
     tput = {}
     for n in BATCHES:
@@ -123,11 +126,11 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
         t = rng.uniform(-180, 180, (n, 2)).astype(np.float32)
         v = rng.uniform(0, 4, (n, 1)).astype(np.float32)
         calls = max(3, 20000 // n)
-        row = {"ort_per_s": n / _best_per_call(lambda s=s, t=t, v=v: ctrl.step(s, t, v), calls, 3)}
+        row = {"ort_per_s": n / _best_per_call(lambda s=s, t=t, v=v: batched.step(s, t, v), calls, 3)}
         if ref is not None:
             row["numpy_per_s"] = n / _best_per_call(lambda s=s, t=t, v=v: ref(s, t, v), calls, 3)
             row["ratio"] = row["ort_per_s"] / row["numpy_per_s"]
-            row["max_abs_diff"] = float(np.abs(ctrl.step(s, t, v) - ref(s, t, v)).max())
+            row["max_abs_diff"] = float(np.abs(batched.step(s, t, v) - ref(s, t, v)).max())
         tput[str(n)] = row
     return {"machine": machine(), "onnx": str(onnx_path), "latency": lat, "throughput": tput}
 

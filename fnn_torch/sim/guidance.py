@@ -30,7 +30,7 @@ def target_course_angle(pos, goal) -> np.ndarray:
     """
     d = np.asarray(goal, dtype=float) - np.asarray(pos, dtype=float)
     dx, dy = d[..., 0], d[..., 1]
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         base = np.rad2deg(np.arctan(dy / dx))
     angle = np.select(
         [dx > 0, (dx < 0) & (dy >= 0), dx < 0, dy > 0, dy < 0],
