@@ -8,7 +8,7 @@ defaults:
   - sonar: default
   - net: default
   - rule_base: expert
-  - optim: adam
+  - optim: hybrid
   - data: typical
   - scenario: suite
   - hydra: default

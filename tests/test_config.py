@@ -66,7 +66,7 @@ def test_defaults_build_the_papers_job():
     assert job.networks == ("heading", "pitch", "speed")
     assert dataclasses.asdict(job.vehicle) == option("vehicle", "default")
     assert dataclasses.asdict(job.sonar) == option("sonar", "default")
-    assert dataclasses.asdict(job.optim) == option("optim", "adam")
+    assert dataclasses.asdict(job.optim) == option("optim", "hybrid")
     data = option("data", "typical")
     assert (job.dagger_rounds, job.val_fraction, job.data_root) == (data.pop("dagger_rounds"),
                                                                    data.pop("val_fraction"), data.pop("root"))
@@ -80,7 +80,7 @@ def test_defaults_build_the_papers_job():
 
 def test_smoke_experiment_states_only_its_changes():
     job = build_job(make_cfg(["experiment=smoke"]))
-    assert job.optim.epochs == 3 and job.optim.lr_w == 0.01  # epochs changed, the rest from optim/adam
+    assert job.optim.epochs == 3 and job.optim.method == "hybrid"  # epochs changed, the rest from optim/hybrid
     assert job.data.worlds_per_kind == 1 and job.data.vehicles_per_world == 6 and job.dagger_rounds == 0
     assert not job.select_closed_loop
     assert [s.plane for s in job.eval_scenarios] == ["horizontal"]
