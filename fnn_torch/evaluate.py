@@ -19,7 +19,7 @@ from fnn_torch.sim.vehicle import VehicleParams
 MAX_FIGURES = 12
 
 
-def baselines(vehicle: VehicleParams, sonar: SonarConfig) -> dict:
+def reference_controllers(vehicle: VehicleParams, sonar: SonarConfig) -> dict:
     """The reference controllers by name."""
     return {"straight": StraightToGoal(vehicle, sonar), "apf": PotentialField(vehicle, sonar),
             "teacher": Teacher(vehicle, sonar)}
@@ -36,7 +36,7 @@ def evaluate_controllers(controllers: dict, scenarios: list[Scenario], out_dir: 
     out_dir = Path(out_dir)
     everyone = dict(controllers)
     if baselines:
-        everyone |= _baselines(vehicle, sonar)
+        everyone |= reference_controllers(vehicle, sonar)
     runs = {name: run_episodes(scenarios, ctrl, vehicle, sonar, seed=seed) for name, ctrl in everyone.items()}
     metrics = {name: {"summary": b.summary(),
                       "episodes": {s.name: {k: v[i] for k, v in b.metrics.items()}
@@ -87,6 +87,8 @@ def main(argv=None) -> None:
     ap.add_argument("--out", default="runs/eval", help="parent folder; a new dated folder is made inside")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--faults", action="store_true", help="also sweep sonar noise, dropouts, spurious echoes, "
+                    "current and latency (faults.md / faults.png)")
     args = ap.parse_args(argv)
     ctrl = OnnxController.load(args.onnx)
     m = ctrl.metadata
@@ -101,14 +103,15 @@ def main(argv=None) -> None:
                                    seed=args.seed, plots=not args.no_plots)
     for name, s in summary.items():
         print(f"{name:>9}: success {s['success_rate']:.0%}  collision {s['collision_rate']:.0%}")
+    if args.faults:
+        from fnn_torch.faults import fault_sweep, write_report
+        from fnn_torch.sim.controllers import PotentialField
+
+        rows = fault_sweep(controllers | {"apf": PotentialField(vehicle, sonar)}, vehicle=vehicle, sonar=sonar,
+                           seed=args.seed)
+        print(f"fault sweep: {write_report(rows, out, plots=not args.no_plots)}")
     print(f"wrote {out}")
 
-
-if __name__ == "__main__":
-    main()
-
-
-_baselines = baselines
 
 
 def suite_table(runs: dict[str, EpisodeBatch]) -> str:
@@ -121,3 +124,7 @@ def suite_table(runs: dict[str, EpisodeBatch]) -> str:
         rows.append(f"| {name} | {len(b.scenarios)} | {int(m['reached'].sum())} | {int(m['collided'].sum())} | "
                     f"{int(m['timeout'].sum())} | {np.mean(m['min_clearance_m']):.1f} | {ratio:.2f} |")
     return "\n".join(rows)
+
+
+if __name__ == "__main__":
+    main()

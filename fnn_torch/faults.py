@@ -1,0 +1,99 @@
+"""Fault sweeps: success and collision rates of controllers against one fault at a time, and combined.
+
+Faults: sonar noise sigma, dropouts, spurious short echoes, ocean current across the track (head-on in the
+vertical plane, where the heading is held), and one period of control latency. Flown on the suite's calm
+non-trap scenarios.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from fnn_torch.io import atomic_write_json, atomic_write_text
+from fnn_torch.sim.episode import run_episodes
+from fnn_torch.sim.scenarios import Disturbance, Scenario, suite
+from fnn_torch.sim.sonar import SonarConfig
+from fnn_torch.sim.vehicle import VehicleParams
+
+LEVELS = {
+    "noise_std_m": (0.0, 0.5, 1.0, 2.0),
+    "dropout_prob": (0.0, 0.1, 0.2, 0.3),
+    "spurious_prob": (0.0, 0.02, 0.05),
+    "current_mps": (0.0, 0.1, 0.3, 0.5),
+    "latency_steps": (0, 1),
+}
+COMBINED = {"noise_std_m": 1.0, "dropout_prob": 0.1, "current_mps": 0.3}  # the robustness target
+
+
+def disturbance(s: Scenario, noise_std_m=0.0, dropout_prob=0.0, spurious_prob=0.0, current_mps=0.0) -> Disturbance:
+    current = (-current_mps, 0.0, 0.0) if s.plane == "vertical" else (0.0, current_mps, 0.0)
+    return Disturbance(noise_std_m=noise_std_m, dropout_prob=dropout_prob, spurious_prob=spurious_prob,
+                       current_mps=current)
+
+
+def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehicle: VehicleParams | None = None,
+                sonar: SonarConfig | None = None, seed: int = 0, levels: dict | None = None) -> list[dict]:
+    """Rows {controller, fault, level, success, collision, timeout, episodes}, one per fault level."""
+    vehicle, sonar = vehicle or VehicleParams(), sonar or SonarConfig()
+    base = scenarios or [s for s in suite(disturbed=False) if not s.trap]
+    levels = levels or LEVELS
+    settings = [(f, lv) for f, lvs in levels.items() if f != "latency_steps" for lv in lvs]
+    settings.append(("combined", "noise 1 m + 10 % dropout + 0.3 m/s"))
+    batch, tags = [], []
+    for fault, level in settings:
+        kw = COMBINED if fault == "combined" else {fault: level}
+        for s in base:
+            batch.append(replace(s, name=f"{s.name}|{fault}={level}", disturbance=disturbance(s, **kw)))
+            tags.append((fault, level))
+    rows = []
+    for name, ctrl in controllers.items():
+        runs = [(run_episodes(batch, ctrl, vehicle, sonar, seed=seed).metrics, tags)]
+        for lat in levels.get("latency_steps", ()):
+            if lat:
+                runs.append((run_episodes(base, ctrl, vehicle, sonar, seed=seed, latency_steps=lat).metrics,
+                             [("latency_steps", lat)] * len(base)))
+        for m, tg in runs:
+            tg = np.array([f"{f}\0{lv}" for f, lv in tg])
+            for key in dict.fromkeys(tg):
+                sel = tg == key
+                fault, level = key.split("\0")
+                rows.append({"controller": name, "fault": fault, "level": level, "episodes": int(sel.sum()),
+                             "success": float(m["reached"][sel].mean()), "collision": float(m["collided"][sel].mean()),
+                             "timeout": float(m["timeout"][sel].mean())})
+    return rows
+
+
+def write_report(rows: list[dict], out_dir: str | Path, plots: bool = True) -> Path:
+    """faults.json, faults.md (a table) and faults.png (success and collision against each fault level)."""
+    out = Path(out_dir)
+    atomic_write_json(out / "faults.json", rows)
+    lines = ["| controller | fault | level | success | collision | timeout |", "|---|---|---|---:|---:|---:|"]
+    lines += [f"| {r['controller']} | {r['fault']} | {r['level']} | {r['success']:.2f} | {r['collision']:.2f} | "
+              f"{r['timeout']:.2f} |" for r in rows]
+    path = atomic_write_text(out / "faults.md", "\n".join(lines) + "\n")
+    if plots:
+        from fnn_torch.viz import require_matplotlib
+        from fnn_torch.viz.trajectories import save_figure
+
+        plt = require_matplotlib()
+        faults = [f for f in dict.fromkeys(r["fault"] for r in rows) if f != "combined"]
+        fig, axes = plt.subplots(2, len(faults), figsize=(3.3 * len(faults), 5.5), squeeze=False)
+        for j, fault in enumerate(faults):
+            for name in dict.fromkeys(r["controller"] for r in rows):
+                mine = [r for r in rows if r["fault"] == fault and r["controller"] == name]
+                x = [float(r["level"]) for r in mine]
+                axes[0, j].plot(x, [r["success"] for r in mine], "o-", label=name)
+                axes[1, j].plot(x, [r["collision"] for r in mine], "o-", label=name)
+            axes[0, j].set_title(fault)
+            axes[1, j].set_xlabel(fault)
+            axes[0, j].set_ylim(-0.05, 1.05)
+            axes[1, j].set_ylim(-0.05, 1.05)
+        axes[0, 0].set_ylabel("success rate")
+        axes[1, 0].set_ylabel("collision rate")
+        axes[0, 0].legend(fontsize=8)
+        fig.tight_layout()
+        save_figure(fig, out / "faults.png")
+    return path
