@@ -23,14 +23,6 @@ S_C_TOP = 4.0 / math.radians(10.0) + 3.0  # S_c at 4 m/s: V / omega_max + l = 25
 ANGLE_CENTRES = (-90.0, -30.0, -10.0, 0.0, 10.0, 30.0, 90.0)  # NB .. PB (configs/net/default.yaml)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    prev = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(prev)
-
-
 @pytest.fixture(scope="module")
 def spec() -> dict:
     return yaml.safe_load(EXPERT.read_text())

@@ -13,15 +13,6 @@ from fnn_torch.training import FitConfig, FitResult, fit
 from fnn_torch.training.fit import loss_fn
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    # Tiny ops: with two threads on a busy 2-core machine, thread hand-offs cost more than the work.
-    prev = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(prev)
-
-
 @pytest.fixture(scope="module")
 def data():
     g = torch.Generator().manual_seed(0)

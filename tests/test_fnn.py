@@ -13,15 +13,6 @@ from torch.func import functional_call
 from fnn_torch.models import FNNConfig, FuzzyNeuralNetwork
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    # Tiny ops: with two threads on a busy 2-core machine, thread hand-offs cost more than the work.
-    prev = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(prev)
-
-
 def make_net(order: int = 0, n_out: int = 1, seed: int = 0, **kwargs) -> FuzzyNeuralNetwork:
     kwargs.setdefault("n_mfs", (3, 2, 4))
     kwargs.setdefault("ranges", ((-1.0, 1.0), (0.0, 10.0), (-5.0, 3.0)))
