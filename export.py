@@ -25,12 +25,17 @@ def main(argv=None) -> int:
     try:
         model, _ = load_checkpoint(ckpt)
         out = Path(args.output) if args.output else ckpt.with_name("controller.onnx")
+        targets = [out] + ([out.parent / f"{n}.onnx" for n in model.nets] if args.per_network else [])
+        taken = [str(t) for t in targets if t.exists()]
+        if taken:  # checked up front, so an export is never left half done
+            raise FileExistsError(f"{', '.join(taken)} already exist(s); pass -o with a new path (nothing was "
+                                  f"written)")
         info = export_controller(model, out, run=str(ckpt.parent))
         print(f"wrote {info['path']} ({info['nodes']} nodes, opset {info['opset']}, parity {info['parity']})")
         if args.per_network:
             for p in export_networks(model, out.parent):
                 print(f"wrote {p}")
-    except (FileNotFoundError, FileExistsError, ValueError) as err:
+    except (FileNotFoundError, FileExistsError, ValueError, RuntimeError) as err:
         print(f"export.py: {err}", file=sys.stderr)
         return 2
     return 0

@@ -98,9 +98,10 @@ def main(argv=None) -> None:
                             max_pitch_deg=m.max_pitch_deg, length_m=m.vehicle_length_m, dt_s=m.control_period_s)
     sonar = SonarConfig(range_m=m.sonar_range_m, side_angle_deg=m.sonar_side_angle_deg)
     controllers = {"onnx": ctrl} | ({"expert": OnnxController.load(args.expert)} if args.expert else {})
+    scenarios = make_scenarios(args.scenario)  # a bad name fails here, before any folder is made
     out = new_run_dir(args.out)
-    summary = evaluate_controllers(controllers, make_scenarios(args.scenario), out, vehicle, sonar,
-                                   seed=args.seed, plots=not args.no_plots)
+    summary = evaluate_controllers(controllers, scenarios, out, vehicle, sonar, seed=args.seed,
+                                   plots=not args.no_plots)
     for name, s in summary.items():
         print(f"{name:>9}: success {s['success_rate']:.0%}  collision {s['collision_rate']:.0%}")
     if args.faults:

@@ -1,5 +1,6 @@
-"""Sweep summary: after ``python train.py -m ...``, one table of every job's overrides and results, and one
-figure overlaying their learning curves (a Hydra callback, configured in configs/hydra/default.yaml)."""
+"""Hydra callbacks (configured in configs/hydra/default.yaml): a fresh directory for every run, and after
+``python train.py -m ...`` one table of every job's overrides and results and one figure overlaying their
+learning curves."""
 
 from __future__ import annotations
 
@@ -79,6 +80,38 @@ def _overlay(jobs, path: Path) -> None:
         ax.legend(fontsize=7)
     fig.tight_layout()
     save_figure(fig, path)
+
+
+class FreshRunDir(Callback):
+    """Hydra callback: never let a run or sweep write into a directory that already holds files.
+
+    The default directories are new for every run (a timestamp to the microsecond). When
+    ``hydra.run.dir=...`` or ``hydra.sweep.dir=...`` points at an old run, this moves the new run to a fresh
+    sibling (``<dir>-1``, ``<dir>-2``, ...) before Hydra writes anything, so the old run's files and its
+    ``.hydra`` record stay as they were. (Hydra turns exceptions in callbacks into warnings, so refusing
+    is not an option here.)
+    """
+
+    @staticmethod
+    def _fresh(config, key: str) -> None:
+        from omegaconf import read_write
+
+        node = config.hydra.run if key == "run" else config.hydra.sweep
+        path = Path(str(node.dir))
+        if not (path.is_dir() and any(path.iterdir())):
+            return
+        k = 1
+        while Path(f"{path}-{k}").exists():
+            k += 1
+        with read_write(node):
+            node.dir = f"{path}-{k}"
+        print(f"{path} already holds another run's files; writing this {key} to {node.dir} instead")
+
+    def on_run_start(self, config, **kwargs) -> None:
+        self._fresh(config, "run")
+
+    def on_multirun_start(self, config, **kwargs) -> None:
+        self._fresh(config, "sweep")
 
 
 class SweepSummary(Callback):

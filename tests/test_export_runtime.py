@@ -161,3 +161,27 @@ def test_runtime_and_sim_never_import_torch_hydra_or_matplotlib(onnx_file):
             "bad = [m for m in ('torch', 'hydra', 'matplotlib') if m in sys.modules]\n"
             "assert not bad, bad\n")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_non_finite_speed_counts_as_top_speed_in_the_graph_as_in_torch(ctrl):
+    model = perturbed()
+    sonar = np.array([[50.0, 50.0, 20.0, 50.0, 50.0]] * 3, dtype=np.float32)
+    speed = np.array([[np.nan], [np.inf], [-np.inf]], dtype=np.float32)
+    with torch.no_grad():
+        want = model(torch.from_numpy(sonar), torch.zeros(3, 2), torch.from_numpy(speed)).numpy()
+    got = ctrl.step(sonar, np.zeros((3, 2)), speed)
+    assert np.abs(got - want).max() <= 1e-4
+    top = ctrl.step(sonar[:1], np.zeros((1, 2)), np.array([[4.0]]))
+    assert got == pytest.approx(np.repeat(top, 3, axis=0), abs=1e-5)  # the most cautious S_c
+
+
+def test_a_sonar_range_inside_the_limit_distance_is_refused_before_any_work():
+    from fnn_torch.sim.sonar import SonarConfig
+
+    with pytest.raises(ValueError, match="limit distance at top speed"):
+        AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), sonar=SonarConfig(range_m=20.0))
+
+
+def test_scalar_sonar_is_a_clear_error(ctrl):
+    with pytest.raises(ValueError, match=r"sonar must have shape \(5,\) for one vehicle or \(N, 5\)"):
+        ctrl.step(5.0, np.zeros(2), np.ones(1))

@@ -82,10 +82,10 @@ def check_sweep(sweep: Path, proc: subprocess.CompletedProcess) -> None:
     objectives = {}
     for job in jobs:
         lr = yaml.safe_load((job / ".hydra" / "overrides.yaml").read_text())
-        objectives[next(o for o in lr if o.startswith("optim.lr_w="))] = \
+        objectives[next(o for o in lr if o.startswith("optim.lr_c="))] = \
             json.loads((job / "result.json").read_text())["objective"]
-    assert set(objectives) == {"optim.lr_w=0.01", "optim.lr_w=0.05"}
-    assert objectives["optim.lr_w=0.01"] != objectives["optim.lr_w=0.05"]  # the override reached the job
+    assert set(objectives) == {"optim.lr_c=0.001", "optim.lr_c=0.01"}
+    assert objectives["optim.lr_c=0.001"] != objectives["optim.lr_c=0.01"]  # the override reached the job
     table = (sweep / "summary.md").read_text()
     for ov, obj in objectives.items():
         line = next(ln for ln in table.splitlines() if ov in ln)
@@ -101,7 +101,7 @@ def check_sweep(sweep: Path, proc: subprocess.CompletedProcess) -> None:
 @pytest.mark.slow
 def test_multirun_joblib(tmp_path, data_root, single_run):
     sweep = tmp_path / "sweep"
-    proc = train("-m", *FAST, "optim.lr_w=0.01,0.05", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2",
+    proc = train("-m", *FAST, "optim.lr_c=0.001,0.01", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2",
                  f"hydra.sweep.dir={sweep}", f"data.root={data_root}")
     check_sweep(sweep, proc)
 
@@ -109,7 +109,7 @@ def test_multirun_joblib(tmp_path, data_root, single_run):
 @pytest.mark.slow
 def test_multirun_submitit_local(tmp_path, data_root, single_run):
     sweep = tmp_path / "sweep"
-    proc = train("-m", *FAST, "optim.lr_w=0.01,0.05", "hydra/launcher=submitit_local",
+    proc = train("-m", *FAST, "optim.lr_c=0.001,0.01", "hydra/launcher=submitit_local",
                  "hydra.launcher.timeout_min=5", f"hydra.sweep.dir={sweep}", f"data.root={data_root}")
     check_sweep(sweep, proc)
 
@@ -153,3 +153,16 @@ def test_sweep_callback_respects_plots(tmp_path):
     SweepSummary().on_multirun_end(OmegaConf.create({"hydra": {"sweep": {"dir": str(tmp_path)}}, "plots": False}))
     assert "| 0 | optim.lr_w=0.1 | ok | 0.5000 |" in (tmp_path / "summary.md").read_text()
     assert not (tmp_path / "learning_curves.png").exists()
+
+
+def test_a_run_pointed_at_an_old_run_directory_moves_to_a_fresh_one(tmp_path):
+    run_dir, data = tmp_path / "run", tmp_path / "data"
+    first = train(*FAST, "plots=false", f"hydra.run.dir={run_dir}", f"data.root={data}")
+    assert first.returncode == 0, first.stderr
+    record = {p.name: p.read_bytes() for p in (run_dir / ".hydra").iterdir()}
+    model = (run_dir / "model.pt").read_bytes()
+    second = train(*FAST, "plots=false", "optim=adam", f"hydra.run.dir={run_dir}", f"data.root={data}")
+    assert second.returncode == 0, second.stderr
+    assert {p.name: p.read_bytes() for p in (run_dir / ".hydra").iterdir()} == record  # the old record is intact
+    assert (run_dir / "model.pt").read_bytes() == model
+    assert (tmp_path / "run-1" / "result.json").is_file()  # the new run went next to it

@@ -8,5 +8,7 @@ sweep:
 job:
   chdir: false
 callbacks:
+  fresh_run_dir:
+    _target_: fnn_torch.sweep.FreshRunDir
   sweep_summary:
     _target_: fnn_torch.sweep.SweepSummary

@@ -1,6 +1,7 @@
 # @package _global_
 # python train.py -m sweep=optuna [hydra.sweeper.n_trials=20]
-# Optuna (TPE) searches the three learning rates for the lowest validation objective.
+# Optuna (TPE) searches eta_c, eta_sigma and the ridge of the default hybrid learning (which solves w by
+# least squares, so eta_w has no effect there; with optim=adam search optim.lr_w too).
 defaults:
   - override /hydra/sweeper: optuna
 
@@ -13,6 +14,6 @@ hydra:
     sampler:
       seed: 0
     params:
-      optim.lr_w: tag(log, interval(0.001, 0.1))
+      optim.ridge: tag(log, interval(0.00001, 0.1))
       optim.lr_c: tag(log, interval(0.0001, 0.01))
       optim.lr_sigma: tag(log, interval(0.0001, 0.01))

@@ -62,6 +62,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--main-job", action="store_true", help="also time `python train.py` end to end")
     ap.add_argument("--out", default=None, help="output folder (default: a new folder under runs/bench)")
     args = ap.parse_args(argv)
+    if args.out and (Path(args.out) / "bench.json").exists():
+        raise SystemExit(f"{Path(args.out) / 'bench.json'} exists; choose another --out (nothing was overwritten)")
     r = {"machine": machine(), "sim": bench_sim(), "runtime": bench_runtime(), "training": bench_training()}
     if args.main_job:
         r["main_job"] = bench_main_job()

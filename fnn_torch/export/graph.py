@@ -65,7 +65,7 @@ class CompactController(nn.Module):
     def forward(self, sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor) -> torch.Tensor:
         big = self.range_m
         d = torch.where(torch.isnan(sonar), 0.0, sonar).clamp(0.0, big)  # NaN -> 0 m
-        v = torch.where(torch.isnan(speed), self.v_max, speed).clamp(self.v_min, self.v_max)
+        v = torch.where(torch.isfinite(speed), speed, self.v_max).clamp(self.v_min, self.v_max)  # as AUVController
         s_c = v * self.inv_omega + self.length_m  # (N, 1) eq. (7)
         u = torch.where(d < s_c, d / s_c, 1.0 + (d - s_c) / (big - s_c))  # (N, 5)
         a = torch.where(torch.isfinite(target_angle), target_angle, 0.0)

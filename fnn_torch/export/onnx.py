@@ -93,6 +93,7 @@ def parity_check(model: AUVController, onnx_bytes: bytes, batches=PARITY_BATCHES
         sonar[rng.random((n, 5)) < 0.05] = d
         target = rng.uniform(-400.0, 400.0, (n, 2)).astype(np.float32)
         speed = rng.uniform(-1.0, 1.2 * model.vehicle.max_speed_mps, (n, 1)).astype(np.float32)
+        speed[rng.random((n, 1)) < 0.05] = rng.choice([np.nan, np.inf, -np.inf])  # non-finite speeds too
         got = sess.run([OUTPUT], {"sonar": sonar, "target_angle": target, "speed": speed})[0]
         args = (torch.from_numpy(sonar), torch.from_numpy(target), torch.from_numpy(speed))
         with torch.no_grad():

@@ -65,6 +65,11 @@ class AUVController(nn.Module):
         self.vehicle, self.sonar = vehicle or VehicleParams(), sonar or SonarConfig()
         self.net_config = net or AUVNetConfig()
         v, n = self.vehicle, self.net_config
+        top = v.max_speed_mps / math.radians(v.max_heading_rate_dps) + v.length_m
+        if top >= 0.999 * self.sonar.range_m:
+            raise ValueError(f"AUVController: the limit distance at top speed S_c({v.max_speed_mps:g} m/s) = "
+                             f"{top:.1f} m reaches the sonar range D = {self.sonar.range_m:g} m; the I/O/D labels "
+                             f"need S_c < D (raise sonar.range_m or lower vehicle.max_speed_mps)")
         limits = {"heading": (-v.max_heading_change_deg, v.max_heading_change_deg),
                   "pitch": (-v.max_pitch_change_deg, v.max_pitch_change_deg),
                   "speed": (v.min_speed_mps, v.max_speed_mps)}

@@ -105,6 +105,8 @@ class OnnxController:
     def step(self, sonar, target_angle, speed) -> np.ndarray:
         """Command(s) for one vehicle (1-D inputs -> (3,)) or a batch ((N, 5), (N, 2), (N, 1) -> (N, 3))."""
         sonar = np.asarray(sonar)
+        if sonar.ndim not in (1, 2):
+            raise ValueError(f"sonar must have shape (5,) for one vehicle or (N, 5) for a batch, got {sonar.shape}")
         if sonar.ndim == 1:
             one = self._one
             for (name, width), value in zip(INPUTS, (sonar, target_angle, speed), strict=True):
