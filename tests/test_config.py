@@ -92,9 +92,10 @@ def test_hydra_output_dirs_and_sweep_callback():
     assert OmegaConf.to_container(hc, resolve=False)["sweep"]["dir"].startswith("runs/multirun/${now:")
     assert hc.job.chdir is False
     assert hc.callbacks.sweep_summary._target_ == "fnn_torch.sweep.SweepSummary"
+    assert hc.callbacks.fresh_run_dir._target_ == "fnn_torch.sweep.FreshRunDir"
     sweep = make_cfg(["sweep=optuna"], hydra_cfg=True).hydra.sweeper
     assert sweep.direction == "minimize"
-    assert set(sweep.params) == {"optim.lr_w", "optim.lr_c", "optim.lr_sigma"}
+    assert set(sweep.params) == {"optim.ridge", "optim.lr_c", "optim.lr_sigma"}  # what the default hybrid uses
 
 
 @pytest.mark.parametrize(("schema", "cls"), [
