@@ -8,7 +8,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from fnn_torch.evaluate import evaluate_controllers
 from fnn_torch.io import new_run_dir
 from fnn_torch.sim.scenarios import Scenario, make_scenarios
 from fnn_torch.sim.sonar import SonarConfig
@@ -18,6 +17,8 @@ from fnn_torch.sim.vehicle import VehicleParams
 def fly_baselines(scenarios: list[Scenario], out_dir: str | Path, vehicle: VehicleParams | None = None,
                   sonar: SonarConfig | None = None, seed: int = 0, plots: bool = True) -> dict:
     """Fly the reference controllers in every scenario; metrics.json, table.md and figures in ``out_dir``."""
+    from fnn_torch.evaluate import evaluate_controllers  # the app on top of the simulator, not part of it
+
     return evaluate_controllers({}, scenarios, out_dir, vehicle, sonar, seed=seed, plots=plots, baselines=True)
 
 
