@@ -19,11 +19,14 @@ register()
 def main(cfg: DictConfig) -> float:
     from hydra.core.hydra_config import HydraConfig
 
+    from fnn_torch.config import resumed_config
     from fnn_torch.training.pipeline import run
 
+    out, resume = HydraConfig.get().runtime.output_dir, bool(cfg.resume)
+    if resume:  # python train.py resume=<run dir>: the interrupted run's own config, into its own directory
+        out, cfg = cfg.resume, resumed_config(cfg.resume)
     job = build_job(cfg)  # every value and the rule base are checked here, before any work starts
-    out = HydraConfig.get().runtime.output_dir
-    result = run(job, out)
+    result = run(job, out, resume=resume)
     for name, s in result["eval"].items():
         print(f"{name:>9}: success {s['success_rate']:.0%}  collision {s['collision_rate']:.0%}")
     print(f"objective {result['objective']:.4f} ({result['seconds']:.0f} s); wrote {out}")

@@ -20,3 +20,4 @@ networks: [heading, pitch, speed]
 evaluate: true
 select_closed_loop: true
 plots: true
+resume: null

@@ -56,6 +56,7 @@ class TrainSchema:
     evaluate: bool = True  # fly the result through ``scenario`` after training
     select_closed_loop: bool = True  # keep the round (expert included) that flies best on the validation set
     plots: bool = True  # write figures (needs matplotlib)
+    resume: str | None = None  # a run directory interrupted before it finished: continue it with its own config
     vehicle: VehicleSchema = field(default_factory=VehicleSchema)  # type: ignore[valid-type]
     sonar: SonarSchema = field(default_factory=SonarSchema)  # type: ignore[valid-type]
     net: NetSchema = field(default_factory=NetSchema)  # type: ignore[valid-type]
@@ -89,6 +90,20 @@ def build(cfg) -> tuple[VehicleParams, SonarConfig, list]:
     sc = _plain(cfg.scenario)
     scenarios = make_scenarios(sc["name"], disturbance=sc.get("disturbance"), **sc.get("params", {}))
     return VehicleParams(**_plain(cfg.vehicle)), SonarConfig(**_plain(cfg.sonar)), scenarios
+
+
+def resumed_config(run_dir: str):
+    """The composed config an interrupted run was started with (its ``.hydra/config.yaml``), schema-checked."""
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    saved = Path(run_dir) / ".hydra" / "config.yaml"
+    if not saved.is_file():
+        raise FileNotFoundError(f"cannot resume {run_dir}: {saved} not found (is it a train.py run directory?)")
+    cfg = OmegaConf.merge(OmegaConf.structured(TrainSchema), OmegaConf.load(saved))
+    cfg.resume = None
+    return cfg
 
 
 def build_job(cfg):

@@ -39,3 +39,58 @@ def test_diverging_training_stops_with_a_clear_message_and_keeps_the_last_good_m
     assert payload["extra"]["kind"] == "diverged"
     assert all(torch.isfinite(p).all() for p in model.parameters())
     assert not (tmp_path / "model.pt").exists()
+
+
+def _train(*args, wait=True):
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "train.py", *args]
+    if wait:
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+@pytest.mark.slow
+def test_a_run_killed_with_sigkill_resumes_to_the_same_result(tmp_path):
+    import json
+    import os
+    import signal
+    import time
+
+    slow = ["experiment=smoke", "optim=adam", "optim.epochs=40", "optim.batch_size=32", "optim.patience=null",
+            "evaluate=false", "plots=false", f"data.root={tmp_path / 'data'}"]
+    whole = _train(*slow, f"hydra.run.dir={tmp_path / 'whole'}")
+    assert whole.returncode == 0, whole.stderr
+
+    killed = tmp_path / "killed"
+    proc = _train(*slow, f"hydra.run.dir={killed}", wait=False)
+    deadline = time.time() + 120
+    while not (killed / "progress.pt").exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.01)
+    os.kill(proc.pid, signal.SIGKILL)  # the first network is done, the others are not
+    proc.wait()
+    assert not (killed / "result.json").exists() and not (killed / "model.pt").exists()
+
+    resumed = _train(f"resume={killed}", f"hydra.run.dir={tmp_path / 'resume-log'}")
+    assert resumed.returncode == 0, resumed.stderr
+    assert "resuming" in resumed.stdout + resumed.stderr
+    a, _ = load_checkpoint(tmp_path / "whole" / "model.pt")
+    b, _ = load_checkpoint(killed / "model.pt")
+    for (name, pa), pb in zip(a.state_dict().items(), b.state_dict().values(), strict=True):
+        assert torch.equal(pa, pb), name
+    ra = json.loads((tmp_path / "whole" / "result.json").read_text())
+    rb = json.loads((killed / "result.json").read_text())
+    assert ra["objective"] == rb["objective"]
+    csv_a = (tmp_path / "whole" / "metrics.csv").read_text().splitlines()
+    csv_b = (killed / "metrics.csv").read_text().splitlines()
+    # each epoch logged once, with the same losses (round, network, epoch, train_loss, val_loss; not timings)
+    assert [r.split(",")[:5] for r in csv_a] == [r.split(",")[:5] for r in csv_b]
+
+
+def test_resume_refuses_a_finished_run_and_a_missing_one(tmp_path, data_root):
+    run(job(data_root), tmp_path / "done", log=lambda *_: None)
+    with pytest.raises(FileExistsError, match="nothing to resume"):
+        run(job(data_root), tmp_path / "done", log=lambda *_: None, resume=True)
+    with pytest.raises(FileNotFoundError, match="nothing to resume"):
+        run(job(data_root), tmp_path / "missing", log=lambda *_: None, resume=True)

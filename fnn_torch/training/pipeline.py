@@ -22,7 +22,7 @@ import torch
 
 from fnn_torch.data.store import Dataset, load_or_generate
 from fnn_torch.data.typical import TypicalConfig, balance, generate, label_rollouts, mirrored, typical_scenarios
-from fnn_torch.io import atomic_write_json, atomic_write_text
+from fnn_torch.io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from fnn_torch.models.auv import NETWORKS, AUVController, AUVNetConfig, TorchController
 from fnn_torch.sim.scenarios import Scenario
 from fnn_torch.sim.sonar import SonarConfig
@@ -105,12 +105,17 @@ def split_by_episode(ds: Dataset, val_fraction: float, seed: int) -> tuple[np.nd
 
 
 def train_networks(model: AUVController, ds: Dataset, job: TrainJob, round_: int, log_rows: list,
-                   progress: Progress, out: Path, spec: dict, expert: AUVController) -> dict:
-    """One round of ``fit`` for each network in ``job.networks``; appends per-epoch rows to ``log_rows``."""
+                   progress: Progress, out: Path, spec: dict, expert: AUVController, results: dict,
+                   after_each=lambda: None) -> dict:
+    """One round of ``fit`` for each network in ``job.networks`` not yet in ``results`` (resume).
+
+    Appends per-epoch rows to ``log_rows`` and calls ``after_each()`` when a network is done.
+    """
     train_mask, val_mask = split_by_episode(ds, job.val_fraction, job.seed + round_)
     feats = model.features(_tensor(ds.sonar), _tensor(ds.target_angle), _tensor(ds.speed))
-    results = {}
     for name in job.networks:
+        if name in results:
+            continue  # done before an interruption: its weights are already in the model
         col = NETWORKS[name][1]
         planes = np.isin(ds.plane, [PLANES.index(p) for p in TRAIN_PLANES[name]])
         tr, va = train_mask & planes, val_mask & planes
@@ -119,8 +124,10 @@ def train_networks(model: AUVController, ds: Dataset, job: TrainJob, round_: int
                              f"{TRAIN_PLANES[name]}; generate more data (data.worlds_per_kind)")
         x, y = feats[name], _tensor(ds.command[:, col])
 
-        def callback(rec, name=name):
-            log_rows.append({"round": round_, "network": name, **rec})
+        unit_rows: list = []  # kept only once the network is done, so a resumed run logs each epoch once
+
+        def callback(rec, name=name, unit_rows=unit_rows):
+            unit_rows.append({"round": round_, "network": name, **rec})
             progress.epoch(f"round {round_} {name}", rec, job.optim.epochs)
 
         t0 = time.perf_counter()
@@ -137,43 +144,70 @@ def train_networks(model: AUVController, ds: Dataset, job: TrainJob, round_: int
                          "train_samples": int(tr.sum()), "val_samples": int(va.sum()), "stop": r.stop_reason}
         progress.done(f"round {round_} {name}: val loss {r.initial_val_loss:.4g} -> {r.best_val_loss:.4g} "
                       f"({r.epochs_run} epochs, {results[name]['seconds']:.1f} s)")
+        log_rows.extend(unit_rows)
+        after_each()
     return results
 
 
-def run(job: TrainJob, out_dir: str | Path, log=print) -> dict:
-    """The whole main job; returns the result (also written to ``out_dir/result.json``)."""
+def run(job: TrainJob, out_dir: str | Path, log=print, resume: bool = False) -> dict:
+    """The whole main job; returns the result (also written to ``out_dir/result.json``).
+
+    With ``resume``, continues an interrupted run in ``out_dir`` from its ``progress.pt`` (written after
+    every network of every round): finished networks are not trained again, and because every step is
+    seeded the result equals that of an uninterrupted run.
+    """
     t_start = time.perf_counter()
     out = Path(out_dir)
+    state = _load_progress(out) if resume else None
     taken = [n for n in ("expert.pt", "model.pt", "result.json", "controller.onnx") if (out / n).exists()]
-    if taken:
+    if taken and not resume:
         raise FileExistsError(f"{out} already holds another run's {taken}; choose a new run directory "
-                              f"(nothing was overwritten)")
+                              f"(nothing was overwritten), or resume it")
+    if resume and (out / "result.json").exists():
+        raise FileExistsError(f"{out} has finished (result.json exists): nothing to resume")
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(job.seed)
     spec = model_spec(job.vehicle, job.sonar, job.net, job.rule_base)
     model = build_model(spec)  # parses the rule bases: a bad rule fails here, before any work
     expert = copy.deepcopy(model)
-    save_checkpoint(out / "expert.pt", expert, spec, {"kind": "expert"})
+    if not (out / "expert.pt").exists():
+        save_checkpoint(out / "expert.pt", expert, spec, {"kind": "expert"})
 
     data_spec = {"typical": job.data.to_dict(), "vehicle": dataclasses.asdict(job.vehicle),
                  "sonar": dataclasses.asdict(job.sonar)}
     ds, data_dir = load_or_generate(data_spec, lambda: generate(job.data, job.vehicle, job.sonar), job.data_root, log)
 
-    progress, rows, rounds = Progress(), [], []
-    candidates = [("expert", copy.deepcopy(model.state_dict()))]
-    rounds.append(train_networks(model, ds, job, 0, rows, progress, out, spec, expert))
-    candidates.append(("round 0", copy.deepcopy(model.state_dict())))
-    for k in range(1, job.dagger_rounds + 1):
-        worlds = typical_scenarios(dataclasses.replace(job.data, seed=job.data.seed + 1000 * k))
-        visited = label_rollouts(worlds, job.vehicle, job.sonar, seed=job.seed + 1000 * k,
-                                 policy=TorchController(model))
-        visited = balance(visited, job.sonar.range_m, job.data.open_water_fraction,
-                          np.random.default_rng(job.seed + k))
-        visited = mirrored(visited) if job.data.mirror else visited
-        ds = ds.concat(Dataset.from_arrays(visited))
-        log(f"dagger round {k}: {len(visited['sonar'])} states visited by the trained controller, {len(ds)} in all")
-        rounds.append(train_networks(model, ds, job, k, rows, progress, out, spec, expert))
+    progress = Progress()
+    rows = state["rows"] if state else []
+    rounds = state["rounds"] if state else []
+    candidates = state["candidates"] if state else [("expert", copy.deepcopy(model.state_dict()))]
+    if state:
+        model.load_state_dict(state["state_dict"])
+        log(f"resuming {out}: {sum(len(r) for r in rounds)} network(s) of {len(rounds)} round(s) already trained")
+
+    def save_progress() -> None:
+        _save_progress(out, model, rows, rounds, candidates)
+
+    for k in range(job.dagger_rounds + 1):
+        if k > 0:  # DAgger: the controller as it was after round k - 1 flies new worlds (rebuilt on resume)
+            flown = copy.deepcopy(model)
+            flown.load_state_dict(candidates[k][1])
+            worlds = typical_scenarios(dataclasses.replace(job.data, seed=job.data.seed + 1000 * k))
+            visited = label_rollouts(worlds, job.vehicle, job.sonar, seed=job.seed + 1000 * k,
+                                     policy=TorchController(flown))
+            visited = balance(visited, job.sonar.range_m, job.data.open_water_fraction,
+                              np.random.default_rng(job.seed + k))
+            visited = mirrored(visited) if job.data.mirror else visited
+            ds = ds.concat(Dataset.from_arrays(visited))
+            log(f"dagger round {k}: {len(visited['sonar'])} states visited by the trained controller, "
+                f"{len(ds)} in all")
+        if len(candidates) > k + 1:
+            continue  # round k finished before an interruption
+        if len(rounds) <= k:
+            rounds.append({})
+        train_networks(model, ds, job, k, rows, progress, out, spec, expert, rounds[k], save_progress)
         candidates.append((f"round {k}", copy.deepcopy(model.state_dict())))
+        save_progress()
     selection = (select(model, candidates, job, log) if job.select_closed_loop
                  else {"networks": dict.fromkeys(NETWORKS, candidates[-1][0])})
     save_checkpoint(out / "model.pt", model, spec, {"kind": "trained", "rounds": rounds, "selection": selection})
@@ -196,7 +230,7 @@ def run(job: TrainJob, out_dir: str | Path, log=print) -> dict:
     from fnn_torch.export.onnx import export_controller
     from fnn_torch.runtime import OnnxController
 
-    exported = {name: export_controller(m, out / f"{name}.onnx", run=str(out))
+    exported = {name: export_controller(m, out / f"{name}.onnx", run=str(out), overwrite=resume)
                 for name, m in (("controller", model), ("expert", expert))}
     log(f"exported {exported['controller']['path']} ({exported['controller']['nodes']} nodes, parity "
         f"{exported['controller']['parity']})")
@@ -253,6 +287,29 @@ def select(model: AUVController, candidates: list, job: TrainJob, log=print) -> 
     model.load_state_dict(state)
     log(f"selected: {parts}")
     return {"networks": parts, "score": best_score, "scores": scores, "scenarios": [s.name for s in scenarios]}
+
+
+PROGRESS = "progress.pt"
+
+
+def _save_progress(out: Path, model, rows, rounds, candidates) -> None:
+    buf = io.BytesIO()
+    torch.save({"format": "fnn_torch.progress/1", "state_dict": model.state_dict(), "rows": rows, "rounds": rounds,
+                "candidates": candidates}, buf)
+    atomic_write_bytes(out / PROGRESS, buf.getvalue())
+
+
+def _load_progress(out: Path) -> dict | None:
+    """The saved progress of an interrupted run in ``out`` (None if it stopped before the first network)."""
+    if not out.is_dir():
+        raise FileNotFoundError(f"nothing to resume: {out} does not exist")
+    path = out / PROGRESS
+    if not path.is_file():
+        return None
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    if not isinstance(state, dict) or state.get("format") != "fnn_torch.progress/1":
+        raise ValueError(f"{path} is not an fnn_torch progress file")
+    return state
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
