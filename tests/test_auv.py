@@ -18,6 +18,7 @@ from fnn_torch.rules import RuleError, parse_rule_bases
 from fnn_torch.sim.vehicle import VehicleParams
 
 EXPERT = Path(__file__).resolve().parents[1] / "configs" / "rule_base" / "expert.yaml"
+EXPERT_MODEL = AUVController(parse_rule_bases(yaml.safe_load(EXPERT.read_text()), ("heading", "pitch", "speed")))
 D = 50.0  # default sonar range, m
 S_C_TOP = 4.0 / math.radians(10.0) + 3.0  # S_c at 4 m/s: V / omega_max + l = 25.918 m
 ANGLE_CENTRES = (-90.0, -30.0, -10.0, 0.0, 10.0, 30.0, 90.0)  # NB .. PB (configs/net/default.yaml)
@@ -311,3 +312,14 @@ def test_mf_count_mismatch(spec):
         AUVController(rbs, net=net)
     with pytest.raises(ValueError, match="distance_centres and distance_sigmas need the same number"):
         AUVNetConfig(distance_centres=(0.3, 2.0))
+
+
+@given(st.lists(st.floats(0.0, 50.0), min_size=5, max_size=5), st.floats(0.0, 1.0),
+       st.floats(-180.0, 180.0), st.floats(0.0, 4.0))
+def test_a_closer_forward_obstacle_never_raises_the_expert_speed(sonar, closer, t_h, speed):
+    model = EXPERT_MODEL
+    near = list(sonar)
+    near[2] = sonar[2] * closer
+    with torch.no_grad():
+        v = model(torch.tensor([sonar, near]), torch.tensor([[t_h, 0.0]] * 2), torch.tensor([[speed]] * 2))[:, 2]
+    assert v[1] <= v[0] + 1e-4
