@@ -39,14 +39,6 @@ def tiny_data() -> TypicalConfig:
     return TypicalConfig(**{**d, "kinds": tuple(d["kinds"])})
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    prev = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(prev)
-
-
 @pytest.fixture(scope="module")
 def base_job(tmp_path_factory) -> TrainJob:
     return TrainJob(

@@ -65,7 +65,8 @@ def _one_node_model(path: Path) -> Path:
     return path
 
 
-def _best_per_call(fn, n_calls: int, repeats: int = 5) -> float:
+def best_per_call(fn, n_calls: int, repeats: int = 5) -> float:
+    """Best seconds per call of ``fn`` over ``repeats`` timed loops of ``n_calls``."""
     best = np.inf
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -108,14 +109,14 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
     s1, t1, v1 = np.full(5, 30.0, np.float32), np.zeros(2, np.float32), np.array([3.0], np.float32)
     feeds1 = {"sonar": s1[None], "target_angle": t1[None], "speed": v1[None]}
     lat = {
-        "onnx_controller_step_us": 1e6 * _best_per_call(lambda: ctrl.step(s1, t1, v1), 2000),
-        "one_node_onnx_us": 1e6 * _best_per_call(lambda: floor.run(["command"], feeds1), 2000),
+        "onnx_controller_step_us": 1e6 * best_per_call(lambda: ctrl.step(s1, t1, v1), 2000),
+        "one_node_onnx_us": 1e6 * best_per_call(lambda: floor.run(["command"], feeds1), 2000),
     }
     if model is not None:
         torch.set_num_threads(1)
         ts = [torch.from_numpy(a[None]) for a in (s1, t1, v1)]
         with torch.no_grad():
-            lat["torch_eager_us"] = 1e6 * _best_per_call(lambda: model(*ts), 300)
+            lat["torch_eager_us"] = 1e6 * best_per_call(lambda: model(*ts), 300)
     lat["ratio_step_to_one_node"] = lat["onnx_controller_step_us"] / lat["one_node_onnx_us"]
     ref = NumpyController(CompactController(model)) if model is not None else None
     batched = OnnxController.load(onnx_path, threads=os.cpu_count() or 1)  # throughput: every core
@@ -126,9 +127,9 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
         t = rng.uniform(-180, 180, (n, 2)).astype(np.float32)
         v = rng.uniform(0, 4, (n, 1)).astype(np.float32)
         calls = max(3, 20000 // n)
-        row = {"ort_per_s": n / _best_per_call(lambda s=s, t=t, v=v: batched.step(s, t, v), calls, 3)}
+        row = {"ort_per_s": n / best_per_call(lambda s=s, t=t, v=v: batched.step(s, t, v), calls, 3)}
         if ref is not None:
-            row["numpy_per_s"] = n / _best_per_call(lambda s=s, t=t, v=v: ref(s, t, v), calls, 3)
+            row["numpy_per_s"] = n / best_per_call(lambda s=s, t=t, v=v: ref(s, t, v), calls, 3)
             row["ratio"] = row["ort_per_s"] / row["numpy_per_s"]
             row["max_abs_diff"] = float(np.abs(batched.step(s, t, v) - ref(s, t, v)).max())
         tput[str(n)] = row

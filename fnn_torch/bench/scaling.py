@@ -17,16 +17,6 @@ RULE_GRIDS = ((3, 3, 3, 3), (4, 4, 4, 4), (3, 3, 3, 3, 3), (4, 4, 4, 4, 4), (5, 
 OBSTACLES = (1, 3, 10, 30, 100)
 
 
-def _per_call(fn, n: int, repeats: int = 3) -> float:
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / n)
-    return best
-
-
 def bench_rules() -> list[dict]:
     """A zero-order FuzzyNeuralNetwork per grid, exported to ONNX and run by onnxruntime."""
     import warnings
@@ -34,6 +24,7 @@ def bench_rules() -> list[dict]:
     import onnxruntime as ort
     import torch
 
+    from fnn_torch.bench.runtime import best_per_call
     from fnn_torch.models import FuzzyNeuralNetwork
 
     rows = []
@@ -50,8 +41,8 @@ def bench_rules() -> list[dict]:
         sess = ort.InferenceSession(data, opts, providers=["CPUExecutionProvider"])
         x1 = np.random.default_rng(0).random((1, len(grid)), dtype=np.float32)
         xb = np.random.default_rng(1).random((1024, len(grid)), dtype=np.float32)
-        lat = _per_call(lambda x1=x1, sess=sess: sess.run(None, {"x": x1}), 2000)
-        tput = 1024 / _per_call(lambda xb=xb, sess=sess: sess.run(None, {"x": xb}), 30)
+        lat = best_per_call(lambda x1=x1, sess=sess: sess.run(None, {"x": x1}), 2000, 3)
+        tput = 1024 / best_per_call(lambda xb=xb, sess=sess: sess.run(None, {"x": xb}), 30, 3)
         rows.append({"rules": net.n_rules, "inputs": len(grid), "mfs": grid[0], "latency_us": 1e6 * lat,
                      "batch1024_per_s": tput, "onnx_bytes": len(data)})
     return rows

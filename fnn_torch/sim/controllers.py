@@ -14,14 +14,8 @@ import numpy as np
 from fnn_torch.sim import planner
 from fnn_torch.sim.episode import SimContext, plane_cost
 from fnn_torch.sim.guidance import wrap_deg
-from fnn_torch.sim.sonar import SonarConfig, beam_directions, body_axes
+from fnn_torch.sim.sonar import SonarConfig, beam_body_vectors, beam_directions, body_axes
 from fnn_torch.sim.vehicle import VehicleParams, VehicleState
-
-
-def beam_body_vectors(theta_deg: float) -> np.ndarray:
-    """(5, 3) unit vectors of S1..S5 in the body frame (forward, left, up)."""
-    c, s = np.cos(np.deg2rad(theta_deg)), np.sin(np.deg2rad(theta_deg))
-    return np.array([[c, s, 0.0], [c, -s, 0.0], [1.0, 0.0, 0.0], [c, 0.0, s], [c, 0.0, -s]])
 
 
 def _validated(sonar, target_angle, speed, range_m: float = 50.0):

@@ -278,6 +278,6 @@ def make_scenarios(name: str, disturbance: dict | Disturbance | None = None, **p
                                              for k, v in dict(disturbance).items()})
             except TypeError as err:
                 raise ValueError(f"scenario {name!r}: bad disturbance {dict(disturbance)}: {err}") from None
-        by_name = {s.with_disturbance(disturbance).name: s.with_disturbance(disturbance) for s in scenarios}
-        scenarios = list(by_name.values())  # a suite's calm and disturbed variants become one
+        disturbed = (s.with_disturbance(disturbance) for s in scenarios)
+        scenarios = list({s.name: s for s in disturbed}.values())  # a suite's calm and disturbed variants become one
     return scenarios

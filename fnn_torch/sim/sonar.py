@@ -72,14 +72,18 @@ def body_axes(heading, pitch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return forward, left, up
 
 
-def beam_directions(heading, pitch, side_angle_deg: float) -> np.ndarray:
-    """Unit vectors of S1..S5 and the altimeter, (N, 6, 3), in the world frame."""
-    forward, left, up = body_axes(heading, pitch)
+def beam_body_vectors(side_angle_deg: float) -> np.ndarray:
+    """(5, 3) unit vectors of S1..S5 in the body frame (forward, left, up): the layout table above."""
     c, s = np.cos(np.deg2rad(side_angle_deg)), np.sin(np.deg2rad(side_angle_deg))
-    return np.stack(
-        [c * forward + s * left, c * forward - s * left, forward, c * forward + s * up, c * forward - s * up, -up],
-        axis=1,
-    )
+    return np.array([[c, s, 0.0], [c, -s, 0.0], [1.0, 0.0, 0.0], [c, 0.0, s], [c, 0.0, -s]])
+
+
+def beam_directions(heading, pitch, side_angle_deg: float) -> np.ndarray:
+    """Unit vectors of S1..S5 and the altimeter (body down), (N, 6, 3), in the world frame."""
+    forward, left, up = body_axes(heading, pitch)
+    axes = np.stack([forward, left, up], axis=1)  # (N, 3, 3): rows are the body axes in the world frame
+    sonars = np.einsum("bk,nkj->nbj", beam_body_vectors(side_angle_deg), axes)  # (N, 5, 3)
+    return np.concatenate([sonars, -up[:, None, :]], axis=1)
 
 
 def _cone(axes: np.ndarray, half_angle_deg: float, n_rays: int) -> np.ndarray:
