@@ -19,5 +19,6 @@ seed: 0
 networks: [heading, pitch, speed]
 evaluate: true
 select_closed_loop: true
+sonar_hold: 2  # periods a lost echo is held when the networks fly (fnn_torch.runtime.SonarHold); 0 = off
 plots: true
 resume: null

@@ -55,6 +55,7 @@ class TrainSchema:
     networks: list[str] = field(default_factory=lambda: ["heading", "pitch", "speed"])  # the ones to train
     evaluate: bool = True  # fly the result through ``scenario`` after training
     select_closed_loop: bool = True  # keep the round (expert included) that flies best on the validation set
+    sonar_hold: int = 2  # periods a lost echo is held (runtime.SonarHold) when flying the networks; 0 = off
     plots: bool = True  # write figures (needs matplotlib)
     resume: str | None = None  # a run directory interrupted before it finished: continue it with its own config
     vehicle: VehicleSchema = field(default_factory=VehicleSchema)  # type: ignore[valid-type]
@@ -133,5 +134,5 @@ def _job(cfg, vehicle, sonar, scenarios, data, extra):
         optim=FitConfig(**_plain(cfg.optim)), data=TypicalConfig(**_tuples(data)),
         dagger_rounds=extra["dagger_rounds"], val_fraction=extra["val_fraction"], data_root=extra["root"],
         networks=tuple(cfg.networks), eval_scenarios=tuple(scenarios) if cfg.evaluate else (), seed=cfg.seed,
-        plots=cfg.plots, select_closed_loop=cfg.select_closed_loop,
+        plots=cfg.plots, select_closed_loop=cfg.select_closed_loop, sonar_hold=cfg.sonar_hold,
     )

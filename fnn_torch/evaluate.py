@@ -68,8 +68,8 @@ def paper_figures(runs: dict, out_dir: Path, controllers: dict) -> None:
                          "horizontal plane: speed V and heading angle against time (Figs. 10-11)")
     if "paper_free" in names:
         plot_3d(shown, names.index("paper_free"), out_dir / "trajectory_3d_paper_free.png")
-    for name, ctrl in controllers.items():
-        plot_control_surfaces(ctrl, out_dir / f"control_surfaces_{name}.png")
+    for name, ctrl in controllers.items():  # the stateless map: a SonarHold would carry echoes across panels
+        plot_control_surfaces(getattr(ctrl, "unwrapped", ctrl), out_dir / f"control_surfaces_{name}.png")
 
 
 def main(argv=None) -> None:
@@ -77,7 +77,7 @@ def main(argv=None) -> None:
     import argparse
 
     from fnn_torch.io import new_run_dir
-    from fnn_torch.runtime import OnnxController
+    from fnn_torch.runtime import HeldController, OnnxController
     from fnn_torch.sim.scenarios import make_scenarios
 
     ap = argparse.ArgumentParser(description="Fly an ONNX controller through scenarios next to the baselines.")
@@ -86,10 +86,15 @@ def main(argv=None) -> None:
     ap.add_argument("--scenario", default="suite", help="a scenarios.make_scenarios name (default: suite)")
     ap.add_argument("--out", default="runs/eval", help="parent folder; a new dated folder is made inside")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--hold", type=int, default=2, metavar="N",
+                    help="hold a lost sonar echo for up to N control periods (runtime.SonarHold; 0 = off; "
+                    "default 2, as python train.py flies it)")
     ap.add_argument("--no-plots", action="store_true")
     ap.add_argument("--faults", action="store_true", help="also sweep sonar noise, dropouts, spurious echoes, "
                     "current and latency (faults.md / faults.png)")
     args = ap.parse_args(argv)
+    if args.hold < 0:
+        ap.error(f"--hold must be >= 0 control periods, got {args.hold}")
     ctrl = OnnxController.load(args.onnx)
     m = ctrl.metadata
     vehicle = VehicleParams(max_speed_mps=m.max_speed_mps, max_accel_mps2=m.max_accel_mps2,
@@ -97,7 +102,8 @@ def main(argv=None) -> None:
                             max_pitch_rate_dps=m.max_pitch_change_deg / m.control_period_s,
                             max_pitch_deg=m.max_pitch_deg, length_m=m.vehicle_length_m, dt_s=m.control_period_s)
     sonar = SonarConfig(range_m=m.sonar_range_m, side_angle_deg=m.sonar_side_angle_deg)
-    controllers = {"onnx": ctrl} | ({"expert": OnnxController.load(args.expert)} if args.expert else {})
+    raw = {"onnx": ctrl} | ({"expert": OnnxController.load(args.expert)} if args.expert else {})
+    controllers = {name: HeldController.wrap(c, args.hold) for name, c in raw.items()}
     scenarios = make_scenarios(args.scenario)  # a bad name fails here, before any folder is made
     out = new_run_dir(args.out)
     summary = evaluate_controllers(controllers, scenarios, out, vehicle, sonar, seed=args.seed,
@@ -108,8 +114,9 @@ def main(argv=None) -> None:
         from fnn_torch.faults import fault_sweep, write_report
         from fnn_torch.sim.controllers import PotentialField
 
-        rows = fault_sweep(controllers | {"apf": PotentialField(vehicle, sonar)}, vehicle=vehicle, sonar=sonar,
-                           seed=args.seed)
+        unheld = {"onnx, no hold": ctrl} if args.hold else {}
+        rows = fault_sweep(controllers | unheld | {"apf": PotentialField(vehicle, sonar)}, vehicle=vehicle,
+                           sonar=sonar, seed=args.seed)
         print(f"fault sweep: {write_report(rows, out, plots=not args.no_plots)}")
     print(f"wrote {out}")
 

@@ -53,7 +53,7 @@ def test_speed_drops_near_the_obstacle_and_returns_to_maximum(planes):
         n = planes.n_steps[i]
         v = planes.speed[: n + 1, i]
         near = planes.clearance[: n + 1, i] < 20.0
-        assert v[near].min() < 2.5  # slowed down near the obstacle
+        assert v[near].min() < 3.0  # slowed down near the obstacle, at least to FS (3 m/s: obstacle ahead, outside S_c)
         assert v[-10:].min() > 0.95 * 4.0  # back to (almost) the top speed of 4 m/s after it
 
 

@@ -68,7 +68,8 @@ def test_expert_levels_are_the_papers(expert):
     ({"S1": "I", "S2": "O", "S3": "I", "T_H": "ZO"}, "TRR", 3),
     ({"S1": "I", "S2": "I", "S3": "I", "T_H": "NB"}, "TLL", 1),
     ({"S1": "O", "S2": "D", "S3": "I", "T_H": "PB"}, "TRR", 5),  # open on the right: turn right
-    ({"S1": "O", "S2": "O", "S3": "I", "T_H": "NS"}, "TRR", 6),  # goal on the right
+    ({"S1": "O", "S2": "O", "S3": "I", "T_H": "NM"}, "TRR", 6),  # goal well to the right
+    ({"S1": "O", "S2": "O", "S3": "I", "T_H": "NS"}, "TLL", 7),  # goal nearly ahead: the default side
     ({"S1": "I", "S2": "D", "S3": "D", "T_H": "PB"}, "TR", 9),  # close on the left only: veer right
     ({"S1": "O", "S2": "D", "S3": "D", "T_H": "PM"}, "TF", 17),  # obstacle on the goal's side: hold
     ({"S1": "D", "S2": "D", "S3": "D", "T_H": "ZO"}, "TF", 21),  # open water, goal ahead
@@ -105,15 +106,17 @@ def test_describe_and_consequent(expert):
 def test_heading_table_is_mirror_symmetric_except_for_tie_breaks(expert):
     """Mirroring (swap S1/S2, T_H -> -T_H) negates H, except where the situation is its own mirror image.
 
-    A situation symmetric about the track (S1 == S2 and T_H is ZO, or every beam inside S_c) must pick a
-    side; the expert rules pick the left. Those 11 cells are the only exceptions.
+    A situation symmetric about the track must pick a side, and the expert rules pick the left: every beam
+    inside S_c, or S1 == S2 with an obstacle ahead and the goal near the nose (NS, ZO, PS: turning towards a
+    goal only slightly off the nose would flip the choice, see expert.yaml). Those 19 cells are the only
+    exceptions.
     """
     rb = expert["heading"]
     values = np.array([rb.levels[n] for n in rb.level_names])[rb.table]  # (3, 3, 3, 7)
     mirror = values.transpose(1, 0, 2, 3)[:, :, :, ::-1]
     bad = {tuple(int(i) for i in idx) for idx in np.argwhere(mirror != -values)}
-    zo = rb.labels[3].index("ZO")
-    tie_breaks = {(0, 0, 0, t) for t in range(7)} | {(s, s, s3, zo) for s in (1, 2) for s3 in (0, 1)}
+    near = [rb.labels[3].index(n) for n in ("NS", "ZO", "PS")]
+    tie_breaks = {(0, 0, 0, t) for t in range(7)} | {(s, s, s3, t) for s in (1, 2) for s3 in (0, 1) for t in near}
     assert bad == tie_breaks
     assert all(values[idx] > 0 for idx in bad)  # each tie is broken to the left
 

@@ -16,22 +16,25 @@ heading:
   output: H
   levels: {TLL: 10.0, TL: 5.0, TF: 0.0, TR: -5.0, TRR: -10.0}
   rules:
-    # danger ahead: turn hard towards the open side, else towards the goal, else left
+    # danger ahead: turn hard towards the open side, else towards the goal if it is well off the nose, else left.
+    # (Not "if the goal is on the right at all": turning towards the goal brings it back to ZO, where the
+    # rule flips, so H would settle at 0 with the nose on the obstacle whenever a current holds the goal
+    # a few degrees off. Measured: with NS included the expert collided in 19 of 114 combined-fault flights.)
     - S3 is I and S1 is I and S2 is I -> TLL
     - S3 is I and S2 is I -> TLL
     - S3 is I and S1 is I -> TRR
     - S3 is I and S1 is D and S2 is O -> TLL
     - S3 is I and S2 is D and S1 is O -> TRR
-    - S3 is I and T_H is NB|NM|NS -> TRR
+    - S3 is I and T_H is NB|NM -> TRR
     - S3 is I -> TLL
     # close on one side only: veer away from it
     - S1 is I and S2 is I -> TF
     - S1 is I -> TR
     - S2 is I -> TL
-    # obstacle ahead beyond S_c: begin avoiding, towards the open side or the goal's side
-    - S3 is O and S1 is O and S2 is O and T_H is NB|NM|NS -> TR
+    # obstacle ahead beyond S_c: begin avoiding, towards the open side or the goal's side (if well off the nose)
+    - S3 is O and S1 is O and S2 is O and T_H is NB|NM -> TR
     - S3 is O and S1 is O and S2 is O -> TL
-    - S3 is O and S1 is D and S2 is D and T_H is NB|NM|NS -> TR
+    - S3 is O and S1 is D and S2 is D and T_H is NB|NM -> TR
     - S3 is O and S1 is D and S2 is D -> TL
     - S3 is O and S1 is D -> TL
     - S3 is O and S2 is D -> TR

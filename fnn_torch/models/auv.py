@@ -45,6 +45,7 @@ class AUVNetConfig:
     angle_centres: tuple[float, ...] = (-90.0, -30.0, -10.0, 0.0, 10.0, 30.0, 90.0)  # NB .. PB, degrees
     angle_sigmas: tuple[float, ...] = (40.0, 12.0, 6.0, 5.0, 6.0, 12.0, 40.0)
     order: int = 0  # 0: the paper's consequent weights; 1: first-order TSK consequents
+    monotone_speed: bool = True  # train V so that a closer obstacle on any sonar never raises it (order 0 only)
 
     def __post_init__(self) -> None:
         for c, s, what in ((self.distance_centres, self.distance_sigmas, "distance"),
@@ -54,6 +55,9 @@ class AUVNetConfig:
                                  f"of MFs, got {len(c)} and {len(s)}")
             if any(not math.isfinite(x) for x in (*c, *s)) or any(x <= 0 for x in s):
                 raise ValueError(f"AUVNetConfig: {what} MFs need finite centres and widths > 0")
+        if self.monotone_speed and self.order != 0:
+            raise ValueError(f"AUVNetConfig: monotone_speed needs order 0 (got order={self.order}); first-order "
+                             "consequents cannot guarantee it, so set monotone_speed=false with order=1")
 
 
 class AUVController(nn.Module):
@@ -86,6 +90,7 @@ class AUVController(nn.Module):
                 order=n.order,
                 centres=tuple(n.angle_centres if i in angle else n.distance_centres for i in inputs),
                 sigmas=tuple(n.angle_sigmas if i in angle else n.distance_sigmas for i in inputs),
+                monotone=(1,) * len(inputs) if name == "speed" and n.monotone_speed else None,
             )
             fnn = FuzzyNeuralNetwork(cfg)
             with torch.no_grad():  # the expert rules become the consequents: the untrained net is a controller
@@ -125,6 +130,7 @@ class AUVController(nn.Module):
 
     def features(self, sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor) -> dict:
         """Inputs of each network: {'heading': (N, 4), 'pitch': (N, 4), 'speed': (N, 5)}."""
+        _check_shapes(sonar, target_angle, speed)
         u = self.distance_features(sonar, speed)  # (N, 5)
         ang = self.wrap(target_angle)  # (N, 2)
         out = {}
@@ -137,6 +143,16 @@ class AUVController(nn.Module):
         feats = self.features(sonar, target_angle, speed)
         raw = torch.cat([self.nets[name](feats[name]) for name in NETWORKS], dim=1)  # (N, 3)
         return torch.minimum(torch.maximum(raw, self.lo), self.hi)
+
+
+def _check_shapes(sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor) -> None:
+    """(N, 5), (N, 2), (N, 1) or a clear error (a (N,) speed would broadcast silently against (N, 5))."""
+    if torch.jit.is_tracing():  # ONNX export: the sizes are symbolic there, and the inputs are ours
+        return
+    n = sonar.shape[0] if sonar.ndim == 2 else "N"
+    for name, x, width in (("sonar", sonar, 5), ("target_angle", target_angle, 2), ("speed", speed, 1)):
+        if tuple(x.shape) != (n, width):
+            raise ValueError(f"AUVController: {name} must have shape ({n}, {width}), got {tuple(x.shape)}")
 
 
 def _check_rule_base(name, rb: RuleBase, inputs, net: AUVNetConfig, limits) -> None:

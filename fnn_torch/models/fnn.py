@@ -51,6 +51,9 @@ class FNNConfig:
     clamp_widths: float = 10.0  # inputs are clamped to [lo - k*width, hi + k*width]: finite in, finite out
     centres: tuple[tuple[float, ...], ...] | None = None  # initial c per input; None: evenly over the range
     sigmas: tuple[tuple[float, ...], ...] | None = None  # initial sigma per input; None: neighbours cross at 0.5
+    # per input: +1 the output never falls as the input grows (on its range), -1 never rises, 0 free; None: free.
+    # Enforced in training by ``FuzzyNeuralNetwork.project_`` (zero-order, full grid only).
+    monotone: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         # Lists (YAML, OmegaConf) become tuples so the config stays hashable and immutable.
@@ -98,6 +101,21 @@ class FNNConfig:
         for name in ("centres", "sigmas"):
             if getattr(self, name) is not None:
                 self._check_per_mf(name)
+        if self.monotone is not None:
+            self._check_monotone(n_mfs)
+
+    def _check_monotone(self, n_mfs: tuple[int, ...]) -> None:
+        mono = tuple(self.monotone)
+        if len(mono) != len(n_mfs) or any(not _is_int(s) or s not in (-1, 0, 1) for s in mono):
+            raise ValueError(f"FNNConfig: monotone needs one of -1, 0, +1 per input ({len(n_mfs)}), got {mono!r}")
+        if any(mono) and (self.order != 0 or self.rules is not None):
+            raise ValueError("FNNConfig: monotone needs order 0 (Sugeno) and the full rule grid (rules=None); "
+                             f"got order={self.order}, {'explicit' if self.rules is not None else 'grid'} rules")
+        for i, s in enumerate(mono):
+            c = self.initial_centres()[i]
+            if s and any(b <= a for a, b in zip(c, c[1:], strict=False)):
+                raise ValueError(f"FNNConfig: monotone input {i} needs strictly increasing centres, got {c}")
+        object.__setattr__(self, "monotone", mono)
 
     def _check_rules(self, n_mfs: tuple[int, ...]) -> None:
         rules = tuple(tuple(r) for r in self.rules)
@@ -227,6 +245,59 @@ class FuzzyNeuralNetwork(nn.Module):
     def param_groups(self) -> dict[str, list[nn.Parameter]]:
         """Parameters by the learning rate that drives them: eta_w (eq. 10), eta_c (eq. 11), eta_sigma (eq. 12)."""
         return {"w": [self.consequent.w], "c": [self.membership.c], "sigma": [self.membership.sigma_raw]}
+
+    # --- the monotone constraint (config.monotone) ---------------------------------------------------------
+    @torch.no_grad()
+    def monotone_violation(self) -> float:
+        """How far the parameters are from guaranteeing ``config.monotone`` (0.0: guaranteed).
+
+        The guarantee: with product firing over the full grid, the normalised firing strengths factor into
+        one distribution over MFs per input, and the output is the mean of w under them. It is monotone in
+        input i if w is monotone along i's MF axis and the MFs of i have a monotone likelihood ratio on the
+        input's range: d/dx log(mu_{j+1} / mu_j) = 2 (x - c_j) / sigma_j^2 - 2 (x - c_{j+1}) / sigma_{j+1}^2 >= 0,
+        a line in x, so checked at both ends of the range. Returns the largest shortfall of either kind.
+        """
+        worst = 0.0
+        for i, s in enumerate(self.config.monotone or ()):
+            if s:
+                worst = max(worst, float(self._mlr_shortfall(i).max()))
+                w = self._w_grid().movedim(i, 0) * s
+                worst = max(worst, float((w[:-1] - w[1:]).clamp(min=0).max()) if len(w) > 1 else 0.0)
+        return worst
+
+    def _w_grid(self) -> torch.Tensor:
+        return self.consequent.w.reshape(*self.config.n_mfs, self.n_out)
+
+    def _mlr_shortfall(self, i: int) -> torch.Tensor:
+        """(2, m - 1): how much each adjacent MF pair of input i misses the likelihood-ratio order at lo, hi."""
+        m, s = self.config.n_mfs[i], self.config.monotone[i]
+        c, sig = self.membership.c[i, :m], self.membership.sigma[i, :m]
+        ends = torch.tensor(self.config.ranges[i], dtype=c.dtype)[:, None]  # (2, 1)
+        slope = (ends - c) / sig**2  # (2, m): the derivative of log mu_j is -2 slope
+        return (s * (slope[:, 1:] - slope[:, :-1])).clamp(min=0)
+
+    @torch.no_grad()
+    def project_(self, previous: dict[str, torch.Tensor] | None = None) -> None:
+        """Make the parameters satisfy ``config.monotone`` again (after an optimiser step or a w solve).
+
+        w is replaced by its largest monotone minorant (a running minimum along each constrained MF axis, so
+        an output is only ever lowered, never raised); the MFs of an input whose step broke the
+        likelihood-ratio order are put back to ``previous`` ({"c", "sigma_raw"} before the step).
+        """
+        mono = self.config.monotone
+        if not mono or not any(mono):
+            return
+        w = self._w_grid()
+        for i, s in enumerate(mono):
+            if s > 0:  # w(j) <- min over k >= j of w(k)
+                w = w.flip(i).cummin(i).values.flip(i)
+            elif s < 0:  # w(j) <- min over k <= j of w(k)
+                w = w.cummin(i).values
+        self.consequent.w.copy_(w.reshape(self.consequent.w.shape))
+        for i, s in enumerate(mono):
+            if s and previous is not None and bool(self._mlr_shortfall(i).max() > 0):
+                self.membership.c[i].copy_(previous["c"][i])
+                self.membership.sigma_raw[i].copy_(previous["sigma_raw"][i])
 
     # --- forward ----------------------------------------------------------------------------------------
     def memberships(self, x: torch.Tensor) -> torch.Tensor:

@@ -183,6 +183,14 @@ def fit(
     was_training = model.training
     model.train()
     optimizer = _make_optimizer(model, cfg)
+    mono = getattr(getattr(model, "config", None), "monotone", None)
+    project = model.project_ if mono and any(mono) else None  # keep a monotone network monotone
+    if project is not None:
+        project()  # the start must satisfy it too
+        if model.monotone_violation() > 0:
+            raise ValueError("fit: the initial membership functions cannot guarantee the monotone inputs "
+                             f"{mono} (likelihood-ratio order broken by {model.monotone_violation():.3g}); "
+                             "order the centres and widen the outer MFs")
     n_train = x.shape[0]
     batch = n_train if cfg.batch_size is None else min(cfg.batch_size, n_train)
 
@@ -218,6 +226,8 @@ def fit(
         t0 = time.perf_counter()
         if cfg.method == "hybrid":
             solve_consequents(model, x, y, cfg.ridge)
+            if project is not None:
+                project()
         order = torch.randperm(n_train, generator=gen).to(x.device) if batch < n_train else None
         total = 0.0
         for start in range(0, n_train, batch):
@@ -229,7 +239,11 @@ def fit(
                 raise diverged(epoch, "training", value)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
+            before = None if project is None else {"c": model.membership.c.detach().clone(),
+                                                   "sigma_raw": model.membership.sigma_raw.detach().clone()}
             optimizer.step()
+            if project is not None:
+                project(before)
             total += value * xb.shape[0]
         train_loss = total / n_train
         v = val_loss()

@@ -46,6 +46,7 @@ class TrainJob:
     data: TypicalConfig = field(default_factory=TypicalConfig)
     dagger_rounds: int = 0  # fly the trained controller in new typical worlds, label with the teacher, retrain
     select_closed_loop: bool = True  # keep the round (expert rules included) that flies best on validation_set()
+    sonar_hold: int = 2  # the networks fly behind a SonarHold of this many periods (0 = raw readings)
     networks: tuple[str, ...] = ("heading", "pitch", "speed")  # which networks to train (others stay expert)
     eval_scenarios: tuple[Scenario, ...] = ()  # closed-loop evaluation after training (empty: skip)
     val_fraction: float = 0.2  # of the rollouts (whole rollouts, so neighbouring samples never straddle)
@@ -60,6 +61,8 @@ class TrainJob:
                              f"{list(NETWORKS)}")
         if self.dagger_rounds < 0:
             raise ValueError(f"TrainJob.dagger_rounds must be >= 0, got {self.dagger_rounds}")
+        if int(self.sonar_hold) != self.sonar_hold or self.sonar_hold < 0:
+            raise ValueError(f"TrainJob.sonar_hold must be an integer >= 0 (control periods), got {self.sonar_hold}")
         if not 0 < self.val_fraction < 1:
             raise ValueError(f"TrainJob.val_fraction must be in (0, 1), got {self.val_fraction}")
 
@@ -238,8 +241,8 @@ def run(job: TrainJob, out_dir: str | Path, log=print, resume: bool = False) -> 
     if job.eval_scenarios:  # through the ONNX path, as another program would fly it
         from fnn_torch.evaluate import evaluate_controllers
 
-        onnx = {"trained": OnnxController.load(out / "controller.onnx"),
-                "expert": OnnxController.load(out / "expert.onnx")}
+        onnx = {"trained": held(job, OnnxController.load(out / "controller.onnx")),
+                "expert": held(job, OnnxController.load(out / "expert.onnx"))}
         evaluation = evaluate_controllers(
             onnx, list(job.eval_scenarios), out / "eval", job.vehicle, job.sonar, seed=job.seed, plots=job.plots)
     # the sweeper's objective: validation loss relative to the expert rules, averaged over the networks
@@ -265,7 +268,7 @@ def select(model: AUVController, candidates: list, job: TrainJob, log=print) -> 
 
     def score(state) -> float:
         model.load_state_dict(state)
-        m = run_episodes(scenarios, TorchController(model), job.vehicle, job.sonar, seed=job.seed).metrics
+        m = run_episodes(scenarios, held(job, TorchController(model)), job.vehicle, job.sonar, seed=job.seed).metrics
         return float(m["reached"].mean() - m["collided"].mean())
 
     scores = {}
@@ -287,6 +290,13 @@ def select(model: AUVController, candidates: list, job: TrainJob, log=print) -> 
     model.load_state_dict(state)
     log(f"selected: {parts}")
     return {"networks": parts, "score": best_score, "scores": scores, "scenarios": [s.name for s in scenarios]}
+
+
+def held(job: TrainJob, controller):
+    """``controller`` behind the job's ``SonarHold``: how the networks fly in selection and evaluation."""
+    from fnn_torch.runtime import HeldController, SonarHold
+
+    return HeldController(controller, SonarHold(job.sonar.range_m, job.vehicle.dt_s, job.sonar_hold))
 
 
 PROGRESS = "progress.pt"

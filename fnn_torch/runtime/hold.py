@@ -1,0 +1,97 @@
+"""``SonarHold``: a lost echo is not open water. Numpy only.
+
+A real sonar that loses an echo reports no return, which reads exactly like open water, and a memoryless
+controller turns back into the obstacle it was avoiding (the fault sweep's main failure). ``SonarHold``
+keeps each beam's last echo through up to ``hold_periods`` missing returns, closing it by the distance the
+vehicle travels meanwhile (``speed * period``, the fastest a static obstacle can approach along a beam), so
+the held reading is never farther than the truth. A beam that stays silent longer than that is believed.
+
+NaN readings pass through untouched: the controller treats them as an obstacle at 0 m (fail-safe), and an
+echo that follows resets the hold. The filter is stateful: call ``reset()`` between episodes or vehicles.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class SonarHold:
+    """``held = hold(sonar, speed)``: sonar (5,) or (N, 5) metres, speed scalar, (N,) or (N, 1) m/s."""
+
+    def __init__(self, range_m: float, period_s: float, hold_periods: int = 2) -> None:
+        if not (np.isfinite(range_m) and range_m > 0):
+            raise ValueError(f"SonarHold: range_m must be a positive number of metres, got {range_m!r}")
+        if not (np.isfinite(period_s) and period_s > 0):
+            raise ValueError(f"SonarHold: period_s must be a positive number of seconds, got {period_s!r}")
+        if int(hold_periods) != hold_periods or hold_periods < 0:
+            raise ValueError(f"SonarHold: hold_periods must be an integer >= 0, got {hold_periods!r}")
+        self.range_m, self.period_s, self.hold_periods = float(range_m), float(period_s), int(hold_periods)
+        self.reset()
+
+    @classmethod
+    def for_controller(cls, controller, hold_periods: int = 2) -> SonarHold:
+        """A hold matched to an ``OnnxController``'s sonar range and control period (its metadata)."""
+        meta = controller.metadata
+        return cls(meta.sonar_range_m, meta.control_period_s, hold_periods)
+
+    def reset(self) -> None:
+        """Forget every held echo (a new episode, or a new set of vehicles)."""
+        self._last = None  # (N, 5) last echo, closed by the travel since; inf = nothing held
+        self._age = None  # (N, 5) periods the echo has been held
+
+    def __call__(self, sonar, speed) -> np.ndarray:
+        raw = np.asarray(sonar, dtype=float)
+        if raw.ndim not in (1, 2) or raw.shape[-1] != 5:
+            raise ValueError(f"SonarHold: sonar must have shape (5,) or (N, 5), got {raw.shape}")
+        x = np.atleast_2d(raw)
+        v = np.asarray(speed, dtype=float).reshape(-1)
+        if v.size not in (1, len(x)):
+            raise ValueError(f"SonarHold: speed must be one value or one per vehicle ({len(x)}), got shape "
+                             f"{np.shape(speed)}")
+        v = np.broadcast_to(np.where(np.isfinite(v), np.abs(v), 0.0), (len(x),))[:, None]
+        if self._last is None or self._last.shape != x.shape:
+            self._last = np.full(x.shape, np.inf)
+            self._age = np.zeros(x.shape, dtype=int)
+        silent = x >= self.range_m  # no return (reads D or +inf); NaN compares False: not silent
+        held = np.maximum(self._last - v * self.period_s, 0.0)
+        hold = silent & np.isfinite(self._last) & (self._age < self.hold_periods)
+        out = np.where(hold, held, x)
+        self._age = np.where(hold, self._age + 1, 0)
+        self._last = np.where(hold, held, np.where(silent | np.isnan(x), np.inf, np.maximum(x, 0.0)))
+        out = out.astype(raw.dtype if raw.dtype.kind == "f" else float, copy=False)
+        return out.reshape(raw.shape)
+
+
+class HeldController:
+    """A controller whose sonar readings pass through a ``SonarHold`` first (same call signature).
+
+    ``reset`` (the closed-loop simulator calls it before each batch of episodes) clears the hold.
+    """
+
+    def __init__(self, controller, hold: SonarHold) -> None:
+        self.controller, self.hold = controller, hold
+
+    @classmethod
+    def wrap(cls, controller, hold_periods: int = 2) -> HeldController:
+        return cls(controller, SonarHold.for_controller(controller, hold_periods))
+
+    @property
+    def unwrapped(self):
+        """The stateless controller behind the hold."""
+        return self.controller
+
+    def reset(self, ctx=None) -> None:
+        self.hold.reset()
+        inner = getattr(self.controller, "reset", None)
+        if inner is not None and ctx is not None:
+            inner(ctx)
+
+    def __call__(self, sonar, target_angle, speed) -> np.ndarray:
+        return self.step(sonar, target_angle, speed)
+
+    def step(self, sonar, target_angle, speed) -> np.ndarray:
+        held = self.hold(sonar, speed)
+        return self.controller(held.astype(np.asarray(sonar).dtype, copy=False), target_angle, speed)
+
+    def __getattr__(self, name):  # metadata, path, session: those of the wrapped controller
+        return getattr(self.__dict__["controller"], name)

@@ -1,0 +1,103 @@
+"""SonarHold: a lost echo is held (closed by the travel), never read as open water; NaN stays fail-safe."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from fnn_torch.runtime import HeldController, SonarHold
+from fnn_torch.sim.episode import run_episodes
+from fnn_torch.sim.scenarios import Disturbance, Scenario
+from fnn_torch.sim.world import Box, Environment
+
+D = 50.0
+
+
+def test_a_lost_echo_is_held_and_closed_by_the_travel_then_believed():
+    hold = SonarHold(D, period_s=1.0, hold_periods=2)
+    out = [hold(np.array([10.0, 20.0, D, D, D]), 2.0)]
+    out.append(hold(np.array([D, 18.0, D, D, D]), 2.0))  # S1 lost: 10 - 2 x 1 s = 8
+    out.append(hold(np.array([D, np.inf, D, D, D]), 3.0))  # S1 lost again: 8 - 3 = 5; S2 (+inf) lost: 18 - 3
+    out.append(hold(np.array([D, D, D, D, D]), 3.0))  # S1 silent a third time: believed; S2 held once more
+    out.append(hold(np.array([D, D, D, D, D]), 3.0))
+    np.testing.assert_allclose(np.array(out)[:, :2], [[10, 20], [8, 18], [5, 15], [D, 12], [D, D]])
+    np.testing.assert_array_equal(np.array(out)[:, 2:], D)  # never an echo: nothing is invented
+
+
+def test_nan_passes_through_and_an_echo_after_a_hold_restarts_it():
+    hold = SonarHold(D, period_s=1.0, hold_periods=1)
+    hold(np.array([10.0, 10.0, 10.0, 10.0, 10.0]), 0.0)
+    out = hold(np.array([np.nan, D, 30.0, D, D]), 0.0)
+    assert np.isnan(out[0])  # the controller reads NaN as an obstacle at 0 m: left to it
+    np.testing.assert_allclose(out[1:], [10.0, 30.0, 10.0, 10.0])
+    out = hold(np.array([D, D, D, 12.0, D]), 0.0)  # S1 after NaN: nothing held; S2, S5 held their one period
+    np.testing.assert_allclose(out, [D, D, 30.0, 12.0, D])  # S3 lost for the first time: held
+
+
+def test_the_held_range_never_goes_below_zero_and_reset_forgets():
+    hold = SonarHold(D, period_s=1.0, hold_periods=3)
+    hold(np.full((2, 5), 3.0), np.array([4.0, 1.0]))
+    np.testing.assert_allclose(hold(np.full((2, 5), D), np.array([[4.0], [1.0]])), [[0.0] * 5, [2.0] * 5])
+    hold.reset()
+    np.testing.assert_array_equal(hold(np.full((2, 5), D), 1.0), D)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.floats(0.5, 4.0), st.integers(0, 4))
+def test_the_held_reading_is_never_farther_than_the_truth(seed, speed, periods):
+    """Approaching a wall head-on through 30 % dropouts: every reading the hold emits is <= the true range."""
+    rng = np.random.default_rng(seed)
+    hold = SonarHold(D, period_s=1.0, hold_periods=periods)
+    true = np.clip(45.0 - speed * np.arange(12), 0.0, None)[:, None].repeat(5, axis=1)
+    for t in range(len(true)):
+        raw = np.where(rng.random(5) < 0.3, D, true[t])
+        out = hold(raw, speed)
+        assert np.all((out <= true[t] + 1e-9) | (out == D))
+        if periods == 0:
+            np.testing.assert_array_equal(out, raw)
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"range_m": -1.0, "period_s": 1.0}, "range_m"),
+    ({"range_m": D, "period_s": 0.0}, "period_s"),
+    ({"range_m": D, "period_s": 1.0, "hold_periods": -1}, "hold_periods"),
+    ({"range_m": D, "period_s": 1.0, "hold_periods": 1.5}, "hold_periods"),
+])
+def test_bad_settings_are_refused(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        SonarHold(**kwargs)
+
+
+def test_bad_shapes_are_refused():
+    hold = SonarHold(D, 1.0)
+    with pytest.raises(ValueError, match=r"shape \(5,\) or \(N, 5\)"):
+        hold(np.zeros(4), 1.0)
+    with pytest.raises(ValueError, match="one per vehicle"):
+        hold(np.zeros((3, 5)), np.ones(2))
+
+
+class Recorder:
+    """Commands straight ahead at 2 m/s and remembers every sonar row it was given."""
+
+    def __init__(self):
+        self.seen = []
+
+    def __call__(self, sonar, target_angle, speed):
+        self.seen.append(np.array(sonar))
+        return np.tile([0.0, 0.0, 2.0], (len(sonar), 1))
+
+
+def test_in_closed_loop_the_controller_behind_the_hold_sees_no_short_dropout():
+    """A wall 40 m ahead, every sonar dropping out 10 % of the time: behind a 2-period hold the forward beam,
+    once it has an echo, reads D only after three lost periods in a row (rare); the raw readings have many."""
+    wall = Scenario(name="wall", env=Environment(obstacles=(Box((40.0, 200.0, 150.0), (45.0, 300.0, 250.0)),)),
+                    max_time_s=17.0, disturbance=Disturbance(dropout_prob=0.1))
+    inner = Recorder()
+    held = HeldController(inner, SonarHold(D, 1.0, 2))
+    batch = run_episodes([wall] * 64, held, seed=3)
+    raw, seen = batch.sonar[:, :, 2], np.array(inner.seen)[:, :, 2]
+    echoed = np.maximum.accumulate(raw < D, axis=0)
+    assert (raw[echoed] >= D).sum() > 30  # the fault is really there
+    lost = (seen >= D) & echoed
+    assert lost.sum() <= 2
+    assert np.all(seen[echoed] <= np.where(raw[echoed] < D, raw[echoed], np.inf))
