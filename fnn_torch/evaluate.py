@@ -86,6 +86,8 @@ def main(argv=None) -> None:
     ap.add_argument("--scenario", default="suite", help="a scenarios.make_scenarios name (default: suite)")
     ap.add_argument("--out", default="runs/eval", help="parent folder; a new dated folder is made inside")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--repeats", type=int, default=3, metavar="K",
+                    help="with --faults: fly each scenario K times per fault level, each with its own draws")
     ap.add_argument("--hold", type=int, default=2, metavar="N",
                     help="hold a lost sonar echo for up to N control periods (runtime.SonarHold; 0 = off; "
                     "default 2, as python train.py flies it)")
@@ -95,14 +97,20 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     if args.hold < 0:
         ap.error(f"--hold must be >= 0 control periods, got {args.hold}")
-    ctrl = OnnxController.load(args.onnx)
+    if args.repeats < 1:
+        ap.error(f"--repeats must be >= 1, got {args.repeats}")
+    try:  # a user's mistake (missing file, not a controller) is one line, not a traceback
+        ctrl = OnnxController.load(args.onnx)
+        expert = OnnxController.load(args.expert) if args.expert else None
+    except (FileNotFoundError, ValueError) as err:
+        ap.exit(2, f"{ap.prog}: error: {err}\n")
     m = ctrl.metadata
     vehicle = VehicleParams(max_speed_mps=m.max_speed_mps, max_accel_mps2=m.max_accel_mps2,
                             max_heading_rate_dps=m.max_heading_change_deg / m.control_period_s,
                             max_pitch_rate_dps=m.max_pitch_change_deg / m.control_period_s,
                             max_pitch_deg=m.max_pitch_deg, length_m=m.vehicle_length_m, dt_s=m.control_period_s)
     sonar = SonarConfig(range_m=m.sonar_range_m, side_angle_deg=m.sonar_side_angle_deg)
-    raw = {"onnx": ctrl} | ({"expert": OnnxController.load(args.expert)} if args.expert else {})
+    raw = {"onnx": ctrl} | ({"expert": expert} if expert else {})
     controllers = {name: HeldController.wrap(c, args.hold) for name, c in raw.items()}
     scenarios = make_scenarios(args.scenario)  # a bad name fails here, before any folder is made
     out = new_run_dir(args.out)
@@ -116,7 +124,7 @@ def main(argv=None) -> None:
 
         unheld = {"onnx, no hold": ctrl} if args.hold else {}
         rows = fault_sweep(controllers | unheld | {"apf": PotentialField(vehicle, sonar)}, vehicle=vehicle,
-                           sonar=sonar, seed=args.seed)
+                           sonar=sonar, seed=args.seed, repeats=args.repeats)
         print(f"fault sweep: {write_report(rows, out, plots=not args.no_plots)}")
     print(f"wrote {out}")
 

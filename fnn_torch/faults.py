@@ -35,10 +35,16 @@ def disturbance(s: Scenario, noise_std_m=0.0, dropout_prob=0.0, spurious_prob=0.
 
 
 def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehicle: VehicleParams | None = None,
-                sonar: SonarConfig | None = None, seed: int = 0, levels: dict | None = None) -> list[dict]:
-    """Rows {controller, fault, level, success, collision, timeout, episodes}, one per fault level."""
+                sonar: SonarConfig | None = None, seed: int = 0, levels: dict | None = None,
+                repeats: int = 1) -> list[dict]:
+    """Rows {controller, fault, level, success, collision, timeout, episodes}, one per fault level.
+
+    ``repeats`` flies every scenario that many times per level, each with its own fault draws.
+    """
+    if int(repeats) != repeats or repeats < 1:
+        raise ValueError(f"fault_sweep: repeats must be an integer >= 1, got {repeats!r}")
     vehicle, sonar = vehicle or VehicleParams(), sonar or SonarConfig()
-    base = scenarios or [s for s in suite(disturbed=False) if not s.trap]
+    base = [s for s in (scenarios or [s for s in suite(disturbed=False) if not s.trap]) for _ in range(repeats)]
     levels = levels or LEVELS
     settings = [(f, lv) for f, lvs in levels.items() if f != "latency_steps" for lv in lvs]
     settings.append(("combined", "noise 1 m + 10 % dropout + 0.3 m/s"))

@@ -26,9 +26,11 @@ import itertools
 import math
 from dataclasses import dataclass, fields
 
+import numpy as np
 import torch
 from torch import nn
 
+from fnn_torch.models import monotone
 from fnn_torch.models.layers import Consequent, FuzzyRules, GaussianMembership, gaussian_crossing_sigma
 
 MAX_GRID_RULES = 100_000  # a full grid beyond this is almost surely a mistake; pass explicit rules instead
@@ -280,24 +282,27 @@ class FuzzyNeuralNetwork(nn.Module):
     def project_(self, previous: dict[str, torch.Tensor] | None = None) -> None:
         """Make the parameters satisfy ``config.monotone`` again (after an optimiser step or a w solve).
 
-        w is replaced by its largest monotone minorant (a running minimum along each constrained MF axis, so
-        an output is only ever lowered, never raised); the MFs of an input whose step broke the
-        likelihood-ratio order are put back to ``previous`` ({"c", "sigma_raw"} before the step).
+        w is projected onto the monotone grids (least squares, ``models.monotone.project``), then replaced by
+        the largest monotone grid below it, exact where the iterative projection leaves a residual; the MFs
+        of an input whose step broke the likelihood-ratio order are put back to ``previous`` ({"c",
+        "sigma_raw"} before the step).
         """
         mono = self.config.monotone
         if not mono or not any(mono):
             return
-        w = self._w_grid()
-        for i, s in enumerate(mono):
-            if s > 0:  # w(j) <- min over k >= j of w(k)
-                w = w.flip(i).cummin(i).values.flip(i)
-            elif s < 0:  # w(j) <- min over k <= j of w(k)
-                w = w.cummin(i).values
-        self.consequent.w.copy_(w.reshape(self.consequent.w.shape))
+        grid = self._w_grid().detach().cpu().double().numpy()
+        if not np.array_equal(monotone.minorant(grid, mono), grid):  # w moved (not hybrid): back onto the cone
+            self.set_monotone_w_(monotone.project(grid, mono, sweeps=10))
         for i, s in enumerate(mono):
             if s and previous is not None and bool(self._mlr_shortfall(i).max() > 0):
                 self.membership.c[i].copy_(previous["c"][i])
                 self.membership.sigma_raw[i].copy_(previous["sigma_raw"][i])
+
+    @torch.no_grad()
+    def set_monotone_w_(self, grid) -> None:
+        """w <- the largest monotone grid below ``grid`` (a (n_mfs..., n_out) array): exactly feasible."""
+        w = torch.as_tensor(monotone.minorant(grid, self.config.monotone), dtype=self.consequent.w.dtype)
+        self.consequent.w.copy_(w.reshape(self.consequent.w.shape))
 
     # --- forward ----------------------------------------------------------------------------------------
     def memberships(self, x: torch.Tensor) -> torch.Tensor:

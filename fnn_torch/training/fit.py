@@ -104,11 +104,22 @@ def _as_tensors(model: nn.Module, x: Any, y: Any, what: str) -> tuple[torch.Tens
 def solve_consequents(model: nn.Module, x: torch.Tensor, y: torch.Tensor, ridge: float) -> None:
     """Set w to argmin mean (A w - y)^2 + ridge |w|^2 with A = model.design_matrix(x) (Jang 1993, forward pass).
 
-    Solved in float64 on the normal equations (P x P, small for any rule base this package builds).
+    Solved in float64 on the normal equations (P x P, small for any rule base this package builds). A network
+    with monotone inputs (``FNNConfig.monotone``) gets the constrained solution instead (projected FISTA,
+    ``models.monotone.monotone_lstsq``).
     """
     a = model.design_matrix(x).double()  # (N, P)
     yd = y.double()  # (N, n_out)
     n, p = a.shape
+    mono = getattr(model.config, "monotone", None)
+    if mono and any(mono):
+        from fnn_torch.models.monotone import monotone_lstsq
+
+        gram = (a.T @ a / n + ridge * torch.eye(p, dtype=a.dtype, device=a.device)).cpu().numpy()
+        shape = (*model.config.n_mfs, model.n_out)
+        w = monotone_lstsq(gram, (a.T @ yd / n).cpu().numpy(), shape, mono)
+        model.set_monotone_w_(w.reshape(shape))
+        return
     if ridge > 0:
         gram = a.T @ a / n + ridge * torch.eye(p, dtype=a.dtype, device=a.device)  # (P, P)
         w = torch.linalg.solve(gram, a.T @ yd / n)  # (P, n_out)
