@@ -6,7 +6,7 @@ import numpy as np
 
 from fnn_torch.faults import fault_sweep, write_report
 from fnn_torch.sim.controllers import PotentialField
-from fnn_torch.sim.scenarios import paper
+from fnn_torch.sim.scenarios import paper, suite
 
 
 def test_total_dropout_blinds_the_controller_and_none_does_not(tmp_path):
@@ -28,3 +28,26 @@ def test_scaling_bench_rule_grids_span_81_to_3125_rules():
 
     counts = [int(np.prod(g)) for g in RULE_GRIDS]
     assert min(counts) == 81 and max(counts) == 3125
+
+
+def test_the_robustness_target_no_collision_under_the_combined_fault():
+    """Issue 5's target: noise 1 m + 10 % dropout + 0.3 m/s current on the suite's non-trap scenarios, each
+    flown three times with its own draws, as ``python -m fnn_torch.evaluate --faults`` flies them: the expert
+    network behind the default SonarHold never collides; the same network on raw readings does (so the fault
+    is real and the hold is what answers it). Over 400 draws the held expert still collides in 2 (README)."""
+    from pathlib import Path
+
+    import yaml
+
+    from fnn_torch.models.auv import NETWORKS, AUVController, TorchController
+    from fnn_torch.rules import parse_rule_bases
+    from fnn_torch.runtime import HeldController, SonarHold
+
+    rules = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs/rule_base/expert.yaml").read_text())
+    expert = TorchController(AUVController(parse_rule_bases(rules, tuple(NETWORKS))))
+    rows = fault_sweep({"held": HeldController(expert, SonarHold(50.0, 1.0, 2)), "raw": expert},
+                       levels={"latency_steps": ()}, repeats=3, seed=0)
+    combined = {r["controller"]: r for r in rows if r["fault"] == "combined"}
+    assert combined["held"]["episodes"] == 3 * len([s for s in suite(disturbed=False) if not s.trap])
+    assert combined["held"]["collision"] == 0.0 and combined["held"]["success"] == 1.0
+    assert combined["raw"]["collision"] > 0.0

@@ -34,6 +34,13 @@ def test_nan_passes_through_and_an_echo_after_a_hold_restarts_it():
     np.testing.assert_allclose(out, [D, D, 30.0, 12.0, D])  # S3 lost for the first time: held
 
 
+def test_with_confirm_a_single_glimpse_is_not_held():
+    hold = SonarHold(D, period_s=1.0, hold_periods=2, confirm=2)
+    seq = [49.0, D, 30.0, 31.0, D, D, D]  # noise once (49), then an echo seen twice (30, 31), then lost
+    out = [float(hold(np.array([r, D, D, D, D]), 0.0)[0]) for r in seq]
+    assert out == [49.0, D, 30.0, 31.0, 31.0, 31.0, D]
+
+
 def test_the_held_range_never_goes_below_zero_and_reset_forgets():
     hold = SonarHold(D, period_s=1.0, hold_periods=3)
     hold(np.full((2, 5), 3.0), np.array([4.0, 1.0]))
@@ -62,6 +69,7 @@ def test_the_held_reading_is_never_farther_than_the_truth(seed, speed, periods):
     ({"range_m": D, "period_s": 0.0}, "period_s"),
     ({"range_m": D, "period_s": 1.0, "hold_periods": -1}, "hold_periods"),
     ({"range_m": D, "period_s": 1.0, "hold_periods": 1.5}, "hold_periods"),
+    ({"range_m": D, "period_s": 1.0, "confirm": 0}, "confirm"),
 ])
 def test_bad_settings_are_refused(kwargs, match):
     with pytest.raises(ValueError, match=match):

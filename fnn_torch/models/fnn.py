@@ -115,7 +115,7 @@ class FNNConfig:
                              f"got order={self.order}, {'explicit' if self.rules is not None else 'grid'} rules")
         for i, s in enumerate(mono):
             c = self.initial_centres()[i]
-            if s and any(b <= a for a, b in zip(c, c[1:], strict=False)):
+            if s and any(b <= a for a, b in itertools.pairwise(c)):
                 raise ValueError(f"FNNConfig: monotone input {i} needs strictly increasing centres, got {c}")
         object.__setattr__(self, "monotone", mono)
 

@@ -18,7 +18,7 @@ def isotonic(x: np.ndarray, axis: int) -> np.ndarray:
     y_j = max_{a <= j} min_{b >= j} mean(x_a .. x_b), vectorised over the other axes (axes are short)."""
     x = np.moveaxis(x, axis, -1)
     m = x.shape[-1]
-    cs = np.concatenate([np.zeros(x.shape[:-1] + (1,)), np.cumsum(x, axis=-1)], axis=-1)
+    cs = np.concatenate([np.zeros((*x.shape[:-1], 1)), np.cumsum(x, axis=-1)], axis=-1)
     out = np.empty_like(x)
     for j in range(m):
         lower = None

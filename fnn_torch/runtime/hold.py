@@ -5,6 +5,11 @@ controller turns back into the obstacle it was avoiding (the fault sweep's main 
 keeps each beam's last echo through up to ``hold_periods`` missing returns, closing it by the distance the
 vehicle travels meanwhile (``speed * period``, the fastest a static obstacle can approach along a beam), so
 the held reading is never farther than the truth. A beam that stays silent longer than that is believed.
+With ``confirm`` > 1 only an echo seen that many periods in a row is held, so that noise on an
+open-water reading (D minus a metre, once) never becomes a phantom obstacle. The default is 1: measured
+on the fault sweep's combined fault, confirm = 2 let single glimpses of an obstacle at the edge of the
+range go unheld, the avoidance began later, and clutter_2 in a 0.3 m/s cross current collided in 96 of
+200 draws instead of 8 (clutter_5, where the phantoms had mattered, went from 3 to 0).
 
 NaN readings pass through untouched: the controller treats them as an obstacle at 0 m (fail-safe), and an
 echo that follows resets the hold. The filter is stateful: call ``reset()`` between episodes or vehicles.
@@ -18,14 +23,17 @@ import numpy as np
 class SonarHold:
     """``held = hold(sonar, speed)``: sonar (5,) or (N, 5) metres, speed scalar, (N,) or (N, 1) m/s."""
 
-    def __init__(self, range_m: float, period_s: float, hold_periods: int = 2) -> None:
+    def __init__(self, range_m: float, period_s: float, hold_periods: int = 2, confirm: int = 1) -> None:
         if not (np.isfinite(range_m) and range_m > 0):
             raise ValueError(f"SonarHold: range_m must be a positive number of metres, got {range_m!r}")
         if not (np.isfinite(period_s) and period_s > 0):
             raise ValueError(f"SonarHold: period_s must be a positive number of seconds, got {period_s!r}")
         if int(hold_periods) != hold_periods or hold_periods < 0:
             raise ValueError(f"SonarHold: hold_periods must be an integer >= 0, got {hold_periods!r}")
+        if int(confirm) != confirm or confirm < 1:
+            raise ValueError(f"SonarHold: confirm must be an integer >= 1 (periods), got {confirm!r}")
         self.range_m, self.period_s, self.hold_periods = float(range_m), float(period_s), int(hold_periods)
+        self.confirm = int(confirm)
         self.reset()
 
     @classmethod
@@ -38,6 +46,7 @@ class SonarHold:
         """Forget every held echo (a new episode, or a new set of vehicles)."""
         self._last = None  # (N, 5) last echo, closed by the travel since; inf = nothing held
         self._age = None  # (N, 5) periods the echo has been held
+        self._streak = None  # (N, 5) periods in a row with an echo
 
     def __call__(self, sonar, speed) -> np.ndarray:
         raw = np.asarray(sonar, dtype=float)
@@ -52,12 +61,16 @@ class SonarHold:
         if self._last is None or self._last.shape != x.shape:
             self._last = np.full(x.shape, np.inf)
             self._age = np.zeros(x.shape, dtype=int)
+            self._streak = np.zeros(x.shape, dtype=int)
         silent = x >= self.range_m  # no return (reads D or +inf); NaN compares False: not silent
         held = np.maximum(self._last - v * self.period_s, 0.0)
         hold = silent & np.isfinite(self._last) & (self._age < self.hold_periods)
         out = np.where(hold, held, x)
         self._age = np.where(hold, self._age + 1, 0)
-        self._last = np.where(hold, held, np.where(silent | np.isnan(x), np.inf, np.maximum(x, 0.0)))
+        echo = ~silent & ~np.isnan(x)
+        self._streak = np.where(echo, self._streak + 1, 0)
+        confirmed = echo & (self._streak >= self.confirm)
+        self._last = np.where(hold, held, np.where(confirmed, np.maximum(x, 0.0), np.inf))
         out = out.astype(raw.dtype if raw.dtype.kind == "f" else float, copy=False)
         return out.reshape(raw.shape)
 
