@@ -152,7 +152,7 @@ def test_expert_at_rule_centres(model, sonar_u, h, p, v):
 
 
 def test_order_one_expert_is_the_same_controller(spec, model):
-    tsk = AUVController(parse_rule_bases(spec, tuple(NETWORKS)), net=AUVNetConfig(order=1)).eval()
+    tsk = AUVController(parse_rule_bases(spec, tuple(NETWORKS)), net=AUVNetConfig(order=1, monotone_speed=False)).eval()
     rng = np.random.default_rng(0)
     sonar, ang, speed = rng.uniform(0, 60, (64, 5)), rng.uniform(-180, 180, (64, 2)), rng.uniform(0, 4, 64)
     assert command(tsk, sonar, ang, speed) == pytest.approx(command(model, sonar, ang, speed), abs=1e-4)

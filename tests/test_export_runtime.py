@@ -84,7 +84,8 @@ def test_all_three_inputs_stay_in_the_graph_even_if_unused(tmp_path):
         def forward(self, sonar, target_angle, speed):
             return super().forward(sonar, torch.zeros(sonar.shape[0], 2), speed)
 
-    m = IgnoresTarget(parse_rule_bases(RULES, ("heading", "pitch", "speed")), net=AUVNetConfig(order=1))
+    m = IgnoresTarget(parse_rule_bases(RULES, ("heading", "pitch", "speed")),
+                      net=AUVNetConfig(order=1, monotone_speed=False))
     with pytest.raises(RuntimeError, match="inputs"):
         export_controller(m, tmp_path / "c.onnx")
     assert not (tmp_path / "c.onnx").exists()

@@ -109,3 +109,24 @@ def test_in_closed_loop_the_controller_behind_the_hold_sees_no_short_dropout():
     lost = (seen >= D) & echoed
     assert lost.sum() <= 2
     assert np.all(seen[echoed] <= np.where(raw[echoed] < D, raw[echoed], np.inf))
+
+
+READING = st.one_of(st.floats(0.0, 60.0), st.just(D), st.just(np.inf), st.just(np.nan), st.just(-np.inf))
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.tuples(st.lists(READING, min_size=5, max_size=5), st.one_of(st.floats(0.0, 4.0), st.just(np.nan))),
+                min_size=1, max_size=12), st.integers(0, 3), st.integers(1, 2))
+def test_the_one_vehicle_path_equals_the_batch_path(seq, periods, confirm):
+    one, batch = SonarHold(D, 1.0, periods, confirm), SonarHold(D, 1.0, periods, confirm)
+    for sonar, speed in seq:
+        a = one(np.array(sonar), speed)
+        b = batch(np.array([sonar, sonar]), np.array([speed, speed]))
+        np.testing.assert_array_equal(a, b[0])
+        np.testing.assert_array_equal(a, b[1])
+
+
+def test_a_speed_that_is_not_a_number_closes_the_held_echo_to_zero():
+    hold = SonarHold(D, 1.0, 2)
+    hold(np.array([20.0, D, D, D, D]), 2.0)
+    assert hold(np.array([D, D, D, D, D]), np.nan)[0] == 0.0

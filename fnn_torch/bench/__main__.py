@@ -17,34 +17,68 @@ from fnn_torch.bench.runtime import bench_runtime
 from fnn_torch.bench.sim import bench_sim, machine
 from fnn_torch.io import atomic_write_json, atomic_write_text, new_run_dir
 
+OPTIMS = ("hybrid", "adam", "gd")  # configs/optim/*.yaml; hybrid is the default of python train.py
 
-def bench_training(epochs: int = 5) -> dict:
-    """Seconds per epoch of each network (Adam, batch 1024) on a freshly generated small dataset."""
+
+def bench_training(max_epochs: int = 40) -> dict:
+    """Per network, on the main job's own data and split: seconds per epoch of each optimiser, and the time
+    each takes to reach the validation loss that the default config (hybrid) ends with.
+
+    Each optimiser runs its configs/optim/*.yaml settings but for ``max_epochs`` epochs without early
+    stopping; "reached" is the first epoch within 1 % of the default's final validation loss.
+    """
     import dataclasses
 
+    import numpy as np
     import torch
     import yaml
 
-    from fnn_torch.data.store import Dataset
+    from fnn_torch.data.store import load_or_generate
     from fnn_torch.data.typical import TypicalConfig, generate
     from fnn_torch.models.auv import NETWORKS, AUVNetConfig
     from fnn_torch.sim.sonar import SonarConfig
-    from fnn_torch.sim.vehicle import VehicleParams
+    from fnn_torch.sim.vehicle import PLANES, VehicleParams
     from fnn_torch.training.checkpoint import build_model, model_spec
     from fnn_torch.training.fit import FitConfig, fit
+    from fnn_torch.training.pipeline import TRAIN_PLANES, split_by_episode
 
-    rules = yaml.safe_load((Path(__file__).parents[2] / "configs/rule_base/expert.yaml").read_text())
-    model = build_model(model_spec(VehicleParams(), SonarConfig(), AUVNetConfig(), rules))
+    configs = Path(__file__).parents[2] / "configs"
+    rules = yaml.safe_load((configs / "rule_base/expert.yaml").read_text())
+    optims = {m: FitConfig(**yaml.safe_load((configs / f"optim/{m}.yaml").read_text())) for m in OPTIMS}
+    spec = model_spec(VehicleParams(), SonarConfig(), AUVNetConfig(), rules)
+    data = TypicalConfig()
+    data_spec = {"typical": data.to_dict(), "vehicle": dataclasses.asdict(VehicleParams()),
+                 "sonar": dataclasses.asdict(SonarConfig())}
     t0 = time.perf_counter()
-    ds = Dataset.from_arrays(generate(dataclasses.replace(TypicalConfig(), worlds_per_kind=2)))
-    gen_s = time.perf_counter() - t0
+    ds, _ = load_or_generate(data_spec, lambda: generate(data, VehicleParams(), SonarConfig()), "data",
+                             log=lambda *_: None)
+    out = {"samples": len(ds), "data_s": time.perf_counter() - t0, "max_epochs": max_epochs}
     t = lambda a: torch.as_tensor(a, dtype=torch.float32)  # noqa: E731
-    feats = model.features(t(ds.sonar), t(ds.target_angle), t(ds.speed))
-    out = {"samples": len(ds), "generate_s": gen_s}
+    train, val = split_by_episode(ds, 0.2, 0)
+    feats = build_model(spec).features(t(ds.sonar), t(ds.target_angle), t(ds.speed))
     for name, (_, col) in NETWORKS.items():
-        cfg = FitConfig(epochs=epochs, batch_size=1024, patience=None)
-        r = fit(model.nets[name], feats[name], t(ds.command[:, col]), config=cfg)
-        out[name] = {"seconds_per_epoch": r.seconds / r.epochs_run, "rules": model.nets[name].n_rules}
+        planes = np.isin(ds.plane, [PLANES.index(p) for p in TRAIN_PLANES[name]])
+        x, y = feats[name].detach(), t(ds.command[:, col])
+        tr, va = torch.as_tensor(train & planes), torch.as_tensor(val & planes)
+        row = {}
+        for method, cfg in optims.items():
+            model = build_model(spec)
+            elapsed, curve = [0.0], []
+
+            def record(rec, elapsed=elapsed, curve=curve):
+                elapsed[0] += rec["seconds"]
+                curve.append((elapsed[0], rec["val_loss"]))
+
+            long = dataclasses.replace(cfg, epochs=cfg.epochs if method == "hybrid" else max_epochs, patience=None)
+            r = fit(model.nets[name], x[tr], y[tr], x[va], y[va], config=long, callback=record)
+            row[method] = {"seconds_per_epoch": elapsed[0] / max(r.epochs_run, 1), "curve": curve,
+                           "best_val_loss": r.best_val_loss, "epochs": r.epochs_run}
+        target = row["hybrid"]["best_val_loss"] * 1.01
+        for rec in row.values():
+            hit = [s for s, v in rec["curve"] if v <= target]
+            rec["seconds_to_default_loss"] = hit[0] if hit else None
+        out[name] = {"rules": build_model(spec).nets[name].n_rules, "default_val_loss": row["hybrid"]["best_val_loss"],
+                     "train_samples": int(tr.sum()), **row}
     return out
 
 
@@ -84,14 +118,23 @@ def table(r: dict) -> str:
             f"{s['loop_vehicle_steps_per_s']:,.0f}/s | {s['ratio']:.0f}x | >= 50x, >= 300k/s |",
             f"| OnnxController.step, batch 1 | {lat['onnx_controller_step_us']:.1f} us | one-node ONNX: "
             f"{lat['one_node_onnx_us']:.1f} us | {lat['ratio_step_to_one_node']:.2f} | <= 1.5 |",
+            f"| the same behind SonarHold (2 periods), batch 1 | {lat['held_step_us']:.1f} us | OnnxController.step | "
+            f"{lat['held_step_us'] / lat['onnx_controller_step_us']:.2f} | |",
             f"| torch eager, batch 1 | {lat.get('torch_eager_us', float('nan')):.1f} us | OnnxController.step | "
             f"{lat.get('torch_eager_us', float('nan')) / lat['onnx_controller_step_us']:.1f}x slower | |"]
     for n, row in tput.items():
         rows.append(f"| ORT decisions/s, batch {n} | {row['ort_per_s']:,.0f} | numpy: {row['numpy_per_s']:,.0f} | "
                     f"{row['ratio']:.2f} | ORT >= numpy" + ("; >= 2M/s |" if n == "1024" else " |"))
     for name in ("heading", "pitch", "speed"):
-        rows.append(f"| training, {name} ({tr[name]['rules']} rules, {tr['samples']} samples) | "
-                    f"{tr[name]['seconds_per_epoch']:.2f} s/epoch | | | |")
+        n, ref = tr[name], tr[name]["hybrid"]
+        for method in OPTIMS:
+            m = n[method]
+            reach = m["seconds_to_default_loss"]
+            reach_s = f"{reach:.2f} s" if reach is not None else f"not in {m['epochs']} epochs"
+            ratio = f"{reach / ref['seconds_to_default_loss']:.1f}x" if reach is not None else "-"
+            rows.append(f"| training, {name} ({n['rules']} rules, {n['train_samples']} samples), {method} | "
+                        f"{m['seconds_per_epoch']:.2f} s/epoch; to val loss {n['default_val_loss']:.3g}: {reach_s} | "
+                        f"hybrid: {ref['seconds_to_default_loss']:.2f} s | {ratio} | |")
     if "main_job" in r:
         m = r["main_job"]
         rows.append(f"| `python train.py` end to end | {m['wall_s']:.0f} s, peak {m['peak_rss_mb']:.0f} MB | | | "

@@ -82,7 +82,7 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
 
     from fnn_torch.bench.sim import machine
     from fnn_torch.export.graph import CompactController
-    from fnn_torch.runtime import OnnxController
+    from fnn_torch.runtime import HeldController, OnnxController
     from fnn_torch.training.checkpoint import build_model, model_spec
 
     tmp = Path(tempfile.mkdtemp(prefix="fnn_bench_"))
@@ -112,6 +112,8 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
         "onnx_controller_step_us": 1e6 * best_per_call(lambda: ctrl.step(s1, t1, v1), 2000),
         "one_node_onnx_us": 1e6 * best_per_call(lambda: floor.run(["command"], feeds1), 2000),
     }
+    held = HeldController.wrap(ctrl)  # as python train.py flies it: behind the 2-period SonarHold
+    lat["held_step_us"] = 1e6 * best_per_call(lambda: held.step(s1, t1, v1), 2000)
     if model is not None:
         torch.set_num_threads(1)
         ts = [torch.from_numpy(a[None]) for a in (s1, t1, v1)]

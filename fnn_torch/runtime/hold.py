@@ -49,21 +49,34 @@ class SonarHold:
         self._streak = None  # (N, 5) periods in a row with an echo
 
     def __call__(self, sonar, speed) -> np.ndarray:
-        raw = np.asarray(sonar, dtype=float)
+        raw = np.asarray(sonar)
         if raw.ndim not in (1, 2) or raw.shape[-1] != 5:
             raise ValueError(f"SonarHold: sonar must have shape (5,) or (N, 5), got {raw.shape}")
-        x = np.atleast_2d(raw)
+        if raw.dtype.kind not in "fiu":
+            raise ValueError(f"SonarHold: sonar must hold real numbers, got dtype {raw.dtype}")
         v = np.asarray(speed, dtype=float).reshape(-1)
-        if v.size not in (1, len(x)):
-            raise ValueError(f"SonarHold: speed must be one value or one per vehicle ({len(x)}), got shape "
+        n = 1 if raw.ndim == 1 else len(raw)
+        if v.size not in (1, n):
+            raise ValueError(f"SonarHold: speed must be one value or one per vehicle ({n}), got shape "
                              f"{np.shape(speed)}")
-        v = np.broadcast_to(np.where(np.isfinite(v), np.abs(v), 0.0), (len(x),))[:, None]
-        if self._last is None or self._last.shape != x.shape:
-            self._last = np.full(x.shape, np.inf)
-            self._age = np.zeros(x.shape, dtype=int)
-            self._streak = np.zeros(x.shape, dtype=int)
+        # a speed that is not a number closes a held echo to 0 m: fail-safe, like the controller's own rule
+        v = np.where(np.isfinite(v), np.abs(v), np.inf)
+        if raw.ndim == 1:
+            return self._one(raw, float(v[0]))
+        return self._batch(raw, v[:, None] if v.size == n else v[None, :1])
+
+    def _state(self, shape) -> None:
+        if self._last is None or self._last.shape != shape:
+            self._last = np.full(shape, np.inf)
+            self._age = np.zeros(shape, dtype=int)
+            self._streak = np.zeros(shape, dtype=int)
+
+    def _batch(self, raw: np.ndarray, v: np.ndarray) -> np.ndarray:
+        x = raw.astype(float, copy=False)
+        self._state(x.shape)
         silent = x >= self.range_m  # no return (reads D or +inf); NaN compares False: not silent
-        held = np.maximum(self._last - v * self.period_s, 0.0)
+        with np.errstate(invalid="ignore"):  # inf - inf when a NaN speed closes an unheld beam
+            held = np.maximum(self._last - v * self.period_s, 0.0)
         hold = silent & np.isfinite(self._last) & (self._age < self.hold_periods)
         out = np.where(hold, held, x)
         self._age = np.where(hold, self._age + 1, 0)
@@ -71,8 +84,28 @@ class SonarHold:
         self._streak = np.where(echo, self._streak + 1, 0)
         confirmed = echo & (self._streak >= self.confirm)
         self._last = np.where(hold, held, np.where(confirmed, np.maximum(x, 0.0), np.inf))
-        out = out.astype(raw.dtype if raw.dtype.kind == "f" else float, copy=False)
-        return out.reshape(raw.shape)
+        return out.astype(raw.dtype if raw.dtype.kind == "f" else float, copy=False)
+
+    def _one(self, raw: np.ndarray, v: float) -> np.ndarray:
+        """The same rule for one vehicle in plain floats (a control loop's path: a few microseconds)."""
+        self._state((5,))
+        last, age, streak = self._last, self._age, self._streak
+        out = raw.astype(raw.dtype if raw.dtype.kind == "f" else float)  # a copy
+        closing = v * self.period_s
+        for k, x in enumerate(raw.tolist()):
+            if x >= self.range_m:  # silent
+                streak[k] = 0
+                if last[k] != np.inf and age[k] < self.hold_periods:
+                    held = max(last[k] - closing, 0.0)
+                    out[k], last[k], age[k] = held, held, age[k] + 1
+                    continue
+                last[k], age[k] = np.inf, 0
+            else:
+                age[k] = 0
+                echo = x == x  # not NaN
+                streak[k] = streak[k] + 1 if echo else 0
+                last[k] = max(x, 0.0) if echo and streak[k] >= self.confirm else np.inf
+        return out
 
 
 class HeldController:
