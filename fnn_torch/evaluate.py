@@ -110,7 +110,7 @@ def main(argv=None) -> None:
                             max_pitch_rate_dps=m.max_pitch_change_deg / m.control_period_s,
                             max_pitch_deg=m.max_pitch_deg, length_m=m.vehicle_length_m, dt_s=m.control_period_s)
     sonar = SonarConfig(range_m=m.sonar_range_m, side_angle_deg=m.sonar_side_angle_deg)
-    raw = {"onnx": ctrl} | ({"expert": expert} if expert else {})
+    raw = {"controller": ctrl} | ({"expert": expert} if expert else {})
     controllers = {name: HeldController.wrap(c, args.hold) for name, c in raw.items()}
     scenarios = make_scenarios(args.scenario)  # a bad name fails here, before any folder is made
     out = new_run_dir(args.out)
@@ -122,7 +122,7 @@ def main(argv=None) -> None:
         from fnn_torch.faults import fault_sweep, write_report
         from fnn_torch.sim.controllers import PotentialField
 
-        unheld = {"onnx, no hold": ctrl} if args.hold else {}
+        unheld = {"controller, no hold": ctrl} if args.hold else {}
         rows = fault_sweep(controllers | unheld | {"apf": PotentialField(vehicle, sonar)}, vehicle=vehicle,
                            sonar=sonar, seed=args.seed, repeats=args.repeats)
         print(f"fault sweep: {write_report(rows, out, plots=not args.no_plots)}")

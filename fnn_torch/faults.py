@@ -58,9 +58,8 @@ def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehi
     for name, ctrl in controllers.items():
         runs = [(run_episodes(batch, ctrl, vehicle, sonar, seed=seed).metrics, tags)]
         for lat in levels.get("latency_steps", ()):
-            if lat:
-                runs.append((run_episodes(base, ctrl, vehicle, sonar, seed=seed, latency_steps=lat).metrics,
-                             [("latency_steps", lat)] * len(base)))
+            runs.append((run_episodes(base, ctrl, vehicle, sonar, seed=seed, latency_steps=lat).metrics,
+                         [("latency_steps", lat)] * len(base)))
         for m, tg in runs:
             tg = np.array([f"{f}\0{lv}" for f, lv in tg])
             for key in dict.fromkeys(tg):
@@ -88,11 +87,13 @@ def write_report(rows: list[dict], out_dir: str | Path, plots: bool = True) -> P
         faults = [f for f in dict.fromkeys(r["fault"] for r in rows) if f != "combined"]
         fig, axes = plt.subplots(2, len(faults), figsize=(3.3 * len(faults), 5.5), squeeze=False)
         for j, fault in enumerate(faults):
-            for name in dict.fromkeys(r["controller"] for r in rows):
+            for k, name in enumerate(dict.fromkeys(r["controller"] for r in rows)):
                 mine = [r for r in rows if r["fault"] == fault and r["controller"] == name]
                 x = [float(r["level"]) for r in mine]
-                axes[0, j].plot(x, [r["success"] for r in mine], "o-", label=name)
-                axes[1, j].plot(x, [r["collision"] for r in mine], "o-", label=name)
+                style = {"marker": "os^D"[k % 4], "linestyle": ("-", "--", ":", "-.")[k % 4], "label": name,
+                         "alpha": 0.85}
+                axes[0, j].plot(x, [r["success"] for r in mine], **style)
+                axes[1, j].plot(x, [r["collision"] for r in mine], **style)
             axes[0, j].set_title(fault)
             axes[1, j].set_xlabel(fault)
             axes[0, j].set_ylim(-0.05, 1.05)

@@ -5,11 +5,20 @@ controller turns back into the obstacle it was avoiding (the fault sweep's main 
 keeps each beam's last echo through up to ``hold_periods`` missing returns, closing it by the distance the
 vehicle travels meanwhile (``speed * period``, the fastest a static obstacle can approach along a beam), so
 the held reading is never farther than the truth. A beam that stays silent longer than that is believed.
-With ``confirm`` > 1 only an echo seen that many periods in a row is held, so that noise on an
-open-water reading (D minus a metre, once) never becomes a phantom obstacle. The default is 1: measured
-on the fault sweep's combined fault, confirm = 2 let single glimpses of an obstacle at the edge of the
-range go unheld, the avoidance began later, and clutter_2 in a 0.3 m/s cross current collided in 96 of
-200 draws instead of 8 (clutter_5, where the phantoms had mattered, went from 3 to 0).
+With ``confirm`` > 1 only an echo seen that many periods in a row is held, so that a spurious short
+echo or noise on an open-water reading (D minus a metre, once) never becomes a phantom obstacle. The
+default is 1. Measured with the expert network on the 20 calm non-trap suite scenarios (collisions):
+
+=====================================  ==========  ==========  =========
+fault                                  no hold     confirm 1   confirm 2
+=====================================  ==========  ==========  =========
+30 % dropouts (180 flights)            88          7           26
+5 % spurious short echoes (180)        2           9           2
+clutter_2, combined fault (200)        n/a         8           96
+=====================================  ==========  ==========  =========
+
+confirm = 2 leaves single glimpses of an obstacle at the edge of the range unheld, so in a cross current
+the avoidance begins too late; confirm = 1 holds a spurious echo for two periods too.
 
 NaN readings pass through untouched: the controller treats them as an obstacle at 0 m (fail-safe), and an
 echo that follows resets the hold. The filter is stateful: call ``reset()`` between episodes or vehicles.
