@@ -128,10 +128,12 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
         s = rng.uniform(0, 50, (n, 5)).astype(np.float32)
         t = rng.uniform(-180, 180, (n, 2)).astype(np.float32)
         v = rng.uniform(0, 4, (n, 1)).astype(np.float32)
-        calls = max(3, 20000 // n)
-        row = {"ort_per_s": n / best_per_call(lambda s=s, t=t, v=v: batched.step(s, t, v), calls, 3)}
+        calls = min(max(20, 200_000 // n), 5000)  # a long enough loop for a warm onnxruntime thread pool
+        for _ in range(10):
+            batched.step(s, t, v)
+        row = {"ort_per_s": n / best_per_call(lambda s=s, t=t, v=v: batched.step(s, t, v), calls, 5)}
         if ref is not None:
-            row["numpy_per_s"] = n / best_per_call(lambda s=s, t=t, v=v: ref(s, t, v), calls, 3)
+            row["numpy_per_s"] = n / best_per_call(lambda s=s, t=t, v=v: ref(s, t, v), calls, 5)
             row["ratio"] = row["ort_per_s"] / row["numpy_per_s"]
             row["max_abs_diff"] = float(np.abs(batched.step(s, t, v) - ref(s, t, v)).max())
         tput[str(n)] = row
