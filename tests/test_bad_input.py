@@ -34,7 +34,7 @@ or onnxruntime. Entry -> answer:
     0 in n_mfs or no inputs                                                 -> ValueError naming the field
 10. run_episodes: a start inside (or within the vehicle radius of) an obstacle -> ValueError naming the
     scenario, before the controller is ever called; a goal outside the bounds -> ValueError from Scenario.
-    (A goal inside an obstacle is not checked by the library, so it has no entry.)
+    A goal inside an obstacle -> ValueError naming the scenario, also before any flight.
 11. SonarConfig range_m <= 0 or NaN, VehicleParams max_speed_mps < 0, dt_s <= 0, min_speed_mps < 0
     -> ValueError naming the field; a sonar range inside the top-speed limit distance -> ValueError
 12. python export.py <missing checkpoint> -> exit 2, one line "checkpoint not found", no traceback;
@@ -456,6 +456,13 @@ def test_start_inside_an_obstacle_names_the_scenario_before_any_work():
     with pytest.raises(ValueError, match=r"scenario 'close': the start .* \(clearance 0\.50 m\)"):
         run_episodes([close], controller)
     assert not calls
+
+
+def test_goal_inside_an_obstacle_names_the_scenario():
+    walled = mini("walled", Box((115.0, 245.0, 195.0), (125.0, 255.0, 205.0)))
+    with pytest.raises(ValueError, match=r"scenario 'walled': the goal \(120\.0, 250\.0, 200\.0\) lies inside an "
+                                         r"obstacle \(5\.00 m deep\)"):
+        run_episodes([walled], lambda s, t, v: np.zeros((len(s), 3)))
 
 
 def test_goal_outside_the_bounds_names_the_scenario():

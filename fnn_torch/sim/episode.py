@@ -129,7 +129,7 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
 
     start = np.array([s.start for s in scenarios])
     goal = np.array([s.goal for s in scenarios])
-    _check_starts(scenarios, world, env, start, vehicle)
+    _check_starts(scenarios, world, env, start, goal, vehicle)
     state = VehicleState.create(start, np.deg2rad([s.heading_deg for s in scenarios]),
                                 np.deg2rad([s.pitch_deg for s in scenarios]),
                                 np.clip([s.speed_mps for s in scenarios], vehicle.min_speed_mps, vehicle.max_speed_mps))
@@ -200,11 +200,15 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     return batch
 
 
-def _check_starts(scenarios, world, env, start, vehicle) -> None:
+def _check_starts(scenarios, world, env, start, goal, vehicle) -> None:
     clearance = world.clearance(env, start)
     for i in np.flatnonzero(clearance < vehicle.radius_m):
         raise ValueError(f"scenario {scenarios[i].name!r}: the start {tuple(start[i].tolist())} lies inside or within "
                          f"the vehicle radius ({vehicle.radius_m} m) of an obstacle (clearance {clearance[i]:.2f} m)")
+    inside = world.clearance(env, goal)
+    for i in np.flatnonzero(inside < 0):
+        raise ValueError(f"scenario {scenarios[i].name!r}: the goal {tuple(goal[i].tolist())} lies inside an obstacle "
+                         f"({-inside[i]:.2f} m deep); no flight can reach it")
 
 
 def _swept_clearance(world, env, a, b, clear_a, clear_b, radius) -> np.ndarray:
