@@ -34,6 +34,25 @@ def test_nan_passes_through_and_an_echo_after_a_hold_restarts_it():
     np.testing.assert_allclose(out, [D, D, 30.0, 12.0, D])  # S3 lost for the first time: held
 
 
+def test_a_nan_between_an_echo_and_a_silence_does_not_open_the_water():
+    """echo 10 m, NaN, no return: the NaN goes to the controller as it is (0 m there), and the echo before it
+    is still held after it, closed by two periods of travel; then the silence is believed."""
+    seq = [10.0, np.nan, D, D]
+    one, batch = SonarHold(D, 1.0, 2), SonarHold(D, 1.0, 2)
+    for out in ([float(one(np.array([r, D, D, D, D]), 2.0)[0]) for r in seq],
+                [float(batch(np.array([[r, D, D, D, D]]), 2.0)[0, 0]) for r in seq]):
+        assert out[0] == 10.0 and np.isnan(out[1]) and out[2:] == [6.0, D]
+
+
+def test_copies_and_pickles_of_a_held_controller_work():
+    import copy
+    import pickle
+
+    held = HeldController(Recorder(), SonarHold(D, 1.0, 2))
+    assert copy.deepcopy(held).hold.hold_periods == 2
+    assert pickle.loads(pickle.dumps(held)).hold.range_m == D
+
+
 def test_with_confirm_a_single_glimpse_is_not_held():
     hold = SonarHold(D, period_s=1.0, hold_periods=2, confirm=2)
     seq = [49.0, D, 30.0, 31.0, D, D, D]  # noise once (49), then an echo seen twice (30, 31), then lost

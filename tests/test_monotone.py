@@ -88,30 +88,40 @@ def test_tsk_with_a_monotone_speed_network_is_refused_with_the_way_out():
     AUVNetConfig(order=1, monotone_speed=False)
 
 
-@pytest.fixture(scope="module", params=["hybrid", "adam"])
+@pytest.fixture(scope="module", params=[("hybrid", 1), ("adam", 1), ("gd", -1), ("hybrid", -1)])
 def fitted(request):
-    """A 2-input net, monotone in x0 only, fitted to a target that falls and rises in x0."""
+    """A 2-input net, monotone in x0 only (rising, or falling), fitted to a target that falls and rises in x0."""
+    method, sign = request.param
     torch.manual_seed(0)
     x = torch.rand(2000, 2)
     y = torch.sin(6.0 * x[:, 0]) + x[:, 1]
-    net = FuzzyNeuralNetwork(n_mfs=(4, 3), ranges=((0.0, 1.0), (0.0, 1.0)), monotone=(1, 0))
+    net = FuzzyNeuralNetwork(n_mfs=(4, 3), ranges=((0.0, 1.0), (0.0, 1.0)), monotone=(sign, 0))
     free = FuzzyNeuralNetwork(n_mfs=(4, 3), ranges=((0.0, 1.0), (0.0, 1.0)))
-    cfg = FitConfig(method=request.param, epochs=25, batch_size=256, lr_w=0.05, lr_c=0.01, lr_sigma=0.01)
+    cfg = FitConfig(method=method, epochs=25, batch_size=256, lr_w=0.05, lr_c=0.01, lr_sigma=0.01)
     fit(net, x, y, config=cfg)
     r_free = fit(free, x, y, config=cfg)
-    return net, r_free
+    return net, r_free, sign
 
 
 def test_a_monotone_fit_keeps_the_law_where_the_data_breaks_it(fitted):
-    net, r_free = fitted
+    net, r_free, sign = fitted
     assert net.monotone_violation() == 0.0
     grid = torch.linspace(0.0, 1.0, 201)
     for x1 in (0.0, 0.3, 0.9):
         with torch.no_grad():
             out = net(torch.stack([grid, torch.full_like(grid, x1)], dim=1))[:, 0]
-        assert float(torch.diff(out).min()) >= -1e-5
-    # the unconstrained net follows the data: it does fall in x0 (so the law is not trivially true)
+        assert float(torch.diff(out * sign).min()) >= -1e-5
+    # the unconstrained net follows the data, which rises and falls in x0 (so the law is not trivially true)
     assert r_free.best_val_loss < 0.1
+
+
+def test_the_mf_order_check_is_the_same_for_a_falling_input():
+    """Centres (5, 6) beyond the range [0, 1] with widths (1, 1.2): the upper MF's share of the firing falls
+    over the range, so neither a rising nor a falling w gives a monotone output: both signs are refused."""
+    for sign in (1, -1):
+        net = FuzzyNeuralNetwork(n_mfs=(2,), ranges=((0.0, 1.0),), centres=((5.0, 6.0),), sigmas=((1.0, 1.2),),
+                                 monotone=(sign,))
+        assert net.monotone_violation() > 0
 
 
 def adversarial_speed(net: AUVNetConfig | None = None) -> AUVController:

@@ -24,8 +24,9 @@ def bench_training(max_epochs: int = 40) -> dict:
     """Per network, on the main job's own data and split: seconds per epoch of each optimiser, and the time
     each takes to reach the validation loss that the default config (hybrid) ends with.
 
-    Each optimiser runs its configs/optim/*.yaml settings but for ``max_epochs`` epochs without early
-    stopping; "reached" is the first epoch within 1 % of the default's final validation loss.
+    The default runs its configs/optim/hybrid.yaml as the main job does, but without early stopping; Adam and
+    gradient descent run their yaml settings for ``max_epochs`` epochs, also without early stopping.
+    "Reached" is the first epoch within 1 % of the default's best validation loss.
     """
     import dataclasses
 

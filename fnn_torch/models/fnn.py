@@ -271,12 +271,16 @@ class FuzzyNeuralNetwork(nn.Module):
         return self.consequent.w.reshape(*self.config.n_mfs, self.n_out)
 
     def _mlr_shortfall(self, i: int) -> torch.Tensor:
-        """(2, m - 1): how much each adjacent MF pair of input i misses the likelihood-ratio order at lo, hi."""
-        m, s = self.config.n_mfs[i], self.config.monotone[i]
+        """(2, m - 1): how much each adjacent MF pair of input i misses the likelihood-ratio order at lo, hi.
+
+        The order is the same for either sign: higher MFs become likelier as x grows, and w's direction
+        along the axis carries the sign.
+        """
+        m = self.config.n_mfs[i]
         c, sig = self.membership.c[i, :m], self.membership.sigma[i, :m]
-        ends = torch.tensor(self.config.ranges[i], dtype=c.dtype)[:, None]  # (2, 1)
+        ends = torch.tensor(self.config.ranges[i], dtype=c.dtype, device=c.device)[:, None]  # (2, 1)
         slope = (ends - c) / sig**2  # (2, m): the derivative of log mu_j is -2 slope
-        return (s * (slope[:, 1:] - slope[:, :-1])).clamp(min=0)
+        return (slope[:, 1:] - slope[:, :-1]).clamp(min=0)
 
     @torch.no_grad()
     def project_(self, previous: dict[str, torch.Tensor] | None = None) -> None:

@@ -3,8 +3,10 @@
 A real sonar that loses an echo reports no return, which reads exactly like open water, and a memoryless
 controller turns back into the obstacle it was avoiding (the fault sweep's main failure). ``SonarHold``
 keeps each beam's last echo through up to ``hold_periods`` missing returns, closing it by the distance the
-vehicle travels meanwhile (``speed * period``, the fastest a static obstacle can approach along a beam), so
-the held reading is never farther than the truth. A beam that stays silent longer than that is believed.
+vehicle travels meanwhile (``speed * period``, the fastest a static obstacle can approach along a beam). So
+for a static obstacle and the speed over ground the held reading is never farther than the truth; a
+current across the beam or a turn can close a side beam faster, which the hold does not model (pass the
+speed over ground where the vehicle knows it). A beam that stays silent longer than that is believed.
 With ``confirm`` > 1 only an echo seen that many periods in a row is held, so that a spurious short
 echo or noise on an open-water reading (D minus a metre, once) never becomes a phantom obstacle. The
 default is 1. Measured with the expert network on the 20 calm non-trap suite scenarios (collisions):
@@ -20,8 +22,10 @@ clutter_2, combined fault (200)        n/a         8           96
 confirm = 2 leaves single glimpses of an obstacle at the edge of the range unheld, so in a cross current
 the avoidance begins too late; confirm = 1 holds a spurious echo for two periods too.
 
-NaN readings pass through untouched: the controller treats them as an obstacle at 0 m (fail-safe), and an
-echo that follows resets the hold. The filter is stateful: call ``reset()`` between episodes or vehicles.
+NaN readings pass through untouched: the controller treats them as an obstacle at 0 m (fail-safe). For the
+hold a NaN counts as a lost echo, so an echo before it is still held after it (echo 10 m, NaN, no return
+reads 10 m, NaN, 10 m minus the travel). The filter is stateful: call ``reset()`` between episodes or
+vehicles.
 """
 
 from __future__ import annotations
@@ -83,13 +87,14 @@ class SonarHold:
     def _batch(self, raw: np.ndarray, v: np.ndarray) -> np.ndarray:
         x = raw.astype(float, copy=False)
         self._state(x.shape)
-        silent = x >= self.range_m  # no return (reads D or +inf); NaN compares False: not silent
+        invalid = np.isnan(x)
+        silent = x >= self.range_m  # no return (reads D or +inf); NaN compares False
         with np.errstate(invalid="ignore"):  # inf - inf when a NaN speed closes an unheld beam
             held = np.maximum(self._last - v * self.period_s, 0.0)
-        hold = silent & np.isfinite(self._last) & (self._age < self.hold_periods)
-        out = np.where(hold, held, x)
+        hold = (silent | invalid) & np.isfinite(self._last) & (self._age < self.hold_periods)
+        out = np.where(hold & ~invalid, held, x)  # NaN stays NaN (0 m to the controller)
         self._age = np.where(hold, self._age + 1, 0)
-        echo = ~silent & ~np.isnan(x)
+        echo = ~silent & ~invalid
         self._streak = np.where(echo, self._streak + 1, 0)
         confirmed = echo & (self._streak >= self.confirm)
         self._last = np.where(hold, held, np.where(confirmed, np.maximum(x, 0.0), np.inf))
@@ -102,25 +107,28 @@ class SonarHold:
         out = raw.astype(raw.dtype if raw.dtype.kind == "f" else float)  # a copy
         closing = v * self.period_s
         for k, x in enumerate(raw.tolist()):
-            if x >= self.range_m:  # silent
+            invalid = x != x  # NaN
+            if x >= self.range_m or invalid:  # no return, or no valid one: a lost echo for the hold
                 streak[k] = 0
                 if last[k] != np.inf and age[k] < self.hold_periods:
                     held = max(last[k] - closing, 0.0)
-                    out[k], last[k], age[k] = held, held, age[k] + 1
+                    last[k], age[k] = held, age[k] + 1
+                    if not invalid:  # NaN stays NaN (0 m to the controller)
+                        out[k] = held
                     continue
                 last[k], age[k] = np.inf, 0
             else:
                 age[k] = 0
-                echo = x == x  # not NaN
-                streak[k] = streak[k] + 1 if echo else 0
-                last[k] = max(x, 0.0) if echo and streak[k] >= self.confirm else np.inf
+                streak[k] += 1
+                last[k] = max(x, 0.0) if streak[k] >= self.confirm else np.inf
         return out
 
 
 class HeldController:
     """A controller whose sonar readings pass through a ``SonarHold`` first (same call signature).
 
-    ``reset`` (the closed-loop simulator calls it before each batch of episodes) clears the hold.
+    ``reset(ctx=None)`` clears the hold; given the simulator's ``ctx`` (it calls ``reset(ctx)`` before each
+    batch of episodes) it also resets the wrapped controller, if that has a ``reset``.
     """
 
     def __init__(self, controller, hold: SonarHold) -> None:
@@ -145,8 +153,11 @@ class HeldController:
         return self.step(sonar, target_angle, speed)
 
     def step(self, sonar, target_angle, speed) -> np.ndarray:
-        held = self.hold(sonar, speed)
-        return self.controller(held.astype(np.asarray(sonar).dtype, copy=False), target_angle, speed)
+        return self.controller(self.hold(sonar, speed), target_angle, speed)
 
     def __getattr__(self, name):  # metadata, path, session: those of the wrapped controller
-        return getattr(self.__dict__["controller"], name)
+        try:
+            inner = self.__dict__["controller"]
+        except KeyError:  # not initialised yet (copy, pickle): no recursion, a plain AttributeError
+            raise AttributeError(name) from None
+        return getattr(inner, name)

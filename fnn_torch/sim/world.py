@@ -23,9 +23,9 @@ Vec3 = tuple[float, float, float]
 
 #: Tolerance on ``|direction| - 1`` accepted by :meth:`World.ray_cast`.
 UNIT_TOL = 1e-6
-#: Regula falsi (Illinois) steps refining a heightfield hit inside its half-cell bracket (measured: within
-#: 1.2e-7 m of 32 bisection steps on 60,000 random rays over three terrains).
-HF_ROOT_STEPS = 8
+#: Bisection steps refining a heightfield hit inside its bracket of half a cell: the error is below
+#: half a cell / 2^21 (1.2e-6 m for 5 m cells) on any terrain.
+HF_BISECTION_STEPS = 20
 #: Samples per call when marching a ray over a heightfield (in steps of half a cell).
 HF_MARCH_CHUNK = 8
 
@@ -608,41 +608,27 @@ class World:
         if rows.size == 0:
             return out
         # march in chunks of HF_MARCH_CHUNK samples per call: the rays still above the terrain go on
-        lo_l, flo_l, hi_l, fhi_l, row_l = [], [], [], [], []
-        t_prev, f_prev = t0[rows], np.full(rows.size, np.inf)  # f_prev unknown (> 0) at t0
+        lo_l, hi_l, row_l = [], [], []
+        t_prev = t0[rows]
         while rows.size:
             ts = np.minimum(t_prev[:, None] + step[rows, None] * np.arange(1, HF_MARCH_CHUNK + 1), t1[rows, None])
-            vals = f(np.repeat(rows, HF_MARCH_CHUNK), ts.reshape(-1)).reshape(rows.size, HF_MARCH_CHUNK)
-            below = vals <= 0
+            below = (f(np.repeat(rows, HF_MARCH_CHUNK), ts.reshape(-1)) <= 0).reshape(rows.size, HF_MARCH_CHUNK)
             hit = below.any(axis=1)
-            k = np.argmax(below, axis=1)[hit]
-            ar = np.arange(k.size)
-            prev_t = np.concatenate([t_prev[:, None], ts[:, :-1]], axis=1)[hit]
-            prev_f = np.concatenate([f_prev[:, None], vals[:, :-1]], axis=1)[hit]
+            k = np.argmax(below, axis=1)[hit]  # the first sample at or below the terrain
+            before = np.concatenate([t_prev[:, None], ts[:, :-1]], axis=1)[hit]  # the sample before it: above
             row_l.append(rows[hit])
-            hi_l.append(ts[hit][ar, k])
-            fhi_l.append(vals[hit][ar, k])
-            lo_l.append(prev_t[ar, k])
-            flo_l.append(prev_f[ar, k])
+            hi_l.append(ts[hit][np.arange(k.size), k])
+            lo_l.append(before[np.arange(k.size), k])
             go = ~hit & (ts[:, -1] < t1[rows])
-            rows, t_prev, f_prev = rows[go], ts[go, -1], vals[go, -1]
+            rows, t_prev = rows[go], ts[go, -1]
         rows = np.concatenate(row_l)
         if rows.size:
-            hi, f_hi, lo, f_lo = (np.concatenate(v) for v in (hi_l, fhi_l, lo_l, flo_l))
-            unknown = ~np.isfinite(f_lo)  # the bracket starts at t0, whose value was not kept
-            f_lo[unknown] = f(rows[unknown], lo[unknown])
-            # Illinois regula falsi on [lo, hi] (f(lo) > 0 >= f(hi)): superlinear on piecewise-bilinear terrain
-            last = np.zeros(rows.size, dtype=np.int8)  # +1: hi moved last time, -1: lo did
-            for _ in range(HF_ROOT_STEPS):
-                t = np.clip(hi - f_hi * (hi - lo) / (f_hi - f_lo), lo, hi)  # f_hi <= 0 < f_lo: no 0 / 0
-                f_t = f(rows, t)
-                b = f_t <= 0
-                f_lo = np.where(b & (last == 1), 0.5 * f_lo, f_lo)  # the same end twice: halve the other
-                f_hi = np.where(~b & (last == -1), 0.5 * f_hi, f_hi)
-                lo, f_lo = np.where(b, lo, t), np.where(b, f_lo, f_t)
-                hi, f_hi = np.where(b, t, hi), np.where(b, f_t, f_hi)
-                last = np.where(b, 1, -1).astype(np.int8)
-            out[cand[rows]] = np.where(-f_hi <= f_lo, hi, lo)  # the end nearer the surface
+            lo, hi = np.concatenate(lo_l), np.concatenate(hi_l)
+            for _ in range(HF_BISECTION_STEPS):  # regula falsi stalls on the kinks of clamped bilinear terrain
+                mid = 0.5 * (lo + hi)
+                below = f(rows, mid) <= 0
+                lo, hi = np.where(below, lo, mid), np.where(below, mid, hi)
+            out[cand[rows]] = 0.5 * (lo + hi)
         return out
 
     # ---- distance queries -------------------------------------------------------------------------------

@@ -197,7 +197,7 @@ def run(job: TrainJob, out_dir: str | Path, log=print, resume: bool = False) -> 
             flown.load_state_dict(candidates[k][1])
             worlds = typical_scenarios(dataclasses.replace(job.data, seed=job.data.seed + 1000 * k))
             visited = label_rollouts(worlds, job.vehicle, job.sonar, seed=job.seed + 1000 * k,
-                                     policy=TorchController(flown))
+                                     policy=held(job, TorchController(flown)))
             visited = balance(visited, job.sonar.range_m, job.data.open_water_fraction,
                               np.random.default_rng(job.seed + k))
             visited = mirrored(visited) if job.data.mirror else visited
