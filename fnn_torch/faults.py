@@ -54,10 +54,16 @@ def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehi
         for s in base:
             batch.append(replace(s, name=f"{s.name}|{fault}={level}", disturbance=disturbance(s, **kw)))
             tags.append((fault, level))
+    # a fault-free level of the sweep is the same flight as latency 0 (no draw touches it): not flown twice
+    clean = next(((f, lv) for f, lv in settings if f != "combined" and not lv), None)
     rows = []
     for name, ctrl in controllers.items():
         runs = [(run_episodes(batch, ctrl, vehicle, sonar, seed=seed).metrics, tags)]
         for lat in levels.get("latency_steps", ()):
+            if lat == 0 and clean is not None:
+                sel = np.array([t == clean for t in tags])
+                runs.append(({k: v[sel] for k, v in runs[0][0].items()}, [("latency_steps", 0)] * int(sel.sum())))
+                continue
             runs.append((run_episodes(base, ctrl, vehicle, sonar, seed=seed, latency_steps=lat).metrics,
                          [("latency_steps", lat)] * len(base)))
         for m, tg in runs:

@@ -29,10 +29,11 @@ def isotonic(x: np.ndarray, axis: int) -> np.ndarray:
     return np.moveaxis(out, -1, axis)
 
 
-def _directed(fn, g: np.ndarray, axis: int, sign: int) -> np.ndarray:
+def _isotonic_signed(g: np.ndarray, axis: int, sign: int) -> np.ndarray:
+    """``isotonic`` along ``axis``, non-increasing where ``sign`` < 0."""
     if sign > 0:
-        return fn(g, axis)
-    return np.flip(fn(np.flip(g, axis), axis), axis)
+        return isotonic(g, axis)
+    return np.flip(isotonic(np.flip(g, axis), axis), axis)
 
 
 def project(grid: np.ndarray, signs, sweeps: int = 20) -> np.ndarray:
@@ -43,11 +44,11 @@ def project(grid: np.ndarray, signs, sweeps: int = 20) -> np.ndarray:
     if not axes:
         return x
     if len(axes) == 1:
-        return np.ascontiguousarray(_directed(isotonic, x, *axes[0]))
+        return np.ascontiguousarray(_isotonic_signed(x, *axes[0]))
     corr = [np.zeros_like(x) for _ in axes]
     for _ in range(sweeps):
         for k, (i, s) in enumerate(axes):
-            y = _directed(isotonic, x + corr[k], i, s)
+            y = _isotonic_signed(x + corr[k], i, s)
             corr[k] = x + corr[k] - y
             x = y
     return np.ascontiguousarray(x)
@@ -64,21 +65,21 @@ def minorant(grid: np.ndarray, signs) -> np.ndarray:
     return np.ascontiguousarray(g)
 
 
-def monotone_lstsq(gram: np.ndarray, rhs: np.ndarray, shape: tuple, signs, start: np.ndarray | None = None,
-                   iterations: int = 30, sweeps: int = 5) -> np.ndarray:
+def monotone_lstsq(gram: np.ndarray, rhs: np.ndarray, shape: tuple, signs, iterations: int = 30,
+                   sweeps: int = 5) -> np.ndarray:
     """argmin_w 1/2 w'Gw - rhs'w over monotone grids (FISTA, projected), as a (P, n_out) array.
 
     ``gram`` (P, P) and ``rhs`` (P, n_out) are the normal equations of the least-squares fit; ``shape`` is
-    the grid shape (n_mfs..., n_out) with P = prod(n_mfs); the start is ``start`` or, if None, the
-    unconstrained solution projected (measured on the speed network: within 2 % of the loss that 300
-    iterations of 20 sweeps reach, in 70 ms).
+    the grid shape (n_mfs..., n_out) with P = prod(n_mfs). It starts from the unconstrained solution,
+    projected (measured on the speed network: within 2 % of the loss that 300 iterations of 20 sweeps
+    reach, in 70 ms).
     """
     step = 1.0 / max(float(np.linalg.eigvalsh(gram).max()), 1e-12)
 
     def proj(w):
         return project(w.reshape(shape), signs, sweeps).reshape(w.shape)
 
-    w = proj(np.linalg.lstsq(gram, rhs, rcond=None)[0] if start is None else np.asarray(start, dtype=float))
+    w = proj(np.linalg.lstsq(gram, rhs, rcond=None)[0])
     z, t = w.copy(), 1.0
     for _ in range(iterations):
         w_next = proj(z - step * (gram @ z - rhs))

@@ -198,9 +198,10 @@ def fit(
     project = model.project_ if mono and any(mono) else None  # keep a monotone network monotone
     if project is not None:
         project()  # the start must satisfy it too
-        if model.monotone_violation() > 0:
+        broken = model.monotone_violation()
+        if broken > 0:
             raise ValueError("fit: the initial membership functions cannot guarantee the monotone inputs "
-                             f"{mono} (likelihood-ratio order broken by {model.monotone_violation():.3g}); "
+                             f"{mono} (likelihood-ratio order broken by {broken:.3g}); "
                              "order the centres and widen the outer MFs")
     n_train = x.shape[0]
     batch = n_train if cfg.batch_size is None else min(cfg.batch_size, n_train)
@@ -236,9 +237,7 @@ def fit(
     for epoch in range(1, cfg.epochs + 1):
         t0 = time.perf_counter()
         if cfg.method == "hybrid":
-            solve_consequents(model, x, y, cfg.ridge)
-            if project is not None:
-                project()
+            solve_consequents(model, x, y, cfg.ridge)  # monotone nets: already the constrained solution
         order = torch.randperm(n_train, generator=gen).to(x.device) if batch < n_train else None
         total = 0.0
         for start in range(0, n_train, batch):
