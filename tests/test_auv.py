@@ -91,7 +91,7 @@ def test_distance_features_per_row_speed(model):
 
 
 @pytest.mark.parametrize(("a", "wrapped"), [
-    (350.0, -10.0), (-10.0, -10.0), (190.0, -170.0), (180.0, -180.0), (-180.0, -180.0), (540.0, -180.0),
+    (350.0, -10.0), (-10.0, -10.0), (190.0, -170.0), (180.0, 180.0), (-180.0, 180.0), (540.0, 180.0),
     (-190.0, 170.0), (725.0, 5.0), (0.0, 0.0), (math.nan, 0.0), (math.inf, 0.0),
 ])
 def test_wrap(a, wrapped):
@@ -101,7 +101,7 @@ def test_wrap(a, wrapped):
 @given(st.floats(-1e4, 1e4, width=32))
 def test_wrap_law(a):
     w = AUVController.wrap(t32([a])).item()
-    assert -180.0 <= w < 180.0
+    assert -180.0 < w <= 180.0
     assert math.remainder(w - a, 360.0) == pytest.approx(0.0, abs=1e-2)
 
 

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fnn_torch import contract
+
 BATCHES = (1, 64, 1024, 16384)
 
 
@@ -32,16 +34,11 @@ class NumpyController:
         self.w = [b[f"w{k}"] for k in range(3)]
         self.lo, self.hi = b["lo"], b["hi"]
         self.units = np.cumsum(compact.units)[:-1]
-        self.big, self.vmin, self.vmax = compact.range_m, compact.v_min, compact.v_max
-        self.inv_omega, self.length = compact.inv_omega, compact.length_m
+        self.limits = (compact.range_m, compact.v_min, compact.v_max, compact.heading_rate_dps, compact.length_m)
 
     def __call__(self, sonar, target_angle, speed):
-        d = np.clip(np.where(np.isnan(sonar), 0.0, sonar), 0.0, self.big)
-        v = np.clip(np.where(np.isnan(speed), self.vmax, speed), self.vmin, self.vmax)
-        s_c = v * self.inv_omega + self.length
-        u = np.where(d < s_c, d / s_c, 1.0 + (d - s_c) / (self.big - s_c))
-        a = np.where(np.isfinite(target_angle), target_angle, 0.0)
-        a = a - 360.0 * np.floor((a + 180.0) / 360.0)
+        u, a = contract.features(np.asarray(sonar, np.float32), np.asarray(target_angle, np.float32),
+                                 np.asarray(speed, np.float32), *self.limits)
         z = np.concatenate([u, a], axis=1).astype(np.float32) @ self.p - self.c
         out = []
         for zz, inc, w in zip(np.split(z * z, self.units, axis=1), self.inc, self.w, strict=True):

@@ -10,11 +10,10 @@ consequents w. No Gather anywhere.
 
 from __future__ import annotations
 
-import math
-
 import torch
 from torch import nn
 
+from fnn_torch import contract
 from fnn_torch.models.auv import ANGLE_INDEX, NETWORKS, SONAR_INDEX, AUVController
 
 
@@ -26,10 +25,9 @@ class CompactController(nn.Module):
         v, s = model.vehicle, model.sonar
         self.range_m = float(s.range_m)
         self.v_min, self.v_max = float(v.min_speed_mps), float(v.max_speed_mps)
-        self.inv_omega = 1.0 / math.radians(v.max_heading_rate_dps)
-        self.length_m = float(v.length_m)
-        if self.v_max * self.inv_omega + self.length_m >= 0.999 * self.range_m:
-            raise ValueError("CompactController: the limit distance at top speed reaches the sonar range")
+        self.heading_rate_dps, self.length_m = float(v.max_heading_rate_dps), float(v.length_m)
+        contract.check_limit_below_range(self.v_max, self.heading_rate_dps, self.length_m, self.range_m,
+                                         "CompactController")
         select, centre, inv_sigma, blocks, w, self.sizes = [], [], [], [], [], []
         for name, (inputs, _) in NETWORKS.items():
             net = model.nets[name]
@@ -63,13 +61,8 @@ class CompactController(nn.Module):
         self.register_buffer("hi", model.hi.clone())
 
     def forward(self, sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor) -> torch.Tensor:
-        big = self.range_m
-        d = torch.where(torch.isnan(sonar), 0.0, sonar).clamp(0.0, big)  # NaN -> 0 m
-        v = torch.where(torch.isfinite(speed), speed, self.v_max).clamp(self.v_min, self.v_max)  # as AUVController
-        s_c = v * self.inv_omega + self.length_m  # (N, 1) eq. (7)
-        u = torch.where(d < s_c, d / s_c, 1.0 + (d - s_c) / (big - s_c))  # (N, 5)
-        a = torch.where(torch.isfinite(target_angle), target_angle, 0.0)
-        a = a - 360.0 * torch.floor((a + 180.0) / 360.0)  # (N, 2) in [-180, 180)
+        u, a = contract.features(sonar, target_angle, speed, self.range_m, self.v_min, self.v_max,
+                                 self.heading_rate_dps, self.length_m)  # (N, 5), (N, 2)
         x = torch.cat([u, a], dim=1)  # (N, 7)
         z = x @ self.p_scaled - self.c_scaled  # (N, K)
         parts = torch.split(z * z, self.units, dim=1)  # per network (N, K_k)

@@ -8,7 +8,8 @@ sonar range D. Each range d is mapped, with the current speed V, onto one normal
     u = 2                                at d = D       (label D: no echo)
 
 so that the learnable Gaussian MFs I, O, D live on a fixed axis while their meaning follows the speed,
-as the paper's I/O/D levels do. Angles are wrapped to [-180, 180) and fuzzified into NB .. PB.
+as the paper's I/O/D levels do. Angles are wrapped to (-180, 180] and fuzzified into NB .. PB. These rules are
+the contract's, defined once in ``fnn_torch.contract``.
 
 Sonar conventions of the controller contract: +inf (no return) counts as D, -inf (too close) as 0 m, and
 NaN (an invalid reading) as an obstacle at 0 m: fail safe, never open water.
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from fnn_torch import contract
 from fnn_torch.models.fnn import FNNConfig, FuzzyNeuralNetwork
 from fnn_torch.rules import RuleBase, RuleError
 from fnn_torch.sim.sonar import SonarConfig
@@ -69,11 +71,8 @@ class AUVController(nn.Module):
         self.vehicle, self.sonar = vehicle or VehicleParams(), sonar or SonarConfig()
         self.net_config = net or AUVNetConfig()
         v, n = self.vehicle, self.net_config
-        top = v.max_speed_mps / math.radians(v.max_heading_rate_dps) + v.length_m
-        if top >= 0.999 * self.sonar.range_m:
-            raise ValueError(f"AUVController: the limit distance at top speed S_c({v.max_speed_mps:g} m/s) = "
-                             f"{top:.1f} m reaches the sonar range D = {self.sonar.range_m:g} m; the I/O/D labels "
-                             f"need S_c < D (raise sonar.range_m or lower vehicle.max_speed_mps)")
+        contract.check_limit_below_range(v.max_speed_mps, v.max_heading_rate_dps, v.length_m, self.sonar.range_m,
+                                         "AUVController")
         limits = {"heading": (-v.max_heading_change_deg, v.max_heading_change_deg),
                   "pitch": (-v.max_pitch_change_deg, v.max_pitch_change_deg),
                   "speed": (v.min_speed_mps, v.max_speed_mps)}
@@ -105,28 +104,22 @@ class AUVController(nn.Module):
         self.register_buffer("hi", torch.tensor([limits[k][1] for k in NETWORKS], dtype=torch.float32))
         self.rule_bases = rule_bases
 
-    # --- preprocessing ------------------------------------------------------------------------------------
+    # --- preprocessing: the contract's rules (fnn_torch.contract), on tensors -----------------------------
     def limit_distance(self, speed: torch.Tensor) -> torch.Tensor:
-        """S_c(V) = V / omega_max + l (eq. 7), (N, 1) metres; a non-finite speed counts as the top speed."""
+        """S_c(V) (eq. 7) of the contract-cleaned speed, (N, 1) metres; a non-finite speed is the top speed."""
         v = self.vehicle
-        speed = torch.where(torch.isfinite(speed), speed, torch.full_like(speed, v.max_speed_mps))
-        speed = speed.clamp(v.min_speed_mps, v.max_speed_mps)
-        return speed / math.radians(v.max_heading_rate_dps) + v.length_m
+        return contract.limit_distance(contract.clean_speed(speed, v.min_speed_mps, v.max_speed_mps),
+                                       v.max_heading_rate_dps, v.length_m)
 
     def distance_features(self, sonar: torch.Tensor, speed: torch.Tensor) -> torch.Tensor:
         """Normalised distances u (N, 5) in [0, 2] (module docstring), fail-safe for inf / NaN readings."""
         big = self.sonar.range_m
-        d = torch.nan_to_num(sonar, nan=0.0, posinf=big, neginf=0.0).clamp(0.0, big)  # (N, 5)
-        s_c = self.limit_distance(speed).clamp(max=0.999 * big)  # (N, 1)
-        inside = d / s_c
-        outside = 1.0 + (d - s_c) / (big - s_c)
-        return torch.where(d < s_c, inside, outside)
+        return contract.distance_feature(contract.clean_sonar(sonar, big), self.limit_distance(speed), big)
 
     @staticmethod
     def wrap(angle_deg: torch.Tensor) -> torch.Tensor:
-        """Degrees to [-180, 180); a non-finite angle counts as 0 (hold the course)."""
-        a = torch.where(torch.isfinite(angle_deg), angle_deg, torch.zeros_like(angle_deg))
-        return a - 360.0 * torch.floor((a + 180.0) / 360.0)
+        """Degrees to (-180, 180]; a non-finite angle counts as 0 (hold the course)."""
+        return contract.clean_angle(angle_deg)
 
     def features(self, sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor) -> dict:
         """Inputs of each network: {'heading': (N, 4), 'pitch': (N, 4), 'speed': (N, 5)}."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fnn_torch import contract
 from fnn_torch.sim import planner
 from fnn_torch.sim.episode import SimContext, plane_cost
 from fnn_torch.sim.guidance import wrap_deg
@@ -31,8 +32,7 @@ def _validated(sonar, target_angle, speed, range_m: float = 50.0):
         raise ValueError(f"speed must have shape ({n}, 1), got {speed.shape}")
     # as in the controller contract: +inf is no return (D), -inf too close to measure (0 m), and NaN, an
     # invalid reading, an obstacle at 0 m (fail safe, never open water)
-    sonar = np.clip(np.nan_to_num(sonar, nan=0.0, posinf=range_m, neginf=0.0), 0.0, range_m)
-    return sonar, target_angle, speed
+    return contract.clean_sonar(sonar, range_m), target_angle, speed
 
 
 class StraightToGoal:

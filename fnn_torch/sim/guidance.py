@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from fnn_torch import contract
+
 
 def wrap_deg(a):
-    """Wrap degrees into (-180, 180]."""
-    r = np.mod(180.0 - np.asarray(a, dtype=float), 360.0)
-    return 180.0 - np.where(r >= 360.0, 0.0, r)  # mod can round up to exactly 360
+    """Wrap degrees into (-180, 180], the controller contract's convention (``contract.wrap_deg``)."""
+    return contract.wrap_deg(np.asarray(a, dtype=float))
 
 
 def target_course_distance(pos, goal) -> np.ndarray:

@@ -22,6 +22,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from fnn_torch import contract
+
 PLANES = ("horizontal", "vertical", "free")
 
 
@@ -75,7 +77,7 @@ def turning_radius(speed, params: VehicleParams) -> np.ndarray:
 
 def limit_distance(speed, params: VehicleParams) -> np.ndarray:
     """Limit distance for avoidance S_c(V) = R(V) + l (eq. 7, taken with equality), metres."""
-    return turning_radius(speed, params) + params.length_m
+    return contract.limit_distance(np.asarray(speed, dtype=float), params.max_heading_rate_dps, params.length_m)
 
 
 @dataclass
@@ -116,9 +118,8 @@ def direction(heading, pitch) -> np.ndarray:
 
 
 def wrap_angle(a):
-    """Wrap radians into (-pi, pi]."""
-    r = np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
-    return np.pi - np.where(r >= 2.0 * np.pi, 0.0, r)  # mod can round up to exactly 2 pi
+    """Wrap radians into (-pi, pi], the contract's convention (``contract.wrap``)."""
+    return contract.wrap(np.asarray(a, dtype=float), np.pi)
 
 
 def plane_codes(plane, n: int) -> np.ndarray:

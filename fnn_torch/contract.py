@@ -1,0 +1,97 @@
+"""The controller contract's input math, written once for numpy arrays and torch tensors alike.
+
+Every room that turns raw readings into the networks' inputs calls these functions: the torch model
+(``models.auv``), the exported graph (``export.graph``, traced into ONNX), the numpy reference of the
+benchmark, the reference controllers and the guidance of the simulator. Each function takes numpy arrays
+or torch tensors and answers in kind (array-API style: only names that numpy and torch share), so this
+module imports neither torch nor anything of the package.
+
+==================  =====================================================================================
+rule                definition
+==================  =====================================================================================
+sonar clean-up      NaN (invalid) -> 0 m (fail safe), -inf (too close) -> 0 m, +inf (no return) -> D,
+                    then clamped to [0, D]
+speed clean-up      non-finite -> the top speed (the largest, most cautious S_c), clamped to [V_min, V_max]
+S_c (eq. 7)         S_c(V) = R(V) + l with R(V) = V / omega_max, the smallest turning radius at V;
+                    the I/O/D labels need S_c(V_max) < D
+distance feature u  d / S_c below S_c (I), 1 + (d - S_c) / (D - S_c) from S_c to D (O), 2 at D
+angle wrap          degrees into (-180, 180], the paper's range of theta_St and theta_V (eq. 3-4); a goal
+                    exactly astern is +180 (PB: turn left); non-finite -> 0 (hold the course)
+==================  =====================================================================================
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+
+#: S_c(V_max) must stay this fraction of D below D, so that the O label keeps a finite width
+S_C_MARGIN = 0.999
+
+
+def _xp(x):
+    """The array namespace of ``x``: torch for tensors, numpy otherwise (torch is never imported here)."""
+    return sys.modules["torch"] if type(x).__module__.startswith("torch") else np
+
+
+def clean_sonar(d, range_m: float):
+    """Ranges (..., 5) m as the contract reads them: NaN and -inf -> 0 m, +inf -> D, clamped to [0, D]."""
+    xp = _xp(d)
+    return xp.clip(xp.where(xp.isnan(d), 0.0, d), 0.0, range_m)
+
+
+def clean_speed(v, min_speed_mps: float, max_speed_mps: float):
+    """Speed (..., 1) m/s as the contract reads it: non-finite -> the top speed, clamped to the range."""
+    xp = _xp(v)
+    return xp.clip(xp.where(xp.isfinite(v), v, max_speed_mps), min_speed_mps, max_speed_mps)
+
+
+def limit_distance(v, max_heading_rate_dps: float, length_m: float):
+    """Eq. (7) taken with equality: S_c(V) = V / omega_max + l, metres, for a speed V in m/s."""
+    return v * (1.0 / math.radians(max_heading_rate_dps)) + length_m
+
+
+def check_limit_below_range(max_speed_mps: float, max_heading_rate_dps: float, length_m: float,
+                            range_m: float, who: str) -> float:
+    """S_c at the top speed, or a ValueError naming ``who`` when it reaches the sonar range D."""
+    top = float(limit_distance(max_speed_mps, max_heading_rate_dps, length_m))
+    if top >= S_C_MARGIN * range_m:
+        raise ValueError(f"{who}: the limit distance at top speed S_c({max_speed_mps:g} m/s) = {top:.1f} m reaches "
+                         f"the sonar range D = {range_m:g} m; the I/O/D labels need S_c < D (raise sonar.range_m "
+                         "or lower vehicle.max_speed_mps)")
+    return top
+
+
+def distance_feature(d, s_c, range_m: float):
+    """The normalised distance u in [0, 2] of clean ranges ``d`` (..., 5) against S_c (..., 1) < D."""
+    xp = _xp(d)
+    return xp.where(d < s_c, d / s_c, 1.0 + (d - s_c) / (range_m - s_c))
+
+
+def wrap(a, half_turn: float):
+    """Angles into (-half_turn, half_turn] (180 for degrees, pi for radians); NaN stays NaN."""
+    xp = _xp(a)
+    # the ceil puts a exactly on -half_turn + 2 k half_turn at +half_turn; the clip catches the last ulp
+    # that rounding can add
+    return xp.clip(a - 2.0 * half_turn * xp.ceil((a - half_turn) / (2.0 * half_turn)), -half_turn, half_turn)
+
+
+def wrap_deg(a):
+    """Degrees into (-180, 180]; NaN stays NaN (the simulator's edge, where angles are always finite)."""
+    return wrap(a, 180.0)
+
+
+def clean_angle(a):
+    """Target angles (..., 2) deg as the contract reads them: wrapped into (-180, 180], non-finite -> 0."""
+    xp = _xp(a)
+    return wrap_deg(xp.where(xp.isfinite(a), a, 0.0))
+
+
+def features(sonar, target_angle, speed, range_m: float, min_speed_mps: float, max_speed_mps: float,
+             max_heading_rate_dps: float, length_m: float):
+    """(u (..., 5), T (..., 2)): the networks' distance features and wrapped target angles from raw inputs."""
+    d = clean_sonar(sonar, range_m)
+    s_c = limit_distance(clean_speed(speed, min_speed_mps, max_speed_mps), max_heading_rate_dps, length_m)
+    return distance_feature(d, s_c, range_m), clean_angle(target_angle)

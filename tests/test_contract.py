@@ -1,0 +1,127 @@
+"""The contract's input math is defined once (fnn_torch.contract): hand-computed cases, numpy = torch, and the
+torch model, the compact graph run by onnxruntime and the numpy reference agreeing on any input."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from fnn_torch import contract
+from fnn_torch.bench.runtime import NumpyController
+from fnn_torch.export.graph import CompactController
+from fnn_torch.export.onnx import export_controller
+from fnn_torch.models.auv import AUVController
+from fnn_torch.rules import parse_rule_bases
+from fnn_torch.runtime import OnnxController
+from fnn_torch.sim.guidance import horizontal_target_angle
+from fnn_torch.sim.vehicle import VehicleParams
+
+RULES = yaml.safe_load((Path(__file__).parents[1] / "configs/rule_base/expert.yaml").read_text())
+D = 50.0
+S_C_TOP = 4.0 / math.radians(10.0) + 3.0  # eq. 7 at 4 m/s with omega_max = 10 deg/s and l = 3 m: 25.918 m
+
+
+def both(fn, *args):
+    """fn on numpy arrays and on torch tensors; the two answers, as numpy."""
+    a = fn(*[np.asarray(x, dtype=np.float64) if isinstance(x, list) else x for x in args])
+    t = fn(*[torch.tensor(x, dtype=torch.float64) if isinstance(x, list) else x for x in args])
+    assert isinstance(t, torch.Tensor)
+    return np.asarray(a), t.numpy()
+
+
+def test_clean_sonar_hand_computed():
+    for got in both(contract.clean_sonar, [math.nan, -math.inf, math.inf, -3.0, 60.0, 12.5], D):
+        assert got.tolist() == [0.0, 0.0, 50.0, 0.0, 50.0, 12.5]
+
+
+def test_clean_speed_hand_computed():
+    for got in both(contract.clean_speed, [math.nan, math.inf, -math.inf, -1.0, 9.0, 2.5], 0.0, 4.0):
+        assert got.tolist() == [4.0, 4.0, 4.0, 0.0, 4.0, 2.5]  # every non-finite speed is the top speed
+
+
+def test_limit_distance_and_feature_hand_computed():
+    for s_c in both(contract.limit_distance, [0.0, 4.0], 10.0, 3.0):
+        assert s_c == pytest.approx([3.0, S_C_TOP])
+    s_c = np.array([[S_C_TOP]])
+    u = contract.distance_feature(np.array([[0.0, 12.0, S_C_TOP, 40.0, D]]), s_c, D)
+    assert u[0] == pytest.approx([0.0, 12.0 / S_C_TOP, 1.0, 1.0 + (40.0 - S_C_TOP) / (D - S_C_TOP), 2.0])
+
+
+def test_limit_below_range_is_refused_with_the_numbers():
+    assert contract.check_limit_below_range(4.0, 10.0, 3.0, D, "x") == pytest.approx(S_C_TOP)
+    with pytest.raises(ValueError, match=r"x: .*S_c\(9 m/s\) = 54.6 m reaches the sonar range D = 50"):
+        contract.check_limit_below_range(9.0, 10.0, 3.0, D, "x")
+
+
+def test_wrap_convention_is_minus_180_exclusive_to_180_inclusive():
+    for got in both(contract.clean_angle, [180.0, -180.0, 540.0, -540.0, 190.0, -190.0, 725.0, math.nan, math.inf]):
+        assert got == pytest.approx([180.0, 180.0, 180.0, 180.0, -170.0, 170.0, 5.0, 0.0, 0.0])
+    assert float(contract.wrap(np.array(-np.pi), np.pi)) == np.pi
+
+
+@given(st.floats(-1e6, 1e6))
+def test_wrap_law(a):
+    w = float(contract.wrap_deg(np.array(a)))
+    assert -180.0 < w <= 180.0
+    assert math.remainder(w - a, 360.0) == pytest.approx(0.0, abs=1e-6)
+
+
+# ---- the three implementations of the graph's math agree ----------------------------------------------------
+
+@pytest.fixture(scope="module")
+def three(tmp_path_factory):
+    """The torch model (perturbed, so no special point), its ONNX file in onnxruntime, the numpy reference."""
+    model = AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), VehicleParams())
+    g = torch.Generator().manual_seed(1)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(0.1 * torch.randn(p.shape, generator=g) * p.abs().mean())
+    path = tmp_path_factory.mktemp("contract") / "controller.onnx"
+    export_controller(model, path, run="test-contract")
+    return model.eval(), OnnxController.load(path), NumpyController(CompactController(model))
+
+
+special = st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -5.0, D, 80.0, S_C_TOP, 3.0])
+ranges = st.one_of(st.floats(0.0, 60.0, width=32), special)
+angles = st.one_of(st.floats(-720.0, 720.0, width=32), st.sampled_from([math.nan, math.inf, -math.inf, 180.0,
+                                                                          -180.0, 540.0]))
+speeds = st.one_of(st.floats(-1.0, 5.0, width=32), st.sampled_from([math.nan, math.inf, -math.inf]))
+
+
+@settings(max_examples=60)
+@given(st.integers(1, 9).flatmap(lambda n: st.tuples(
+    arrays(np.float32, (n, 5), elements=ranges), arrays(np.float32, (n, 2), elements=angles),
+    arrays(np.float32, (n, 1), elements=speeds))))
+def test_torch_onnx_and_numpy_agree_on_any_input(three, inputs):
+    model, ort, ref = three
+    sonar, target, speed = inputs
+    with torch.no_grad():
+        want = model(*(torch.from_numpy(a) for a in inputs)).numpy()
+    got_ort, got_ref = ort.step(sonar, target, speed), ref(sonar, target, speed)
+    assert np.isfinite(want).all()
+    assert np.abs(got_ort - want).max() <= 2e-3  # float32: a feature on a label boundary moves by an ulp
+    assert np.abs(got_ref - want).max() <= 2e-3
+
+
+def test_goal_astern_reads_the_same_in_the_simulator_and_through_onnx(three):
+    model, ort, _ = three
+    # goal exactly behind: the simulator's eq. 4 gives +180, and the graph reads -180 and 540 as +180 too
+    th = float(horizontal_target_angle(np.zeros((1, 3)), np.array([-100.0, 0.0, 0.0]), 0.0)[0])
+    assert th == 180.0
+    sonar, speed = np.full((3, 5), D, np.float32), np.full((3, 1), 2.0, np.float32)
+    target = np.array([[180.0, 0.0], [-180.0, 0.0], [540.0, 0.0]], np.float32)
+    out = ort.step(sonar, target, speed)
+    assert out[1] == pytest.approx(out[0], abs=1e-6) and out[2] == pytest.approx(out[0], abs=1e-6)
+    with torch.no_grad():
+        assert model(*(torch.from_numpy(a) for a in (sonar, target, speed))).numpy() == pytest.approx(out, abs=1e-4)
+    # +180 is PB (goal to the left): the expert rules turn left, the full 10 deg
+    expert = AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), VehicleParams())
+    with torch.no_grad():
+        h = expert(*(torch.from_numpy(a) for a in (sonar, target, speed)))[:, 0]
+    assert h.numpy() == pytest.approx([10.0] * 3, abs=0.5)
