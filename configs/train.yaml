@@ -9,6 +9,7 @@ defaults:
   - net: default
   - rule_base: expert
   - optim: hybrid
+  - closed_loop: cmaes
   - data: typical
   - scenario: suite
   - hydra: default

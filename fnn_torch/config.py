@@ -17,16 +17,19 @@ from fnn_torch.data.typical import TypicalConfig
 from fnn_torch.models.auv import AUVNetConfig
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
+from fnn_torch.training.closed_loop import ClosedLoopConfig, FlightFaults, Objective
 from fnn_torch.training.fit import FitConfig
 
 
-def schema_of(cls: type, extra: tuple = ()) -> type:
+def schema_of(cls: type, extra: tuple = (), nested: dict | None = None) -> type:
     """An unfrozen dataclass with the fields, resolved types and defaults of the dataclass ``cls``.
 
-    ``extra`` adds fields ``(name, type, default)`` that belong to the job rather than to ``cls``.
+    ``extra`` adds fields ``(name, type, default)`` that belong to the job rather than to ``cls``; ``nested``
+    maps a field holding a dataclass to that dataclass's schema.
     """
-    hints = typing.get_type_hints(cls)
-    fields = [(f.name, hints[f.name], field(default=f.default)) for f in dataclasses.fields(cls)]
+    hints, nested = typing.get_type_hints(cls), nested or {}
+    fields = [(f.name, nested[f.name], field(default_factory=nested[f.name])) if f.name in nested
+              else (f.name, hints[f.name], field(default=f.default)) for f in dataclasses.fields(cls)]
     fields += [(name, typ, field(default=default)) for name, typ, default in extra]
     return dataclasses.make_dataclass(f"{cls.__name__}Schema", fields)
 
@@ -35,6 +38,8 @@ VehicleSchema = schema_of(VehicleParams)
 SonarSchema = schema_of(SonarConfig)
 NetSchema = schema_of(AUVNetConfig)
 OptimSchema = schema_of(FitConfig)
+ClosedLoopSchema = schema_of(ClosedLoopConfig, nested={"objective": schema_of(Objective),
+                                                       "faults": schema_of(FlightFaults)})
 DataSchema = schema_of(TypicalConfig, extra=(
     ("dagger_rounds", int, 0),  # DAgger: fly the trained controller, label with the teacher, retrain
     ("val_fraction", float, 0.2),  # rollouts held out for validation
@@ -62,6 +67,7 @@ class TrainSchema:
     sonar: SonarSchema = field(default_factory=SonarSchema)  # type: ignore[valid-type]
     net: NetSchema = field(default_factory=NetSchema)  # type: ignore[valid-type]
     optim: OptimSchema = field(default_factory=OptimSchema)  # type: ignore[valid-type]
+    closed_loop: ClosedLoopSchema = field(default_factory=ClosedLoopSchema)  # type: ignore[valid-type]
     data: DataSchema = field(default_factory=DataSchema)  # type: ignore[valid-type]
     rule_base: dict[str, Any] = field(default_factory=dict)  # network -> rule table (checked by the parser)
     scenario: ScenarioSchema = field(default_factory=ScenarioSchema)
@@ -135,4 +141,9 @@ def _job(cfg, vehicle, sonar, scenarios, data, extra):
         dagger_rounds=extra["dagger_rounds"], val_fraction=extra["val_fraction"], data_root=extra["root"],
         networks=tuple(cfg.networks), eval_scenarios=tuple(scenarios) if cfg.evaluate else (), seed=cfg.seed,
         plots=cfg.plots, select_closed_loop=cfg.select_closed_loop, sonar_hold=cfg.sonar_hold,
+        closed_loop=_closed_loop(_plain(cfg.closed_loop)),
     )
+
+
+def _closed_loop(d: dict) -> ClosedLoopConfig:
+    return ClosedLoopConfig(**{**d, "objective": Objective(**d["objective"]), "faults": FlightFaults(**d["faults"])})

@@ -18,13 +18,15 @@ def trained(tmp_path_factory):
     import yaml
 
     from fnn_torch.data.typical import TypicalConfig
+    from fnn_torch.training.closed_loop import ClosedLoopConfig
     from fnn_torch.training.fit import FitConfig
 
     out = tmp_path_factory.mktemp("run")
     rules = yaml.safe_load(open("configs/rule_base/expert.yaml"))
     job = TrainJob(rule_base=rules, data=TypicalConfig(worlds_per_kind=1, vehicles_per_world=6, episode_time_s=50.0),
                    optim=FitConfig(epochs=3, batch_size=1024, lr_w=0.01, lr_c=0.002, lr_sigma=0.002),
-                   select_closed_loop=False, plots=False, data_root=str(out / "data"))
+                   select_closed_loop=False, plots=False, data_root=str(out / "data"),
+                   closed_loop=ClosedLoopConfig(generations=2, popsize=4, worlds_per_kind=1, val_every=1))
     run(job, out, log=lambda *_: None)
     return OnnxController.load(out / "controller.onnx")
 

@@ -13,9 +13,9 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from fnn_torch import contract
-from fnn_torch.bench.runtime import NumpyController
 from fnn_torch.export.graph import CompactController
 from fnn_torch.export.onnx import export_controller
+from fnn_torch.export.reference import NumpyGraph
 from fnn_torch.models.auv import AUVController
 from fnn_torch.rules import parse_rule_bases
 from fnn_torch.runtime import OnnxController
@@ -84,7 +84,7 @@ def three(tmp_path_factory):
             p.add_(0.1 * torch.randn(p.shape, generator=g) * p.abs().mean())
     path = tmp_path_factory.mktemp("contract") / "controller.onnx"
     export_controller(model, path, run="test-contract")
-    return model.eval(), OnnxController.load(path), NumpyController(CompactController(model))
+    return model.eval(), OnnxController.load(path), NumpyGraph(CompactController(model))
 
 
 special = st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -5.0, D, 80.0, S_C_TOP, 3.0])

@@ -6,6 +6,7 @@ import yaml
 
 from fnn_torch.data.typical import TypicalConfig
 from fnn_torch.training.checkpoint import load_checkpoint
+from fnn_torch.training.closed_loop import ClosedLoopConfig
 from fnn_torch.training.fit import FitConfig
 from fnn_torch.training.pipeline import TrainJob, run
 
@@ -20,7 +21,8 @@ def data_root(tmp_path_factory):
 
 def job(data_root, **kw) -> TrainJob:
     return TrainJob(rule_base=RULES, data=TINY, optim=kw.pop("optim", FitConfig(epochs=2, batch_size=512)),
-                    select_closed_loop=False, plots=False, data_root=data_root, **kw)
+                    select_closed_loop=False, plots=False, data_root=data_root,
+                    closed_loop=kw.pop("closed_loop", ClosedLoopConfig(method="none")), **kw)
 
 
 def test_a_run_never_writes_into_another_runs_directory(tmp_path, data_root):

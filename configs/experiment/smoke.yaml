@@ -8,3 +8,8 @@ defaults:
 optim:
   epochs: 3
 select_closed_loop: false
+closed_loop:
+  generations: 2
+  popsize: 4
+  worlds_per_kind: 1
+  val_every: 1

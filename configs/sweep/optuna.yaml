@@ -1,13 +1,14 @@
 # @package _global_
 # python train.py -m sweep=optuna [hydra.sweeper.n_trials=20]
-# Optuna (TPE) searches eta_c, eta_sigma and the ridge of the default hybrid learning (which solves w by
-# least squares, so eta_w has no effect there; with optim=adam search optim.lr_w too).
+# Optuna (TPE) maximises the closed-loop validation score (result.json's objective) over eta_c, eta_sigma and
+# the ridge of the default hybrid learning (which solves w by least squares, so eta_w has no effect there;
+# with optim=adam search optim.lr_w too).
 defaults:
   - override /hydra/sweeper: optuna
 
 hydra:
   sweeper:
-    direction: minimize
+    direction: maximize
     study_name: fnn_lr
     n_trials: 12
     n_jobs: 1

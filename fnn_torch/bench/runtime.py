@@ -19,33 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fnn_torch import contract
-
 BATCHES = (1, 64, 1024, 16384)
-
-
-class NumpyController:
-    """The compact graph's math in numpy (the reference for throughput): see fnn_torch.export.graph."""
-
-    def __init__(self, compact) -> None:
-        b = {k: v.detach().numpy().astype(np.float32) for k, v in compact.state_dict().items()}
-        self.p, self.c = b["p_scaled"], b["c_scaled"]
-        self.inc = [b[f"neg_incidence{k}"] for k in range(3)]
-        self.w = [b[f"w{k}"] for k in range(3)]
-        self.lo, self.hi = b["lo"], b["hi"]
-        self.units = np.cumsum(compact.units)[:-1]
-        self.limits = (compact.range_m, compact.v_min, compact.v_max, compact.heading_rate_dps, compact.length_m)
-
-    def __call__(self, sonar, target_angle, speed):
-        u, a = contract.features(np.asarray(sonar, np.float32), np.asarray(target_angle, np.float32),
-                                 np.asarray(speed, np.float32), *self.limits)
-        z = np.concatenate([u, a], axis=1).astype(np.float32) @ self.p - self.c
-        out = []
-        for zz, inc, w in zip(np.split(z * z, self.units, axis=1), self.inc, self.w, strict=True):
-            f = zz @ inc
-            e = np.exp(f - f.max(axis=1, keepdims=True))
-            out.append((e @ w) / e.sum(axis=1, keepdims=True))
-        return np.clip(np.concatenate(out, axis=1), self.lo, self.hi)
 
 
 def _one_node_model(path: Path) -> Path:
@@ -79,6 +53,7 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
 
     from fnn_torch.bench.sim import machine
     from fnn_torch.export.graph import CompactController
+    from fnn_torch.export.reference import NumpyGraph
     from fnn_torch.runtime import HeldController, OnnxController
     from fnn_torch.training.checkpoint import build_model, model_spec
 
@@ -117,7 +92,7 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
         with torch.no_grad():
             lat["torch_eager_us"] = 1e6 * best_per_call(lambda: model(*ts), 300)
     lat["ratio_step_to_one_node"] = lat["onnx_controller_step_us"] / lat["one_node_onnx_us"]
-    ref = NumpyController(CompactController(model)) if model is not None else None
+    ref = NumpyGraph(CompactController(model), dtype=np.float32) if model is not None else None
     batched = OnnxController.load(onnx_path, threads=os.cpu_count() or 1)  # throughput: every core
     rng = np.random.default_rng(0)
     tput = {}

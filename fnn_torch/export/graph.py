@@ -54,6 +54,7 @@ class CompactController(nn.Module):
         self.register_buffer("p_scaled", p * g)  # (7, K): picks and scales each unit's feature
         self.register_buffer("c_scaled", torch.tensor(centre) * g)  # (K,)
         self.units = [b.shape[0] for b in blocks]  # membership units per network (16, 16, 15)
+        self.select = select  # feature column of each unit: the structure that ``export.reference`` reuses
         for k, (inc_k, wk) in enumerate(zip(blocks, w, strict=True)):
             self.register_buffer(f"neg_incidence{k}", -inc_k)  # (K_k, R_k); the sign makes log mu = -z^2
             self.register_buffer(f"w{k}", wk)  # (R_k, 1)

@@ -95,7 +95,7 @@ class EpisodeBatch:
 
 def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehicleParams | None = None,
                  sonar: SonarConfig | None = None, seed: int = 0, max_time_s: float | None = None,
-                 latency_steps: int = 0, world: World | None = None) -> EpisodeBatch:
+                 latency_steps: int = 0, world: World | None = None, path_ratio: bool = True) -> EpisodeBatch:
     """Fly ``controller`` once in each scenario, all vehicles stepped together.
 
     Parameters
@@ -108,6 +108,8 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     latency_steps : the command computed at step t is applied at step t + latency_steps (control latency);
         until then the vehicle holds its course and speed
     world : a prebuilt ``World.from_environments([s.env for s in scenarios])`` to skip the packing
+    path_ratio : False skips the grid shortest path of each new world plane (shortest_path_m and path_ratio
+        are then NaN): a loop that flies fresh worlds needs only the outcomes
 
     Returns
     -------
@@ -196,7 +198,7 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
         if done.all():
             break
     batch = rec.finish(scenarios, vehicle.dt_s, n_steps)
-    batch.metrics = _metrics(batch, reached, collided, min_swept, vehicle, sonar)
+    batch.metrics = _metrics(batch, reached, collided, min_swept, vehicle, sonar, path_ratio)
     return batch
 
 
@@ -269,7 +271,8 @@ class _Recorder:
                             self.target[:t], self.command[:t], n_steps.copy())
 
 
-def _metrics(b: EpisodeBatch, reached, collided, min_clearance, vehicle: VehicleParams, sonar: SonarConfig) -> dict:
+def _metrics(b: EpisodeBatch, reached, collided, min_clearance, vehicle: VehicleParams, sonar: SonarConfig,
+             path_ratio: bool = True) -> dict:
     n = len(b.scenarios)
     t_len = len(b.sonar)
     steps = np.arange(t_len)[:, None]  # (T, 1)
@@ -287,7 +290,8 @@ def _metrics(b: EpisodeBatch, reached, collided, min_clearance, vehicle: Vehicle
     avoiding = (np.maximum(dev_h, dev_p) > AVOIDANCE_THRESHOLD_DEG) & alive & (b.sonar.min(axis=2) < sonar.range_m)
     first = np.where(avoiding.any(axis=0), avoiding.argmax(axis=0), -1)
     avoid_from = np.where(first >= 0, b.sonar.min(axis=2)[np.maximum(first, 0), np.arange(n)], np.nan)
-    shortest = np.array([shortest_path_length(s, vehicle.radius_m) for s in b.scenarios])
+    shortest = (np.array([shortest_path_length(s, vehicle.radius_m) for s in b.scenarios]) if path_ratio
+                else np.full(n, np.nan))
     return {
         "reached": reached.copy(),
         "collided": collided.copy(),

@@ -28,6 +28,7 @@ from fnn_torch.sim.scenarios import Scenario
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import PLANES, VehicleParams
 from fnn_torch.training.checkpoint import build_model, model_spec, save_checkpoint
+from fnn_torch.training.closed_loop import ClosedLoopConfig, validation_score
 from fnn_torch.training.fit import FitConfig, fit
 
 #: which samples teach each network: its channel must be the one that flies in that plane
@@ -46,6 +47,7 @@ class TrainJob:
     data: TypicalConfig = field(default_factory=TypicalConfig)
     dagger_rounds: int = 0  # fly the trained controller in new typical worlds, label with the teacher, retrain
     select_closed_loop: bool = True  # keep the round (expert rules included) that flies best on validation_set()
+    closed_loop: ClosedLoopConfig = field(default_factory=ClosedLoopConfig)  # then train on flights (method none: off)
     sonar_hold: int = 2  # the networks fly behind a SonarHold of this many periods (0 = raw readings)
     networks: tuple[str, ...] = ("heading", "pitch", "speed")  # which networks to train (others stay expert)
     eval_scenarios: tuple[Scenario, ...] = ()  # closed-loop evaluation after training (empty: skip)
@@ -65,6 +67,16 @@ class TrainJob:
             raise ValueError(f"TrainJob.sonar_hold must be an integer >= 0 (control periods), got {self.sonar_hold}")
         if not 0 < self.val_fraction < 1:
             raise ValueError(f"TrainJob.val_fraction must be in (0, 1), got {self.val_fraction}")
+        if self.closed_loop.method != "none" and self.net.order != 0:
+            raise ValueError(f"TrainJob: the closed-loop stage flies the compact graph of zero-order networks; with "
+                             f"net.order={self.net.order} set closed_loop=none")
+
+    @property
+    def validation(self) -> list[Scenario]:
+        """The scenarios of closed-loop selection and scoring: ``scenarios.validation_set()``, not in the suite."""
+        from fnn_torch.sim.scenarios import validation_set
+
+        return validation_set()
 
 
 class Progress:
@@ -213,6 +225,12 @@ def run(job: TrainJob, out_dir: str | Path, log=print, resume: bool = False) -> 
         save_progress()
     selection = (select(model, candidates, job, log) if job.select_closed_loop
                  else {"networks": dict.fromkeys(NETWORKS, candidates[-1][0])})
+    closed = _closed_loop_stage(model, job, out, log) if job.closed_loop.method != "none" else None
+    if closed is not None:
+        selection["closed_loop"] = {k: closed[k] for k in ("method", "chosen_generation", "vehicle_steps", "seconds")}
+        if closed["chosen_generation"] > 0:
+            selection["networks"] = dict.fromkeys(NETWORKS, f"closed loop ({job.closed_loop.method})")
+    log(f"shipping: {selection['networks']}")
     save_checkpoint(out / "model.pt", model, spec, {"kind": "trained", "rounds": rounds, "selection": selection})
     _write_csv(out / "metrics.csv", rows)
 
@@ -245,36 +263,38 @@ def run(job: TrainJob, out_dir: str | Path, log=print, resume: bool = False) -> 
                 "expert": held(job, OnnxController.load(out / "expert.onnx"))}
         evaluation = evaluate_controllers(
             onnx, list(job.eval_scenarios), out / "eval", job.vehicle, job.sonar, seed=job.seed, plots=job.plots)
-    # the sweeper's objective: validation loss relative to the expert rules, averaged over the networks
-    objective = float(np.mean([fit_summary[n]["val_loss"] / fit_summary[n]["expert_val_loss"] for n in job.networks]))
-    result = {"objective": objective, "fit": fit_summary, "eval": evaluation, "export": exported,
+    # the sweeper's objective: the shipped controller's closed-loop score on the validation set (maximise)
+    flown = validation_score(model, job.validation, job.vehicle, job.sonar, job.sonar_hold,
+                             job.closed_loop.objective, job.seed)
+    log(f"closed-loop validation score of the shipped controller: {flown['score']:+.3f} (expert "
+        f"{selection.get('expert_score', float('nan')):+.3f})")
+    imitation = float(np.mean([fit_summary[n]["val_loss"] / fit_summary[n]["expert_val_loss"] for n in job.networks]))
+    result = {"objective": flown["score"], "validation": flown, "imitation_loss_ratio": imitation,
+              "fit": fit_summary, "eval": evaluation, "export": exported, "selection": selection,
               "seconds": time.perf_counter() - t_start, "samples": len(ds)}
     atomic_write_json(out / "result.json", result)
     return result
 
 
 def select(model: AUVController, candidates: list, job: TrainJob, log=print) -> dict:
-    """Load into ``model`` the state that flies best (success - collision rate) on ``validation_set()``.
+    """Load into ``model`` the state that flies best (the closed-loop objective) on ``job.validation``.
 
     Imitation loss is not closed-loop skill: a network can fit the teacher better and fly worse. Each
     candidate (the expert rules, then each training round) is flown whole; then, starting from the best,
     each trained network of the last round is swapped in alone and kept if it flies better. Ties keep the
     earlier, simpler choice. The validation scenarios are not in the evaluation suite.
     """
-    from fnn_torch.sim.episode import run_episodes
-    from fnn_torch.sim.scenarios import validation_set
-
-    scenarios = validation_set()
+    scenarios = job.validation
 
     def score(state) -> float:
         model.load_state_dict(state)
-        m = run_episodes(scenarios, held(job, TorchController(model)), job.vehicle, job.sonar, seed=job.seed).metrics
-        return float(m["reached"].mean() - m["collided"].mean())
+        return validation_score(model, scenarios, job.vehicle, job.sonar, job.sonar_hold, job.closed_loop.objective,
+                                job.seed)["score"]
 
     scores = {}
     for name, state in candidates:
         scores[name] = score(state)
-        log(f"closed-loop validation, {name}: success - collision = {scores[name]:+.2f}")
+        log(f"closed-loop validation, {name}: score {scores[name]:+.3f}")
     order = [c[0] for c in candidates]
     best = max(scores, key=lambda k: (scores[k], -order.index(k)))
     state, best_score, parts = copy.deepcopy(dict(candidates)[best]), scores[best], {n: best for n in NETWORKS}
@@ -284,12 +304,46 @@ def select(model: AUVController, candidates: list, job: TrainJob, log=print) -> 
             continue
         trial = {k: (last[k] if k.startswith(f"nets.{net}.") else v) for k, v in state.items()}
         s = score(trial)
-        log(f"closed-loop validation, {parts[net]} with the {net} network of {last_name}: {s:+.2f}")
+        log(f"closed-loop validation, {parts[net]} with the {net} network of {last_name}: {s:+.3f}")
         if s > best_score:
             state, best_score, parts[net] = trial, s, last_name
     model.load_state_dict(state)
     log(f"selected: {parts}")
-    return {"networks": parts, "score": best_score, "scores": scores, "scenarios": [s.name for s in scenarios]}
+    return {"networks": parts, "score": best_score, "scores": scores, "expert_score": scores["expert"],
+            "scenarios": [s.name for s in scenarios]}
+
+
+def _closed_loop_stage(model: AUVController, job: TrainJob, out: Path, log) -> dict:
+    """Train the selected networks on flights (``closed_loop``); writes closed_loop.csv and its figure."""
+    from fnn_torch.training.closed_loop import train_closed_loop
+
+    t0 = time.perf_counter()
+    every = max(1, job.closed_loop.generations // 10)
+
+    def progress(row, total) -> None:
+        if row["generation"] % every == 0 or row["generation"] == total:
+            log(f"closed loop {row['generation']}/{total}: training score {row['train_estimate']:+.3f} (start "
+                f"{row['train_start']:+.3f}), {row['vehicle_steps']:,} vehicle-steps")
+
+    closed = train_closed_loop(model, job.closed_loop, job.vehicle, job.sonar, job.sonar_hold, job.validation, out,
+                               log=log, progress=progress, fit_config=job.optim)
+    closed["seconds"] = time.perf_counter() - t0
+    _write_rows(out / "closed_loop.csv", closed["history"])
+    _write_rows(out / "closed_loop_validation.csv", closed["validation"])
+    if job.plots:
+        from fnn_torch.viz.learning import plot_closed_loop
+
+        plot_closed_loop(closed["history"], closed["validation"], out / "closed_loop.png")
+    return closed
+
+
+def _write_rows(path: Path, rows: list[dict]) -> None:
+    buf = io.StringIO()
+    if rows:
+        w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    atomic_write_text(path, buf.getvalue())
 
 
 def held(job: TrainJob, controller):

@@ -1,0 +1,32 @@
+# The closed-loop stage (fnn_torch.training.closed_loop): CMA-ES (diagonal) over every c, sigma and w of the
+# three networks, each generation's population flown in fresh typical worlds with faults drawn per flight.
+method: cmaes
+generations: 30
+popsize: 16
+sigma0: 0.5            # initial step in units of the scales below
+worlds_per_kind: 2     # fresh worlds of each of the 8 typical kinds per generation (one flight each)
+episode_time_s: 160.0
+anchor: 0.02           # score penalty: anchor * mean squared scaled deviation from the start
+val_every: 5           # generations between flights of the estimate on the validation set
+refit_epochs: 5        # used by method=filtered only
+scale_c_distance: 0.1  # u units (1 = S_c): one step moves a distance MF centre by 0.1
+scale_c_angle_deg: 5.0
+scale_log_sigma: 0.15
+scale_w_deg: 1.0
+scale_w_mps: 0.25
+seed: 0
+objective:             # per flight, higher is better (README: "The closed-loop objective")
+  goal: 1.0
+  collision: 10.0      # must exceed the sum of the others: a collision scores below any safe flight
+  time: 0.5
+  clearance: 0.5
+  margin_m: 5.0
+  effort: 0.05
+  progress: 1.0
+faults:                # each kind present with probability prob, its level uniform up to the maximum
+  prob: 0.5
+  noise_max_m: 2.0
+  dropout_max: 0.3
+  spurious_max: 0.05
+  current_max_mps: 0.5
+  latency_prob: 0.25

@@ -1,0 +1,60 @@
+"""The compact graph's math (``export.graph``) in numpy, for one parameter set or a population of them.
+
+The benchmark's reference for onnxruntime, and the controller that closed-loop training flies: a batch
+of vehicles where vehicle n uses parameter set ``member[n]``, so a whole population of candidate
+controllers flies as one batched simulator run. The input rules are the contract's (``fnn_torch.contract``);
+layers 2-5 are those of the exported graph, with each unit's centre c and width sigma per member.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fnn_torch import contract
+
+
+class NumpyGraph:
+    """command (N, 3) from sonar (N, 5), target_angle (N, 2), speed (N, 1), as the ONNX file computes it.
+
+    Structure (shared): ``select`` (K,) feature column of each membership unit in X = [u, T] (N, 7),
+    ``neg_incidence`` per network (K_k, R_k), output limits ``lo``, ``hi`` (3,). Parameters (per member P):
+    ``c`` (P, K), ``sigma`` (P, K), ``w`` per network (P, R_k).
+    """
+
+    def __init__(self, compact, c=None, sigma=None, w=None, dtype=np.float64) -> None:
+        self.dtype = dtype  # float32 computes as the ONNX file does; float64 for training
+        b = {k: v.detach().cpu().numpy().astype(np.float64) for k, v in compact.state_dict().items()}
+        self.select = np.asarray(compact.select, dtype=np.intp)
+        self.units = list(compact.units)
+        self.neg_incidence = [b[f"neg_incidence{k}"].astype(dtype) for k in range(3)]
+        self.lo, self.hi = b["lo"].astype(dtype), b["hi"].astype(dtype)
+        self.limits = (compact.range_m, compact.v_min, compact.v_max, compact.heading_rate_dps, compact.length_m)
+        inv_sigma = b["p_scaled"][self.select, np.arange(len(self.select))]  # the scale of each unit: 1 / sigma
+        self.set_params(b["c_scaled"][None] / inv_sigma if c is None else c,
+                        1.0 / inv_sigma[None] if sigma is None else sigma,
+                        [b[f"w{k}"][:, 0][None] for k in range(3)] if w is None else w)
+        self.member = None  # (N,) parameter set of each vehicle; None: set 0 for every vehicle
+
+    def set_params(self, c, sigma, w) -> None:
+        """Load a population: c, sigma (P, K) and w, a list of three (P, R_k) arrays."""
+        self.c = np.atleast_2d(np.asarray(c, dtype=self.dtype))
+        self.inv_sigma = 1.0 / np.atleast_2d(np.asarray(sigma, dtype=self.dtype))
+        self.w = [np.atleast_2d(np.asarray(wk, dtype=self.dtype)) for wk in w]
+        p = len(self.c)
+        if self.inv_sigma.shape != self.c.shape or any(len(wk) != p for wk in self.w):
+            raise ValueError(f"NumpyGraph: c {self.c.shape}, sigma {self.inv_sigma.shape} and w "
+                             f"{[wk.shape for wk in self.w]} need one row per member")
+
+    def __call__(self, sonar, target_angle, speed) -> np.ndarray:
+        u, a = contract.features(np.asarray(sonar, self.dtype), np.asarray(target_angle, self.dtype),
+                                 np.asarray(speed, self.dtype), *self.limits)
+        x = np.concatenate([u, a], axis=1)  # (N, 7)
+        m = np.zeros(len(x), dtype=np.intp) if self.member is None else self.member
+        z = (x[:, self.select] - self.c[m]) * self.inv_sigma[m]  # (N, K)
+        out = []
+        for zz, inc, w in zip(np.split(z * z, np.cumsum(self.units)[:-1], axis=1), self.neg_incidence, self.w,
+                              strict=True):
+            f = zz @ inc  # (N, R_k) log firing
+            e = np.exp(f - f.max(axis=1, keepdims=True))
+            out.append(np.einsum("nr,nr->n", e, w[m]) / e.sum(axis=1))
+        return np.clip(np.stack(out, axis=1), self.lo, self.hi)

@@ -1,0 +1,191 @@
+"""Closed-loop training: the objective's laws on real flights, the parameter vector, an improving tiny run,
+resume after an interruption, and the monotone speed law after training."""
+
+import dataclasses
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from fnn_torch.export.graph import CompactController
+from fnn_torch.export.reference import NumpyGraph
+from fnn_torch.models.auv import AUVController, AUVNetConfig
+from fnn_torch.sim.controllers import StraightToGoal
+from fnn_torch.sim.episode import run_episodes
+from fnn_torch.sim.scenarios import open_water, paper
+from fnn_torch.sim.sonar import SonarConfig
+from fnn_torch.sim.vehicle import VehicleParams
+from fnn_torch.training.checkpoint import build_model, model_spec
+from fnn_torch.training.closed_loop import (
+    STATE,
+    ClosedLoopConfig,
+    Objective,
+    ParameterVector,
+    fly,
+    flight_scores,
+    train_closed_loop,
+    training_flights,
+)
+
+RULES = yaml.safe_load((Path(__file__).parents[1] / "configs/rule_base/expert.yaml").read_text())
+V, S = VehicleParams(), SonarConfig()
+TINY = ClosedLoopConfig(generations=3, popsize=6, worlds_per_kind=1, val_every=1, episode_time_s=140.0)
+
+
+def expert() -> AUVController:
+    return build_model(model_spec(V, S, AUVNetConfig(), RULES))
+
+
+class Cruise:
+    """Pure pursuit at a fixed speed (no avoidance)."""
+
+    def __init__(self, speed):
+        self.speed = speed
+
+    def __call__(self, sonar, target_angle, speed):
+        straight = StraightToGoal(V, S)(sonar, target_angle, speed)
+        straight[:, 2] = self.speed
+        return straight
+
+
+# ---- the objective -----------------------------------------------------------------------------------------
+
+def test_a_collision_scores_below_any_flight_without_one():
+    o = Objective()
+    hit = run_episodes([paper("horizontal")], StraightToGoal(V, S), V, S, path_ratio=False)
+    still = run_episodes([paper("horizontal")], Cruise(0.0), V, S, max_time_s=200.0, path_ratio=False)
+    assert hit.metrics["collided"][0] and still.metrics["timeout"][0]
+    j_hit, j_still = flight_scores(hit, o, V)[0], flight_scores(still, o, V)[0]
+    # the worst a flight without a collision can score is minus the sum of the other weights
+    assert j_hit <= -o.collision < -(o.goal + o.time + o.clearance + o.effort + o.progress) <= j_still
+
+
+def test_a_faster_safe_flight_scores_higher():
+    o = Objective()
+    fast = run_episodes([open_water("horizontal")], Cruise(4.0), V, S, path_ratio=False)
+    slow = run_episodes([open_water("horizontal")], Cruise(3.0), V, S, path_ratio=False)
+    assert fast.metrics["reached"][0] and slow.metrics["reached"][0]
+    assert flight_scores(fast, o, V)[0] > flight_scores(slow, o, V)[0]
+
+
+def test_objective_refuses_a_collision_weight_that_a_safe_flight_could_outweigh():
+    with pytest.raises(ValueError, match="collision .* must exceed the sum"):
+        Objective(collision=2.0)
+    with pytest.raises(ValueError, match="margin_m must be a finite number > 0"):
+        Objective(margin_m=0.0)
+
+
+# ---- the parameter vector and the population graph ---------------------------------------------------------
+
+def test_zero_vector_is_the_start_and_a_vector_round_trips_through_the_model():
+    model = expert()
+    pv = ParameterVector(model, TINY)
+    assert pv.n == 2 * 47 + 189 + 189 + 243
+    rng = np.random.default_rng(0)
+    theta = 0.3 * rng.standard_normal(pv.n)
+    other = expert()
+    pv.load_into(other, theta)
+    back = pv.encode(other)
+    c, sigma, w = pv.decode(theta)
+    c2, sigma2, w2 = pv.decode(back)
+    assert np.allclose(c, c2, atol=1e-5) and np.allclose(sigma, sigma2, rtol=1e-5)
+    assert all(np.allclose(a, b, atol=1e-4) for a, b in zip(w, w2, strict=True))
+    assert np.allclose(pv.encode(expert()), 0.0, atol=1e-5)
+
+
+def test_a_population_flies_each_member_as_its_own_graph():
+    model = expert()
+    pv = ParameterVector(model, TINY)
+    thetas = np.random.default_rng(1).standard_normal((3, pv.n))
+    rng = np.random.default_rng(2)
+    sonar, target = rng.uniform(0, 50, (6, 5)), rng.uniform(-180, 180, (6, 2))
+    speed = rng.uniform(0, 4, (6, 1))
+    together = pv.controller(thetas, [0, 1, 2, 0, 1, 2])(sonar, target, speed)
+    for k in range(3):
+        other = expert()
+        pv.load_into(other, thetas[k])
+        alone = NumpyGraph(CompactController(other))(sonar, target, speed)
+        with torch.no_grad():
+            torch_out = other(*(torch.tensor(a, dtype=torch.float32) for a in (sonar, target, speed))).numpy()
+        assert np.abs(together[k::3] - alone[k::3]).max() < 1e-4
+        assert np.abs(together[k::3] - torch_out[k::3]).max() < 2e-3
+
+
+def test_training_worlds_are_fresh_per_generation_and_seeded():
+    a, lag_a = training_flights(TINY, 0)
+    b, _ = training_flights(TINY, 1)
+    again, lag_again = training_flights(TINY, 0)
+    assert [s.start for s in a] == [s.start for s in again] and (lag_a == lag_again).all()
+    assert [s.start for s in a] != [s.start for s in b]
+    assert len({s.name.split("_")[0] for s in a}) == 8  # every kind of typical world
+
+
+def test_common_random_numbers_give_equal_members_equal_scores():
+    pv = ParameterVector(expert(), TINY)
+    scenarios, lagged = training_flights(dataclasses.replace(TINY, faults=dataclasses.replace(TINY.faults, prob=1.0)),
+                                         0)
+    scores, _ = fly(pv, np.zeros((3, pv.n)), scenarios, V, S, 2, Objective(), seed=0, lagged=lagged)
+    assert np.array_equal(scores[0], scores[1]) and np.array_equal(scores[0], scores[2])
+
+
+# ---- the stage ---------------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("closed_loop")
+    model = expert()
+    from fnn_torch.sim.scenarios import validation_set
+
+    validation = validation_set(clutter_seeds=1)
+    result = train_closed_loop(model, TINY, V, S, 2, validation, out, log=lambda *_: None)
+    return model, result, out, validation
+
+
+def test_a_tiny_run_improves_its_training_objective_from_the_expert(tiny_run):
+    model, result, _, _ = tiny_run
+    history = result["history"]
+    # on the same worlds and fault draws (common random numbers), the estimate beats the expert it started from
+    gain = np.mean([r["train_estimate"] - r["train_start"] for r in history[1:]])
+    assert gain > 0.0
+    assert result["vehicle_steps"] == sum(r["vehicle_steps"] for r in history)
+
+
+def test_the_trained_speed_network_is_still_monotone(tiny_run):
+    model, _, _, _ = tiny_run
+    speed = model.nets["speed"]
+    assert speed.monotone_violation() == 0.0
+    # independently: a closer obstacle on any one sonar never raises V, by finite differences on random states
+    rng = np.random.default_rng(3)
+    sonar = rng.uniform(0, 50, (400, 5)).astype(np.float32)
+    target = rng.uniform(-180, 180, (400, 2)).astype(np.float32)
+    v = rng.uniform(0, 4, (400, 1)).astype(np.float32)
+    with torch.no_grad():
+        base = model(*(torch.from_numpy(a) for a in (sonar, target, v)))[:, 2].numpy()
+        for k in range(5):
+            closer = sonar.copy()
+            closer[:, k] *= 0.7
+            lower = model(torch.from_numpy(closer), torch.from_numpy(target), torch.from_numpy(v))[:, 2].numpy()
+            assert (lower <= base + 1e-4).all(), k
+
+
+def test_the_stage_resumes_from_its_state_to_the_same_result(tiny_run, tmp_path):
+    model, result, out, validation = tiny_run
+    # stop after generation 1: keep the state as it was then, by re-running a one-generation stage
+    short = dataclasses.replace(TINY, generations=1)
+    first = expert()
+    train_closed_loop(first, short, V, S, 2, validation, tmp_path, log=lambda *_: None)
+    state = pickle.loads((tmp_path / STATE).read_bytes())
+    assert state["generation"] == 1
+    resumed = expert()
+    logs = []
+    again = train_closed_loop(resumed, TINY, V, S, 2, validation, tmp_path, log=logs.append)
+    assert any("resuming after generation 1" in line for line in logs)
+    def untimed(rows):
+        return [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
+
+    assert untimed(again["history"]) == untimed(result["history"]) and again["validation"] == result["validation"]
+    for (name, a), b in zip(model.state_dict().items(), resumed.state_dict().values(), strict=True):
+        assert torch.equal(a, b), name
