@@ -24,8 +24,8 @@ from fnn_torch.training.closed_loop import (
     ClosedLoopConfig,
     Objective,
     ParameterVector,
-    fly,
     flight_scores,
+    fly,
     train_closed_loop,
     training_flights,
 )
@@ -72,7 +72,7 @@ def test_a_faster_safe_flight_scores_higher():
 
 
 def test_objective_refuses_a_collision_weight_that_a_safe_flight_could_outweigh():
-    with pytest.raises(ValueError, match="collision .* must exceed the sum"):
+    with pytest.raises(ValueError, match=r"collision .* must exceed the sum"):
         Objective(collision=2.0)
     with pytest.raises(ValueError, match="margin_m must be a finite number > 0"):
         Objective(margin_m=0.0)
@@ -145,7 +145,7 @@ def tiny_run(tmp_path_factory):
 
 
 def test_a_tiny_run_improves_its_training_objective_from_the_expert(tiny_run):
-    model, result, _, _ = tiny_run
+    _, result, _, _ = tiny_run
     history = result["history"]
     # on the same worlds and fault draws (common random numbers), the estimate beats the expert it started from
     gain = np.mean([r["train_estimate"] - r["train_start"] for r in history[1:]])
@@ -172,7 +172,7 @@ def test_the_trained_speed_network_is_still_monotone(tiny_run):
 
 
 def test_the_stage_resumes_from_its_state_to_the_same_result(tiny_run, tmp_path):
-    model, result, out, validation = tiny_run
+    model, result, _, validation = tiny_run
     # stop after generation 1: keep the state as it was then, by re-running a one-generation stage
     short = dataclasses.replace(TINY, generations=1)
     first = expert()

@@ -20,8 +20,8 @@ from fnn_torch.sim.episode import run_episodes
 from fnn_torch.sim.scenarios import make_scenarios
 from fnn_torch.sim.vehicle import PLANES
 from fnn_torch.training.checkpoint import build_model, load_checkpoint, model_spec
-from fnn_torch.training.fit import FitConfig, loss_fn
 from fnn_torch.training.closed_loop import ClosedLoopConfig
+from fnn_torch.training.fit import FitConfig, loss_fn
 from fnn_torch.training.pipeline import TRAIN_PLANES, Progress, TrainJob, run, split_by_episode
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
@@ -46,7 +46,8 @@ def base_job(tmp_path_factory) -> TrainJob:
         rule_base=yaml.safe_load((CONFIGS / "rule_base" / "expert.yaml").read_text()), optim=OPTIM,
         data=tiny_data(), dagger_rounds=0, select_closed_loop=False, val_fraction=0.25, seed=0, plots=True,
         eval_scenarios=tuple(make_scenarios("paper", plane="horizontal")),
-        data_root=str(tmp_path_factory.mktemp("data")), closed_loop=ClosedLoopConfig(generations=2, popsize=4, worlds_per_kind=1, val_every=1))
+        data_root=str(tmp_path_factory.mktemp("data")),
+        closed_loop=ClosedLoopConfig(generations=2, popsize=4, worlds_per_kind=1, val_every=1))
 
 
 @pytest.fixture(scope="module")
