@@ -189,3 +189,29 @@ def test_the_stage_resumes_from_its_state_to_the_same_result(tiny_run, tmp_path)
     assert untimed(again["history"]) == untimed(result["history"]) and again["validation"] == result["validation"]
     for (name, a), b in zip(model.state_dict().items(), resumed.state_dict().values(), strict=True):
         assert torch.equal(a, b), name
+
+
+# ---- explain ------------------------------------------------------------------------------------------------
+
+def test_explain_names_the_moved_mfs_and_changed_rules_linguistically(tmp_path):
+    from fnn_torch.explain import explain, main
+    from fnn_torch.training.checkpoint import save_checkpoint
+
+    spec = model_spec(V, S, AUVNetConfig(), RULES)
+    model = build_model(spec)
+    save_checkpoint(tmp_path / "expert.pt", model, spec)
+    heading = model.nets["heading"]
+    with torch.no_grad():  # move one MF and one rule by hand: S3 is O narrower, the first rule to -10 (TRR)
+        heading.membership.c[2, 1] += 0.2
+        heading.w[0, 0] = -10.0
+    save_checkpoint(tmp_path / "model.pt", model, spec)
+    text = explain(tmp_path, top=1)
+    assert "heading network: membership functions that moved most\n  S3 is O: centre u 1.300 -> 1.500" in text
+    first = " and ".join(f"{i} is {rb[t]}" for i, rb, t in zip(("S1", "S2", "S3", "T_H"),
+                                                                  model.rule_bases["heading"].labels,
+                                                                  heading.rule_table[0].tolist(), strict=True))
+    assert f"{first} -> " in text and "became TRR" in text
+    assert "pitch network: membership functions that moved most\n  (none moved)" in text
+    with pytest.raises(SystemExit) as exit_info:
+        main([str(tmp_path / "nope")])
+    assert exit_info.value.code == 2
