@@ -1,8 +1,8 @@
 """Main job: ``python train.py [group=option ...] [key=value ...]`` (Hydra; ``-m`` for sweeps).
 
-Generates (or reuses) the typical-environment data, trains the heading, pitch and speed networks, and
-flies the result through the configured scenarios next to the baselines. Returns the validation
-objective (loss relative to the expert rules) for sweepers.
+Generates (or reuses) the typical-environment data, trains the heading, pitch and speed networks by
+imitation and then in closed loop, and flies the result through the configured scenarios next to the
+baselines. Returns the shipped controller's closed-loop validation score (higher is better) for sweepers.
 """
 
 from __future__ import annotations

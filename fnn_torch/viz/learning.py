@@ -67,32 +67,39 @@ def plot_memberships(before, after, input_names, path: str | Path, title: str = 
 
 def plot_closed_loop(history: list[dict], validation: list[dict], path: str | Path,
                      title: str = "Closed-loop training") -> Path:
-    """The closed-loop learning curve: the objective on the training worlds and on the validation set against
-    generation, the start's (expert or imitation) level on the validation set as a line; and the validation
-    score against the vehicle-steps flown (the budget)."""
+    """The closed-loop learning curve and the score against budget.
+
+    Left: the estimate's objective minus the start's (expert or imitation) against generation, on each
+    generation's fresh training worlds (the same worlds and fault draws for both) and on the validation set;
+    the start's level is the line at 0. Right: the validation objective against the vehicle-steps flown.
+    """
     plt = require_matplotlib()
+    import numpy as np
+
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 3.8))
     gens = [r["generation"] for r in history]
-    ax.plot(gens, [r["train_estimate"] for r in history], "-", color="C0", lw=1, alpha=0.7,
-            label="training worlds: estimate")
-    ax.plot(gens, [r["train_start"] for r in history], ":", color="0.4", lw=1, label="training worlds: start")
+    gain = np.array([r["train_estimate"] - r["train_start"] for r in history])
+    ax.plot(gens, gain, "-", color="C0", lw=0.8, alpha=0.5, label="training worlds (fresh each generation)")
+    if len(gain):
+        ax.plot(gens, np.cumsum(gain) / np.arange(1, len(gain) + 1), "-", color="C0", lw=2,
+                label="training worlds, running mean")
     vg = [r["generation"] for r in validation]
-    ax.plot(vg, [r["val_score"] for r in validation], "o-", color="C3", label="validation: estimate")
-    if validation:
-        ax.axhline(validation[0]["val_start"], color="k", lw=1, ls="--", label="validation: start (expert)")
+    ax.plot(vg, [r["val_score"] - r["val_start"] for r in validation], "o-", color="C3", label="validation set")
+    ax.axhline(0.0, color="k", lw=1, ls="--", label="start (expert) level")
     ax.set_xlabel("generation")
-    ax.set_ylabel("objective (higher is better)")
+    ax.set_ylabel("objective: estimate - start")
     ax.xaxis.get_major_locator().set_params(integer=True)
     ax.legend(fontsize=7)
     steps, total = {0: 0}, 0
     for r in history:
         total += r["vehicle_steps"]
         steps[r["generation"]] = total
-    bx.plot([steps.get(g, 0) for g in vg], [r["val_score"] for r in validation], "o-", color="C3")
+    bx.plot([steps.get(g, 0) for g in vg], [r["val_score"] for r in validation], "o-", color="C3", label="estimate")
     if validation:
-        bx.axhline(validation[0]["val_start"], color="k", lw=1, ls="--")
+        bx.axhline(validation[0]["val_start"], color="k", lw=1, ls="--", label="start (expert)")
     bx.set_xlabel("vehicle-steps flown")
-    bx.set_ylabel("validation objective")
+    bx.set_ylabel("validation objective (higher is better)")
+    bx.legend(fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
     return save_figure(fig, path)

@@ -1,0 +1,100 @@
+"""Does learning pay? Trained controllers against the expert rules they started from, on worlds never trained on.
+
+    python -m fnn_torch.bench.learning runs/<seed 0 run> runs/<seed 1 run> ... [-o out_dir]
+
+Each run directory holds ``controller.onnx`` (what shipped) and ``expert.onnx``. Both fly through the ONNX
+path behind the 2-period ``SonarHold``, on the same seeds: the validation set and the evaluation suite (each
+calm and disturbed), and the whole fault sweep with 3 draws per level. Reported per run and as mean and
+spread (min-max) over the runs: collisions, success, mean time to goal on suite flights that both reached,
+and the 5th percentile of the minimum clearance over the suite. Writes ``learning.json`` and ``learning.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fnn_torch.io import atomic_write_json, atomic_write_text
+
+
+def compare(run_dir: str | Path, repeats: int = 3) -> dict:
+    """Trained against expert for one run directory."""
+    from fnn_torch.faults import fault_sweep
+    from fnn_torch.runtime import HeldController, OnnxController
+    from fnn_torch.sim.episode import run_episodes
+    from fnn_torch.sim.scenarios import suite, validation_set
+
+    run_dir = Path(run_dir)
+    ctrls = {k: HeldController.wrap(OnnxController.load(run_dir / f"{f}.onnx"))
+             for k, f in (("trained", "controller"), ("expert", "expert"))}
+    out = {"run": str(run_dir)}
+    for set_name, scenarios in (("validation", validation_set()), ("suite", suite())):
+        m = {k: run_episodes(scenarios, c, path_ratio=False, seed=0).metrics for k, c in ctrls.items()}
+        both = m["trained"]["reached"] & m["expert"]["reached"]
+        for k, mk in m.items():
+            out[f"{set_name}_{k}"] = {"success": int(mk["reached"].sum()), "collision": int(mk["collided"].sum()),
+                                      "flights": len(scenarios),
+                                      "mean_time_s": float(np.mean(mk["time_s"][both])) if both.any() else None,
+                                      "p5_clearance_m": float(np.percentile(mk["min_clearance_m"], 5))}
+    rows = fault_sweep(ctrls, repeats=repeats, seed=0)
+    for k in ctrls:
+        mine = [r for r in rows if r["controller"] == k]
+        out[f"faults_{k}"] = {"collision": round(sum(r["collision"] * r["episodes"] for r in mine)),
+                              "success": round(sum(r["success"] * r["episodes"] for r in mine)),
+                              "flights": int(sum(r["episodes"] for r in mine)),
+                              "worst_level_success": min(r["success"] for r in mine)}
+    out["faults_success_never_lower"] = all(
+        t["success"] >= e["success"] - 1e-9 for t, e in zip([r for r in rows if r["controller"] == "trained"],
+                                                             [r for r in rows if r["controller"] == "expert"],
+                                                             strict=True))
+    return out
+
+
+def _spread(values) -> str:
+    values = [v for v in values if v is not None]
+    if not values:
+        return "-"
+    return f"{np.mean(values):.1f} ({min(values):g}-{max(values):g})" if len(values) > 1 else f"{values[0]:g}"
+
+
+def table(results: list[dict]) -> str:
+    lines = ["| measure | trained | expert |", "|---|---:|---:|"]
+    for key, label in (("validation", "validation set"), ("suite", "suite"), ("faults", "fault sweep")):
+        for what in ("collision", "success"):
+            lines.append(f"| {label}: {what}s (of {results[0][f'{key}_trained']['flights']}) | "
+                         f"{_spread([r[f'{key}_trained'][what] for r in results])} | "
+                         f"{_spread([r[f'{key}_expert'][what] for r in results])} |")
+    for what, label in (("mean_time_s", "suite: mean time to goal, s"),
+                        ("p5_clearance_m", "suite: 5th pct clearance, m")):
+        lines.append(f"| {label} | {_spread([round(r['suite_trained'][what], 1) for r in results])} | "
+                     f"{_spread([round(r['suite_expert'][what], 1) for r in results])} |")
+    lines.append(f"| fault sweep: success never lower at any level | "
+                 f"{sum(r['faults_success_never_lower'] for r in results)} of {len(results)} runs | |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+", help="train.py run directories (one per seed)")
+    ap.add_argument("-o", "--out", default=None, help="where to write learning.json / .md (default: the first run)")
+    args = ap.parse_args(argv)
+    from fnn_torch.bench.sim import machine
+
+    t0 = time.perf_counter()
+    results = [compare(r) for r in args.runs]
+    text = table(results)
+    out = Path(args.out or args.runs[0])
+    atomic_write_json(out / "learning.json", {"machine": machine(), "results": results,
+                                              "seconds": time.perf_counter() - t0})
+    atomic_write_text(out / "learning.md", text + "\n")
+    print(f"machine: {machine()}")
+    print(text)
+    print(f"wrote {out / 'learning.md'} ({time.perf_counter() - t0:.0f} s)")
+    return {"results": results}
+
+
+if __name__ == "__main__":
+    main()
