@@ -64,7 +64,8 @@ def table(results: list[dict]) -> str:
     lines = ["| measure | trained | expert |", "|---|---:|---:|"]
     for key, label in (("validation", "validation set"), ("suite", "suite"), ("faults", "fault sweep")):
         for what in ("collision", "success"):
-            lines.append(f"| {label}: {'collisions' if what == 'collision' else 'goals'} (of {results[0][f'{key}_trained']['flights']}) | "
+            noun = "collisions" if what == "collision" else "goals"
+            lines.append(f"| {label}: {noun} (of {results[0][f'{key}_trained']['flights']}) | "
                          f"{_spread([r[f'{key}_trained'][what] for r in results])} | "
                          f"{_spread([r[f'{key}_expert'][what] for r in results])} |")
     for what, label in (("mean_time_s", "suite: mean time to goal, s"),
