@@ -32,7 +32,8 @@ from fnn_torch.training.closed_loop import (
 
 RULES = yaml.safe_load((Path(__file__).parents[1] / "configs/rule_base/expert.yaml").read_text())
 V, S = VehicleParams(), SonarConfig()
-TINY = ClosedLoopConfig(generations=3, popsize=6, worlds_per_kind=1, val_every=1, episode_time_s=140.0)
+TINY = ClosedLoopConfig(generations=3, popsize=6, worlds_per_kind=1, clutter_per_generation=1, val_every=1,
+                        episode_time_s=140.0)
 
 
 def expert() -> AUVController:
@@ -120,7 +121,9 @@ def test_training_worlds_are_fresh_per_generation_and_seeded():
     again, lag_again = training_flights(TINY, 0)
     assert [s.start for s in a] == [s.start for s in again] and (lag_a == lag_again).all()
     assert [s.start for s in a] != [s.start for s in b]
-    assert len({s.name.split("_")[0] for s in a}) == 8  # every kind of typical world
+    kinds = {s.name.split("_")[0] for s in a}
+    assert len(kinds) == 9 and "clutter" in kinds  # every kind of typical world, and clutter fields
+    assert all(int(s.name.split("_")[1]) >= 1_000_000 for s in a if s.name.startswith("clutter"))  # not the suite's
 
 
 def test_common_random_numbers_give_equal_members_equal_scores():
@@ -144,13 +147,25 @@ def tiny_run(tmp_path_factory):
     return model, result, out, validation
 
 
-def test_a_tiny_run_improves_its_training_objective_from_the_expert(tiny_run):
-    _, result, _, _ = tiny_run
-    history = result["history"]
-    # on the same worlds and fault draws (common random numbers), the estimate beats the expert it started from
-    gain = np.mean([r["train_estimate"] - r["train_start"] for r in history[1:]])
-    assert gain > 0.0
-    assert result["vehicle_steps"] == sum(r["vehicle_steps"] for r in history)
+def test_a_tiny_run_improves_its_training_objective_from_the_expert(tmp_path):
+    """Two generations of 8 candidates: the estimate beats the expert on the worlds it was trained on.
+
+    Flown again on both generations' worlds with the same fault draws, the gain was positive for each of
+    the seeds 0-4 (0.001 to 0.68) when this test was written; seed 0 gave 0.14.
+    """
+    cfg = ClosedLoopConfig(generations=2, popsize=8, worlds_per_kind=1, clutter_per_generation=1, val_every=2,
+                           episode_time_s=140.0)
+    model = expert()
+    pv = ParameterVector(model, cfg)
+    from fnn_torch.sim.scenarios import validation_set
+
+    result = train_closed_loop(model, cfg, V, S, 2, validation_set(clutter_seeds=1), tmp_path, log=lambda *_: None)
+    theta = pickle.loads((tmp_path / STATE).read_bytes())["search"]["theta"]
+    (a, lag_a), (b, lag_b) = training_flights(cfg, 0), training_flights(cfg, 1)
+    scores, _ = fly(pv, np.stack([np.zeros(pv.n), theta]), a + b, V, S, 2, cfg.objective, seed=0,
+                    lagged=np.concatenate([lag_a, lag_b]))
+    assert scores[1].mean() - scores[0].mean() > 0.05
+    assert result["vehicle_steps"] == sum(r["vehicle_steps"] for r in result["history"])
 
 
 def test_the_trained_speed_network_is_still_monotone(tiny_run):
@@ -215,3 +230,29 @@ def test_explain_names_the_moved_mfs_and_changed_rules_linguistically(tmp_path):
     with pytest.raises(SystemExit) as exit_info:
         main([str(tmp_path / "nope")])
     assert exit_info.value.code == 2
+
+
+def test_bad_closed_loop_settings_are_refused_naming_the_field():
+    from fnn_torch.training.closed_loop import FlightFaults
+
+    with pytest.raises(ValueError, match=r"ClosedLoopConfig.method must be one of \('cmaes', 'filtered', 'none'\)"):
+        ClosedLoopConfig(method="sgd")
+    with pytest.raises(ValueError, match=r"ClosedLoopConfig.popsize must be >= 2"):
+        ClosedLoopConfig(popsize=1)
+    with pytest.raises(ValueError, match=r"ClosedLoopConfig.sigma0 must be a finite number > 0"):
+        ClosedLoopConfig(sigma0=-1.0)
+    with pytest.raises(ValueError, match=r"FlightFaults.prob must be a probability in \[0, 1\]"):
+        FlightFaults(prob=2.0)
+
+
+def test_only_the_networks_being_trained_move(tmp_path):
+    model = expert()
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    cfg = dataclasses.replace(TINY, generations=1, clutter_per_generation=1)
+    from fnn_torch.sim.scenarios import validation_set
+
+    train_closed_loop(model, cfg, V, S, 2, validation_set(clutter_seeds=1), tmp_path, log=lambda *_: None,
+                      networks=("speed",))
+    assert ParameterVector(model, cfg, ("speed",)).n == 15 * 2 + 243
+    after = model.state_dict()
+    assert all(torch.equal(before[k], after[k]) for k in before if k.startswith(("nets.heading.", "nets.pitch.")))

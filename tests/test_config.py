@@ -22,7 +22,7 @@ from fnn_torch.training.fit import FitConfig
 from fnn_torch.training.pipeline import TrainJob
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
-GROUPS = ("vehicle", "sonar", "net", "rule_base", "optim", "data", "scenario", "experiment", "sweep")
+GROUPS = ("vehicle", "sonar", "net", "rule_base", "optim", "closed_loop", "data", "scenario", "experiment", "sweep")
 OPTIONS = [(g, p.stem) for g in GROUPS for p in sorted((CONFIGS / g).glob("*.yaml"))]
 
 register()
@@ -94,7 +94,7 @@ def test_hydra_output_dirs_and_sweep_callback():
     assert hc.callbacks.sweep_summary._target_ == "fnn_torch.sweep.SweepSummary"
     assert hc.callbacks.fresh_run_dir._target_ == "fnn_torch.sweep.FreshRunDir"
     sweep = make_cfg(["sweep=optuna"], hydra_cfg=True).hydra.sweeper
-    assert sweep.direction == "minimize"
+    assert sweep.direction == "maximize"  # result.json's objective is the closed-loop validation score
     assert set(sweep.params) == {"optim.ridge", "optim.lr_c", "optim.lr_sigma"}  # what the default hybrid uses
 
 

@@ -96,3 +96,44 @@ def test_resume_refuses_a_finished_run_and_a_missing_one(tmp_path, data_root):
         run(job(data_root), tmp_path / "done", log=lambda *_: None, resume=True)
     with pytest.raises(FileNotFoundError, match="nothing to resume"):
         run(job(data_root), tmp_path / "missing", log=lambda *_: None, resume=True)
+
+
+@pytest.mark.slow
+def test_a_run_killed_during_the_closed_loop_stage_resumes_from_its_last_generation(tmp_path):
+    import json
+    import os
+    import pickle
+    import signal
+    import time
+
+    args = ["experiment=smoke", "evaluate=false", "plots=false", "closed_loop.generations=4", "closed_loop.val_every=2",
+            f"data.root={tmp_path / 'data'}"]
+    whole = _train(*args, f"hydra.run.dir={tmp_path / 'whole'}")
+    assert whole.returncode == 0, whole.stderr
+
+    killed = tmp_path / "killed"
+    proc = _train(*args, f"hydra.run.dir={killed}", wait=False)
+    state = killed / "closed_loop.pkl"
+    deadline = time.time() + 200
+    while proc.poll() is None and time.time() < deadline:
+        if state.exists() and pickle.loads(state.read_bytes())["generation"] >= 1:
+            break
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGKILL)  # at least one generation done, the last one not
+    proc.wait()
+    assert not (killed / "result.json").exists()
+    done = pickle.loads(state.read_bytes())["generation"]
+    assert 1 <= done < 4
+
+    resumed = _train(f"resume={killed}", f"hydra.run.dir={tmp_path / 'resume-log'}")
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"closed loop: resuming after generation {done}" in resumed.stdout + resumed.stderr
+    a, _ = load_checkpoint(tmp_path / "whole" / "model.pt")
+    b, _ = load_checkpoint(killed / "model.pt")
+    for (name, pa), pb in zip(a.state_dict().items(), b.state_dict().values(), strict=True):
+        assert torch.equal(pa, pb), name
+    ra = json.loads((tmp_path / "whole" / "result.json").read_text())
+    rb = json.loads((killed / "result.json").read_text())
+    assert ra["objective"] == rb["objective"]
+    assert (tmp_path / "whole" / "closed_loop_validation.csv").read_text() == \
+        (killed / "closed_loop_validation.csv").read_text()

@@ -86,8 +86,11 @@ def test_training_beats_the_expert_rules(trained):
         assert f["val_loss"] < RATIO * f["expert_val_loss"], name
         assert f["epochs"] == EPOCHS
     ratios = [result["fit"][n]["val_loss"] / result["fit"][n]["expert_val_loss"] for n in NETWORKS]
-    assert result["objective"] == pytest.approx(float(np.mean(ratios)), rel=1e-12)
-    assert result["objective"] < RATIO
+    assert result["imitation_loss_ratio"] == pytest.approx(float(np.mean(ratios)), rel=1e-12)
+    assert result["imitation_loss_ratio"] < RATIO
+    # the sweep objective is flight: the shipped controller's closed-loop score on the validation set
+    assert result["objective"] == result["validation"]["score"]
+    assert result["validation"]["flights"] == 28 and 0.0 <= result["validation"]["collision"] <= 1.0
 
 
 def test_result_json_is_the_returned_result(trained):
@@ -100,12 +103,14 @@ def test_result_json_is_the_returned_result(trained):
 
 
 def test_checkpoints_reproduce_the_reported_losses(trained, base_job):
-    """expert.pt and model.pt load with weights_only=True and give the val losses the job reported."""
+    """expert.pt and imitation.pt load with weights_only=True and give the val losses the job reported;
+    model.pt is what ships, after the closed-loop stage."""
     result, out = trained
     ds = dataset_of(out)
     expert, payload = load_checkpoint(out / "expert.pt")
-    model, model_payload = load_checkpoint(out / "model.pt")
-    assert payload["extra"] == {"kind": "expert"} and model_payload["extra"]["kind"] == "trained"
+    model, model_payload = load_checkpoint(out / "imitation.pt")
+    assert payload["extra"] == {"kind": "expert"} and model_payload["extra"]["kind"] == "imitation"
+    assert load_checkpoint(out / "model.pt")[1]["extra"]["kind"] == "trained"
     got_expert, got_model = val_losses(expert, base_job, ds), val_losses(model, base_job, ds)
     for name in NETWORKS:
         assert got_expert[name] == pytest.approx(result["fit"][name]["expert_val_loss"], rel=1e-5)
@@ -197,8 +202,8 @@ def test_speed_only_with_a_dagger_round(base_job, tmp_path):
     result = run(job, tmp_path, log=lambda *_: None)
     assert set(result["fit"]) == {"speed"}
     assert result["fit"]["speed"]["epochs"] == 10  # 5 per round
-    assert result["objective"] == pytest.approx(result["fit"]["speed"]["val_loss"]
-                                                / result["fit"]["speed"]["expert_val_loss"])
+    assert result["imitation_loss_ratio"] == pytest.approx(result["fit"]["speed"]["val_loss"]
+                                                           / result["fit"]["speed"]["expert_val_loss"])
     expert = torch.load(tmp_path / "expert.pt", weights_only=True)["state_dict"]
     model = torch.load(tmp_path / "model.pt", weights_only=True)["state_dict"]
     for k in expert:

@@ -46,7 +46,9 @@ def test_single_run_end_to_end(single_run, data_root):
     result = json.loads((out / "result.json").read_text())
     assert set(result["fit"]) == {"heading", "pitch", "speed"}
     ratios = [f["val_loss"] / f["expert_val_loss"] for f in result["fit"].values()]
-    assert result["objective"] == pytest.approx(sum(ratios) / 3)
+    assert result["imitation_loss_ratio"] == pytest.approx(sum(ratios) / 3)
+    assert result["objective"] == result["validation"]["score"]  # flight, not imitation
+    assert "shipping: {" in proc.stdout + proc.stderr
     assert all(r <= 1.0 for r in ratios)  # best-on-validation: never worse than the expert it starts from
     assert all(f["epochs"] == 3 for f in result["fit"].values())  # experiment=smoke
     assert f"objective {result['objective']:.4f}" in proc.stdout

@@ -5,9 +5,11 @@ generations: 30
 popsize: 16
 sigma0: 0.5            # initial step in units of the scales below
 worlds_per_kind: 2     # fresh worlds of each of the 8 typical kinds per generation (one flight each)
+clutter_per_generation: 4  # fresh clutter fields per generation (seeds far from the suite's and validation's)
 episode_time_s: 160.0
 anchor: 0.02           # score penalty: anchor * mean squared scaled deviation from the start
 val_every: 5           # generations between flights of the estimate on the validation set
+val_draws: 3           # the validation set is flown this many times, each with its own fault draws
 refit_epochs: 5        # used by method=filtered only
 scale_c_distance: 0.1  # u units (1 = S_c): one step moves a distance MF centre by 0.1
 scale_c_angle_deg: 5.0
@@ -19,7 +21,7 @@ objective:             # per flight, higher is better (README: "The closed-loop 
   goal: 1.0
   collision: 10.0      # must exceed the sum of the others: a collision scores below any safe flight
   time: 0.5
-  clearance: 0.5
+  clearance: 1.0      # closest approach below margin_m
   margin_m: 5.0
   effort: 0.05
   progress: 1.0

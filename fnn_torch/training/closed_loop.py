@@ -37,7 +37,7 @@ from fnn_torch.models.auv import NETWORKS, AUVController
 from fnn_torch.models.layers import inverse_softplus
 from fnn_torch.runtime import HeldController, SonarHold
 from fnn_torch.sim.episode import EpisodeBatch, run_episodes
-from fnn_torch.sim.scenarios import Disturbance, Scenario
+from fnn_torch.sim.scenarios import Disturbance, Scenario, clutter
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
 
@@ -57,14 +57,14 @@ class Objective:
     """Score of one flight (higher is better); every term but the goal's lies in [0, 1] before its weight.
 
     J = goal * reached - collision * collided - time * (flight time / time limit)
-        - clearance * mean over the flight of max(0, margin - clearance) / margin
+        - clearance * max(0, margin - smallest clearance of the flight) / margin
         - effort * mean of (|H| / H_max + |P| / P_max) / 2 - progress * (distance left / distance at start)
     """
 
     goal: float = 1.0  # reaching the goal
     collision: float = 10.0  # heavier than all other terms together: a collision scores below any safe flight
     time: float = 0.5  # time to goal (a timeout flies the whole limit)
-    clearance: float = 0.5  # flying closer than margin_m to an obstacle
+    clearance: float = 1.0  # passing closer than margin_m to an obstacle (the flight's closest approach)
     margin_m: float = 5.0
     effort: float = 0.05  # heading and pitch changes
     progress: float = 1.0  # distance still to go when the flight ends without the goal
@@ -107,9 +107,11 @@ class ClosedLoopConfig:
     popsize: int = 16  # candidates flown per generation
     sigma0: float = 0.5  # initial step, in units of the scales below
     worlds_per_kind: int = 2  # fresh typical worlds of each kind per generation
+    clutter_per_generation: int = 4  # fresh seeded clutter fields (the suite's kind of world, other seeds)
     episode_time_s: float = 160.0
     anchor: float = 0.02  # pull towards the start: anchor * mean squared scaled deviation, off the score
     val_every: int = 5  # generations between validation flights of the current estimate
+    val_draws: int = 3  # the validation set is flown this many times, each with its own fault draws
     refit_epochs: int = 5  # filtered: epochs of fit per iteration
     scale_c_distance: float = 0.1  # u units (1 = S_c)
     scale_c_angle_deg: float = 5.0
@@ -123,10 +125,13 @@ class ClosedLoopConfig:
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"ClosedLoopConfig.method must be one of {METHODS}, got {self.method!r}")
-        for name in ("generations", "popsize", "worlds_per_kind", "val_every", "refit_epochs"):
+        for name in ("generations", "popsize", "worlds_per_kind", "val_every", "val_draws", "refit_epochs"):
             v = getattr(self, name)
             if int(v) != v or v < 1:
                 raise ValueError(f"ClosedLoopConfig.{name} must be an integer >= 1, got {v!r}")
+        if int(self.clutter_per_generation) != self.clutter_per_generation or self.clutter_per_generation < 0:
+            raise ValueError(f"ClosedLoopConfig.clutter_per_generation must be an integer >= 0, got "
+                             f"{self.clutter_per_generation!r}")
         if self.popsize < 2:
             raise ValueError(f"ClosedLoopConfig.popsize must be >= 2, got {self.popsize}")
         _check_fields(self, ("sigma0", "episode_time_s", "scale_c_distance", "scale_c_angle_deg", "scale_log_sigma",
@@ -144,8 +149,7 @@ def flight_scores(batch: EpisodeBatch, objective: Objective, vehicle: VehiclePar
     flown = np.maximum(batch.n_steps, 1)
     limit = np.array([s.max_time_s for s in batch.scenarios])
     t_frac = np.clip(batch.n_steps * batch.dt_s / limit, 0.0, 1.0)
-    close = np.clip((o.margin_m - batch.clearance[1:]) / o.margin_m, 0.0, 1.0)
-    close = np.where(alive, np.nan_to_num(close), 0.0).sum(axis=0) / flown
+    close = np.clip((o.margin_m - m["min_clearance_m"]) / o.margin_m, 0.0, 1.0)
     lim = np.array([vehicle.max_heading_change_deg, vehicle.max_pitch_change_deg])
     effort = np.clip(np.abs(np.nan_to_num(batch.command[..., :2])) / lim, 0.0, 1.0).mean(axis=2)
     effort = np.where(alive, effort, 0.0).sum(axis=0) / flown
@@ -164,10 +168,11 @@ class ParameterVector:
     """theta (n,) <-> the three networks' c, sigma, w, as deviations from the start in fixed scales.
 
     Layout: [c of the K membership units, log sigma of the K units, w_heading, w_pitch, w_speed], the units
-    in the compact graph's order.
+    in the compact graph's order; only the parameters of ``networks`` are in the vector, the others stay
+    at the start.
     """
 
-    def __init__(self, model: AUVController, cfg: ClosedLoopConfig) -> None:
+    def __init__(self, model: AUVController, cfg: ClosedLoopConfig, networks=tuple(NETWORKS)) -> None:
         self.graph = NumpyGraph(CompactController(model.eval()))
         self.c0, self.sigma0 = self.graph.c[0].copy(), 1.0 / self.graph.inv_sigma[0]
         self.w0 = [w[0].copy() for w in self.graph.w]
@@ -180,6 +185,10 @@ class ParameterVector:
                                      *[np.full(len(w), scale_w[n]) for n, w in zip(NETWORKS, self.w0, strict=True)]])
         k = len(self.units)
         self.sizes = [k, k, *(len(w) for w in self.w0)]
+        unit_net = [n for n, _, _ in self.units]
+        owner = np.array(unit_net * 2 + [n for n, w in zip(NETWORKS, self.w0, strict=True) for _ in range(len(w))])
+        self.networks = tuple(networks)
+        self.active = np.isin(owner, list(networks))  # the parameters of the networks being trained
         self.floor = np.array([float(model.nets[n].membership.sigma_floor[i, 0]) for n, i, _ in self.units])
         speed = model.nets["speed"]
         self.monotone = speed.config.monotone if speed.config.monotone and any(speed.config.monotone) else None
@@ -190,12 +199,14 @@ class ParameterVector:
 
     @property
     def n(self) -> int:
-        return int(self.scale.size)
+        return int(self.active.sum())
 
     def decode(self, theta) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
         """c (P, K), sigma (P, K), w [3 x (P, R_k)] of the parameter vectors theta (P, n), made feasible."""
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
-        parts = np.split(theta * self.scale, np.cumsum(self.sizes)[:-1], axis=1)
+        full = np.zeros((len(theta), self.scale.size))
+        full[:, self.active] = theta
+        parts = np.split(full * self.scale, np.cumsum(self.sizes)[:-1], axis=1)
         c = self.c0 + parts[0]
         sigma = np.maximum(self.sigma0 * np.exp(parts[1]), 1.01 * self.floor)
         w = [w0 + dw for w0, dw in zip(self.w0, parts[2:], strict=True)]
@@ -219,18 +230,21 @@ class ParameterVector:
         """Write the (feasible) parameters of one vector theta (n,) into the torch model."""
         c, sigma, w = self.decode(theta)
         for u, (name, i, j) in enumerate(self.units):
+            if name not in self.networks:  # left exactly as it is (a round trip through sigma would round)
+                continue
             mf = model.nets[name].membership
             mf.c[i, j] = float(c[0, u])
             mf.sigma_raw[i, j] = inverse_softplus(torch.tensor(sigma[0, u] - self.floor[u], dtype=torch.float64))
         for name, wk in zip(NETWORKS, w, strict=True):
-            model.nets[name].w.copy_(torch.as_tensor(wk[0], dtype=model.nets[name].w.dtype)[:, None])
+            if name in self.networks:
+                model.nets[name].w.copy_(torch.as_tensor(wk[0], dtype=model.nets[name].w.dtype)[:, None])
 
     def encode(self, model: AUVController) -> np.ndarray:
         """The vector (n,) of a model with the same structure (its deviation from this vector's start)."""
         g = NumpyGraph(CompactController(model.eval()))
         dev = [g.c[0] - self.c0, np.log(1.0 / g.inv_sigma[0] / self.sigma0), *[w[0] - w0 for w, w0 in
                                                                               zip(g.w, self.w0, strict=True)]]
-        return np.concatenate(dev) / self.scale
+        return (np.concatenate(dev) / self.scale)[self.active]
 
 
 def _mlr_broken(c, sigma, ends) -> bool:
@@ -242,15 +256,20 @@ def _mlr_broken(c, sigma, ends) -> bool:
 # ---- flights -----------------------------------------------------------------------------------------------
 
 def training_flights(cfg: ClosedLoopConfig, generation: int) -> tuple[list[Scenario], np.ndarray]:
-    """Fresh typical worlds for one generation, each with its own fault draw; and which flights lag a period.
+    """Fresh worlds for one generation, each with its own fault draw; and which flights lag a period.
 
-    Seeded by (cfg.seed, generation) in a stream of its own: never the data generator's worlds, the
-    validation set or the evaluation suite.
+    ``worlds_per_kind`` typical worlds of every kind (``data.typical``) and ``clutter_per_generation`` clutter
+    fields (``scenarios.clutter`` with 6-14 obstacles), all seeded by (cfg.seed, generation) in a stream of
+    their own: the clutter seeds start at 10^6, far from the suite's (0-7) and the validation set's (100-105).
     """
     seed = 1_000_003 * (cfg.seed + 1) + 7919 * generation
     worlds = typical_scenarios(TypicalConfig(seed=seed, worlds_per_kind=cfg.worlds_per_kind, vehicles_per_world=1,
                                              episode_time_s=cfg.episode_time_s))
     rng = np.random.default_rng(seed)
+    for k in range(cfg.clutter_per_generation):
+        field_seed = 1_000_000 * (cfg.seed + 1) + 100 * generation + k
+        worlds.append(dataclasses.replace(clutter(field_seed, int(rng.integers(6, 15))),
+                                          max_time_s=cfg.episode_time_s + 40.0))
     f = cfg.faults
     out = []
     for s in worlds:
@@ -388,16 +407,17 @@ STATE = "closed_loop.pkl"
 
 def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: VehicleParams, sonar: SonarConfig,
                       hold_periods: int, validation: list[Scenario], out: Path, log=print, progress=None,
-                      fit_config=None) -> dict:
+                      fit_config=None, networks=tuple(NETWORKS)) -> dict:
     """Run the stage from the parameters in ``model`` and load the result into it; returns its history.
 
     After every generation the stage's state goes to ``out/closed_loop.pkl`` (atomically), and a call with
     that file present continues from it: every draw is seeded by the generation, so a resumed stage ends
     where an uninterrupted one would. The result is the estimate (CMA-ES mean, or the refit networks) that
-    scored best on ``validation`` among those flown there every ``val_every`` generations, the start
-    included (generation 0). ``fit_config`` (a ``FitConfig``) sets the refit of the filtered method.
+    scored best on ``validation`` (flown ``val_draws`` times) among those flown there every ``val_every``
+    generations that collided no more often than the start; the start itself (generation 0) included.
+    ``fit_config`` (a ``FitConfig``) sets the refit of the filtered method; only ``networks`` are trained.
     """
-    pv = ParameterVector(model, cfg)
+    pv = ParameterVector(model, cfg, networks)
     path = out / STATE
     state = pickle.loads(path.read_bytes()) if path.is_file() else None
     if state is not None:
@@ -410,17 +430,20 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
     start = np.zeros(pv.n)
 
     def validate(g: int, theta) -> None:
-        scores, batch = fly(pv, np.stack([start, theta]), validation, vehicle, sonar, hold_periods, cfg.objective,
+        flights = list(validation) * cfg.val_draws  # each repeat with its own fault draws
+        scores, batch = fly(pv, np.stack([start, theta]), flights, vehicle, sonar, hold_periods, cfg.objective,
                             seed=cfg.seed)
-        m = batch.metrics
-        k = len(validation)
+        hit = batch.metrics["collided"].reshape(2, -1).sum(axis=1)
         row = {"generation": g, "val_score": float(scores[1].mean()), "val_start": float(scores[0].mean()),
-               "val_success": float(m["reached"][k:].mean()), "val_collision": float(m["collided"][k:].mean())}
+               "val_success": float(batch.metrics["reached"].reshape(2, -1)[1].mean()),
+               "val_collisions": int(hit[1]), "val_collisions_start": int(hit[0])}
         state["validation"].append(row)
-        if row["val_score"] > state["best"][0]:
+        # safety first: an estimate is kept only if it collides no more often than the start did
+        if hit[1] <= hit[0] and row["val_score"] > state["best"][0]:
             state["best"] = (row["val_score"], np.array(theta, dtype=float), g)
         log(f"closed loop, generation {g}: validation score {row['val_score']:+.3f} (start {row['val_start']:+.3f}), "
-            f"success {row['val_success']:.2f}, collision {row['val_collision']:.2f}")
+            f"success {row['val_success']:.2f}, collisions {hit[1]} (start {hit[0]}) in {len(flights)} "
+            "flights")
 
     if not state["validation"]:
         validate(0, start)
@@ -438,7 +461,8 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
             progress(row, cfg.generations)
         atomic_write_bytes(path, pickle.dumps(state))
     best_score, best, chosen = state["best"]
-    pv.load_into(model, best)
+    if chosen > 0:  # the start itself stays exactly as it was
+        pv.load_into(model, best)
     log(f"closed loop: kept the estimate of generation {chosen} (validation score {best_score:+.3f}); "
         f"{state['steps']:,} vehicle-steps flown")
     return {"history": state["history"], "validation": state["validation"], "chosen_generation": chosen,
@@ -510,6 +534,8 @@ def _filtered_iteration(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold,
     feats = work.features(*(torch.as_tensor(a, dtype=torch.float32) for a in (sonar_in, target, speed)))
     refit = dataclasses.replace(fit_config or FitConfig(method="hybrid"), epochs=cfg.refit_epochs, seed=cfg.seed + g)
     for name, (_, col) in NETWORKS.items():
+        if name not in pv.networks:
+            continue
         rows = np.isin(plane, [PLANES.index(p) for p in TRAIN_PLANES[name]])
         if rows.sum() >= 20:
             y = torch.as_tensor(command[rows, col], dtype=torch.float32)

@@ -225,7 +225,10 @@ def run(job: TrainJob, out_dir: str | Path, log=print, resume: bool = False) -> 
         save_progress()
     selection = (select(model, candidates, job, log) if job.select_closed_loop
                  else {"networks": dict.fromkeys(NETWORKS, candidates[-1][0])})
-    closed = _closed_loop_stage(model, job, out, log) if job.closed_loop.method != "none" else None
+    closed = None
+    if job.closed_loop.method != "none":  # keep what imitation and selection chose, then train on flights
+        save_checkpoint(out / "imitation.pt", model, spec, {"kind": "imitation", "selection": dict(selection)})
+        closed = _closed_loop_stage(model, job, out, log)
     if closed is not None:
         selection["closed_loop"] = {k: closed[k] for k in ("method", "chosen_generation", "vehicle_steps", "seconds")}
         if closed["chosen_generation"] > 0:
@@ -326,7 +329,7 @@ def _closed_loop_stage(model: AUVController, job: TrainJob, out: Path, log) -> d
                 f"{row['train_start']:+.3f}), {row['vehicle_steps']:,} vehicle-steps")
 
     closed = train_closed_loop(model, job.closed_loop, job.vehicle, job.sonar, job.sonar_hold, job.validation, out,
-                               log=log, progress=progress, fit_config=job.optim)
+                               log=log, progress=progress, fit_config=job.optim, networks=job.networks)
     closed["seconds"] = time.perf_counter() - t0
     _write_rows(out / "closed_loop.csv", closed["history"])
     _write_rows(out / "closed_loop_validation.csv", closed["validation"])
