@@ -90,7 +90,7 @@ def test_training_beats_the_expert_rules(trained):
     assert result["imitation_loss_ratio"] < RATIO
     # the sweep objective is flight: the shipped controller's closed-loop score on the validation set
     assert result["objective"] == result["validation"]["score"]
-    assert result["validation"]["flights"] == 28 and 0.0 <= result["validation"]["collision"] <= 1.0
+    assert result["validation"]["flights"] == 3 * 28 and 0 <= result["validation"]["collisions"] <= 3 * 28
 
 
 def test_result_json_is_the_returned_result(trained):

@@ -9,7 +9,8 @@ clutter_per_generation: 4  # fresh clutter fields per generation (seeds far from
 episode_time_s: 160.0
 anchor: 0.02           # score penalty: anchor * mean squared scaled deviation from the start
 val_every: 5           # generations between flights of the estimate on the validation set
-val_draws: 3           # the validation set is flown this many times, each with its own fault draws
+val_draws: 3           # the validation flights as they are, then val_draws - 1 times with faults drawn as in training
+val_worlds_per_kind: 2 # held-out worlds of every training kind (and clutter) added to the validation set
 refit_epochs: 5        # used by method=filtered only
 scale_c_distance: 0.1  # u units (1 = S_c): one step moves a distance MF centre by 0.1
 scale_c_angle_deg: 5.0

@@ -267,12 +267,13 @@ def run(job: TrainJob, out_dir: str | Path, log=print, resume: bool = False) -> 
         evaluation = evaluate_controllers(
             onnx, list(job.eval_scenarios), out / "eval", job.vehicle, job.sonar, seed=job.seed, plots=job.plots)
     # the sweeper's objective: the shipped controller's closed-loop score on the validation set (maximise)
-    flown = validation_score(model, job.validation, job.vehicle, job.sonar, job.sonar_hold,
-                             job.closed_loop.objective, job.seed)
-    log(f"closed-loop validation score of the shipped controller: {flown['score']:+.3f} (expert "
-        f"{selection.get('expert_score', float('nan')):+.3f})")
+    flown, rules = (validation_score(m, job.validation, job.vehicle, job.sonar, job.sonar_hold, job.closed_loop)
+                    for m in (model, expert))
+    log(f"closed-loop validation score of the shipped controller: {flown['score']:+.3f}, {flown['collisions']} "
+        f"collisions in {flown['flights']} flights (expert rules: {rules['score']:+.3f}, {rules['collisions']})")
     imitation = float(np.mean([fit_summary[n]["val_loss"] / fit_summary[n]["expert_val_loss"] for n in job.networks]))
-    result = {"objective": flown["score"], "validation": flown, "imitation_loss_ratio": imitation,
+    result = {"objective": flown["score"], "validation": flown, "validation_expert": rules,
+              "imitation_loss_ratio": imitation,
               "fit": fit_summary, "eval": evaluation, "export": exported, "selection": selection,
               "seconds": time.perf_counter() - t_start, "samples": len(ds)}
     atomic_write_json(out / "result.json", result)
@@ -291,8 +292,7 @@ def select(model: AUVController, candidates: list, job: TrainJob, log=print) -> 
 
     def score(state) -> float:
         model.load_state_dict(state)
-        return validation_score(model, scenarios, job.vehicle, job.sonar, job.sonar_hold, job.closed_loop.objective,
-                                job.seed)["score"]
+        return validation_score(model, scenarios, job.vehicle, job.sonar, job.sonar_hold, job.closed_loop)["score"]
 
     scores = {}
     for name, state in candidates:
@@ -312,8 +312,7 @@ def select(model: AUVController, candidates: list, job: TrainJob, log=print) -> 
             state, best_score, parts[net] = trial, s, last_name
     model.load_state_dict(state)
     log(f"selected: {parts}")
-    return {"networks": parts, "score": best_score, "scores": scores, "expert_score": scores["expert"],
-            "scenarios": [s.name for s in scenarios]}
+    return {"networks": parts, "score": best_score, "scores": scores, "scenarios": [s.name for s in scenarios]}
 
 
 def _closed_loop_stage(model: AUVController, job: TrainJob, out: Path, log) -> dict:

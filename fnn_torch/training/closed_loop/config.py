@@ -1,0 +1,72 @@
+"""Settings of the closed-loop stage (configs/closed_loop/*.yaml) and of the faults drawn per flight."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from fnn_torch.training.closed_loop.objective import Objective, check_fields
+
+METHODS = ("cmaes", "filtered", "none")
+
+
+@dataclass(frozen=True)
+class FlightFaults:
+    """Disturbances drawn per training flight: each kind is present with probability ``prob``, at a level
+    uniform up to its maximum."""
+
+    prob: float = 0.5
+    noise_max_m: float = 2.0
+    dropout_max: float = 0.3
+    spurious_max: float = 0.05
+    current_max_mps: float = 0.5  # across the track (head-on in the vertical plane)
+    latency_prob: float = 0.25  # one control period of latency
+
+    def __post_init__(self) -> None:
+        check_fields(self, ("noise_max_m", "current_max_mps"))
+        for name in ("prob", "dropout_max", "spurious_max", "latency_prob"):
+            check_fields(self, (name,))
+            if getattr(self, name) > 1:
+                raise ValueError(f"FlightFaults.{name} must be a probability in [0, 1], got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class ClosedLoopConfig:
+    """The closed-loop stage (configs/closed_loop/*.yaml)."""
+
+    method: str = "cmaes"  # cmaes | filtered | none
+    generations: int = 30  # CMA-ES generations, or filtered-imitation iterations
+    popsize: int = 16  # candidates flown per generation
+    sigma0: float = 0.5  # initial step, in units of the scales below
+    worlds_per_kind: int = 2  # fresh typical worlds of each kind per generation
+    clutter_per_generation: int = 4  # fresh seeded clutter fields (the suite's kind of world, other seeds)
+    episode_time_s: float = 160.0
+    anchor: float = 0.02  # pull towards the start: anchor * mean squared scaled deviation, off the score
+    val_every: int = 5  # generations between validation flights of the current estimate
+    val_draws: int = 3  # the validation flights as they are, then val_draws - 1 times with faults as in training
+    val_worlds_per_kind: int = 2  # held-out worlds of every training kind added to the validation set (0: none)
+    refit_epochs: int = 5  # filtered: epochs of fit per iteration
+    scale_c_distance: float = 0.1  # u units (1 = S_c)
+    scale_c_angle_deg: float = 5.0
+    scale_log_sigma: float = 0.15
+    scale_w_deg: float = 1.0  # heading and pitch consequents
+    scale_w_mps: float = 0.25  # speed consequents
+    objective: Objective = field(default_factory=Objective)
+    faults: FlightFaults = field(default_factory=FlightFaults)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"ClosedLoopConfig.method must be one of {METHODS}, got {self.method!r}")
+        for name in ("generations", "popsize", "worlds_per_kind", "val_every", "val_draws", "refit_epochs"):
+            v = getattr(self, name)
+            if int(v) != v or v < 1:
+                raise ValueError(f"ClosedLoopConfig.{name} must be an integer >= 1, got {v!r}")
+        for name in ("clutter_per_generation", "val_worlds_per_kind"):
+            v = getattr(self, name)
+            if int(v) != v or v < 0:
+                raise ValueError(f"ClosedLoopConfig.{name} must be an integer >= 0, got {v!r}")
+        if self.popsize < 2:
+            raise ValueError(f"ClosedLoopConfig.popsize must be >= 2, got {self.popsize}")
+        check_fields(self, ("sigma0", "episode_time_s", "scale_c_distance", "scale_c_angle_deg", "scale_log_sigma",
+                             "scale_w_deg", "scale_w_mps"), strict=True)
+        check_fields(self, ("anchor",))

@@ -1,0 +1,225 @@
+"""Flights of closed-loop training: fresh worlds with faults drawn per flight, the validation flights, and
+whole populations of candidate controllers flown as one batched run with shared fault draws."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from fnn_torch.data.typical import TypicalConfig, typical_scenarios
+from fnn_torch.models.auv import AUVController
+from fnn_torch.runtime import HeldController, SonarHold
+from fnn_torch.sim.episode import EpisodeBatch, run_episodes
+from fnn_torch.sim.scenarios import Disturbance, Scenario, clutter
+from fnn_torch.sim.sonar import SonarConfig
+from fnn_torch.sim.vehicle import VehicleParams
+from fnn_torch.training.closed_loop.config import ClosedLoopConfig, FlightFaults
+from fnn_torch.training.closed_loop.objective import Objective, flight_scores
+from fnn_torch.training.closed_loop.vector import ParameterVector
+
+
+def training_flights(cfg: ClosedLoopConfig, generation: int) -> tuple[list[Scenario], np.ndarray]:
+    """Fresh worlds for one generation, each with its own fault draw; and which flights lag a period.
+
+    ``worlds_per_kind`` typical worlds of every kind (``data.typical``) and ``clutter_per_generation`` clutter
+    fields (``scenarios.clutter`` with 6-14 obstacles), all seeded by (cfg.seed, generation) in a stream of
+    their own: the clutter seeds start at 10^6, far from the suite's (0-7) and the validation set's (100-105).
+    """
+    seed = 1_000_003 * (cfg.seed + 1) + 7919 * generation
+    worlds = typical_scenarios(TypicalConfig(seed=seed, worlds_per_kind=cfg.worlds_per_kind, vehicles_per_world=1,
+                                             episode_time_s=cfg.episode_time_s))
+    rng = np.random.default_rng(seed)
+    for k in range(cfg.clutter_per_generation):
+        field_seed = 1_000_000 * (cfg.seed + 1) + 100 * generation + k
+        worlds.append(dataclasses.replace(clutter(field_seed, int(rng.integers(6, 15))),
+                                          max_time_s=cfg.episode_time_s + 40.0))
+    return with_drawn_faults(worlds, cfg.faults, rng)
+
+
+def with_drawn_faults(scenarios, faults: FlightFaults, rng) -> tuple[list[Scenario], np.ndarray]:
+    """Each scenario with its own draw of ``faults`` (replacing its disturbance), and which ones lag a period."""
+    f, out = faults, []
+    for s in scenarios:
+        on = rng.random(4) < f.prob
+        level = rng.random(4)
+        side = rng.choice([-1.0, 1.0])
+        current = on[3] * level[3] * f.current_max_mps
+        d = Disturbance(noise_std_m=on[0] * level[0] * f.noise_max_m, dropout_prob=on[1] * level[1] * f.dropout_max,
+                        spurious_prob=on[2] * level[2] * f.spurious_max,
+                        current_mps=(-current, 0.0, 0.0) if s.plane == "vertical" else (0.0, side * current, 0.0))
+        out.append(dataclasses.replace(s, disturbance=d))
+    return out, rng.random(len(out)) < f.latency_prob
+
+
+def validation_flights(validation: list[Scenario], cfg: ClosedLoopConfig) -> tuple[list[Scenario], np.ndarray]:
+    """What selection judges an estimate on, and which flights lag a period.
+
+    ``validation`` as given (calm and its own disturbances) plus ``val_worlds_per_kind`` held-out worlds of
+    every training kind (typical kinds and clutter, seeded apart from every training generation: worlds
+    never trained on, vertical-plane ones included), then all of them ``val_draws - 1`` more times with
+    faults drawn per flight as in training.
+    """
+    held_out = []
+    if cfg.val_worlds_per_kind:
+        seed = 900_000_011 + cfg.seed
+        held_out = typical_scenarios(TypicalConfig(seed=seed, worlds_per_kind=cfg.val_worlds_per_kind,
+                                                   vehicles_per_world=1, episode_time_s=cfg.episode_time_s))
+        held_out = [dataclasses.replace(s, name=f"held-out {s.name}") for s in held_out]
+        held_out += [dataclasses.replace(clutter(seed + k), name=f"held-out clutter {k}",
+                                         max_time_s=cfg.episode_time_s + 40.0) for k in range(cfg.val_worlds_per_kind)]
+    base = list(validation) + held_out
+    flights, lagged = list(base), [np.zeros(len(base), dtype=bool)]
+    rng = np.random.default_rng((cfg.seed, 17))
+    for _ in range(cfg.val_draws - 1):
+        drawn, lag = with_drawn_faults(base, cfg.faults, rng)
+        flights += drawn
+        lagged.append(lag)
+    return flights, np.concatenate(lagged)
+
+
+class Lagged:
+    """``controller`` with one control period of latency on the vehicles where ``lagged`` is True: they fly
+    the previous command (course and speed held on the first period), as ``run_episodes(latency_steps=1)``."""
+
+    def __init__(self, controller, lagged) -> None:
+        self.controller, self.lagged = controller, np.asarray(lagged, dtype=bool)
+        self.pending = None
+
+    def reset(self, ctx=None) -> None:
+        self.pending = None
+        if hasattr(self.controller, "reset"):
+            self.controller.reset(ctx)
+
+    def __call__(self, sonar, target_angle, speed) -> np.ndarray:
+        command = np.asarray(self.controller(sonar, target_angle, speed), dtype=float)
+        if self.pending is None:
+            self.pending = np.column_stack([np.zeros((len(command), 2)), np.asarray(speed, float)[:, 0]])
+        out = np.where(self.lagged[:, None], self.pending, command)
+        self.pending = command
+        return out
+
+
+class CommonFaults:
+    """Sonar faults applied before ``controller``, drawn once per flight and step and shared by every member
+    of the population (common random numbers: candidates are ranked on the same draws, not on luck).
+
+    ``noise_std_m``, ``dropout_prob``, ``spurious_prob`` (S,) per flight; the batch is P members x S flights.
+    """
+
+    def __init__(self, controller, noise_std_m, dropout_prob, spurious_prob, members: int, sonar: SonarConfig,
+                 seed: int) -> None:
+        self.controller, self.members, self.sonar, self.seed = controller, members, sonar, seed
+        self.levels = [np.asarray(a, dtype=float) for a in (noise_std_m, dropout_prob, spurious_prob)]
+        self.t = 0
+
+    def reset(self, ctx=None) -> None:
+        self.t = 0
+        if hasattr(self.controller, "reset"):
+            self.controller.reset(ctx)
+
+    def __call__(self, sonar, target_angle, speed) -> np.ndarray:
+        rng = np.random.default_rng((self.seed, self.t))
+        self.t += 1
+        s = len(self.levels[0])
+        draws = [np.tile(a, (self.members, 1)) for a in (rng.standard_normal((s, 5)), rng.random((s, 5)),
+                                                         rng.uniform(0.0, self.sonar.spurious_max_m, (s, 5)),
+                                                         rng.random((s, 5)))]
+        noise, dropout, spurious = (np.tile(a, self.members)[:, None] for a in self.levels)
+        d = self.sonar.range_m
+        out = np.clip(sonar + noise * draws[0], 0.0, d)  # as sim.sonar.apply_faults, on shared draws
+        out = np.where(draws[1] < spurious, np.minimum(out, draws[2]), out)
+        out = np.where(draws[3] < dropout, d, out)
+        return self.controller(out, target_angle, speed)
+
+
+def fly(pv: ParameterVector, thetas, scenarios: list[Scenario], vehicle: VehicleParams, sonar: SonarConfig,
+        hold_periods: int, objective: Objective, seed: int, lagged=None, recorder=None
+        ) -> tuple[np.ndarray, EpisodeBatch]:
+    """Every parameter vector (P, n) in every scenario (S), as one batched run: scores (P, S) and the batch.
+
+    Each scenario's sonar faults are drawn by ``CommonFaults``, the same for every member; its current
+    stays with the simulator, and ``lagged`` (S,) flights fly one period late. A ``Recorder`` keeps what the
+    networks saw (behind the hold) and answered.
+    """
+    thetas = np.atleast_2d(thetas)
+    p, s = len(thetas), len(scenarios)
+    ctrl = pv.controller(thetas, np.repeat(np.arange(p), s))
+    if recorder is not None:
+        ctrl = _Recording(ctrl, recorder)
+    return fly_controller(ctrl, p, scenarios, vehicle, sonar, hold_periods, objective, seed, lagged)
+
+
+def fly_controller(controller, members: int, scenarios: list[Scenario], vehicle: VehicleParams, sonar: SonarConfig,
+                   hold_periods: int, objective: Objective, seed: int, lagged=None) -> tuple[np.ndarray, EpisodeBatch]:
+    """``fly`` for any controller of ``members`` x S vehicles (member-major): scores (members, S), the batch."""
+    p, s = members, len(scenarios)
+    ctrl = HeldController(controller, SonarHold(sonar.range_m, vehicle.dt_s, hold_periods))
+    ctrl = _with_common_faults(ctrl, scenarios, p, sonar, seed)
+    if lagged is not None:
+        ctrl = Lagged(ctrl, np.tile(lagged, p))
+    clean = dataclasses.replace(sonar, noise_std_m=0.0, dropout_prob=0.0, spurious_prob=0.0)
+    batch = run_episodes(_current_only(scenarios) * p, ctrl, vehicle, clean, seed=seed, path_ratio=False)
+    return flight_scores(batch, objective, vehicle).reshape(p, s), batch
+
+
+def _with_common_faults(controller, scenarios, members, sonar: SonarConfig, seed: int) -> CommonFaults:
+    d = [s.disturbance for s in scenarios]
+    noise = [np.hypot(x.noise_std_m, sonar.noise_std_m) for x in d]
+    dropout = [1 - (1 - x.dropout_prob) * (1 - sonar.dropout_prob) for x in d]
+    spurious = [1 - (1 - x.spurious_prob) * (1 - sonar.spurious_prob) for x in d]
+    return CommonFaults(controller, noise, dropout, spurious, members, sonar, seed)
+
+
+def _current_only(scenarios) -> list[Scenario]:
+    """The scenarios with their sonar faults removed (``CommonFaults`` draws them) and their current kept."""
+    return [dataclasses.replace(s, disturbance=dataclasses.replace(s.disturbance, noise_std_m=0.0, dropout_prob=0.0,
+                                                                      spurious_prob=0.0)) for s in scenarios]
+
+
+def validation_score(model: AUVController, scenarios: list[Scenario], vehicle: VehicleParams, sonar: SonarConfig,
+                     hold_periods: int, cfg: ClosedLoopConfig) -> dict:
+    """The model flown as it ships (the compact graph behind the hold) on ``validation_flights``, as the stage
+    judges its estimates: the mean ``Objective`` and the outcome counts."""
+    flights, lagged = validation_flights(scenarios, cfg)
+    if model.net_config.order == 0:
+        pv = ParameterVector(model, cfg)
+        ctrl = pv.controller(np.zeros((1, pv.n)))
+    else:
+        from fnn_torch.models.auv import TorchController
+
+        ctrl = TorchController(model)
+    scores, batch = fly_controller(ctrl, 1, flights, vehicle, sonar, hold_periods, cfg.objective, cfg.seed, lagged)
+    m = batch.metrics
+    return {"score": float(scores.mean()), "success": float(m["reached"].mean()),
+            "collisions": int(m["collided"].sum()), "timeouts": int(m["timeout"].sum()), "flights": len(flights)}
+
+
+class Recorder:
+    def __init__(self) -> None:
+        self.steps: list[tuple[np.ndarray, ...]] = []
+
+    def samples(self, n_steps, flights) -> tuple[np.ndarray, ...]:
+        """(sonar, target, speed, command, flight index) over the steps flown by ``flights``."""
+        parts = [[], [], [], [], []]
+        for t, arrays in enumerate(self.steps):
+            sel = flights[n_steps[flights] > t]
+            for part, a in zip(parts, (*arrays, sel), strict=True):
+                part.append(a[sel] if a is not sel else sel)
+        return tuple(np.concatenate(p) for p in parts)
+
+
+class _Recording:
+    """A controller that records what it was given and what it answered."""
+
+    def __init__(self, controller, recorder: Recorder) -> None:
+        self.controller, self.recorder = controller, recorder
+
+    def reset(self, ctx=None) -> None:
+        self.recorder.steps.clear()
+
+    def __call__(self, sonar, target_angle, speed) -> np.ndarray:
+        command = self.controller(sonar, target_angle, speed)
+        self.recorder.steps.append((np.asarray(sonar, float), np.asarray(target_angle, float),
+                                    np.asarray(speed, float), np.asarray(command, float)))
+        return command

@@ -1,0 +1,174 @@
+"""The closed-loop stage: CMA-ES generations or filtered-imitation iterations, validation, resume."""
+
+from __future__ import annotations
+
+import dataclasses
+import pickle
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from fnn_torch.io import atomic_write_bytes
+from fnn_torch.models.auv import NETWORKS, AUVController
+from fnn_torch.sim.scenarios import Scenario
+from fnn_torch.sim.sonar import SonarConfig
+from fnn_torch.sim.vehicle import VehicleParams
+from fnn_torch.training.closed_loop.config import ClosedLoopConfig
+from fnn_torch.training.closed_loop.flights import Recorder, fly, training_flights, validation_flights
+from fnn_torch.training.closed_loop.vector import ParameterVector
+
+STATE = "closed_loop.pkl"
+
+
+def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: VehicleParams, sonar: SonarConfig,
+                      hold_periods: int, validation: list[Scenario], out: Path, log=print, progress=None,
+                      fit_config=None, networks=tuple(NETWORKS)) -> dict:
+    """Run the stage from the parameters in ``model`` and load the result into it; returns its history.
+
+    After every generation the stage's state goes to ``out/closed_loop.pkl`` (atomically), and a call with
+    that file present continues from it: every draw is seeded by the generation, so a resumed stage ends
+    where an uninterrupted one would. The result is the estimate (CMA-ES mean, or the refit networks) that
+    scored best on ``validation`` (``validation_flights``) among those flown there every ``val_every``
+    generations that collided no more often than the start; the start itself (generation 0) included.
+    ``fit_config`` (a ``FitConfig``) sets the refit of the filtered method; only ``networks`` are trained.
+    """
+    pv = ParameterVector(model, cfg, networks)
+    path = out / STATE
+    state = pickle.loads(path.read_bytes()) if path.is_file() else None
+    if state is not None:
+        if state.get("format") != "fnn_torch.closed_loop/1" or state.get("n") != pv.n:
+            raise ValueError(f"{path} is not the closed-loop state of this run")
+        log(f"closed loop: resuming after generation {state['generation']}")
+    else:
+        state = {"format": "fnn_torch.closed_loop/1", "n": pv.n, "generation": 0, "history": [], "validation": [],
+                 "best": (-np.inf, np.zeros(pv.n), 0), "search": _new_search(cfg, pv), "steps": 0}
+    start = np.zeros(pv.n)
+
+    val_flights, val_lagged = validation_flights(validation, cfg)
+
+    def validate(g: int, theta) -> None:
+        scores, batch = fly(pv, np.stack([start, theta]), val_flights, vehicle, sonar, hold_periods, cfg.objective,
+                            seed=cfg.seed, lagged=val_lagged)
+        hit = batch.metrics["collided"].reshape(2, -1).sum(axis=1)
+        row = {"generation": g, "val_score": float(scores[1].mean()), "val_start": float(scores[0].mean()),
+               "val_success": float(batch.metrics["reached"].reshape(2, -1)[1].mean()),
+               "val_collisions": int(hit[1]), "val_collisions_start": int(hit[0])}
+        state["validation"].append(row)
+        # safety first: an estimate is kept only if it collides no more often than the start did
+        if hit[1] <= hit[0] and row["val_score"] > state["best"][0]:
+            state["best"] = (row["val_score"], np.array(theta, dtype=float), g)
+        log(f"closed loop, generation {g}: validation score {row['val_score']:+.3f} (start {row['val_start']:+.3f}), "
+            f"success {row['val_success']:.2f}, collisions {hit[1]} (start {hit[0]}) in {len(val_flights)} "
+            "flights")
+
+    if not state["validation"]:
+        validate(0, start)
+    t0 = time.perf_counter()
+    step = _cmaes_generation if cfg.method == "cmaes" else _filtered_iteration
+    for g in range(state["generation"], cfg.generations):
+        scenarios, lagged = training_flights(cfg, g)
+        row = step(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold_periods, g, model, fit_config)
+        row.update(generation=g + 1, seconds=time.perf_counter() - t0)
+        state["history"].append(row)
+        state["generation"] = g + 1
+        if (g + 1) % cfg.val_every == 0 or g + 1 == cfg.generations:
+            validate(g + 1, state["search"]["theta"])
+        if progress is not None:
+            progress(row, cfg.generations)
+        atomic_write_bytes(path, pickle.dumps(state))
+    best_score, best, chosen = state["best"]
+    if chosen > 0:  # the start itself stays exactly as it was
+        pv.load_into(model, best)
+    log(f"closed loop: kept the estimate of generation {chosen} (validation score {best_score:+.3f}); "
+        f"{state['steps']:,} vehicle-steps flown")
+    return {"history": state["history"], "validation": state["validation"], "chosen_generation": chosen,
+            "vehicle_steps": state["steps"], "method": cfg.method}
+
+
+def _new_search(cfg: ClosedLoopConfig, pv: ParameterVector) -> dict:
+    search = {"theta": np.zeros(pv.n)}
+    if cfg.method == "cmaes":
+        import cma
+
+        search["es"] = cma.CMAEvolutionStrategy(np.zeros(pv.n), cfg.sigma0, {
+            "popsize": cfg.popsize, "randn": _randn, "CMA_diagonal": True, "verbose": -9})
+    return search
+
+
+def _randn(*shape) -> np.ndarray:
+    """pycma's normal draws, from numpy's global generator, which each generation seeds; a module function, so
+    a pickled (resumed) search still draws from it rather than from a copy of the generator."""
+    return np.random.standard_normal(shape)  # noqa: NPY002
+
+
+def _anchored(cfg, thetas, scores) -> np.ndarray:
+    return scores.mean(axis=1) - cfg.anchor * np.mean(np.atleast_2d(thetas) ** 2, axis=1)
+
+
+def _cmaes_generation(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold, g, model, fit_config) -> dict:
+    es = state["search"]["es"]
+    np.random.seed(cfg.seed * 100_003 + g)  # noqa: NPY002 (pycma draws from numpy's global generator)
+    x = np.array(es.ask())
+    thetas = np.vstack([np.zeros(pv.n), es.mean, x])
+    scores, batch = fly(pv, thetas, scenarios, vehicle, sonar, hold, cfg.objective, seed=cfg.seed + g, lagged=lagged)
+    es.tell(list(x), list(-_anchored(cfg, x, scores[2:])))
+    state["search"]["theta"] = np.array(es.mean, dtype=float)
+    state["steps"] += int(batch.n_steps.sum())
+    return _row(scores, batch, len(scenarios), es.sigma)
+
+
+def _row(scores, batch, s, step_size) -> dict:
+    m = batch.metrics
+    return {"train_start": float(scores[0].mean()), "train_estimate": float(scores[1].mean()),
+            "train_best": float(scores[2:].mean(axis=1).max()), "train_population": float(scores[2:].mean()),
+            "collision_start": float(m["collided"][:s].mean()),
+            "collision_estimate": float(m["collided"][s:2 * s].mean()),
+            "step_size": float(step_size), "vehicle_steps": int(batch.n_steps.sum())}
+
+
+def _filtered_iteration(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold, g, model, fit_config) -> dict:
+    """Fly the current estimate and ``popsize`` perturbations of it; per world keep the best flight without a
+    collision, and refit each network to the commands of the kept flights (what the controller saw, held)."""
+    from fnn_torch.sim.vehicle import PLANES
+    from fnn_torch.training.fit import FitConfig, fit
+    from fnn_torch.training.pipeline import TRAIN_PLANES
+
+    rng = np.random.default_rng(cfg.seed * 100_003 + g)
+    theta = state["search"]["theta"]
+    thetas = np.vstack([np.zeros(pv.n), theta, theta + cfg.sigma0 * rng.standard_normal((cfg.popsize, pv.n))])
+    recorder = Recorder()
+    scores, batch = fly(pv, thetas, scenarios, vehicle, sonar, hold, cfg.objective, seed=cfg.seed + g, lagged=lagged,
+                        recorder=recorder)
+    s = len(scenarios)
+    collided = batch.metrics["collided"].reshape(len(thetas), s)
+    cand = np.where(collided[1:], -np.inf, scores[1:])  # the estimate itself and its perturbations
+    keep = 1 + np.argmax(cand, axis=0)  # (S,) member kept per world
+    kept = (keep * s + np.arange(s))[np.isfinite(cand.max(axis=0))]
+    sonar_in, target, speed, command, flight = recorder.samples(batch.n_steps, kept)
+    plane = np.array([PLANES.index(sc.plane) for sc in scenarios])[flight % s]
+    work = _copy_with(pv, model, theta)
+    feats = work.features(*(torch.as_tensor(a, dtype=torch.float32) for a in (sonar_in, target, speed)))
+    # Adam steps with the job's rates: a small move towards the kept flights (the hybrid rule's exact solve
+    # for w would jump to a fit of a few flights)
+    refit = dataclasses.replace(fit_config or FitConfig(), method="adam", epochs=cfg.refit_epochs, patience=None,
+                                seed=cfg.seed + g)
+    for name, (_, col) in NETWORKS.items():
+        if name not in pv.networks:
+            continue
+        rows = np.isin(plane, [PLANES.index(p) for p in TRAIN_PLANES[name]])
+        if rows.sum() >= 20:
+            y = torch.as_tensor(command[rows, col], dtype=torch.float32)
+            fit(work.nets[name], feats[name][rows], y, config=refit)
+    state["search"]["theta"] = pv.encode(work)
+    state["steps"] += int(batch.n_steps.sum())
+    return _row(scores, batch, s, cfg.sigma0)
+
+
+def _copy_with(pv: ParameterVector, model: AUVController, theta) -> AUVController:
+    import copy
+
+    work = copy.deepcopy(model)
+    pv.load_into(work, theta)
+    return work

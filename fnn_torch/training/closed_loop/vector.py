@@ -1,0 +1,102 @@
+"""The parameter vector of closed-loop training: the three networks' c, sigma and w as deviations from the start."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from fnn_torch.export.graph import CompactController
+from fnn_torch.export.reference import NumpyGraph
+from fnn_torch.models import monotone
+from fnn_torch.models.auv import NETWORKS, AUVController
+from fnn_torch.models.layers import inverse_softplus
+from fnn_torch.training.closed_loop.config import ClosedLoopConfig
+
+
+class ParameterVector:
+    """theta (n,) <-> the three networks' c, sigma, w, as deviations from the start in fixed scales.
+
+    Layout: [c of the K membership units, log sigma of the K units, w_heading, w_pitch, w_speed], the units
+    in the compact graph's order; only the parameters of ``networks`` are in the vector, the others stay
+    at the start.
+    """
+
+    def __init__(self, model: AUVController, cfg: ClosedLoopConfig, networks=tuple(NETWORKS)) -> None:
+        self.graph = NumpyGraph(CompactController(model.eval()))
+        self.c0, self.sigma0 = self.graph.c[0].copy(), 1.0 / self.graph.inv_sigma[0]
+        self.w0 = [w[0].copy() for w in self.graph.w]
+        self.units = [(name, i, j) for name, (inputs, _) in NETWORKS.items() for i in range(len(inputs))
+                      for j in range(model.nets[name].config.n_mfs[i])]
+        angle = np.array([NETWORKS[n][0][i].startswith("T_") for n, i, _ in self.units])
+        scale_w = {"heading": cfg.scale_w_deg, "pitch": cfg.scale_w_deg, "speed": cfg.scale_w_mps}
+        self.scale = np.concatenate([np.where(angle, cfg.scale_c_angle_deg, cfg.scale_c_distance),
+                                     np.full(len(self.units), cfg.scale_log_sigma),
+                                     *[np.full(len(w), scale_w[n]) for n, w in zip(NETWORKS, self.w0, strict=True)]])
+        k = len(self.units)
+        self.sizes = [k, k, *(len(w) for w in self.w0)]
+        unit_net = [n for n, _, _ in self.units]
+        owner = np.array(unit_net * 2 + [n for n, w in zip(NETWORKS, self.w0, strict=True) for _ in range(len(w))])
+        self.networks = tuple(networks)
+        self.active = np.isin(owner, list(networks))  # the parameters of the networks being trained
+        self.floor = np.array([float(model.nets[n].membership.sigma_floor[i, 0]) for n, i, _ in self.units])
+        speed = model.nets["speed"]
+        self.monotone = speed.config.monotone if speed.config.monotone and any(speed.config.monotone) else None
+        self.speed_grid = (*speed.config.n_mfs, 1)
+        self.speed_units = [[u for u, (n, i, _) in enumerate(self.units) if n == "speed" and i == inp]
+                            for inp in range(speed.n_in)]
+        self.speed_ends = np.array(speed.config.ranges, dtype=float)  # (n_in, 2)
+
+    @property
+    def n(self) -> int:
+        return int(self.active.sum())
+
+    def decode(self, theta) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+        """c (P, K), sigma (P, K), w [3 x (P, R_k)] of the parameter vectors theta (P, n), made feasible."""
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        full = np.zeros((len(theta), self.scale.size))
+        full[:, self.active] = theta
+        parts = np.split(full * self.scale, np.cumsum(self.sizes)[:-1], axis=1)
+        c = self.c0 + parts[0]
+        sigma = np.maximum(self.sigma0 * np.exp(parts[1]), 1.01 * self.floor)
+        w = [w0 + dw for w0, dw in zip(self.w0, parts[2:], strict=True)]
+        if self.monotone is not None:
+            for p in range(len(theta)):
+                grid = monotone.project(w[2][p].reshape(self.speed_grid), self.monotone, sweeps=10)
+                w[2][p] = monotone.minorant(grid, self.monotone).ravel()
+                for inp, units in enumerate(self.speed_units):  # MFs that break the order go back to the start's
+                    if self.monotone[inp] and _mlr_broken(c[p, units], sigma[p, units], self.speed_ends[inp]):
+                        c[p, units], sigma[p, units] = self.c0[units], self.sigma0[units]
+        return c, sigma, w
+
+    def controller(self, theta, member=None) -> NumpyGraph:
+        """The numpy graph flying the parameter vectors theta (P, n); vehicle k flies member[k]."""
+        self.graph.set_params(*self.decode(theta))
+        self.graph.member = None if member is None else np.asarray(member, dtype=np.intp)
+        return self.graph
+
+    @torch.no_grad()
+    def load_into(self, model: AUVController, theta) -> None:
+        """Write the (feasible) parameters of one vector theta (n,) into the torch model."""
+        c, sigma, w = self.decode(theta)
+        for u, (name, i, j) in enumerate(self.units):
+            if name not in self.networks:  # left exactly as it is (a round trip through sigma would round)
+                continue
+            mf = model.nets[name].membership
+            mf.c[i, j] = float(c[0, u])
+            mf.sigma_raw[i, j] = inverse_softplus(torch.tensor(sigma[0, u] - self.floor[u], dtype=torch.float64))
+        for name, wk in zip(NETWORKS, w, strict=True):
+            if name in self.networks:
+                model.nets[name].w.copy_(torch.as_tensor(wk[0], dtype=model.nets[name].w.dtype)[:, None])
+
+    def encode(self, model: AUVController) -> np.ndarray:
+        """The vector (n,) of a model with the same structure (its deviation from this vector's start)."""
+        g = NumpyGraph(CompactController(model.eval()))
+        dev = [g.c[0] - self.c0, np.log(1.0 / g.inv_sigma[0] / self.sigma0), *[w[0] - w0 for w, w0 in
+                                                                              zip(g.w, self.w0, strict=True)]]
+        return (np.concatenate(dev) / self.scale)[self.active]
+
+
+def _mlr_broken(c, sigma, ends) -> bool:
+    """Adjacent MFs of one input miss the likelihood-ratio order at either end (``FuzzyNeuralNetwork``)."""
+    slope = (ends[:, None] - c[None]) / sigma[None] ** 2  # (2, m)
+    return bool((slope[:, 1:] - slope[:, :-1] > 0).any())
