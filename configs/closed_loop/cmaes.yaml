@@ -17,7 +17,7 @@ scale_c_angle_deg: 5.0
 scale_log_sigma: 0.15
 scale_w_deg: 1.0
 scale_w_mps: 0.25
-seed: 0
+seed: ${seed}            # the run's seed (python train.py seed=1 changes the worlds, draws and search)
 objective:             # per flight, higher is better (README: "The closed-loop objective")
   goal: 1.0
   collision: 10.0      # must exceed the sum of the others: a collision scores below any safe flight
