@@ -61,7 +61,7 @@ def test_a_run_killed_with_sigkill_resumes_to_the_same_result(tmp_path):
     import time
 
     slow = ["experiment=smoke", "optim=adam", "optim.epochs=40", "optim.batch_size=32", "optim.patience=null",
-            "evaluate=false", "plots=false", f"data.root={tmp_path / 'data'}"]
+            "evaluate=false", "plots=false", "closed_loop=none", f"data.root={tmp_path / 'data'}"]
     whole = _train(*slow, f"hydra.run.dir={tmp_path / 'whole'}")
     assert whole.returncode == 0, whole.stderr
 
@@ -106,7 +106,7 @@ def test_a_run_killed_during_the_closed_loop_stage_resumes_from_its_last_generat
     import signal
     import time
 
-    args = ["experiment=smoke", "evaluate=false", "plots=false", "closed_loop.generations=4", "closed_loop.val_every=2",
+    args = ["experiment=smoke", "evaluate=false", "plots=false", "closed_loop.generations=4",
             f"data.root={tmp_path / 'data'}"]
     whole = _train(*args, f"hydra.run.dir={tmp_path / 'whole'}")
     assert whole.returncode == 0, whole.stderr

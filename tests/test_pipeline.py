@@ -47,7 +47,8 @@ def base_job(tmp_path_factory) -> TrainJob:
         data=tiny_data(), dagger_rounds=0, select_closed_loop=False, val_fraction=0.25, seed=0, plots=True,
         eval_scenarios=tuple(make_scenarios("paper", plane="horizontal")),
         data_root=str(tmp_path_factory.mktemp("data")),
-        closed_loop=ClosedLoopConfig(generations=2, popsize=4, worlds_per_kind=1, val_every=1))
+        closed_loop=ClosedLoopConfig(generations=2, popsize=4, worlds_per_kind=1, clutter_per_generation=1,
+                                     val_every=2, val_draws=1, val_worlds_per_kind=1))
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +91,8 @@ def test_training_beats_the_expert_rules(trained):
     assert result["imitation_loss_ratio"] < RATIO
     # the sweep objective is flight: the shipped controller's closed-loop score on the validation set
     assert result["objective"] == result["validation"]["score"]
-    assert result["validation"]["flights"] == 3 * 28 and 0 <= result["validation"]["collisions"] <= 3 * 28
+    n = 28 + 8 + 1  # the validation set + 1 held-out world of each of the 9 training kinds, 1 draw
+    assert result["validation"]["flights"] == n and 0 <= result["validation"]["collisions"] <= n
 
 
 def test_result_json_is_the_returned_result(trained):
