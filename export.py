@@ -1,7 +1,7 @@
 """Export a trained controller to ONNX: ``python export.py <run dir or checkpoint> [-o out.onnx] [--per-network]``.
 
-Writes ``controller.onnx`` (contract fnn_torch.controller/1) beside the checkpoint after the parity
-check; never overwrites an existing file.
+Writes ``exported.onnx`` (contract fnn_torch.controller/1; ``exported-1.onnx``, ... when taken) beside the
+checkpoint after the parity check, or to ``-o``; never overwrites an existing file.
 """
 
 from __future__ import annotations
@@ -14,23 +14,25 @@ from pathlib import Path
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("source", help="a run directory (uses its model.pt) or a checkpoint file")
-    ap.add_argument("-o", "--output", help="output path (default: controller.onnx beside the checkpoint)")
+    ap.add_argument("-o", "--output", help="output path (default: the first free exported[-k].onnx beside the "
+                                           "checkpoint)")
     ap.add_argument("--per-network", action="store_true", help="also write heading.onnx, pitch.onnx, speed.onnx")
     args = ap.parse_args(argv)
     from fnn_torch.export.onnx import export_controller, export_networks
     from fnn_torch.training.checkpoint import load_checkpoint
+    from fnn_torch.training.pipeline import run_id
 
     src = Path(args.source)
     ckpt = src / "model.pt" if src.is_dir() else src
     try:
         model, _ = load_checkpoint(ckpt)
-        out = Path(args.output) if args.output else ckpt.with_name("controller.onnx")
+        out = Path(args.output) if args.output else _free(ckpt.parent, "exported", ".onnx")
         targets = [out] + ([out.parent / f"{n}.onnx" for n in model.nets] if args.per_network else [])
         taken = [str(t) for t in targets if t.exists()]
         if taken:  # checked up front, so an export is never left half done
             raise FileExistsError(f"{', '.join(taken)} already exist(s); pass -o with a new path (nothing was "
                                   f"written)")
-        info = export_controller(model, out, run=str(ckpt.parent))
+        info = export_controller(model, out, run=run_id(ckpt.parent))
         print(f"wrote {info['path']} ({info['nodes']} nodes, opset {info['opset']}, parity {info['parity']})")
         if args.per_network:
             for p in export_networks(model, out.parent):
@@ -39,6 +41,15 @@ def main(argv=None) -> int:
         print(f"export.py: {err}", file=sys.stderr)
         return 2
     return 0
+
+
+def _free(folder: Path, stem: str, suffix: str) -> Path:
+    """``folder/stem.suffix``, or the first ``stem-k.suffix`` that does not exist yet."""
+    k, path = 0, folder / f"{stem}{suffix}"
+    while path.exists():
+        k += 1
+        path = folder / f"{stem}-{k}{suffix}"
+    return path
 
 
 if __name__ == "__main__":

@@ -3,9 +3,18 @@
 Generates (or reuses) the typical-environment data, trains the heading, pitch and speed networks by
 imitation and then in closed loop, and flies the result through the configured scenarios next to the
 baselines. Returns the shipped controller's closed-loop validation score (higher is better) for sweepers.
+
+The run's story goes to Python's ``logging`` (the console and the run's ``train.log``). A bad input ends
+in one line on stderr and exit code 2: a run that fails before any work removes its fresh directory, one
+that fails during the work keeps it, with ``failed.txt`` and the error in ``train.log``.
 """
 
 from __future__ import annotations
+
+import logging
+import shutil
+import sys
+from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig
@@ -13,6 +22,8 @@ from omegaconf import DictConfig
 from fnn_torch.config import build_job, register
 
 register()
+log = logging.getLogger("fnn_torch.train")
+BAD_INPUT = (ValueError, TypeError, FileNotFoundError, FileExistsError)
 
 
 @hydra.main(config_path="configs", config_name="train", version_base="1.3")
@@ -23,14 +34,39 @@ def main(cfg: DictConfig) -> float:
     from fnn_torch.training.pipeline import run
 
     out, resume = HydraConfig.get().runtime.output_dir, bool(cfg.resume)
-    if resume:  # python train.py resume=<run dir>: the interrupted run's own config, into its own directory
-        out, cfg = cfg.resume, resumed_config(cfg.resume)
-    job = build_job(cfg)  # every value and the rule base are checked here, before any work starts
-    result = run(job, out, resume=resume)
+    fresh = Path(out)
+    try:
+        if resume:  # python train.py resume=<run dir>: the interrupted run's own config, into its own directory
+            out, cfg = cfg.resume, resumed_config(cfg.resume)
+        job = build_job(cfg)  # every value and the rule base are checked here, before any work starts
+    except BAD_INPUT as err:
+        _discard(fresh)  # nothing was done: no directory is left behind
+        _fail(err)
+    try:
+        result = run(job, out, log=log.info, resume=resume)
+    except (*BAD_INPUT, FloatingPointError) as err:
+        log.error("%s", err)
+        if not isinstance(err, FileExistsError) and Path(out).is_dir():  # never marks another or a finished run
+            (Path(out) / "failed.txt").write_text(f"{type(err).__name__}: {err}\n")
+        _fail(err)
     for name, s in result["eval"].items():
-        print(f"{name:>9}: success {s['success_rate']:.0%}  collision {s['collision_rate']:.0%}")
-    print(f"objective {result['objective']:.4f} ({result['seconds']:.0f} s); wrote {out}")
+        n = s["episodes"]
+        log.info("%9s: %d goal, %d collision, %d timeout of %d", name, round(s["success_rate"] * n),
+                 round(s["collision_rate"] * n), round(s["timeout_rate"] * n), n)
+    log.info("objective %.4f (%.0f s); wrote %s", result["objective"], result["seconds"], out)
     return result["objective"]
+
+
+def _fail(err: Exception):
+    print(f"train.py: {err}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+def _discard(run_dir: Path) -> None:
+    """Remove a run directory that holds nothing but Hydra's own files and the log."""
+    if run_dir.is_dir() and {p.name for p in run_dir.iterdir()} <= {".hydra", "train.log"}:
+        logging.shutdown()
+        shutil.rmtree(run_dir, ignore_errors=True)
 
 
 if __name__ == "__main__":

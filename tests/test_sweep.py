@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -52,7 +53,9 @@ def test_single_run_end_to_end(single_run, data_root):
     assert all(r <= 1.0 for r in ratios)  # best-on-validation: never worse than the expert it starts from
     assert all(f["epochs"] == 3 for f in result["fit"].values())  # experiment=smoke
     assert f"objective {result['objective']:.4f}" in proc.stdout
-    assert "trained: success" in proc.stdout
+    assert re.search(r"trained: \d+ goal, \d+ collision, \d+ timeout of 1\b", proc.stdout)  # outcomes, timeouts too
+    log = (out / "train.log").read_text()
+    assert "shipping: {" in log and f"objective {result['objective']:.4f}" in log  # the whole story
     overrides = yaml.safe_load((out / ".hydra" / "overrides.yaml").read_text())
     assert overrides == ["experiment=smoke", f"data.root={data_root}"]  # hydra.* overrides go to hydra.yaml
     assert (out / "metrics.csv").is_file() and (out / "model.pt").is_file()
@@ -168,3 +171,58 @@ def test_a_run_pointed_at_an_old_run_directory_moves_to_a_fresh_one(tmp_path):
     assert {p.name: p.read_bytes() for p in (run_dir / ".hydra").iterdir()} == record  # the old record is intact
     assert (run_dir / "model.pt").read_bytes() == model
     assert (tmp_path / "run-1" / "result.json").is_file()  # the new run went next to it
+
+
+@pytest.mark.parametrize(("override", "message"), [
+    ("+optim.lr_ww=1", "unexpected keyword argument 'lr_ww'"),
+    ("optim.lr_c=-1", "FitConfig.lr_c must be a finite number > 0"),
+    ("closed_loop.method=sgd", "ClosedLoopConfig.method must be one of"),
+])
+def test_bad_input_is_one_line_exit_2_and_leaves_no_directory(tmp_path, override, message):
+    proc = train("experiment=smoke", override, f"hydra.run.dir={tmp_path / 'run'}", f"data.root={tmp_path / 'data'}")
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert message in proc.stderr and "Traceback" not in proc.stderr
+    assert proc.stderr.strip().count("\n") == 0  # one line
+    assert not (tmp_path / "run").exists() and not (tmp_path / "data").exists()
+
+
+def test_resume_of_a_missing_or_finished_run_is_one_line_exit_2(tmp_path, single_run):
+    _, finished = single_run
+    before = sorted(p.name for p in finished.iterdir())
+    for target, message in ((tmp_path / "nope", "cannot resume"), (finished, "has finished")):
+        proc = train(f"resume={target}", f"hydra.run.dir={tmp_path / 'log'}")
+        assert proc.returncode == 2, proc.stderr[-2000:]
+        assert message in proc.stderr and "Traceback" not in proc.stderr
+    assert sorted(p.name for p in finished.iterdir()) == before  # the finished run is not marked or touched
+
+
+def test_a_run_that_fails_during_the_work_is_marked_failed(tmp_path):
+    proc = train("experiment=smoke", "optim=gd", "optim.lr_w=1e30", "optim.lr_c=1e30", "optim.lr_sigma=1e30",
+                 f"hydra.run.dir={tmp_path / 'run'}", f"data.root={tmp_path / 'data'}")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    failed = (tmp_path / "run" / "failed.txt").read_text()
+    assert failed.startswith("FloatingPointError:") and "last good model is saved" in failed
+    assert "last good model is saved" in (tmp_path / "run" / "train.log").read_text()
+
+
+def test_export_without_o_writes_a_free_name_and_no_absolute_path_ships(single_run):
+    import onnx
+
+    _, out = single_run
+    for name in ("exported.onnx", "exported-1.onnx"):
+        proc = subprocess.run([sys.executable, "export.py", str(out)], cwd=ROOT, capture_output=True, text=True,
+                              timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        assert f"wrote {out / name}" in proc.stdout
+    for f in ("controller.onnx", "exported.onnx"):
+        props = {p.key: p.value for p in onnx.load(out / f).metadata_props}
+        assert props["run"] == out.name  # the run's id, not the training machine's absolute path
+        assert "/" not in props["run"] or not props["run"].startswith("/")
+
+
+def test_run_id_is_the_path_below_runs():
+    from fnn_torch.training.pipeline import run_id
+
+    assert run_id("/home/me/fnn/runs/2026-12-16/07-43-47-123") == "2026-12-16/07-43-47-123"
+    assert run_id("/home/me/fnn/runs/multirun/2026-12-16/07-43/3") == "multirun/2026-12-16/07-43/3"
+    assert run_id("/tmp/elsewhere/run") == "run"

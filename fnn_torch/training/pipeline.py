@@ -82,10 +82,11 @@ class TrainJob:
 class Progress:
     """A progress bar on a terminal, a quiet line every few epochs elsewhere (CI logs)."""
 
-    def __init__(self, stream=None, every: int = 10) -> None:
+    def __init__(self, stream=None, every: int = 10, log=None) -> None:
         self.stream = stream or sys.stderr
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
         self.every = every
+        self.log = log  # where a finished step's line goes (the run's log); None: the stream
 
     def epoch(self, label: str, rec: dict, total: int) -> None:
         e = rec["epoch"]
@@ -100,7 +101,10 @@ class Progress:
     def done(self, text: str) -> None:
         if self.tty:
             self.stream.write("\r" + " " * 100 + "\r")
-        print(text, file=self.stream)
+        if self.log is not None:
+            self.log(text)
+        else:
+            print(text, file=self.stream)
 
 
 def _tensor(a) -> torch.Tensor:
@@ -192,7 +196,7 @@ def run(job: TrainJob, out_dir: str | Path, log=print, resume: bool = False) -> 
                  "sonar": dataclasses.asdict(job.sonar)}
     ds, data_dir = load_or_generate(data_spec, lambda: generate(job.data, job.vehicle, job.sonar), job.data_root, log)
 
-    progress = Progress()
+    progress = Progress(log=log)
     rows = state["rows"] if state else []
     rounds = state["rounds"] if state else []
     candidates = state["candidates"] if state else [("expert", copy.deepcopy(model.state_dict()))]
@@ -254,7 +258,7 @@ def run(job: TrainJob, out_dir: str | Path, log=print, resume: bool = False) -> 
     from fnn_torch.export.onnx import export_controller
     from fnn_torch.runtime import OnnxController
 
-    exported = {name: export_controller(m, out / f"{name}.onnx", run=str(out), overwrite=resume)
+    exported = {name: export_controller(m, out / f"{name}.onnx", run=run_id(out), overwrite=resume)
                 for name, m in (("controller", model), ("expert", expert))}
     log(f"exported {exported['controller']['path']} ({exported['controller']['nodes']} nodes, parity "
         f"{exported['controller']['parity']})")
@@ -346,6 +350,17 @@ def _write_rows(path: Path, rows: list[dict]) -> None:
         w.writeheader()
         w.writerows(rows)
     atomic_write_text(path, buf.getvalue())
+
+
+def run_id(run_dir: str | Path) -> str:
+    """A run's name for the ONNX metadata: its path below ``runs/`` (e.g. ``2026-12-16/07-43-47-123456``), or
+    the directory's own name; never the training machine's absolute path."""
+    parts = Path(run_dir).resolve().parts
+    if "runs" in parts:
+        i = len(parts) - 1 - parts[::-1].index("runs")
+        if i < len(parts) - 1:
+            return "/".join(parts[i + 1:])
+    return parts[-1]
 
 
 def held(job: TrainJob, controller):
