@@ -43,6 +43,18 @@ def test_diverging_training_stops_with_a_clear_message_and_keeps_the_last_good_m
     assert not (tmp_path / "model.pt").exists()
 
 
+def assert_same_run(a_dir, b_dir) -> None:
+    """Two runs ended with the same weights and the same objective."""
+    import json
+
+    a, _ = load_checkpoint(a_dir / "model.pt")
+    b, _ = load_checkpoint(b_dir / "model.pt")
+    for (name, pa), pb in zip(a.state_dict().items(), b.state_dict().values(), strict=True):
+        assert torch.equal(pa, pb), name
+    ra, rb = (json.loads((d / "result.json").read_text()) for d in (a_dir, b_dir))
+    assert ra["objective"] == rb["objective"]
+
+
 def _train(*args, wait=True):
     import subprocess
     import sys
@@ -55,7 +67,6 @@ def _train(*args, wait=True):
 
 @pytest.mark.slow
 def test_a_run_killed_with_sigkill_resumes_to_the_same_result(tmp_path):
-    import json
     import os
     import signal
     import time
@@ -77,13 +88,7 @@ def test_a_run_killed_with_sigkill_resumes_to_the_same_result(tmp_path):
     resumed = _train(f"resume={killed}", f"hydra.run.dir={tmp_path / 'resume-log'}")
     assert resumed.returncode == 0, resumed.stderr
     assert "resuming" in resumed.stdout + resumed.stderr
-    a, _ = load_checkpoint(tmp_path / "whole" / "model.pt")
-    b, _ = load_checkpoint(killed / "model.pt")
-    for (name, pa), pb in zip(a.state_dict().items(), b.state_dict().values(), strict=True):
-        assert torch.equal(pa, pb), name
-    ra = json.loads((tmp_path / "whole" / "result.json").read_text())
-    rb = json.loads((killed / "result.json").read_text())
-    assert ra["objective"] == rb["objective"]
+    assert_same_run(tmp_path / "whole", killed)
     csv_a = (tmp_path / "whole" / "metrics.csv").read_text().splitlines()
     csv_b = (killed / "metrics.csv").read_text().splitlines()
     # each epoch logged once, with the same losses (round, network, epoch, train_loss, val_loss; not timings)
@@ -100,7 +105,6 @@ def test_resume_refuses_a_finished_run_and_a_missing_one(tmp_path, data_root):
 
 @pytest.mark.slow
 def test_a_run_killed_during_the_closed_loop_stage_resumes_from_its_last_generation(tmp_path):
-    import json
     import os
     import pickle
     import signal
@@ -128,12 +132,6 @@ def test_a_run_killed_during_the_closed_loop_stage_resumes_from_its_last_generat
     resumed = _train(f"resume={killed}", f"hydra.run.dir={tmp_path / 'resume-log'}")
     assert resumed.returncode == 0, resumed.stderr
     assert f"closed loop: resuming after generation {done}" in resumed.stdout + resumed.stderr
-    a, _ = load_checkpoint(tmp_path / "whole" / "model.pt")
-    b, _ = load_checkpoint(killed / "model.pt")
-    for (name, pa), pb in zip(a.state_dict().items(), b.state_dict().values(), strict=True):
-        assert torch.equal(pa, pb), name
-    ra = json.loads((tmp_path / "whole" / "result.json").read_text())
-    rb = json.loads((killed / "result.json").read_text())
-    assert ra["objective"] == rb["objective"]
+    assert_same_run(tmp_path / "whole", killed)
     assert (tmp_path / "whole" / "closed_loop_validation.csv").read_text() == \
         (killed / "closed_loop_validation.csv").read_text()
