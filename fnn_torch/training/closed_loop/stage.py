@@ -49,19 +49,22 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
     val_flights, val_lagged = validation_flights(validation, cfg)
 
     def validate(g: int, theta) -> None:
-        scores, batch = fly(pv, np.stack([start, theta]), val_flights, vehicle, sonar, hold_periods, cfg.objective,
-                            seed=cfg.seed, lagged=val_lagged)
-        hit = batch.metrics["collided"].reshape(2, -1).sum(axis=1)
-        row = {"generation": g, "val_score": float(scores[1].mean()), "val_start": float(scores[0].mean()),
-               "val_success": float(batch.metrics["reached"].reshape(2, -1)[1].mean()),
-               "val_collisions": int(hit[1]), "val_collisions_start": int(hit[0])}
+        # the draws are the same for every member (CommonFaults), so the start is flown once, at generation 0
+        scores, batch = fly(pv, theta, val_flights, vehicle, sonar, hold_periods, cfg.objective, seed=cfg.seed,
+                            lagged=val_lagged)
+        hit = int(batch.metrics["collided"].sum())
+        if g == 0:
+            state["val_start"] = (float(scores.mean()), hit)
+        start_score, start_hit = state["val_start"]
+        row = {"generation": g, "val_score": float(scores.mean()), "val_start": start_score,
+               "val_success": float(batch.metrics["reached"].mean()), "val_collisions": hit,
+               "val_collisions_start": start_hit}
         state["validation"].append(row)
         # safety first: an estimate is kept only if it collides no more often than the start did
-        if hit[1] <= hit[0] and row["val_score"] > state["best"][0]:
+        if hit <= start_hit and row["val_score"] > state["best"][0]:
             state["best"] = (row["val_score"], np.array(theta, dtype=float), g)
-        log(f"closed loop, generation {g}: validation score {row['val_score']:+.3f} (start {row['val_start']:+.3f}), "
-            f"success {row['val_success']:.2f}, collisions {hit[1]} (start {hit[0]}) in {len(val_flights)} "
-            "flights")
+        log(f"closed loop, generation {g}: validation score {row['val_score']:+.3f} (start {start_score:+.3f}), "
+            f"success {row['val_success']:.2f}, collisions {hit} (start {start_hit}) in {len(val_flights)} flights")
 
     if not state["validation"]:
         validate(0, start)
