@@ -21,7 +21,7 @@ class NumpyGraph:
     ``c`` (P, K), ``sigma`` (P, K), ``w`` per network (P, R_k).
     """
 
-    def __init__(self, compact, c=None, sigma=None, w=None, dtype=np.float64) -> None:
+    def __init__(self, compact, dtype=np.float64) -> None:
         self.dtype = dtype  # float32 computes as the ONNX file does; float64 for training
         b = {k: v.detach().cpu().numpy().astype(np.float64) for k, v in compact.state_dict().items()}
         self.select = np.asarray(compact.select, dtype=np.intp)
@@ -30,9 +30,8 @@ class NumpyGraph:
         self.lo, self.hi = b["lo"].astype(dtype), b["hi"].astype(dtype)
         self.limits = (compact.range_m, compact.v_min, compact.v_max, compact.heading_rate_dps, compact.length_m)
         inv_sigma = b["p_scaled"][self.select, np.arange(len(self.select))]  # the scale of each unit: 1 / sigma
-        self.set_params(b["c_scaled"][None] / inv_sigma if c is None else c,
-                        1.0 / inv_sigma[None] if sigma is None else sigma,
-                        [b[f"w{k}"][:, 0][None] for k in range(3)] if w is None else w)
+        self.set_params(b["c_scaled"][None] / inv_sigma, 1.0 / inv_sigma[None],
+                        [b[f"w{k}"][:, 0][None] for k in range(3)])  # the compact graph's own, as member 0
         self.member = None  # (N,) parameter set of each vehicle; None: set 0 for every vehicle
 
     def set_params(self, c, sigma, w) -> None:

@@ -142,9 +142,7 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     max_steps = int(np.ceil(limits.max() / vehicle.dt_s))
     step_limit = np.ceil(limits / vehicle.dt_s).astype(int)
     dist = [s.disturbance for s in scenarios]
-    noise = np.array([np.hypot(d.noise_std_m, sonar.noise_std_m) for d in dist])
-    dropout = np.array([1 - (1 - d.dropout_prob) * (1 - sonar.dropout_prob) for d in dist])
-    spurious = np.array([1 - (1 - d.spurious_prob) * (1 - sonar.spurious_prob) for d in dist])
+    noise, dropout, spurious = fault_levels(scenarios, sonar)
     faulty = bool(np.any(noise > 0) or np.any(dropout > 0) or np.any(spurious > 0))
     clean_sonar = SonarConfig(**{**sonar.__dict__, "noise_std_m": 0.0, "dropout_prob": 0.0, "spurious_prob": 0.0})
     currents = [(i, d) for i, d in enumerate(dist) if any(d.current_mps) or d.current_swing_mps]
@@ -200,6 +198,16 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     batch = rec.finish(scenarios, vehicle.dt_s, n_steps)
     batch.metrics = _metrics(batch, reached, collided, min_swept, vehicle, sonar, path_ratio)
     return batch
+
+
+def fault_levels(scenarios: Sequence[Scenario], sonar: SonarConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sonar noise std (m), dropout and spurious-echo probabilities (N,) of each scenario's disturbance on top
+    of the sonar config's own: independent noises add in quadrature, independent faults combine."""
+    dist = [s.disturbance for s in scenarios]
+    noise = np.array([np.hypot(d.noise_std_m, sonar.noise_std_m) for d in dist])
+    dropout = np.array([1 - (1 - d.dropout_prob) * (1 - sonar.dropout_prob) for d in dist])
+    spurious = np.array([1 - (1 - d.spurious_prob) * (1 - sonar.spurious_prob) for d in dist])
+    return noise, dropout, spurious
 
 
 def _check_starts(scenarios, world, env, start, goal, vehicle) -> None:

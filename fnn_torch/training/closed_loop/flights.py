@@ -10,9 +10,9 @@ import numpy as np
 from fnn_torch.data.typical import TypicalConfig, typical_scenarios
 from fnn_torch.models.auv import AUVController
 from fnn_torch.runtime import HeldController, SonarHold
-from fnn_torch.sim.episode import EpisodeBatch, run_episodes
+from fnn_torch.sim.episode import EpisodeBatch, fault_levels, run_episodes
 from fnn_torch.sim.scenarios import Disturbance, Scenario, clutter
-from fnn_torch.sim.sonar import SonarConfig
+from fnn_torch.sim.sonar import SonarConfig, apply_faults
 from fnn_torch.sim.vehicle import VehicleParams
 from fnn_torch.training.closed_loop.config import ClosedLoopConfig, FlightFaults
 from fnn_torch.training.closed_loop.objective import Objective, flight_scores
@@ -105,12 +105,14 @@ class CommonFaults:
     of the population (common random numbers: candidates are ranked on the same draws, not on luck).
 
     ``noise_std_m``, ``dropout_prob``, ``spurious_prob`` (S,) per flight; the batch is P members x S flights.
+    The fault model is ``sim.sonar.apply_faults``'s, fed by ``_SharedDraws``.
     """
 
     def __init__(self, controller, noise_std_m, dropout_prob, spurious_prob, members: int, sonar: SonarConfig,
                  seed: int) -> None:
         self.controller, self.members, self.sonar, self.seed = controller, members, sonar, seed
-        self.levels = [np.asarray(a, dtype=float) for a in (noise_std_m, dropout_prob, spurious_prob)]
+        self.levels = [np.tile(np.asarray(a, dtype=float), members) for a in (noise_std_m, dropout_prob,
+                                                                               spurious_prob)]
         self.t = 0
 
     def reset(self, ctx=None) -> None:
@@ -119,18 +121,30 @@ class CommonFaults:
             self.controller.reset(ctx)
 
     def __call__(self, sonar, target_angle, speed) -> np.ndarray:
-        rng = np.random.default_rng((self.seed, self.t))
+        draws = _SharedDraws(np.random.default_rng((self.seed, self.t)), self.members)
         self.t += 1
-        s = len(self.levels[0])
-        draws = [np.tile(a, (self.members, 1)) for a in (rng.standard_normal((s, 5)), rng.random((s, 5)),
-                                                         rng.uniform(0.0, self.sonar.spurious_max_m, (s, 5)),
-                                                         rng.random((s, 5)))]
-        noise, dropout, spurious = (np.tile(a, self.members)[:, None] for a in self.levels)
-        d = self.sonar.range_m
-        out = np.clip(sonar + noise * draws[0], 0.0, d)  # as sim.sonar.apply_faults, on shared draws
-        out = np.where(draws[1] < spurious, np.minimum(out, draws[2]), out)
-        out = np.where(draws[3] < dropout, d, out)
+        out = apply_faults(sonar, self.sonar.range_m, draws, *self.levels, self.sonar.spurious_max_m)
         return self.controller(out, target_angle, speed)
+
+
+class _SharedDraws:
+    """The generator methods ``apply_faults`` calls, each drawing for one member's flights (S, 5) and repeating
+    the draw for every member."""
+
+    def __init__(self, rng: np.random.Generator, members: int) -> None:
+        self.rng, self.members = rng, members
+
+    def _tiled(self, draw, shape) -> np.ndarray:
+        return np.tile(draw((shape[0] // self.members, *shape[1:])), (self.members, 1))
+
+    def standard_normal(self, shape) -> np.ndarray:
+        return self._tiled(self.rng.standard_normal, shape)
+
+    def random(self, shape) -> np.ndarray:
+        return self._tiled(self.rng.random, shape)
+
+    def uniform(self, low, high, shape) -> np.ndarray:
+        return self._tiled(lambda sh: self.rng.uniform(low, high, sh), shape)
 
 
 def fly(pv: ParameterVector, thetas, scenarios: list[Scenario], vehicle: VehicleParams, sonar: SonarConfig,
@@ -164,11 +178,7 @@ def fly_controller(controller, members: int, scenarios: list[Scenario], vehicle:
 
 
 def _with_common_faults(controller, scenarios, members, sonar: SonarConfig, seed: int) -> CommonFaults:
-    d = [s.disturbance for s in scenarios]
-    noise = [np.hypot(x.noise_std_m, sonar.noise_std_m) for x in d]
-    dropout = [1 - (1 - x.dropout_prob) * (1 - sonar.dropout_prob) for x in d]
-    spurious = [1 - (1 - x.spurious_prob) * (1 - sonar.spurious_prob) for x in d]
-    return CommonFaults(controller, noise, dropout, spurious, members, sonar, seed)
+    return CommonFaults(controller, *fault_levels(scenarios, sonar), members, sonar, seed)
 
 
 def _current_only(scenarios) -> list[Scenario]:
