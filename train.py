@@ -31,6 +31,7 @@ def main(cfg: DictConfig) -> float:
     from hydra.core.hydra_config import HydraConfig
 
     from fnn_torch.config import resumed_config
+    from fnn_torch.sim.episode import outcome_text
     from fnn_torch.training.pipeline import run
 
     out, resume = HydraConfig.get().runtime.output_dir, bool(cfg.resume)
@@ -50,9 +51,7 @@ def main(cfg: DictConfig) -> float:
             (Path(out) / "failed.txt").write_text(f"{type(err).__name__}: {err}\n")
         _fail(err)
     for name, s in result["eval"].items():
-        n = s["episodes"]
-        log.info("%9s: %d goal, %d collision, %d timeout of %d", name, round(s["success_rate"] * n),
-                 round(s["collision_rate"] * n), round(s["timeout_rate"] * n), n)
+        log.info("%9s: %s", name, outcome_text(s))
     log.info("objective %.4f (%.0f s); wrote %s", result["objective"], result["seconds"], out)
     return result["objective"]
 

@@ -49,8 +49,8 @@ DataSchema = schema_of(TypicalConfig, extra=(
 
 @dataclass
 class ScenarioSchema:
-    name: str = "paper"  # a builder of fnn_torch.sim.scenarios.make_scenarios
-    params: dict[str, Any] = field(default_factory=dict)  # the builder's keyword arguments
+    name: str = "suite"  # a name of fnn_torch.sim.scenarios.SCENARIOS (configs/scenario/<name>.yaml)
+    params: dict[str, Any] = field(default_factory=dict)  # overrides of its builder's keyword arguments
     disturbance: dict[str, Any] | None = None  # fields of scenarios.Disturbance, applied to every scenario
 
 

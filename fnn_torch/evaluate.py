@@ -11,7 +11,7 @@ import numpy as np
 
 from fnn_torch.io import atomic_write_json, atomic_write_text
 from fnn_torch.sim.controllers import PotentialField, StraightToGoal, Teacher
-from fnn_torch.sim.episode import EpisodeBatch, run_episodes
+from fnn_torch.sim.episode import STALL_PERIODS, STALL_SPEED_MPS, EpisodeBatch, outcome_text, run_episodes
 from fnn_torch.sim.scenarios import Scenario
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
@@ -78,13 +78,15 @@ def main(argv=None) -> None:
 
     from fnn_torch.io import new_run_dir
     from fnn_torch.runtime import HeldController, OnnxController
-    from fnn_torch.sim.scenarios import make_scenarios
+    from fnn_torch.sim.scenarios import SCENARIOS, make_scenarios
 
     ap = argparse.ArgumentParser(description="Fly an ONNX controller through scenarios next to the baselines.")
     ap.add_argument("onnx", help="a controller.onnx (contract fnn_torch.controller/1)")
     ap.add_argument("--expert", help="another ONNX controller to fly alongside (e.g. the run's expert.onnx)")
-    ap.add_argument("--scenario", default="suite", help="a scenarios.make_scenarios name (default: suite)")
-    ap.add_argument("--out", default="runs/eval", help="parent folder; a new dated folder is made inside")
+    ap.add_argument("--scenario", default="suite", choices=sorted(SCENARIOS), metavar="NAME",
+                    help=f"what to fly (default: suite), one of: {', '.join(sorted(SCENARIOS))}")
+    ap.add_argument("--out", default="runs/eval", help="parent folder; a new dated folder is made inside "
+                    "(default: runs/eval/<date>/<time>/)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--repeats", type=int, default=3, metavar="K",
                     help="with --faults: fly each scenario K times per fault level, each with its own draws")
@@ -117,7 +119,7 @@ def main(argv=None) -> None:
     summary = evaluate_controllers(controllers, scenarios, out, vehicle, sonar, seed=args.seed,
                                    plots=not args.no_plots)
     for name, s in summary.items():
-        print(f"{name:>9}: success {s['success_rate']:.0%}  collision {s['collision_rate']:.0%}")
+        print(f"{name:>9}: {outcome_text(s)}")
     if args.faults:
         from fnn_torch.faults import fault_sweep, write_report
         from fnn_torch.sim.controllers import PotentialField
@@ -132,13 +134,14 @@ def main(argv=None) -> None:
 
 def suite_table(runs: dict[str, EpisodeBatch]) -> str:
     """Markdown: one row per controller with goal / collision / timeout counts."""
-    rows = ["| controller | episodes | goal | collision | timeout | mean min clearance m | mean path ratio |",
-            "|---|---:|---:|---:|---:|---:|---:|"]
+    rows = [f"| controller | episodes | goal | collision | timeout | stalled (< {STALL_SPEED_MPS:g} m/s for > "
+            f"{STALL_PERIODS} periods) | mean min clearance m | mean path ratio |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for name, b in runs.items():
         m = b.metrics
         ratio = np.nanmean(m["path_ratio"]) if m["reached"].any() else float("nan")
-        rows.append(f"| {name} | {len(b.scenarios)} | {int(m['reached'].sum())} | {int(m['collided'].sum())} | "
-                    f"{int(m['timeout'].sum())} | {np.mean(m['min_clearance_m']):.1f} | {ratio:.2f} |")
+        counts = " | ".join(str(int(m[k].sum())) for k in ("reached", "collided", "timeout", "stalled"))
+        rows.append(f"| {name} | {len(b.scenarios)} | {counts} | {np.mean(m['min_clearance_m']):.1f} | {ratio:.2f} |")
     return "\n".join(rows)
 
 

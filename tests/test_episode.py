@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fnn_torch.sim.controllers import PotentialField, StraightToGoal, Teacher
-from fnn_torch.sim.episode import EpisodeBatch, run_episodes, shortest_path_length
+from fnn_torch.sim.episode import EpisodeBatch, outcome_text, run_episodes, shortest_path_length
 from fnn_torch.sim.scenarios import Disturbance, Scenario, open_water, single_obstacle
 from fnn_torch.sim.vehicle import VehicleParams, VehicleState, step
 from fnn_torch.sim.world import Box, Cylinder, Environment, World
@@ -61,6 +61,7 @@ def test_open_water_straight_flight_by_hand(open_run):
     assert m["min_clearance_m"][0] == math.inf
     assert m["time_inside_sc_s"][0] == 0.0
     assert math.isnan(m["avoidance_start_m"][0])
+    assert not m["stalled"][0] and m["longest_stall_s"][0] == 0.0  # 0.5 m/s after the first period
     assert b.trajectory(0).shape == (127, 3)
     assert np.all(b.sonar == 50.0)
     assert b.target_angle[:, 0] == pytest.approx(np.zeros((126, 2)))
@@ -105,6 +106,22 @@ def test_metrics_of_a_scripted_flight_by_hand():
     # the first command left pure pursuit (T_H = 0) by 10 deg while S3 read the wall at 2.5 m
     assert m["avoidance_start_m"][0] == pytest.approx(2.5)
     assert m["shortest_path_m"][0] > 120.0 - s.goal_tol_m  # the wall is in the way
+    # 10 periods at 0 m/s: a stall needs more than STALL_PERIODS = 10
+    assert m["longest_stall_s"][0] == pytest.approx(10.0) and not m["stalled"][0]
+
+
+def test_a_stall_is_counted_and_named():
+    """Parked for 11 periods (> STALL_PERIODS) then 1 m/s: a stall, in the metrics, summary and table; a
+    vehicle held at 0.3 m/s (above STALL_SPEED_MPS) never stalls."""
+    s = mini("parked", max_time_s=14.0)
+    b = run_episodes([s], Scripted([[0.0, 0.0, 0.0]] * 11 + [[0.0, 0.0, 1.0]]))
+    assert b.metrics["stalled"][0] and b.metrics["longest_stall_s"][0] == pytest.approx(11.0)
+    assert b.summary()["stalled"] == 1 and b.summary()["stall_rate"] == 1.0
+    assert "| parked | timeout, stalled |" in b.table()
+    assert outcome_text(b.summary()) == "0 goal, 0 collision, 1 timeout of 1 (1 stalled)"
+    slow = run_episodes([s], Scripted([[0.0, 0.0, 0.3]]))
+    assert not slow.metrics["stalled"][0] and slow.metrics["longest_stall_s"][0] == 0.0
+    assert outcome_text(slow.summary()) == "0 goal, 0 collision, 1 timeout of 1"
 
 
 def test_pure_pursuit_never_counts_as_avoidance_with_a_slower_pitch_rate():

@@ -1,6 +1,7 @@
 """Tests for fnn_torch.sim.scenarios: builders, the suite, disturbances, mirroring, make_scenarios, clutter seeds."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -8,6 +9,7 @@ import pytest
 from fnn_torch.sim.scenarios import (
     GOAL,
     PAPER_BOX,
+    SCENARIOS,
     STANDARD_DISTURBANCE,
     STANDARD_DISTURBANCE_VERTICAL,
     START,
@@ -242,7 +244,11 @@ def test_mirrored_swinging_current():
 
 
 @pytest.mark.parametrize(("name", "params", "names"), [
-    ("paper", {"plane": "free"}, ["paper_free"]),
+    ("paper_horizontal", {}, ["paper_horizontal"]),
+    ("paper_vertical", {}, ["paper_vertical"]),
+    ("paper_free", {}, ["paper_free"]),
+    ("paper_horizontal", {"plane": "free"}, ["paper_free"]),
+    ("paper_disturbed", {}, ["paper_horizontal+disturbed"]),
     ("single", {"offset_m": -10.0}, ["single_-10"]),
     ("sphere", {}, ["sphere_vertical"]),
     ("wall", {}, ["wall"]),
@@ -250,6 +256,7 @@ def test_mirrored_swinging_current():
     ("corridor", {"n_steps": 3}, ["corridor"]),
     ("u_trap", {}, ["u_trap"]),
     ("clutter", {"seeds": [1, 2, 5]}, ["clutter_1", "clutter_2", "clutter_5"]),
+    ("clutter", {}, [f"clutter_{k}" for k in range(8)]),
     ("seabed", {"plane": "free"}, ["seabed_free"]),
     ("open", {}, ["open_horizontal"]),
 ])
@@ -272,16 +279,35 @@ def test_make_scenarios_applies_a_disturbance():
 
 
 def test_make_scenarios_errors():
-    with pytest.raises(ValueError, match=r"unknown scenario 'nope'; expected one of \[.*'paper'.*\]"):
+    with pytest.raises(ValueError, match=r"unknown scenario 'nope'; expected one of \[.*'paper_vertical'.*\]"):
         make_scenarios("nope")
+    with pytest.raises(ValueError, match="unknown scenario 'paper'"):  # a builder, not a name of the vocabulary
+        make_scenarios("paper")
     with pytest.raises(ValueError, match="scenario 'wall': bad parameters"):
         make_scenarios("wall", height=3.0)
-    with pytest.raises(ValueError, match="scenario 'paper': bad parameters"):
-        make_scenarios("paper", planes="free")
+    with pytest.raises(ValueError, match="scenario 'paper_free': bad parameters"):
+        make_scenarios("paper_free", planes="free")
     with pytest.raises(ValueError, match="plane must be one of"):
-        make_scenarios("paper", plane="diagonal")
+        make_scenarios("paper_horizontal", plane="diagonal")
     with pytest.raises(ValueError, match="radius must be > 0"):
         make_scenarios("single", radius_m=-1.0)
+
+
+def test_paper_disturbed_is_the_standard_disturbance_and_can_be_calmed():
+    (s,) = make_scenarios("paper_disturbed")
+    assert s.disturbance == STANDARD_DISTURBANCE
+    (s,) = make_scenarios("paper_disturbed", disturbance={})
+    assert not s.disturbed and s.name == "paper_horizontal"
+
+
+def test_the_hydra_scenario_group_is_the_vocabulary():
+    """configs/scenario/<name>.yaml exists for every name of SCENARIOS, and names itself."""
+    import yaml
+
+    folder = Path(__file__).resolve().parents[1] / "configs" / "scenario"
+    files = {p.stem: yaml.safe_load(p.read_text()) for p in folder.glob("*.yaml")}
+    assert set(files) == set(SCENARIOS)
+    assert all(cfg == {"name": stem} for stem, cfg in files.items())
 
 
 def test_make_scenarios_bad_disturbance_key_is_a_value_error():

@@ -1,6 +1,3 @@
 # A funnel narrowing to a 30 m exit centred 25 m left of the track.
+# A name of fnn_torch.sim.scenarios.SCENARIOS, the same as the CLIs' --scenario.
 name: corridor
-params:
-  n_steps: 6
-  exit_centre_m: 25.0
-  exit_width_m: 30.0

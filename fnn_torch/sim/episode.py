@@ -32,6 +32,10 @@ from fnn_torch.sim.vehicle import PLANES, VehicleParams, VehicleState, limit_dis
 from fnn_torch.sim.world import World
 
 AVOIDANCE_THRESHOLD_DEG = 2.0  # a command this far from pure pursuit of the goal counts as avoidance
+#: a stall: slower than STALL_SPEED_MPS for more than STALL_PERIODS control periods in a row. A torpedo AUV
+#: has no control authority there, whatever the kinematic model allows.
+STALL_SPEED_MPS = 0.25
+STALL_PERIODS = 10
 
 
 @dataclass(frozen=True)
@@ -74,6 +78,11 @@ class EpisodeBatch:
             "success_rate": float(np.mean(m["reached"])),
             "collision_rate": float(np.mean(m["collided"])),
             "timeout_rate": float(np.mean(m["timeout"])),
+            "stall_rate": float(np.mean(m["stalled"])),
+            "goal": int(np.sum(m["reached"])),
+            "collision": int(np.sum(m["collided"])),
+            "timeout": int(np.sum(m["timeout"])),
+            "stalled": int(np.sum(m["stalled"])),
             "mean_min_clearance_m": float(np.mean(m["min_clearance_m"])),
             "mean_path_ratio": float(np.nanmean(m["path_ratio"])) if np.any(m["reached"]) else float("nan"),
         }
@@ -85,6 +94,7 @@ class EpisodeBatch:
                 "pitch chg deg | avoid from m |", "|---|---|---:|---:|---:|---:|---:|---:|"]
         for i, s in enumerate(self.scenarios):
             outcome = "goal" if m["reached"][i] else "collision" if m["collided"][i] else "timeout"
+            outcome += ", stalled" if m["stalled"][i] else ""
             rows.append(
                 f"| {s.name} | {outcome} | {m['min_clearance_m'][i]:.1f} | {m['path_ratio'][i]:.2f} | "
                 f"{m['time_s'][i]:.0f} | {m['heading_change_deg'][i]:.0f} | {m['pitch_change_deg'][i]:.0f} | "
@@ -114,7 +124,8 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     Returns
     -------
     EpisodeBatch with trajectories and ``metrics``: reached, collided, timeout (bool); time_s (to the goal,
-    NaN if not reached); min_clearance_m; time_inside_sc_s (true clearance below S_c(V)); path_length_m;
+    NaN if not reached); stalled (see ``STALL_SPEED_MPS``) and longest_stall_s; min_clearance_m;
+    time_inside_sc_s (true clearance below S_c(V)); path_length_m;
     shortest_path_m (grid planner in the plane of motion); path_ratio; heading_change_deg and
     pitch_change_deg (total absolute); avoidance_start_m (nearest sonar range when the command first left
     pure pursuit of the goal by more than 2 deg, NaN if never).
@@ -298,6 +309,8 @@ def _metrics(b: EpisodeBatch, reached, collided, min_clearance, vehicle: Vehicle
     avoiding = (np.maximum(dev_h, dev_p) > AVOIDANCE_THRESHOLD_DEG) & alive & (b.sonar.min(axis=2) < sonar.range_m)
     first = np.where(avoiding.any(axis=0), avoiding.argmax(axis=0), -1)
     avoid_from = np.where(first >= 0, b.sonar.min(axis=2)[np.maximum(first, 0), np.arange(n)], np.nan)
+    slow = (b.speed[1:] < STALL_SPEED_MPS) & alive
+    longest_slow = _longest_run(slow)
     shortest = (np.array([shortest_path_length(s, vehicle.radius_m) for s in b.scenarios]) if path_ratio
                 else np.full(n, np.nan))
     return {
@@ -305,6 +318,8 @@ def _metrics(b: EpisodeBatch, reached, collided, min_clearance, vehicle: Vehicle
         "collided": collided.copy(),
         "timeout": ~(reached | collided),
         "time_s": np.where(reached, b.n_steps * b.dt_s, np.nan),
+        "stalled": longest_slow > STALL_PERIODS,
+        "longest_stall_s": longest_slow * b.dt_s,
         "min_clearance_m": min_clearance,
         "time_inside_sc_s": inside.sum(axis=0) * b.dt_s,
         "path_length_m": path,
@@ -314,6 +329,20 @@ def _metrics(b: EpisodeBatch, reached, collided, min_clearance, vehicle: Vehicle
         "pitch_change_deg": np.where(alive, dp, 0.0).sum(axis=0),
         "avoidance_start_m": avoid_from,
     }
+
+
+def outcome_text(summary: dict) -> str:
+    """``EpisodeBatch.summary()`` as one line: "40 goal, 2 collision, 0 timeout of 42 (1 stalled)"."""
+    text = f"{summary['goal']} goal, {summary['collision']} collision, {summary['timeout']} timeout of " \
+           f"{summary['episodes']}"
+    return text + (f" ({summary['stalled']} stalled)" if summary["stalled"] else "")
+
+
+def _longest_run(flags: np.ndarray) -> np.ndarray:
+    """Per column of ``flags`` (T, N), the length of its longest run of True."""
+    count = np.cumsum(flags, axis=0)
+    at_last_false = np.maximum.accumulate(np.where(flags, 0, count), axis=0)
+    return (count - at_last_false).max(axis=0, initial=0)
 
 
 def shortest_path_length(scenario: Scenario, radius_m: float = 1.0, res_m: float = 2.0) -> float:

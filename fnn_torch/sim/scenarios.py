@@ -260,15 +260,41 @@ _BUILDERS: dict[str, Callable[..., list[Scenario]]] = {
 }
 
 
-def make_scenarios(name: str, disturbance: dict | Disturbance | None = None, **params) -> list[Scenario]:
-    """Build the scenarios a config names (``configs/scenario/*.yaml``: ``name`` plus the builder's params).
+#: The scenario vocabulary of every entry point: ``--scenario`` of the CLIs and the Hydra group ``scenario=``
+#: (``configs/scenario/<name>.yaml`` holds ``name: <name>``). Each name is a builder above with its parameters
+#: and, for ``paper_disturbed``, a disturbance.
+SCENARIOS: dict[str, tuple[str, dict, Disturbance | None]] = {
+    "suite": ("suite", {}, None),
+    "validation": ("validation", {}, None),
+    "paper_horizontal": ("paper", {"plane": "horizontal"}, None),
+    "paper_vertical": ("paper", {"plane": "vertical"}, None),
+    "paper_free": ("paper", {"plane": "free"}, None),
+    "paper_disturbed": ("paper", {"plane": "horizontal"}, STANDARD_DISTURBANCE),
+    "single": ("single", {}, None),
+    "sphere": ("sphere", {}, None),
+    "wall": ("wall", {}, None),
+    "wall_gap": ("wall_gap", {}, None),
+    "corridor": ("corridor", {}, None),
+    "u_trap": ("u_trap", {}, None),
+    "clutter": ("clutter", {"seeds": tuple(range(8))}, None),
+    "seabed": ("seabed", {}, None),
+    "open": ("open", {}, None),
+}
 
-    ``disturbance``, when given, is applied to every scenario built (a dict of ``Disturbance`` fields).
+
+def make_scenarios(name: str, disturbance: dict | Disturbance | None = None, **params) -> list[Scenario]:
+    """The scenarios ``name`` (a key of ``SCENARIOS``) stands for, ``params`` overriding its builder's keywords.
+
+    ``disturbance``, when given, is applied to every scenario built (a dict of ``Disturbance`` fields), in
+    place of the name's own.
     """
-    if name not in _BUILDERS:
-        raise ValueError(f"unknown scenario {name!r}; expected one of {sorted(_BUILDERS)}")
+    if name not in SCENARIOS:
+        raise ValueError(f"unknown scenario {name!r}; expected one of {sorted(SCENARIOS)}")
+    builder, defaults, own = SCENARIOS[name]
+    params = defaults | params
+    disturbance = own if disturbance is None else disturbance
     try:
-        scenarios = _BUILDERS[name](**params)
+        scenarios = _BUILDERS[builder](**params)
     except TypeError as err:
         raise ValueError(f"scenario {name!r}: bad parameters {params}: {err}") from None
     if disturbance:
