@@ -24,17 +24,24 @@ from fnn_torch.config import build_job, register
 register()
 log = logging.getLogger("fnn_torch.train")
 BAD_INPUT = (ValueError, TypeError, FileNotFoundError, FileExistsError)
+_task_started = False  # Hydra exits 1 on an override it cannot compose (a typo), before main is called
 
 
 @hydra.main(config_path="configs", config_name="train", version_base="1.3")
 def main(cfg: DictConfig) -> float:
+    global _task_started
+    _task_started = True
     from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
 
     from fnn_torch.config import resumed_config
     from fnn_torch.sim.episode import outcome_text
     from fnn_torch.training.pipeline import run
 
-    out, resume = HydraConfig.get().runtime.output_dir, bool(cfg.resume)
+    hydra_cfg = HydraConfig.get()
+    if hydra_cfg.mode == RunMode.MULTIRUN:
+        tag_job_lines(hydra_cfg.job.num)
+    out, resume = hydra_cfg.runtime.output_dir, bool(cfg.resume)
     fresh = Path(out)
     try:
         if resume:  # python train.py resume=<run dir>: the interrupted run's own config, into its own directory
@@ -56,6 +63,12 @@ def main(cfg: DictConfig) -> float:
     return result["objective"]
 
 
+def tag_job_lines(num: int) -> None:
+    """Prefix every log line of this process with ``[job <num>]``: a sweep's jobs share one console."""
+    for handler in logging.getLogger().handlers:
+        handler.setFormatter(logging.Formatter(f"[%(asctime)s][job {num}][%(name)s][%(levelname)s] - %(message)s"))
+
+
 def _fail(err: Exception):
     print(f"train.py: {err}", file=sys.stderr)
     raise SystemExit(2)
@@ -69,4 +82,7 @@ def _discard(run_dir: Path) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except SystemExit as stop:  # Hydra has printed its one-line message: a bad override is bad input
+        raise SystemExit(2 if stop.code == 1 and not _task_started else stop.code) from None

@@ -96,7 +96,18 @@ def build(cfg) -> tuple[VehicleParams, SonarConfig, list]:
 
     sc = _plain(cfg.scenario)
     scenarios = make_scenarios(sc["name"], disturbance=sc.get("disturbance"), **sc.get("params", {}))
-    return VehicleParams(**_plain(cfg.vehicle)), SonarConfig(**_plain(cfg.sonar)), scenarios
+    return (VehicleParams(**_options("vehicle", _plain(cfg.vehicle), VehicleParams)),
+            SonarConfig(**_options("sonar", _plain(cfg.sonar), SonarConfig)), scenarios)
+
+
+def _options(group: str, values: dict, cls) -> dict:
+    """``values`` if every key is a field of ``cls``; else a ValueError naming the unknown key (a key forced
+    in with Hydra's '+' that the schema does not know) and the known ones."""
+    known = [f.name for f in dataclasses.fields(cls)]
+    unknown = [k for k in values if k not in known]
+    if unknown:
+        raise ValueError(f"{group}.{unknown[0]}: no such option; the options of {group} are {', '.join(known)}")
+    return values
 
 
 def resumed_config(run_dir: str):
@@ -108,6 +119,8 @@ def resumed_config(run_dir: str):
     saved = Path(run_dir) / ".hydra" / "config.yaml"
     if not saved.is_file():
         raise FileNotFoundError(f"cannot resume {run_dir}: {saved} not found (is it a train.py run directory?)")
+    if (Path(run_dir) / "result.json").exists():
+        raise FileExistsError(f"{run_dir} has finished (result.json exists): nothing to resume")
     cfg = OmegaConf.merge(OmegaConf.structured(TrainSchema), OmegaConf.load(saved))
     cfg.resume = None
     return cfg
@@ -122,10 +135,8 @@ def build_job(cfg):
     data = _plain(cfg.data)
     extra = {k: data.pop(k) for k in ("dagger_rounds", "val_fraction", "root")}
     parse_rule_bases(_plain(cfg.rule_base), ("heading", "pitch", "speed"), name="rule_base")  # fail early
-    try:
-        job = _job(cfg, vehicle, sonar, scenarios, data, extra)
-    except TypeError as err:  # a key forced in with '+' that the dataclass does not know
-        raise ValueError(f"bad configuration: {err}") from None
+    _options("data", data, TypicalConfig)
+    job = _job(cfg, vehicle, sonar, scenarios, data, extra)
     from fnn_torch.training.checkpoint import build_model, model_spec
 
     build_model(model_spec(job.vehicle, job.sonar, job.net, job.rule_base))  # MF counts, level limits
@@ -136,8 +147,9 @@ def _job(cfg, vehicle, sonar, scenarios, data, extra):
     from fnn_torch.training.pipeline import TrainJob
 
     return TrainJob(
-        rule_base=_plain(cfg.rule_base), vehicle=vehicle, sonar=sonar, net=AUVNetConfig(**_tuples(_plain(cfg.net))),
-        optim=FitConfig(**_plain(cfg.optim)), data=TypicalConfig(**_tuples(data)),
+        rule_base=_plain(cfg.rule_base), vehicle=vehicle, sonar=sonar,
+        net=AUVNetConfig(**_tuples(_options("net", _plain(cfg.net), AUVNetConfig))),
+        optim=FitConfig(**_options("optim", _plain(cfg.optim), FitConfig)), data=TypicalConfig(**_tuples(data)),
         dagger_rounds=extra["dagger_rounds"], val_fraction=extra["val_fraction"], data_root=extra["root"],
         networks=tuple(cfg.networks), eval_scenarios=tuple(scenarios) if cfg.evaluate else (), seed=cfg.seed,
         plots=cfg.plots, select_closed_loop=cfg.select_closed_loop, sonar_hold=cfg.sonar_hold,
@@ -146,4 +158,7 @@ def _job(cfg, vehicle, sonar, scenarios, data, extra):
 
 
 def _closed_loop(d: dict) -> ClosedLoopConfig:
-    return ClosedLoopConfig(**{**d, "objective": Objective(**d["objective"]), "faults": FlightFaults(**d["faults"])})
+    _options("closed_loop", d, ClosedLoopConfig)
+    objective = Objective(**_options("closed_loop.objective", d["objective"], Objective))
+    faults = FlightFaults(**_options("closed_loop.faults", d["faults"], FlightFaults))
+    return ClosedLoopConfig(**{**d, "objective": objective, "faults": faults})

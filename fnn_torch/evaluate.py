@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from fnn_torch.io import atomic_write_json, atomic_write_text
+from fnn_torch.progress import Stepped, bar, max_periods
 from fnn_torch.sim.controllers import PotentialField, StraightToGoal, Teacher
 from fnn_torch.sim.episode import STALL_PERIODS, STALL_SPEED_MPS, EpisodeBatch, outcome_text, run_episodes
 from fnn_torch.sim.scenarios import Scenario
@@ -37,7 +38,10 @@ def evaluate_controllers(controllers: dict, scenarios: list[Scenario], out_dir: 
     everyone = dict(controllers)
     if baselines:
         everyone |= reference_controllers(vehicle, sonar)
-    runs = {name: run_episodes(scenarios, ctrl, vehicle, sonar, seed=seed) for name, ctrl in everyone.items()}
+    runs = {}
+    for name, ctrl in everyone.items():
+        with bar(max_periods(scenarios, vehicle.dt_s), f"evaluate {name}", unit="period") as progress:
+            runs[name] = run_episodes(scenarios, Stepped(ctrl, progress), vehicle, sonar, seed=seed)
     metrics = {name: {"summary": b.summary(),
                       "episodes": {s.name: {k: v[i] for k, v in b.metrics.items()}
                                    for i, s in enumerate(b.scenarios)}}

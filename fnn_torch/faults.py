@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from fnn_torch.io import atomic_write_json, atomic_write_text
+from fnn_torch.progress import Stepped, bar, max_periods
 from fnn_torch.sim.episode import run_episodes
 from fnn_torch.sim.scenarios import Disturbance, Scenario, suite
 from fnn_torch.sim.sonar import SonarConfig
@@ -57,15 +58,19 @@ def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehi
     # a fault-free level of the sweep is the same flight as latency 0 (no draw touches it): not flown twice
     clean = next(((f, lv) for f, lv in settings if f != "combined" and not lv), None)
     rows = []
+    latencies = [lat for lat in levels.get("latency_steps", ()) if lat or clean is None]
     for name, ctrl in controllers.items():
-        runs = [(run_episodes(batch, ctrl, vehicle, sonar, seed=seed).metrics, tags)]
-        for lat in levels.get("latency_steps", ()):
-            if lat == 0 and clean is not None:
-                sel = np.array([t == clean for t in tags])
-                runs.append(({k: v[sel] for k, v in runs[0][0].items()}, [("latency_steps", 0)] * int(sel.sum())))
-                continue
-            runs.append((run_episodes(base, ctrl, vehicle, sonar, seed=seed, latency_steps=lat).metrics,
-                         [("latency_steps", lat)] * len(base)))
+        periods = max_periods(base, vehicle.dt_s)
+        with bar(periods * (1 + len(latencies)), f"fault sweep {name}", unit="period") as progress:
+            ctrl = Stepped(ctrl, progress)
+            runs = [(run_episodes(batch, ctrl, vehicle, sonar, seed=seed).metrics, tags)]
+            for lat in levels.get("latency_steps", ()):
+                if lat == 0 and clean is not None:
+                    sel = np.array([t == clean for t in tags])
+                    runs.append(({k: v[sel] for k, v in runs[0][0].items()}, [("latency_steps", 0)] * int(sel.sum())))
+                    continue
+                runs.append((run_episodes(base, ctrl, vehicle, sonar, seed=seed, latency_steps=lat).metrics,
+                             [("latency_steps", lat)] * len(base)))
         for m, tg in runs:
             tg = np.array([f"{f}\0{lv}" for f, lv in tg])
             for key in dict.fromkeys(tg):

@@ -56,27 +56,37 @@ def _overrides(job: Path) -> list[str]:
     return [str(o) for o in (yaml.safe_load(path.read_text()) or [])]
 
 
+def job_labels(jobs: list[Path]) -> dict[Path, str]:
+    """Each job's number and the overrides that tell it apart from the others ("2: optim.lr_c=0.01")."""
+    overrides = {job: _overrides(job) for job in jobs}
+    shared = set.intersection(*(set(o) for o in overrides.values())) if len(jobs) > 1 else set()
+    return {job: " ".join([f"{job.name}:", *(o for o in ov if o not in shared)]) for job, ov in overrides.items()}
+
+
 def _overlay(jobs, path: Path) -> None:
+    from matplotlib.ticker import MaxNLocator
+
     from fnn_torch.viz import require_matplotlib
     from fnn_torch.viz.trajectories import save_figure
 
     plt = require_matplotlib()
+    labels = job_labels([job for job, _ in jobs])
     curves = {}
     for job, _ in jobs:
         if not (job / "metrics.csv").is_file():
             continue
         with open(job / "metrics.csv") as f:
             for r in csv.DictReader(f):
-                # jobs are labelled by number; summary.md maps each number to its overrides
-                curves.setdefault(r["network"], {}).setdefault(f"job {job.name}", []).append(float(r["val_loss"]))
+                curves.setdefault(r["network"], {}).setdefault(labels[job], []).append(float(r["val_loss"]))
     if not curves:
         return
     fig, axes = plt.subplots(1, len(curves), figsize=(4.5 * len(curves), 3.6), squeeze=False)
     for ax, (net, by_job) in zip(axes[0], curves.items(), strict=True):
         for label, ys in by_job.items():
-            ax.semilogy(range(len(ys)), ys, label=label)
+            ax.semilogy(range(1, len(ys) + 1), ys, label=label)
         ax.set_title(f"{net}: validation loss")
         ax.set_xlabel("epoch (all rounds)")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.legend(fontsize=7)
     fig.tight_layout()
     save_figure(fig, path)

@@ -23,7 +23,7 @@ or onnxruntime. Entry -> answer:
     names the schema; a wrong type (optim.epochs=abc, seed=1.5, sonar.range_m=far) -> "Error merging
     override", the cause "could not be converted to Integer/Float"; an unknown option (optim=adamm)
     -> "Could not find 'optim/adamm'" with the available options; a forced new key (+optim.lr_ww)
-    -> ValueError from build_job                                            -> ConfigCompositionException
+    -> ValueError from build_job naming the key and the options             -> ConfigCompositionException
  6. rule tables: unknown label / input / output level, a duplicate, a shadowed rule, an unreadable rule,
     a missing combination                                                   -> RuleError naming the rule
  7. dataset: a missing file -> FileNotFoundError; an empty, text, truncated file -> ValueError "empty or
@@ -38,7 +38,11 @@ or onnxruntime. Entry -> answer:
 11. SonarConfig range_m <= 0 or NaN, VehicleParams max_speed_mps < 0, dt_s <= 0, min_speed_mps < 0
     -> ValueError naming the field; a sonar range inside the top-speed limit distance -> ValueError
 12. python export.py <missing checkpoint> -> exit 2, one line "checkpoint not found", no traceback;
-    python -m fnn_torch.evaluate <missing onnx> -> exit 2, one line naming the file, no traceback
+    python -m fnn_torch.evaluate <missing onnx> -> exit 2, one line naming the file, no traceback;
+    --scenario <not a name> of evaluate and demo -> exit 2, argparse's line listing the names
+13. python train.py: a typo (optim.lr_ww=1, Hydra's message), a forced unknown key (+optim.lr_ww=1), a bad
+    value (optim.lr_c=-1), an unknown option (scenario=nope), resume= a folder that is not a run, resume= a
+    finished run -> exit 2, the error on stderr without a traceback, and no run directory left behind
 """
 
 from __future__ import annotations
@@ -324,7 +328,7 @@ def test_forced_new_key_fails_in_build_job():
     from fnn_torch.config import build_job
 
     cfg = make_cfg(["+optim.lr_ww=1"])  # '+' forces a key past the schema
-    with pytest.raises(ValueError, match="lr_ww"):
+    with pytest.raises(ValueError, match=r"optim\.lr_ww: no such option; the options of optim are method, lr_w"):
         build_job(cfg)
 
 
@@ -510,6 +514,49 @@ def test_export_with_a_missing_checkpoint_is_one_clear_line(tmp_path):
 def test_evaluate_with_a_missing_onnx_is_one_clear_line(tmp_path):
     r = run_cli("-m", "fnn_torch.evaluate", str(tmp_path / "missing.onnx"), "--out", str(tmp_path / "eval"),
                 "--no-plots")
-    assert r.returncode != 0
+    assert r.returncode == 2
     assert "controller file not found" in r.stderr and "missing.onnx" in r.stderr, r.stderr
     assert "Traceback" not in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("module", ["fnn_torch.evaluate", "fnn_torch.demo"])
+def test_an_unknown_scenario_name_lists_the_names(tmp_path, module):
+    args = [str(tmp_path / "any.onnx")] if module == "fnn_torch.evaluate" else []
+    r = run_cli("-m", module, *args, "--scenario", "paper", "--out", str(tmp_path / "out"))
+    assert r.returncode == 2
+    assert "argument --scenario: invalid choice: 'paper'" in r.stderr and "'paper_horizontal'" in r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "out").exists()
+
+
+# --- 13. python train.py --------------------------------------------------------------------------------------------
+
+
+def finished_run(folder: Path) -> Path:
+    (folder / ".hydra").mkdir(parents=True)
+    (folder / ".hydra" / "config.yaml").write_text("seed: 0\n")
+    (folder / "result.json").write_text("{}")
+    return folder
+
+
+@pytest.mark.parametrize(("override", "message"), [
+    ("optim.lr_ww=1", r"Could not override 'optim\.lr_ww'"),
+    ("+optim.lr_ww=1", r"train\.py: optim\.lr_ww: no such option; the options of optim are method, lr_w, .*\n"),
+    ("optim.lr_c=-1", r"train\.py: FitConfig\.lr_c must be a finite number > 0, got -1\.0\n"),
+    ("closed_loop.method=sgd", r"train\.py: ClosedLoopConfig\.method must be one of .*\n"),
+    ("scenario=nope", r"Could not find 'scenario/nope'"),
+    ("resume={tmp}/nope", r"train\.py: cannot resume .*nope: .*config\.yaml not found .*\n"),
+    ("resume={tmp}/done", r"train\.py: .*done has finished \(result\.json exists\): nothing to resume\n"),
+], ids=["typo", "forced-key", "bad-value", "bad-method", "unknown-option", "resume-not-a-run", "resume-finished"])
+def test_train_bad_input_is_exit_2_and_leaves_nothing(tmp_path, override, message):
+    finished_run(tmp_path / "done")
+    before = (tmp_path / "done" / "result.json").read_bytes()
+    run_dir = tmp_path / "runs" / "new"
+    r = run_cli("train.py", "experiment=smoke", override.format(tmp=tmp_path), f"hydra.run.dir={run_dir}",
+                f"data.root={tmp_path / 'data'}")
+    assert r.returncode == 2, r.stderr
+    assert re.search(message, r.stderr), r.stderr
+    assert "Traceback" not in r.stderr
+    if message.startswith("train"):  # our own errors are one line (Hydra's own add their cause below)
+        assert r.stderr.count("\n") == 1, r.stderr
+    assert not run_dir.exists() and not (tmp_path / "data").exists()  # nothing was started, nothing left behind
+    assert (tmp_path / "done" / "result.json").read_bytes() == before

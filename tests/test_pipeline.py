@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import io
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,13 +16,14 @@ import yaml
 
 from fnn_torch.data import Dataset, TypicalConfig
 from fnn_torch.models.auv import NETWORKS, TorchController
+from fnn_torch.progress import Stepped, bar, max_periods
 from fnn_torch.sim.episode import run_episodes
-from fnn_torch.sim.scenarios import make_scenarios
+from fnn_torch.sim.scenarios import make_scenarios, open_water
 from fnn_torch.sim.vehicle import PLANES
 from fnn_torch.training.checkpoint import build_model, load_checkpoint, model_spec
 from fnn_torch.training.closed_loop import ClosedLoopConfig
 from fnn_torch.training.fit import FitConfig, loss_fn
-from fnn_torch.training.pipeline import TRAIN_PLANES, Progress, TrainJob, run, split_by_episode
+from fnn_torch.training.pipeline import TRAIN_PLANES, TrainJob, run, split_by_episode
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 EPOCHS = 30
@@ -45,7 +46,7 @@ def base_job(tmp_path_factory) -> TrainJob:
     return TrainJob(
         rule_base=yaml.safe_load((CONFIGS / "rule_base" / "expert.yaml").read_text()), optim=OPTIM,
         data=tiny_data(), dagger_rounds=0, select_closed_loop=False, val_fraction=0.25, seed=0, plots=True,
-        eval_scenarios=tuple(make_scenarios("paper", plane="horizontal")),
+        eval_scenarios=tuple(make_scenarios("paper_horizontal")),
         data_root=str(tmp_path_factory.mktemp("data")),
         closed_loop=ClosedLoopConfig(generations=2, popsize=4, worlds_per_kind=1, clutter_per_generation=1,
                                      val_every=2, val_draws=1, val_worlds_per_kind=1))
@@ -237,16 +238,39 @@ def test_split_by_episode_keeps_rollouts_whole():
         split_by_episode(one, 0.25, seed=0)
 
 
-def test_progress_is_quiet_off_a_terminal():
-    stream = io.StringIO()
-    p = Progress(stream, every=10)
-    for e in range(1, 26):
-        p.epoch("round 0 speed", {"epoch": e, "train_loss": 1.0 / e, "val_loss": 2.0 / e}, 25)
-    p.done("done")
-    lines = stream.getvalue().splitlines()
-    assert [ln.split()[4] for ln in lines[:-1]] == ["1/25", "10/25", "20/25"]
-    assert lines[0] == "round 0 speed epoch 1/25 train 1 val 2"
-    assert lines[-1] == "done"
+def test_progress_bars_draw_nothing_off_a_terminal(capsys):
+    with bar(5, "round 0 speed", unit="epoch") as b:
+        for _ in range(5):
+            b.update(1)
+            b.set_postfix_str("val 1")
+    assert capsys.readouterr() == ("", "")
+
+
+def test_stepped_counts_periods_and_passes_the_controller_through(monkeypatch):
+    monkeypatch.setitem(sys.modules, "tqdm", None)  # the vehicle-side install: no tqdm, a no-op bar
+    calls = []
+
+    class Inner:
+        def reset(self, ctx=None):
+            calls.append(("reset", ctx))
+
+        def observe(self, state, t_s):
+            calls.append(("observe", t_s))
+
+        def __call__(self, sonar, target_angle, speed):
+            return np.tile([1.0, -2.0, 3.0], (len(sonar), 1))
+
+    progress = bar(10)
+    ctrl = Stepped(Inner(), progress)
+    ctrl.reset("ctx")
+    ctrl.observe(None, 2.0)
+    for _ in range(3):
+        out = ctrl(np.zeros((4, 5)), np.zeros((4, 2)), np.zeros((4, 1)))
+    assert out.shape == (4, 3) and progress.n == 3 and calls == [("reset", "ctx"), ("observe", 2.0)]
+    plain = Stepped(lambda s, t, v: np.zeros((len(s), 3)), progress)  # a bare function: nothing to pass on
+    plain.reset()
+    plain.observe(None, 0.0)
+    assert max_periods([dataclasses.replace(open_water(), max_time_s=95.0)], 2.0) == 48
 
 
 def test_train_job_checks():

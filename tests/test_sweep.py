@@ -14,7 +14,7 @@ import pytest
 import yaml
 from omegaconf import OmegaConf
 
-from fnn_torch.sweep import SweepSummary, summarise
+from fnn_torch.sweep import SweepSummary, job_labels, summarise
 
 ROOT = Path(__file__).resolve().parents[1]
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -62,24 +62,6 @@ def test_single_run_end_to_end(single_run, data_root):
     assert len(list(data_root.glob("typical-*/samples.npz"))) == 1
 
 
-def test_typo_exits_non_zero_and_writes_nothing(tmp_path):
-    proc = train("experiment=smoke", "optim.lr_ww=1", f"hydra.run.dir={tmp_path / 'run'}",
-                 f"data.root={tmp_path / 'data'}")
-    assert proc.returncode != 0
-    assert "lr_ww" in proc.stderr
-    assert "Traceback" not in proc.stderr  # a readable error, not a stack dump
-    assert list(tmp_path.iterdir()) == []
-
-
-def test_bad_value_exits_non_zero_before_any_work(tmp_path):
-    proc = train("experiment=smoke", "optim.lr_w=-1", f"hydra.run.dir={tmp_path / 'run'}",
-                 f"data.root={tmp_path / 'data'}")
-    assert proc.returncode != 0
-    assert "lr_w must be a finite number > 0" in proc.stderr
-    assert not (tmp_path / "data").exists()
-    assert not (tmp_path / "run" / "result.json").exists()
-
-
 def check_sweep(sweep: Path, proc: subprocess.CompletedProcess) -> None:
     assert proc.returncode == 0, proc.stderr[-3000:]
     jobs = sorted(p for p in sweep.iterdir() if (p / ".hydra").is_dir())
@@ -99,6 +81,8 @@ def check_sweep(sweep: Path, proc: subprocess.CompletedProcess) -> None:
     with open(sweep / "summary.csv") as f:
         rows = list(csv.DictReader(f))
     assert [r["job"] for r in rows] == ["0", "1"]
+    for job in jobs:  # a job's lines carry its number (the jobs share one console)
+        assert f"][job {job.name}][fnn_torch.train][INFO] - shipping: {{" in (job / "train.log").read_text()
     assert (sweep / "learning_curves.png").read_bytes()[:8] == PNG
     assert (sweep / "learning_curves.png").stat().st_size > 5000
 
@@ -153,6 +137,14 @@ def test_summarise_by_hand(tmp_path):
     assert (tmp_path / "learning_curves.png").read_bytes()[:8] == PNG
 
 
+def test_job_labels_name_the_overrides_that_differ(tmp_path):
+    fake_job(tmp_path, "0", ["experiment=smoke", "optim.lr_c=0.001"], 0.5)
+    fake_job(tmp_path, "1", ["experiment=smoke", "optim.lr_c=0.01", "seed=1"], 0.5)
+    labels = job_labels([tmp_path / "0", tmp_path / "1"])
+    assert labels == {tmp_path / "0": "0: optim.lr_c=0.001", tmp_path / "1": "1: optim.lr_c=0.01 seed=1"}
+    assert job_labels([tmp_path / "1"]) == {tmp_path / "1": "1: experiment=smoke optim.lr_c=0.01 seed=1"}
+
+
 def test_sweep_callback_respects_plots(tmp_path):
     fake_job(tmp_path, "0", ["optim.lr_w=0.1"], 0.5, curve=(1.0, 0.5))
     SweepSummary().on_multirun_end(OmegaConf.create({"hydra": {"sweep": {"dir": str(tmp_path)}}, "plots": False}))
@@ -171,29 +163,6 @@ def test_a_run_pointed_at_an_old_run_directory_moves_to_a_fresh_one(tmp_path):
     assert {p.name: p.read_bytes() for p in (run_dir / ".hydra").iterdir()} == record  # the old record is intact
     assert (run_dir / "model.pt").read_bytes() == model
     assert (tmp_path / "run-1" / "result.json").is_file()  # the new run went next to it
-
-
-@pytest.mark.parametrize(("override", "message"), [
-    ("+optim.lr_ww=1", "unexpected keyword argument 'lr_ww'"),
-    ("optim.lr_c=-1", "FitConfig.lr_c must be a finite number > 0"),
-    ("closed_loop.method=sgd", "ClosedLoopConfig.method must be one of"),
-])
-def test_bad_input_is_one_line_exit_2_and_leaves_no_directory(tmp_path, override, message):
-    proc = train("experiment=smoke", override, f"hydra.run.dir={tmp_path / 'run'}", f"data.root={tmp_path / 'data'}")
-    assert proc.returncode == 2, proc.stderr[-2000:]
-    assert message in proc.stderr and "Traceback" not in proc.stderr
-    assert proc.stderr.strip().count("\n") == 0  # one line
-    assert not (tmp_path / "run").exists() and not (tmp_path / "data").exists()
-
-
-def test_resume_of_a_missing_or_finished_run_is_one_line_exit_2(tmp_path, single_run):
-    _, finished = single_run
-    before = sorted(p.name for p in finished.iterdir())
-    for target, message in ((tmp_path / "nope", "cannot resume"), (finished, "has finished")):
-        proc = train(f"resume={target}", f"hydra.run.dir={tmp_path / 'log'}")
-        assert proc.returncode == 2, proc.stderr[-2000:]
-        assert message in proc.stderr and "Traceback" not in proc.stderr
-    assert sorted(p.name for p in finished.iterdir()) == before  # the finished run is not marked or touched
 
 
 def test_a_run_that_fails_during_the_work_is_marked_failed(tmp_path):

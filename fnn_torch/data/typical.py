@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from fnn_torch.progress import Stepped, bar
 from fnn_torch.sim.controllers import Teacher
 from fnn_torch.sim.episode import run_episodes
 from fnn_torch.sim.scenarios import Disturbance, Scenario
@@ -179,7 +180,8 @@ def label_rollouts(scenarios, vehicle: VehicleParams, sonar: SonarConfig, seed: 
     max_steps = int(np.ceil(max(s.max_time_s for s in scenarios) / vehicle.dt_s))
     lab = _Labeller(Teacher(vehicle, sonar), policy, max_steps, len(scenarios), np.random.default_rng(seed + 1),
                     explore_prob, explore_deg)
-    batch = run_episodes(scenarios, lab, vehicle, sonar, seed=seed)
+    with bar(max_steps, f"data: {len(scenarios)} rollouts", unit="period") as progress:
+        batch = run_episodes(scenarios, Stepped(lab, progress), vehicle, sonar, seed=seed)
     alive = np.arange(len(batch.sonar))[:, None] < batch.n_steps[None, :]  # (T, N)
     return {
         "sonar": batch.sonar[alive],

@@ -12,7 +12,6 @@ import copy
 import csv
 import dataclasses
 import io
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +23,7 @@ from fnn_torch.data.store import Dataset, load_or_generate
 from fnn_torch.data.typical import TypicalConfig, balance, generate, label_rollouts, mirrored, typical_scenarios
 from fnn_torch.io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from fnn_torch.models.auv import NETWORKS, AUVController, AUVNetConfig, TorchController
+from fnn_torch.progress import bar
 from fnn_torch.sim.scenarios import Scenario
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import PLANES, VehicleParams
@@ -79,34 +79,6 @@ class TrainJob:
         return validation_set()
 
 
-class Progress:
-    """A progress bar on a terminal, a quiet line every few epochs elsewhere (CI logs)."""
-
-    def __init__(self, stream=None, every: int = 10, log=None) -> None:
-        self.stream = stream or sys.stderr
-        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.every = every
-        self.log = log  # where a finished step's line goes (the run's log); None: the stream
-
-    def epoch(self, label: str, rec: dict, total: int) -> None:
-        e = rec["epoch"]
-        text = f"{label} epoch {e}/{total} train {rec['train_loss']:.4g} val {rec['val_loss']:.4g}"
-        if self.tty:
-            done = int(20 * e / max(total, 1))
-            self.stream.write(f"\r[{'#' * done}{'.' * (20 - done)}] {text}   ")
-            self.stream.flush()
-        elif e % self.every == 0 or e == 1:
-            print(text, file=self.stream)
-
-    def done(self, text: str) -> None:
-        if self.tty:
-            self.stream.write("\r" + " " * 100 + "\r")
-        if self.log is not None:
-            self.log(text)
-        else:
-            print(text, file=self.stream)
-
-
 def _tensor(a) -> torch.Tensor:
     return torch.as_tensor(np.asarray(a, dtype=np.float32))
 
@@ -124,7 +96,7 @@ def split_by_episode(ds: Dataset, val_fraction: float, seed: int) -> tuple[np.nd
 
 
 def train_networks(model: AUVController, ds: Dataset, job: TrainJob, round_: int, log_rows: list,
-                   progress: Progress, out: Path, spec: dict, expert: AUVController, results: dict,
+                   log, out: Path, spec: dict, expert: AUVController, results: dict,
                    after_each=lambda: None) -> dict:
     """One round of ``fit`` for each network in ``job.networks`` not yet in ``results`` (resume).
 
@@ -145,13 +117,17 @@ def train_networks(model: AUVController, ds: Dataset, job: TrainJob, round_: int
 
         unit_rows: list = []  # kept only once the network is done, so a resumed run logs each epoch once
 
-        def callback(rec, name=name, unit_rows=unit_rows):
+        epochs = bar(job.optim.epochs, f"round {round_} {name}", unit="epoch")
+
+        def callback(rec, name=name, unit_rows=unit_rows, epochs=epochs):
             unit_rows.append({"round": round_, "network": name, **rec})
-            progress.epoch(f"round {round_} {name}", rec, job.optim.epochs)
+            epochs.update(1)
+            epochs.set_postfix_str(f"train {rec['train_loss']:.4g} val {rec['val_loss']:.4g}")
 
         t0 = time.perf_counter()
         try:
-            r = fit(model.nets[name], x[tr], y[tr], x[va], y[va], config=job.optim, callback=callback)
+            with epochs:
+                r = fit(model.nets[name], x[tr], y[tr], x[va], y[va], config=job.optim, callback=callback)
         except FloatingPointError as err:  # fit has restored the best state; keep it on disk before stopping
             path = save_checkpoint(out / "diverged.pt", model, spec, {"kind": "diverged", "network": name})
             raise FloatingPointError(f"{err}; the last good model is saved in {path}") from None
@@ -161,7 +137,7 @@ def train_networks(model: AUVController, ds: Dataset, job: TrainJob, round_: int
                          "expert_val_loss": expert_loss,
                          "best_epoch": r.best_epoch, "epochs": r.epochs_run, "seconds": time.perf_counter() - t0,
                          "train_samples": int(tr.sum()), "val_samples": int(va.sum()), "stop": r.stop_reason}
-        progress.done(f"round {round_} {name}: val loss {r.initial_val_loss:.4g} -> {r.best_val_loss:.4g} "
+        log(f"round {round_} {name}: val loss {r.initial_val_loss:.4g} -> {r.best_val_loss:.4g} "
                       f"({r.epochs_run} epochs, {results[name]['seconds']:.1f} s)")
         log_rows.extend(unit_rows)
         after_each()
@@ -196,7 +172,6 @@ def run(job: TrainJob, out_dir: str | Path, log=print, resume: bool = False) -> 
                  "sonar": dataclasses.asdict(job.sonar)}
     ds, data_dir = load_or_generate(data_spec, lambda: generate(job.data, job.vehicle, job.sonar), job.data_root, log)
 
-    progress = Progress(log=log)
     rows = state["rows"] if state else []
     rounds = state["rounds"] if state else []
     candidates = state["candidates"] if state else [("expert", copy.deepcopy(model.state_dict()))]
@@ -224,7 +199,7 @@ def run(job: TrainJob, out_dir: str | Path, log=print, resume: bool = False) -> 
             continue  # round k finished before an interruption
         if len(rounds) <= k:
             rounds.append({})
-        train_networks(model, ds, job, k, rows, progress, out, spec, expert, rounds[k], save_progress)
+        train_networks(model, ds, job, k, rows, log, out, spec, expert, rounds[k], save_progress)
         candidates.append((f"round {k}", copy.deepcopy(model.state_dict())))
         save_progress()
     selection = (select(model, candidates, job, log) if job.select_closed_loop
@@ -258,8 +233,11 @@ def run(job: TrainJob, out_dir: str | Path, log=print, resume: bool = False) -> 
     from fnn_torch.export.onnx import export_controller
     from fnn_torch.runtime import OnnxController
 
-    exported = {name: export_controller(m, out / f"{name}.onnx", run=run_id(out), overwrite=resume)
-                for name, m in (("controller", model), ("expert", expert))}
+    with bar(2, "export", unit="file") as files:
+        exported = {}
+        for name, m in (("controller", model), ("expert", expert)):
+            exported[name] = export_controller(m, out / f"{name}.onnx", run=run_id(out), overwrite=resume)
+            files.update(1)
     log(f"exported {exported['controller']['path']} ({exported['controller']['nodes']} nodes, parity "
         f"{exported['controller']['parity']})")
     evaluation = {}
@@ -293,9 +271,11 @@ def select(model: AUVController, candidates: list, job: TrainJob, log=print) -> 
     earlier, simpler choice. The validation scenarios are not in the evaluation suite.
     """
     scenarios = job.validation
+    flights = bar(len(candidates) + len(job.networks), "selection", unit="controller")
 
     def score(state) -> float:
         model.load_state_dict(state)
+        flights.update(1)
         return validation_score(model, scenarios, job.vehicle, job.sonar, job.sonar_hold, job.closed_loop)["score"]
 
     scores = {}
@@ -314,6 +294,7 @@ def select(model: AUVController, candidates: list, job: TrainJob, log=print) -> 
         log(f"closed-loop validation, {parts[net]} with the {net} network of {last_name}: {s:+.3f}")
         if s > best_score:
             state, best_score, parts[net] = trial, s, last_name
+    flights.close()
     model.load_state_dict(state)
     log(f"selected: {parts}")
     return {"networks": parts, "score": best_score, "scores": scores, "scenarios": [s.name for s in scenarios]}
@@ -325,14 +306,17 @@ def _closed_loop_stage(model: AUVController, job: TrainJob, out: Path, log) -> d
 
     t0 = time.perf_counter()
     every = max(1, job.closed_loop.generations // 10)
+    generations = bar(job.closed_loop.generations, f"closed loop ({job.closed_loop.method})", unit="gen")
 
     def progress(row, total) -> None:
+        generations.update(row["generation"] - generations.n)
         if row["generation"] % every == 0 or row["generation"] == total:
             log(f"closed loop {row['generation']}/{total}: training score {row['train_estimate']:+.3f} (start "
                 f"{row['train_start']:+.3f}), {row['vehicle_steps']:,} vehicle-steps")
 
-    closed = train_closed_loop(model, job.closed_loop, job.vehicle, job.sonar, job.sonar_hold, job.validation, out,
-                               log=log, progress=progress, fit_config=job.optim, networks=job.networks)
+    with generations:
+        closed = train_closed_loop(model, job.closed_loop, job.vehicle, job.sonar, job.sonar_hold, job.validation,
+                                   out, log=log, progress=progress, fit_config=job.optim, networks=job.networks)
     closed["seconds"] = time.perf_counter() - t0
     _write_rows(out / "closed_loop.csv", closed["history"])
     _write_rows(out / "closed_loop_validation.csv", closed["validation"])

@@ -14,6 +14,8 @@ def plot_learning_curves(rows: list[dict], path: str | Path, title: str = "Learn
     ``rows`` are metrics.csv records: round, network, epoch, train_loss, val_loss. Rounds (DAgger) follow
     each other on one epoch axis.
     """
+    from matplotlib.ticker import MaxNLocator
+
     plt = require_matplotlib()
     nets = list(dict.fromkeys(r["network"] for r in rows))
     fig, axes = plt.subplots(1, len(nets), figsize=(4.5 * len(nets), 3.6), squeeze=False)
@@ -31,6 +33,7 @@ def plot_learning_curves(rows: list[dict], path: str | Path, title: str = "Learn
         ax.semilogy(xs, [r["train_loss"] for r in mine], "--", label="training")
         ax.set_title(f"{net}")
         ax.set_xlabel("epoch (DAgger rounds separated)")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_ylabel("E = 1/2 (t - y)^2")
         ax.legend(fontsize=8)
     fig.suptitle(title)

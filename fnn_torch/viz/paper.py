@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fnn_torch.viz import require_matplotlib
+from fnn_torch.viz import drawing_order, outcome, require_matplotlib, style
 from fnn_torch.viz.trajectories import save_figure
 
 
@@ -15,12 +15,13 @@ def plot_time_series(runs: dict, index: int, angle: str, path: str | Path, title
     """Speed V and the heading (``angle="H"``) or pitch (``"P"``) angle against time, one line per controller."""
     plt = require_matplotlib()
     fig, (ax_v, ax_a) = plt.subplots(1, 2, figsize=(11, 3.6))
-    for name, b in runs.items():
+    for k, name in enumerate(drawing_order(runs)):
+        b, st = runs[name], style(name, k)
         n = b.n_steps[index]
         t = np.arange(n + 1) * b.dt_s
-        ax_v.plot(t, b.speed[: n + 1, index], label=name)
+        ax_v.plot(t, b.speed[: n + 1, index], label=f"{name}: {outcome(b, index)}", **st)
         series = b.heading if angle == "H" else b.pitch
-        ax_a.plot(t, np.rad2deg(series[: n + 1, index]), label=name)
+        ax_a.plot(t, np.rad2deg(series[: n + 1, index]), **st)
     ax_v.set_xlabel("time (s)")
     ax_v.set_ylabel("speed V (m/s)")
     ax_a.set_xlabel("time (s)")
@@ -57,9 +58,10 @@ def plot_3d(runs: dict, index: int, path: str | Path) -> Path:
                     p[others[0]] = q[others[0]] = b_[others[0]]
                     p[others[1]] = q[others[1]] = c_[others[1]]
                     ax.plot(*zip(p, q, strict=True), color="0.5", lw=0.6)
-    for name, b in runs.items():
+    for k, name in enumerate(drawing_order(runs)):
+        b, st = runs[name], style(name, k)
         traj = b.trajectory(index)
-        ax.plot(traj[:, 0], traj[:, 1], traj[:, 2], label=name)
+        ax.plot(traj[:, 0], traj[:, 1], traj[:, 2], label=f"{name}: {outcome(b, index)}", **st)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
@@ -94,7 +96,12 @@ def plot_control_surfaces(controller, path: str | Path, range_m: float = 50.0, s
     fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
     for ax, (label, z, ylab) in zip(axes, panels, strict=True):
         extent_y = (0, range_m) if ylab == "S1 (m)" else (-90, 90)
-        im = ax.imshow(z.T, origin="lower", aspect="auto", extent=(0, range_m, *extent_y), cmap="coolwarm")
+        if label.startswith("V"):  # a speed: sequential, from 0
+            colours = {"cmap": "viridis", "vmin": 0.0}
+        else:  # a turn: diverging, white at 0, the same scale either way
+            top = max(float(np.abs(z).max()), 1e-6)
+            colours = {"cmap": "coolwarm", "vmin": -top, "vmax": top}
+        im = ax.imshow(z.T, origin="lower", aspect="auto", extent=(0, range_m, *extent_y), **colours)
         fig.colorbar(im, ax=ax, label=label)
         ax.set_xlabel("S3 forward range (m)")
         ax.set_ylabel(ylab)

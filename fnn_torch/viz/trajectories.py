@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fnn_torch.viz import require_matplotlib
+from fnn_torch.viz import OUTCOME_MARKERS, drawing_order, outcome, require_matplotlib, style
 
 
 def draw_obstacles(ax, env, plane: str, at: float) -> None:
@@ -37,7 +37,8 @@ def draw_obstacles(ax, env, plane: str, at: float) -> None:
 def plot_trajectories(runs: dict, index: int, path: str | Path, title: str | None = None) -> Path:
     """Save one figure: episode ``index`` of every run (``{label: EpisodeBatch}``) in both projections.
 
-    Dots mark each control period, so their spacing shows the speed as in the paper's Fig. 7.
+    Dots mark each control period, so their spacing shows the speed as in the paper's Fig. 7. The end of
+    each trajectory is marked by its outcome (o goal, X collision, square timeout), also in the legend.
     """
     plt = require_matplotlib()
     first = next(iter(runs.values()))
@@ -48,11 +49,14 @@ def plot_trajectories(runs: dict, index: int, path: str | Path, title: str | Non
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[j], hi[j])
         draw_obstacles(ax, scenario.env, plane, scenario.start[1])
-        for name, batch in runs.items():
-            traj = batch.trajectory(index)
-            ax.plot(traj[:, 0], traj[:, j], ".-", ms=2.5, lw=0.8, label=name)
-        ax.plot(scenario.start[0], scenario.start[j], "k^", ms=7)
-        ax.plot(scenario.goal[0], scenario.goal[j], "k*", ms=10)
+        for k, name in enumerate(drawing_order(runs)):
+            batch, st = runs[name], style(name, k)
+            traj, end = batch.trajectory(index), outcome(batch, index)
+            ax.plot(traj[:, 0], traj[:, j], ".-", ms=2.5, label=f"{name}: {end}", **st)
+            ax.plot(traj[-1, 0], traj[-1, j], OUTCOME_MARKERS[end.split(",")[0]], ms=7, mec="k", mew=0.6,
+                    color=st["color"], zorder=st["zorder"] + 1)
+        ax.plot(scenario.start[0], scenario.start[j], "k^", ms=7, label="start", zorder=7)
+        ax.plot(scenario.goal[0], scenario.goal[j], "k*", ms=10, label="goal", zorder=7)
         ax.set_xlabel("x (m)")
         ax.set_ylabel(label)
         ax.set_title(f"{plane} projection")

@@ -44,6 +44,9 @@ class ClosedLoopConfig:
     val_every: int = 5  # generations between validation flights of the current estimate
     val_draws: int = 3  # the validation flights as they are, then val_draws - 1 times with faults as in training
     val_worlds_per_kind: int = 2  # held-out worlds of every training kind added to the validation set (0: none)
+    # safety first, beyond collisions: an estimate is kept only if this percentile of its closest approaches on
+    # the validation flights is not below the start's (0: off)
+    safety_percentile: float = 0.0
     refit_epochs: int = 5  # filtered: epochs of fit per iteration
     scale_c_distance: float = 0.1  # u units (1 = S_c)
     scale_c_angle_deg: float = 5.0
@@ -70,3 +73,5 @@ class ClosedLoopConfig:
         check_fields(self, ("sigma0", "episode_time_s", "scale_c_distance", "scale_c_angle_deg", "scale_log_sigma",
                              "scale_w_deg", "scale_w_mps"), strict=True)
         check_fields(self, ("anchor",))
+        if not 0 <= self.safety_percentile < 100:
+            raise ValueError(f"ClosedLoopConfig.safety_percentile must be in [0, 100), got {self.safety_percentile!r}")

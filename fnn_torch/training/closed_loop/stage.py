@@ -31,7 +31,8 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
     that file present continues from it: every draw is seeded by the generation, so a resumed stage ends
     where an uninterrupted one would. The result is the estimate (CMA-ES mean, or the refit networks) that
     scored best on ``validation`` (``validation_flights``) among those flown there every ``val_every``
-    generations that collided no more often than the start; the start itself (generation 0) included.
+    generations that collided no more often than the start (and, with ``cfg.safety_percentile``, came no closer
+    to obstacles at that percentile of the flights); the start itself (generation 0) included.
     ``fit_config`` (a ``FitConfig``) sets the refit of the filtered method; only ``networks`` are trained.
     """
     pv = ParameterVector(model, cfg, networks)
@@ -53,18 +54,24 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
         scores, batch = fly(pv, theta, val_flights, vehicle, sonar, hold_periods, cfg.objective, seed=cfg.seed,
                             lagged=val_lagged)
         hit = int(batch.metrics["collided"].sum())
+        closest = float(np.percentile(np.minimum(batch.metrics["min_clearance_m"], sonar.range_m),
+                                      cfg.safety_percentile))
         if g == 0:
-            state["val_start"] = (float(scores.mean()), hit)
-        start_score, start_hit = state["val_start"]
+            state["val_start"] = (float(scores.mean()), hit, closest)
+        start_score, start_hit, start_closest = state["val_start"]
         row = {"generation": g, "val_score": float(scores.mean()), "val_start": start_score,
                "val_success": float(batch.metrics["reached"].mean()), "val_collisions": hit,
-               "val_collisions_start": start_hit}
+               "val_collisions_start": start_hit, "val_closest_m": closest, "val_closest_start_m": start_closest}
         state["validation"].append(row)
-        # safety first: an estimate is kept only if it collides no more often than the start did
-        if hit <= start_hit and row["val_score"] > state["best"][0]:
+        # safety first: an estimate is kept only if it collides no more often than the start did and (with
+        # safety_percentile) comes no closer at that percentile of its flights
+        safe = hit <= start_hit and (cfg.safety_percentile == 0 or closest >= start_closest)
+        if safe and row["val_score"] > state["best"][0]:
             state["best"] = (row["val_score"], np.array(theta, dtype=float), g)
         log(f"closed loop, generation {g}: validation score {row['val_score']:+.3f} (start {start_score:+.3f}), "
-            f"success {row['val_success']:.2f}, collisions {hit} (start {start_hit}) in {len(val_flights)} flights")
+            f"success {row['val_success']:.2f}, collisions {hit} (start {start_hit}) in {len(val_flights)} flights"
+            + (f", closest approach p{cfg.safety_percentile:g} {closest:.1f} m (start {start_closest:.1f} m)"
+               if cfg.safety_percentile else ""))
 
     if not state["validation"]:
         validate(0, start)
