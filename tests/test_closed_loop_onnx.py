@@ -1,5 +1,7 @@
 """The paper's qualitative results, flown through the ONNX path exactly as another program would fly them."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -22,7 +24,7 @@ def trained(tmp_path_factory):
     from fnn_torch.training.fit import FitConfig
 
     out = tmp_path_factory.mktemp("run")
-    rules = yaml.safe_load(open("configs/rule_base/expert.yaml"))
+    rules = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs/rule_base/expert.yaml").read_text())
     job = TrainJob(rule_base=rules, data=TypicalConfig(worlds_per_kind=1, vehicles_per_world=6, episode_time_s=50.0),
                    optim=FitConfig(epochs=3, batch_size=1024, lr_w=0.01, lr_c=0.002, lr_sigma=0.002),
                    select_closed_loop=False, plots=False, data_root=str(out / "data"),

@@ -1,5 +1,7 @@
 """No lost work: a run never writes over another, and a diverging fit leaves its last good model on disk."""
 
+from pathlib import Path
+
 import pytest
 import torch
 import yaml
@@ -10,7 +12,7 @@ from fnn_torch.training.closed_loop import ClosedLoopConfig
 from fnn_torch.training.fit import FitConfig
 from fnn_torch.training.pipeline import TrainJob, run
 
-RULES = yaml.safe_load(open("configs/rule_base/expert.yaml"))
+RULES = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs/rule_base/expert.yaml").read_text())
 TINY = TypicalConfig(worlds_per_kind=1, vehicles_per_world=4, episode_time_s=40.0)
 
 

@@ -10,7 +10,8 @@ episode_time_s: 160.0
 anchor: 0.02           # score penalty: anchor * mean squared scaled deviation from the start
 val_every: 5           # generations between flights of the estimate on the validation set
 val_draws: 3           # the validation flights as they are, then val_draws - 1 times with faults drawn as in training
-val_worlds_per_kind: 2 # held-out worlds of every training kind (and clutter) added to the validation set
+val_worlds_per_kind: 4 # held-out worlds of every training kind (and clutter) added to the validation set
+safety_percentile: 0   # > 0: keep only estimates no closer to obstacles than the start at this percentile of flights
 refit_epochs: 5        # used by method=filtered only
 scale_c_distance: 0.1  # u units (1 = S_c): one step moves a distance MF centre by 0.1
 scale_c_angle_deg: 5.0
@@ -22,8 +23,8 @@ objective:             # per flight, higher is better (README: "The closed-loop 
   goal: 1.0
   collision: 10.0      # must exceed the sum of the others: a collision scores below any safe flight
   time: 0.5
-  clearance: 1.0      # closest approach below margin_m
-  margin_m: 5.0
+  clearance: 2.0      # closest approach below margin_m
+  margin_m: 8.0
   effort: 0.05
   progress: 1.0
 faults:                # each kind present with probability prob, its level uniform up to the maximum

@@ -19,7 +19,7 @@ heading:
     # danger ahead: turn hard towards the open side, else towards the goal if it is well off the nose, else left.
     # (Not "if the goal is on the right at all": turning towards the goal brings it back to ZO, where the
     # rule flips, so H would settle at 0 with the nose on the obstacle whenever a current holds the goal
-    # a few degrees off. Measured: with NS included the expert collided in 19 of 114 combined-fault flights.)
+    # a few degrees off, as under the combined fault's cross current.)
     - S3 is I and S1 is I and S2 is I -> TLL
     - S3 is I and S2 is I -> TLL
     - S3 is I and S1 is I -> TRR

@@ -18,3 +18,7 @@ hydra:
       optim.ridge: tag(log, interval(0.00001, 0.1))
       optim.lr_c: tag(log, interval(0.0001, 0.01))
       optim.lr_sigma: tag(log, interval(0.0001, 0.01))
+  hydra_logging:
+    loggers:
+      alembic:  # optuna's storage layer announces its plugins at INFO: not this sweep's story
+        level: WARNING

@@ -9,18 +9,9 @@ current across the beam or a turn can close a side beam faster, which the hold d
 speed over ground where the vehicle knows it). A beam that stays silent longer than that is believed.
 With ``confirm`` > 1 only an echo seen that many periods in a row is held, so that a spurious short
 echo or noise on an open-water reading (D minus a metre, once) never becomes a phantom obstacle. The
-default is 1. Measured with the expert network on the 20 calm non-trap suite scenarios (collisions):
-
-=====================================  ==========  ==========  =========
-fault                                  no hold     confirm 1   confirm 2
-=====================================  ==========  ==========  =========
-30 % dropouts (180 flights)            88          7           26
-5 % spurious short echoes (180)        2           9           2
-clutter_2, combined fault (200)        n/a         8           96
-=====================================  ==========  ==========  =========
-
-confirm = 2 leaves single glimpses of an obstacle at the edge of the range unheld, so in a cross current
-the avoidance begins too late; confirm = 1 holds a spurious echo for two periods too.
+default is 1: confirm = 2 leaves single glimpses of an obstacle at the edge of the range unheld, so in a
+cross current the avoidance begins too late, while confirm = 1 holds a spurious echo for two periods too
+(the fault sweep measures both; docs/results.md).
 
 NaN readings pass through untouched: the controller treats them as an obstacle at 0 m (fail-safe). For the
 hold a NaN counts as a lost echo, so an echo before it is still held after it (echo 10 m, NaN, no return

@@ -86,8 +86,8 @@ def cost_to_go(grid: PlaneGrid, clearance: np.ndarray, goal, hard_m: float, soft
     The Bellman fixed point cost(x) = min_k cost(x + o_k) + w_k(x) is reached by Gauss-Seidel line sweeps:
     rows in increasing then decreasing u, columns in increasing then decreasing v, each line updated at
     once from the lines already swept. A path that is monotone in one axis settles in one sweep, so a
-    cycle or two suffice where a Jacobi wavefront needs one pass per cell of path length (measured on the
-    suite: 10x faster, and bit for bit the same field, since every path sums its steps in the same order).
+    cycle or two suffice where a Jacobi wavefront needs one pass per cell of path length; the field is bit
+    for bit the same, since every path sums its steps in the same order.
     """
     free = clearance >= hard_m
     weight = np.ones(grid.shape)

@@ -43,7 +43,7 @@ class ClosedLoopConfig:
     anchor: float = 0.02  # pull towards the start: anchor * mean squared scaled deviation, off the score
     val_every: int = 5  # generations between validation flights of the current estimate
     val_draws: int = 3  # the validation flights as they are, then val_draws - 1 times with faults as in training
-    val_worlds_per_kind: int = 2  # held-out worlds of every training kind added to the validation set (0: none)
+    val_worlds_per_kind: int = 4  # held-out worlds of every training kind added to the validation set (0: none)
     # safety first, beyond collisions: an estimate is kept only if this percentile of its closest approaches on
     # the validation flights is not below the start's (0: off)
     safety_percentile: float = 0.0

@@ -31,8 +31,8 @@ class Objective:
     goal: float = 1.0  # reaching the goal
     collision: float = 10.0  # heavier than all other terms together: a collision scores below any safe flight
     time: float = 0.5  # time to goal (a timeout flies the whole limit)
-    clearance: float = 1.0  # passing closer than margin_m to an obstacle (the flight's closest approach)
-    margin_m: float = 5.0
+    clearance: float = 2.0  # passing closer than margin_m to an obstacle (the flight's closest approach)
+    margin_m: float = 8.0
     effort: float = 0.05  # heading and pitch changes
     progress: float = 1.0  # distance still to go when the flight ends without the goal
 

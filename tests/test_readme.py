@@ -1,0 +1,127 @@
+"""The README's code works as written: every Python block runs, and every shell command either runs (the
+cheap ones, in a temporary folder) or is checked against the program it calls (the long ones).
+
+``runs/<date>/<time>`` in the README stands for a run folder: here it is the folder of the README's own
+``python train.py experiment=smoke``, run once for this module.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.core.global_hydra import GlobalHydra
+
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+RUN = "runs/<date>/<time>"
+# run as written (with their outputs sent to a temporary folder); everything else is checked, not run
+CHEAP_MODULES = {"fnn_torch.explain", "fnn_torch.demo", "export.py"}
+LONG_FLAGS = {"--faults"}  # an evaluate line with these is only checked against --help
+
+
+def blocks(lang: str) -> list[str]:
+    return re.findall(rf"```{lang}\n(.*?)```", README, flags=re.S)
+
+
+def commands() -> list[str]:
+    """Every ``python ...`` line of the README's bash blocks, comments removed (the set-up block aside)."""
+    out = []
+    for block in blocks("bash"):
+        for line in block.splitlines():
+            line = re.sub(r"\s+#.*$", "", line).strip()
+            if line.startswith("python "):
+                out.append(line)
+    return out
+
+
+def env() -> dict:
+    return {**os.environ, "HYDRA_FULL_ERROR": "0", "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+
+
+def run(args: list[str], cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, *args], cwd=cwd, capture_output=True, text=True, timeout=timeout,
+                          env=env())
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory) -> Path:
+    """The README's ``python train.py experiment=smoke``, as written, into a temporary run folder."""
+    line = next(c for c in commands() if c.startswith("python train.py experiment=smoke"))
+    out = tmp_path_factory.mktemp("readme") / "run"
+    args = [*shlex.split(line)[1:], f"hydra.run.dir={out}", f"data.root={out.parent / 'data'}"]
+    proc = run(args, ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "trained:" in proc.stdout and " goal, " in proc.stdout and f"wrote {out}" in proc.stdout
+    return out
+
+
+def test_the_two_set_up_commands_are_what_ci_runs():
+    setup = blocks("bash")[0].strip().splitlines()
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert len(setup) == 2 and setup[0].endswith("&& python train.py")
+    assert setup[1] in ci  # the test command, exactly
+
+
+@pytest.mark.parametrize("index", range(len(blocks("python"))))
+def test_every_python_block_runs_as_written(index, smoke_run, tmp_path, monkeypatch):
+    code = blocks("python")[index].replace(RUN, str(smoke_run))
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, f"README.md python block {index}", "exec"), {"__name__": "readme"})
+
+
+def test_the_embedding_snippet_flies_the_fail_safe(smoke_run, tmp_path, monkeypatch, capsys):
+    """The snippet's NaN on S5 is read as an obstacle at 0 m: the command climbs away from it and slows."""
+    code = next(b for b in blocks("python") if "HeldController" in b).replace(RUN, str(smoke_run))
+    monkeypatch.chdir(tmp_path)
+    scope: dict = {}
+    exec(compile(code, "README.md embedding", "exec"), scope)
+    assert scope["p_deg"] > 0 and 0 <= scope["v_mps"] < scope["meta"].max_speed_mps
+    assert scope["commands"].shape == (64, 3)
+    assert abs(scope["pitch"]) <= scope["max_pitch"]
+    assert capsys.readouterr().out.startswith("H ")
+
+
+def hydra_overrides(line: str, smoke_run: Path) -> list[str]:
+    args = [a for a in shlex.split(line.replace(RUN, str(smoke_run)))[2:] if a != "-m"]
+    return [a.split("=", 1)[0] + "=" + a.split("=", 1)[1].split(",")[0] if "," in a else a for a in args]
+
+
+@pytest.mark.parametrize("line", [c for c in commands() if c.startswith("python train.py")])
+def test_every_train_command_composes(line, smoke_run):
+    """Each ``python train.py ...`` line of the README is a valid Hydra command line (a sweep's first point)."""
+    overrides = [o for o in hydra_overrides(line, smoke_run) if not o.startswith("resume=")]
+    overrides = [o for o in overrides if "<partition>" not in o]
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
+        from fnn_torch.config import build, register
+
+        register()
+        cfg = compose("train", overrides=overrides, return_hydra_config=True)
+        build(cfg)
+
+
+@pytest.mark.parametrize("line", [c for c in commands() if not c.startswith("python train.py")])
+def test_every_other_command_runs_or_matches_its_help(line, smoke_run, tmp_path):
+    args = shlex.split(line.replace(RUN, str(smoke_run)))[1:]
+    program = args[1] if args[0] == "-m" else args[0]
+    cheap = program in CHEAP_MODULES or (program == "fnn_torch.evaluate" and not LONG_FLAGS & set(args))
+    if cheap:
+        if program in ("fnn_torch.evaluate", "fnn_torch.demo"):
+            args += ["--out", str(tmp_path / "out")]
+        proc = run(args, tmp_path)
+        assert proc.returncode == 0, f"{line}\n{proc.stderr[-3000:]}"
+        assert "Traceback" not in proc.stderr
+        if program in ("fnn_torch.evaluate", "fnn_torch.demo"):
+            assert f"wrote {tmp_path / 'out'}" in proc.stdout  # it says where its output went
+        return
+    helped = run([*args[: 2 if args[0] == "-m" else 1], "--help"], ROOT)
+    assert helped.returncode == 0, helped.stderr
+    for flag in (a for a in args if a.startswith("-") and a != "-m"):
+        assert flag in helped.stdout, f"{line}: {flag} is not an option of {program}"
