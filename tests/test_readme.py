@@ -115,7 +115,7 @@ def test_every_other_command_runs_or_matches_its_help(line, smoke_run, tmp_path)
     if cheap:
         if program in ("fnn_torch.evaluate", "fnn_torch.demo"):
             args += ["--out", str(tmp_path / "out")]
-        proc = run(args, tmp_path)
+        proc = run(args, ROOT)  # as the README says: from the repository root (outputs go to tmp_path)
         assert proc.returncode == 0, f"{line}\n{proc.stderr[-3000:]}"
         assert "Traceback" not in proc.stderr
         if program in ("fnn_torch.evaluate", "fnn_torch.demo"):
