@@ -281,3 +281,61 @@ def test_train_job_checks():
         TrainJob(rule_base=rb, networks=())
     with pytest.raises(ValueError, match="val_fraction must be in"):
         TrainJob(rule_base=rb, val_fraction=0.0)
+
+
+# ---- selection in closed loop -------------------------------------------------------------------------------
+
+
+def _selection_job(networks=("heading",)) -> TrainJob:
+    rules = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs/rule_base/expert.yaml").read_text())
+    return TrainJob(rule_base=rules, networks=networks,
+                    closed_loop=ClosedLoopConfig(val_draws=1, val_worlds_per_kind=0))
+
+
+def _turning_into_obstacles(state: dict) -> dict:
+    """The heading network with every consequent negated: it turns towards what it should avoid."""
+    bad = {k: v.clone() for k, v in state.items()}
+    bad["nets.heading.consequent.w"] = -bad["nets.heading.consequent.w"]
+    return bad
+
+
+@pytest.mark.parametrize("bad_first", [False, True], ids=["bad-round", "bad-start"])
+def test_select_keeps_the_candidate_that_flies_better(bad_first):
+    """A heading network that turns into obstacles flies worse on the validation scenarios; ``select`` keeps
+    the other one, whichever place it has in the candidates (the start, or the last round)."""
+    from fnn_torch.training.pipeline import select
+
+    job = _selection_job()
+    model = build_model(model_spec(job.vehicle, job.sonar, job.net, job.rule_base))
+    good = {k: v.clone() for k, v in model.state_dict().items()}
+    bad = _turning_into_obstacles(good)
+    candidates = [("expert", bad), ("round 0", good)] if bad_first else [("expert", good), ("round 0", bad)]
+    lines = []
+    chosen = select(model, candidates, job, log=lines.append)
+    keep = "round 0" if bad_first else "expert"
+    assert chosen["networks"]["heading"] == keep
+    assert chosen["scores"][keep] > chosen["scores"]["round 0" if keep == "expert" else "expert"] + 1.0
+    assert torch.equal(model.state_dict()["nets.heading.consequent.w"], good["nets.heading.consequent.w"])
+    assert lines[-1] == f"selected: {chosen['networks']}"
+
+
+def test_select_swaps_in_one_better_network_alone():
+    """The start turns too weakly (heading consequents x 0.6: it collides); the last round has the right
+    heading network but a speed network that never moves (x 0), so as a whole it flies worse than the start.
+    ``select`` keeps the start, then swaps in the round's heading network alone (the one being trained)."""
+    from fnn_torch.training.pipeline import select
+
+    job = _selection_job()
+    model = build_model(model_spec(job.vehicle, job.sonar, job.net, job.rule_base))
+    good = {k: v.clone() for k, v in model.state_dict().items()}
+    start = {k: v.clone() for k, v in good.items()}
+    start["nets.heading.consequent.w"] = start["nets.heading.consequent.w"] * 0.6
+    last = {k: v.clone() for k, v in good.items()}
+    last["nets.speed.consequent.w"] = last["nets.speed.consequent.w"] * 0.0
+    chosen = select(model, [("expert", start), ("round 0", last)], job, log=lambda *_: None)
+    assert chosen["scores"]["expert"] > chosen["scores"]["round 0"]
+    assert chosen["networks"] == {"heading": "round 0", "pitch": "expert", "speed": "expert"}
+    assert chosen["score"] > chosen["scores"]["expert"]
+    state = model.state_dict()
+    assert torch.equal(state["nets.heading.consequent.w"], good["nets.heading.consequent.w"])
+    assert torch.equal(state["nets.speed.consequent.w"], good["nets.speed.consequent.w"])

@@ -1,4 +1,8 @@
-"""``python train.py`` end to end in temporary directories: one run, a typo, two-job sweeps with joblib and submitit."""
+"""``python train.py`` end to end in temporary directories: one run, a two-job sweep (joblib), the summary.
+
+One launcher is enough here: the sweep path (job folders, the summary callback, job-tagged logs) is the
+launcher's business only in how jobs are started; submitit's own launch is Hydra's plugin, tested there.
+"""
 
 from __future__ import annotations
 
@@ -92,14 +96,6 @@ def test_multirun_joblib(tmp_path, data_root, single_run):
     sweep = tmp_path / "sweep"
     proc = train("-m", *FAST, "optim.lr_c=0.001,0.01", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2",
                  f"hydra.sweep.dir={sweep}", f"data.root={data_root}")
-    check_sweep(sweep, proc)
-
-
-@pytest.mark.slow
-def test_multirun_submitit_local(tmp_path, data_root, single_run):
-    sweep = tmp_path / "sweep"
-    proc = train("-m", *FAST, "optim.lr_c=0.001,0.01", "hydra/launcher=submitit_local",
-                 "hydra.launcher.timeout_min=5", f"hydra.sweep.dir={sweep}", f"data.root={data_root}")
     check_sweep(sweep, proc)
 
 
