@@ -153,7 +153,8 @@ def test_a_tiny_run_improves_its_training_objective_from_the_expert(tmp_path):
     Flown again on both generations' worlds with the same fault draws, the gain was positive for each of
     the seeds 0-4 (0.001 to 0.68) with a clearance term of 1 x the shortfall below 5 m; seed 0 gave 0.14.
     With the default's 2 x below 8 m, two generations are within the noise (-0.48 to +0.41 over seeds 0-4),
-    so this test pins the search's mechanism on the gentler objective, and the default's gain is measured on validation (``closed_loop.csv``, README).
+    so this test pins the search's mechanism on the gentler objective; the default's gain is measured on
+    validation (``closed_loop.csv``, README).
     """
     cfg = ClosedLoopConfig(generations=2, popsize=8, worlds_per_kind=1, clutter_per_generation=1, val_every=2,
                            episode_time_s=140.0, objective=Objective(clearance=1.0, margin_m=5.0))
