@@ -43,6 +43,7 @@ class ClosedLoopConfig:
     anchor: float = 0.02  # pull towards the start: anchor * mean squared scaled deviation, off the score
     val_every: int = 5  # generations between validation flights of the current estimate
     val_draws: int = 3  # the validation flights as they are, then val_draws - 1 times with faults as in training
+    val_repeats: int = 1  # the given validation scenarios flown this many times as they are (own noise draws each)
     val_worlds_per_kind: int = 4  # held-out worlds of every training kind added to the validation set (0: none)
     # safety first, beyond collisions: an estimate is kept only if this percentile of its closest approaches on
     # the validation flights is not below the start's (0: off)
@@ -60,7 +61,8 @@ class ClosedLoopConfig:
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"ClosedLoopConfig.method must be one of {METHODS}, got {self.method!r}")
-        for name in ("generations", "popsize", "worlds_per_kind", "val_every", "val_draws", "refit_epochs"):
+        for name in ("generations", "popsize", "worlds_per_kind", "val_every", "val_draws", "val_repeats",
+                     "refit_epochs"):
             v = getattr(self, name)
             if int(v) != v or v < 1:
                 raise ValueError(f"ClosedLoopConfig.{name} must be an integer >= 1, got {v!r}")

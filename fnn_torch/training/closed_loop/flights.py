@@ -58,7 +58,8 @@ def validation_flights(validation: list[Scenario], cfg: ClosedLoopConfig) -> tup
     ``validation`` as given (calm and its own disturbances) plus ``val_worlds_per_kind`` held-out worlds of
     every training kind (typical kinds and clutter, seeded apart from every training generation: worlds
     never trained on, vertical-plane ones included), then all of them ``val_draws - 1`` more times with
-    faults drawn per flight as in training.
+    faults drawn per flight as in training. With ``val_repeats`` > 1 ``validation`` is flown that many times
+    as it is (each flight draws its own sonar noise and dropouts).
     """
     held_out = []
     if cfg.val_worlds_per_kind:
@@ -69,7 +70,8 @@ def validation_flights(validation: list[Scenario], cfg: ClosedLoopConfig) -> tup
         held_out += [dataclasses.replace(clutter(seed + k), name=f"held-out clutter {k}",
                                          max_time_s=cfg.episode_time_s + 40.0) for k in range(cfg.val_worlds_per_kind)]
     base = list(validation) + held_out
-    flights, lagged = list(base), [np.zeros(len(base), dtype=bool)]
+    flights = list(validation) * (cfg.val_repeats - 1) + base  # repeats: the same scenarios, other noise draws
+    lagged = [np.zeros(len(flights), dtype=bool)]
     rng = np.random.default_rng((cfg.seed, 17))
     for _ in range(cfg.val_draws - 1):
         drawn, lag = with_drawn_faults(base, cfg.faults, rng)
