@@ -7,7 +7,6 @@ the graph traces and exports to ONNX (opset 17) as a handful of elementwise ops,
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING
 
 import torch
@@ -15,7 +14,7 @@ import torch.nn.functional as F
 from torch import nn
 
 if TYPE_CHECKING:
-    from fnn_torch.models.fnn import FNNConfig
+    from fnn_torch.models.config import FNNConfig
 
 
 def inverse_softplus(y: torch.Tensor) -> torch.Tensor:
@@ -140,8 +139,3 @@ class Consequent(nn.Module):
         """Output (N, n_out) from normalised firing (N, R) and clamped inputs x (N, n_in)."""
         w = self.w.reshape(-1, self.w.shape[-1])  # (P, n_out)
         return self.design(firing, x) @ w
-
-
-def gaussian_crossing_sigma(spacing: float, level: float = 0.5) -> float:
-    """Width of two Gaussians (eq. 8) ``spacing`` apart that cross at mu = ``level``."""
-    return (spacing / 2) / math.sqrt(-math.log(level))
