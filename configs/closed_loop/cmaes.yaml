@@ -10,6 +10,7 @@ episode_time_s: 160.0
 anchor: 0.02           # score penalty: anchor * mean squared scaled deviation from the start
 val_every: 5           # generations between flights of the estimate on the validation set
 val_draws: 3           # the validation flights as they are, then val_draws - 1 times with faults drawn as in training
+val_repeats: 1         # the validation scenarios flown this many times as they are (own noise draws each)
 val_worlds_per_kind: 4 # held-out worlds of every training kind (and clutter) added to the validation set
 safety_percentile: 0   # > 0: keep only estimates no closer to obstacles than the start at this percentile of flights
 refit_epochs: 5        # used by method=filtered only
