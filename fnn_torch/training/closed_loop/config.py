@@ -39,6 +39,7 @@ class ClosedLoopConfig:
     sigma0: float = 0.5  # initial step, in units of the scales below
     worlds_per_kind: int = 2  # fresh typical worlds of each kind per generation
     clutter_per_generation: int = 4  # fresh seeded clutter fields (the suite's kind of world, other seeds)
+    passages_per_generation: int = 0  # fresh narrowing corridors and walls with a gap, at random exits and widths
     episode_time_s: float = 160.0
     anchor: float = 0.02  # pull towards the start: anchor * mean squared scaled deviation, off the score
     val_every: int = 5  # generations between validation flights of the current estimate
@@ -66,7 +67,7 @@ class ClosedLoopConfig:
             v = getattr(self, name)
             if int(v) != v or v < 1:
                 raise ValueError(f"ClosedLoopConfig.{name} must be an integer >= 1, got {v!r}")
-        for name in ("clutter_per_generation", "val_worlds_per_kind"):
+        for name in ("clutter_per_generation", "passages_per_generation", "val_worlds_per_kind"):
             v = getattr(self, name)
             if int(v) != v or v < 0:
                 raise ValueError(f"ClosedLoopConfig.{name} must be an integer >= 0, got {v!r}")

@@ -11,7 +11,7 @@ from fnn_torch.data.typical import TypicalConfig, typical_scenarios
 from fnn_torch.models.auv import AUVController
 from fnn_torch.runtime import HeldController, SonarHold
 from fnn_torch.sim.episode import EpisodeBatch, fault_levels, run_episodes
-from fnn_torch.sim.scenarios import Disturbance, Scenario, clutter
+from fnn_torch.sim.scenarios import Disturbance, Scenario, clutter, corridor, wall_gap
 from fnn_torch.sim.sonar import SonarConfig, apply_faults
 from fnn_torch.sim.vehicle import VehicleParams
 from fnn_torch.training.closed_loop.config import ClosedLoopConfig, FlightFaults
@@ -22,9 +22,10 @@ from fnn_torch.training.closed_loop.vector import ParameterVector
 def training_flights(cfg: ClosedLoopConfig, generation: int) -> tuple[list[Scenario], np.ndarray]:
     """Fresh worlds for one generation, each with its own fault draw; and which flights lag a period.
 
-    ``worlds_per_kind`` typical worlds of every kind (``data.typical``) and ``clutter_per_generation`` clutter
-    fields (``scenarios.clutter`` with 6-14 obstacles), all seeded by (cfg.seed, generation) in a stream of
-    their own: the clutter seeds start at 10^6, far from the suite's (0-7) and the validation set's (100-105).
+    ``worlds_per_kind`` typical worlds of every kind (``data.typical``), ``clutter_per_generation`` clutter
+    fields (``scenarios.clutter`` with 6-14 obstacles) and ``passages_per_generation`` passages
+    (``random_passage``), all seeded by (cfg.seed, generation) in streams of their own: the clutter seeds
+    start at 10^6, far from the suite's (0-7) and the validation set's (100-105).
     """
     seed = 1_000_003 * (cfg.seed + 1) + 7919 * generation
     worlds = typical_scenarios(TypicalConfig(seed=seed, worlds_per_kind=cfg.worlds_per_kind, vehicles_per_world=1,
@@ -34,7 +35,21 @@ def training_flights(cfg: ClosedLoopConfig, generation: int) -> tuple[list[Scena
         field_seed = 1_000_000 * (cfg.seed + 1) + 100 * generation + k
         worlds.append(dataclasses.replace(clutter(field_seed, int(rng.integers(6, 15))),
                                           max_time_s=cfg.episode_time_s + 40.0))
+    passages = np.random.default_rng((cfg.seed, generation, 29))  # its own stream: the other worlds stay as they were
+    worlds += [dataclasses.replace(random_passage(passages, k), max_time_s=cfg.episode_time_s + 40.0)
+               for k in range(cfg.passages_per_generation)]
     return with_drawn_faults(worlds, cfg.faults, rng)
+
+
+def random_passage(rng, k: int) -> Scenario:
+    """A narrowing corridor (even ``k``) or a wall with a gap (odd ``k``), its exit 0-35 m either side of the
+    track and 24-40 m wide: the suite's and the validation set's kinds of passage at parameters of its own."""
+    centre, width = float(rng.choice([-1.0, 1.0]) * rng.uniform(0.0, 35.0)), float(rng.uniform(24.0, 40.0))
+    if k % 2 == 0:
+        world = corridor(n_steps=int(rng.integers(3, 9)), exit_centre_m=centre, exit_width_m=width)
+    else:
+        world = wall_gap(gap_centre_m=centre, gap_width_m=width)
+    return dataclasses.replace(world, name=f"passage {k}: {world.name} {centre:+.0f} m, {width:.0f} m wide")
 
 
 def with_drawn_faults(scenarios, faults: FlightFaults, rng) -> tuple[list[Scenario], np.ndarray]:
