@@ -3,6 +3,7 @@ resume after an interruption, and the monotone speed law after training."""
 
 import dataclasses
 import pickle
+import re
 from pathlib import Path
 
 import numpy as np
@@ -124,6 +125,27 @@ def test_training_worlds_are_fresh_per_generation_and_seeded():
     kinds = {s.name.split("_")[0] for s in a}
     assert len(kinds) == 9 and "clutter" in kinds  # every kind of typical world, and clutter fields
     assert all(int(s.name.split("_")[1]) >= 1_000_000 for s in a if s.name.startswith("clutter"))  # not the suite's
+
+
+def test_passages_are_seeded_in_their_own_stream_and_never_the_suites():
+    """Corridors and walls with a gap join the training worlds without changing the others, reproducibly,
+    with exits inside the stated ranges and never the geometry of the suite's or the validation set's."""
+    from fnn_torch.sim.scenarios import suite, validation_set
+
+    cfg = dataclasses.replace(TINY, passages_per_generation=4)
+    with_passages, _ = training_flights(cfg, 0)
+    without, _ = training_flights(TINY, 0)
+    assert with_passages[: len(without)] == without
+    passages = with_passages[len(without):]
+    assert [s.name.split(":")[0] for s in passages] == [f"passage {k}" for k in range(4)]
+    assert [s.env for s in passages] == [s.env for s in training_flights(cfg, 0)[0][len(without):]]
+    assert [s.env for s in passages] != [s.env for s in training_flights(cfg, 1)[0][len(without):]]
+    assert ["corridor" in s.name for s in passages] == [True, False, True, False]
+    for s in passages:
+        centre, width = map(float, re.search(r"([+-]\d+) m, (\d+) m wide$", s.name).groups())
+        assert abs(centre) <= 35.5 and 23.5 <= width <= 40.5
+    known = {s.env for s in suite() + validation_set()}
+    assert not known & {s.env for s in passages}
 
 
 def test_common_random_numbers_give_equal_members_equal_scores():
