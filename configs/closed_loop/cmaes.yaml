@@ -5,7 +5,8 @@ generations: 30
 popsize: 16
 sigma0: 0.5            # initial step in units of the scales below
 worlds_per_kind: 2     # fresh worlds of each of the 8 typical kinds per generation (one flight each)
-clutter_per_generation: 4  # fresh clutter fields per generation (seeds far from the suite's and validation's)
+clutter_per_generation: 2  # fresh clutter fields per generation (seeds far from the suite's and validation's)
+passages_per_generation: 2 # fresh narrowing corridors and walls with a gap, exits and widths of their own
 episode_time_s: 160.0
 anchor: 0.02           # score penalty: anchor * mean squared scaled deviation from the start
 val_every: 5           # generations between flights of the estimate on the validation set

@@ -38,8 +38,8 @@ class ClosedLoopConfig:
     popsize: int = 16  # candidates flown per generation
     sigma0: float = 0.5  # initial step, in units of the scales below
     worlds_per_kind: int = 2  # fresh typical worlds of each kind per generation
-    clutter_per_generation: int = 4  # fresh seeded clutter fields (the suite's kind of world, other seeds)
-    passages_per_generation: int = 0  # fresh narrowing corridors and walls with a gap, at random exits and widths
+    clutter_per_generation: int = 2  # fresh seeded clutter fields (the suite's kind of world, other seeds)
+    passages_per_generation: int = 2  # fresh narrowing corridors and walls with a gap, at random exits and widths
     episode_time_s: float = 160.0
     anchor: float = 0.02  # pull towards the start: anchor * mean squared scaled deviation, off the score
     val_every: int = 5  # generations between validation flights of the current estimate
