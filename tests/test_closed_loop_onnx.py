@@ -29,6 +29,7 @@ def trained(tmp_path_factory):
                    optim=FitConfig(epochs=3, batch_size=1024, lr_w=0.01, lr_c=0.002, lr_sigma=0.002),
                    select_closed_loop=False, plots=False, data_root=str(out / "data"),
                    closed_loop=ClosedLoopConfig(generations=2, popsize=4, worlds_per_kind=1, clutter_per_generation=1,
+                                                passages_per_generation=0,
                                      val_every=2, val_draws=1, val_worlds_per_kind=1))
     run(job, out, log=lambda *_: None)
     return OnnxController.load(out / "controller.onnx")

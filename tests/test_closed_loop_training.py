@@ -33,8 +33,8 @@ from fnn_torch.training.closed_loop import (
 
 RULES = yaml.safe_load((Path(__file__).parents[1] / "configs/rule_base/expert.yaml").read_text())
 V, S = VehicleParams(), SonarConfig()
-TINY = ClosedLoopConfig(generations=3, popsize=6, worlds_per_kind=1, clutter_per_generation=1, val_every=1,
-                        episode_time_s=140.0)
+TINY = ClosedLoopConfig(generations=3, popsize=6, worlds_per_kind=1, clutter_per_generation=1,
+                        passages_per_generation=0, val_every=1, episode_time_s=140.0)
 
 
 def expert() -> AUVController:
@@ -178,8 +178,9 @@ def test_a_tiny_run_improves_its_training_objective_from_the_expert(tmp_path):
     so this test pins the search's mechanism on the gentler objective; the default's gain is measured on
     validation (``closed_loop.csv``, README).
     """
-    cfg = ClosedLoopConfig(generations=2, popsize=8, worlds_per_kind=1, clutter_per_generation=1, val_every=2,
-                           episode_time_s=140.0, objective=Objective(clearance=1.0, margin_m=5.0))
+    cfg = ClosedLoopConfig(generations=2, popsize=8, worlds_per_kind=1, clutter_per_generation=1,
+                           passages_per_generation=0, val_every=2, episode_time_s=140.0,
+                           objective=Objective(clearance=1.0, margin_m=5.0))
     model = expert()
     pv = ParameterVector(model, cfg)
     from fnn_torch.sim.scenarios import validation_set

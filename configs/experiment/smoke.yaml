@@ -14,6 +14,7 @@ closed_loop:  # two small generations, judged on the validation set and one held
   popsize: 4
   worlds_per_kind: 1
   clutter_per_generation: 1
+  passages_per_generation: 1
   val_every: 2
   val_draws: 1
   val_worlds_per_kind: 1
