@@ -77,12 +77,20 @@ def test_every_python_block_runs_as_written(index, smoke_run, tmp_path, monkeypa
 
 
 def test_the_embedding_snippet_flies_the_fail_safe(smoke_run, tmp_path, monkeypatch, capsys):
-    """The snippet's NaN on S5 is read as an obstacle at 0 m: the command climbs away from it and slows."""
+    """The snippet's NaN on S5 is read as an obstacle at 0 m: the same command as S5 = 0 m, and never
+    faster than with S5 open."""
+    import numpy as np
+
     code = next(b for b in blocks("python") if "HeldController" in b).replace(RUN, str(smoke_run))
     monkeypatch.chdir(tmp_path)
     scope: dict = {}
     exec(compile(code, "README.md embedding", "exec"), scope)
-    assert scope["p_deg"] > 0 and 0 <= scope["v_mps"] < scope["meta"].max_speed_mps
+    onnx, sonar, angles, speed = scope["onnx"], scope["sonar"], np.array([12.0, -3.0]), np.array([3.2])
+    as_nan = onnx.step(sonar, angles, speed)
+    at_zero = onnx.step(np.where(np.isnan(sonar), 0.0, sonar), angles, speed)
+    open_below = onnx.step(np.where(np.isnan(sonar), 50.0, sonar), angles, speed)
+    assert np.array_equal(as_nan, at_zero) and as_nan[2] <= open_below[2]
+    assert np.allclose([scope["h_deg"], scope["p_deg"], scope["v_mps"]], as_nan)  # the hold's first call
     assert scope["commands"].shape == (64, 3)
     assert abs(scope["pitch"]) <= scope["max_pitch"]
     assert capsys.readouterr().out.startswith("H ")
