@@ -199,3 +199,59 @@ def test_deterministic_given_seed(data):
     h3, _ = run(FitConfig(method="adam", epochs=8, batch_size=50, seed=4))
     assert h3 != h1
     assert not math.isnan(h1[-1]["val_loss"])
+
+
+def test_one_gd_step_is_minus_eta_times_the_gradient_for_each_group():
+    """Eq. 10-12 as implemented: one full-batch ``gd`` epoch moves w by -eta_w dE/dw, c by -eta_c dE/dc and
+    the raw width behind the softplus by -eta_sigma dE/d(sigma_raw), each group with its own rate (against
+    autograd at the start). The width itself therefore moves, to first order, by
+    -eta_sigma sigmoid(sigma_raw)^2 dE/dsigma: eq. 12 with the rate scaled by the reparametrisation."""
+    torch.manual_seed(0)
+    x = torch.rand(200, 2, dtype=torch.float64) * 2 - 1  # float64: the steps are exact to 1e-12, not 1e-7
+    y = torch.sin(2 * x[:, 0]) + x[:, 1] ** 2
+    net = FuzzyNeuralNetwork(n_mfs=(3, 3), ranges=((-1, 1), (-1, 1))).double()
+    with torch.no_grad():  # consequents away from 0, so that c and sigma have a gradient
+        net.consequent.w.normal_()
+    start = {k: v.detach().clone() for k, v in net.named_parameters()}
+    sigma0 = net.membership.sigma.detach().clone()
+    loss = loss_fn(net(x), y[:, None])
+    grads = dict(zip((k for k, _ in net.named_parameters()),
+                     torch.autograd.grad(loss, list(net.parameters())), strict=True))
+    rates = {"consequent.w": 1e-3, "membership.c": 2e-3, "membership.sigma_raw": 3e-3}
+    fit(net, x, y, x, y, config=FitConfig(method="gd", epochs=1, batch_size=None, lr_w=rates["consequent.w"],
+                                          lr_c=rates["membership.c"], lr_sigma=rates["membership.sigma_raw"]))
+    for name, rate in rates.items():
+        moved = dict(net.named_parameters())[name].detach() - start[name]
+        assert torch.allclose(moved, -rate * grads[name], rtol=1e-6, atol=1e-12), name
+        assert moved.abs().max() > 0
+    with torch.no_grad():  # the width: first order in the step, through the softplus
+        dsigma = net.membership.sigma - sigma0
+        chain = torch.sigmoid(start["membership.sigma_raw"])
+        expected = -rates["membership.sigma_raw"] * chain * grads["membership.sigma_raw"]
+    assert torch.allclose(dsigma, expected, rtol=1e-2, atol=1e-8)
+
+
+@pytest.mark.parametrize("ridge", [0.0, 0.05], ids=["least-squares", "ridge"])
+@pytest.mark.parametrize("order", [0, 1])
+def test_the_hybrid_step_solves_the_least_squares_problem(ridge, order):
+    """``solve_consequents`` sets w to argmin mean (A w - y)^2 + ridge |w|^2, against numpy: lstsq for
+    ridge 0, and lstsq on the problem stacked with sqrt(ridge) I for ridge > 0 (the same minimiser)."""
+    from fnn_torch.training.fit import solve_consequents
+
+    torch.manual_seed(1)
+    x = torch.rand(300, 2) * 2 - 1
+    y = (torch.cos(3 * x[:, 0]) * x[:, 1])[:, None]
+    net = FuzzyNeuralNetwork(n_mfs=(4, 3), ranges=((-1, 1), (-1, 1)), order=order)
+    with torch.no_grad():
+        solve_consequents(net, x, y, ridge)
+        a = net.design_matrix(x).double().numpy()
+    n, p = a.shape
+    stacked = np.vstack([a / math.sqrt(n), math.sqrt(ridge) * np.eye(p)])
+    target = np.vstack([y.double().numpy() / math.sqrt(n), np.zeros((p, 1))])
+    want = np.linalg.lstsq(stacked, target, rcond=None)[0]
+    got = net.w.detach().double().numpy().reshape(p, 1)
+    fitted = 0.5 * np.mean((a @ got - y.numpy()) ** 2)
+    best = 0.5 * np.mean((a @ want - y.numpy()) ** 2)
+    assert fitted <= best * (1 + 1e-5) + 1e-9  # as good a fit (minimum-norm aside, when A is rank-deficient)
+    if ridge > 0:  # a unique minimiser
+        assert np.allclose(got, want, rtol=1e-4, atol=1e-5)
