@@ -167,3 +167,23 @@ def test_a_closer_obstacle_on_any_sonar_never_raises_the_trained_speed(trained_s
         v = trained_speed(torch.tensor([sonar, near]), torch.zeros(2, 2), torch.tensor([[speed]] * 2))[:, 2]
     assert v[1] <= v[0] + 1e-4
     assert math.isfinite(float(v[0]))
+
+
+@pytest.fixture(scope="module")
+def expert_speed():
+    return AUVController(parse_rule_bases(yaml.safe_load(EXPERT.read_text()), ("heading", "pitch", "speed"))).eval()
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.floats(0.0, 50.0), min_size=5, max_size=5), st.integers(0, 4), st.floats(0.0, 1.0),
+       st.floats(0.0, 4.0), st.floats(-180.0, 180.0), st.floats(-90.0, 90.0))
+def test_a_closer_obstacle_on_any_sonar_never_raises_the_expert_speed(expert_speed, sonar, beam, closer, speed,
+                                                                      t_h, t_v):
+    """The expert rules, by finite differences on every sonar and any state, independently of
+    ``monotone_violation()``."""
+    near = list(sonar)
+    near[beam] = sonar[beam] * closer
+    with torch.no_grad():
+        v = expert_speed(torch.tensor([sonar, near]), torch.tensor([[t_h, t_v]] * 2),
+                         torch.tensor([[speed]] * 2))[:, 2]
+    assert v[1] <= v[0] + 1e-4
