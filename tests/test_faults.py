@@ -1,6 +1,9 @@
 """Fault sweeps: each fault level is really applied, and the table / figure are written."""
 
 import json
+import math
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -31,24 +34,32 @@ def test_scaling_bench_rule_grids_span_81_to_3125_rules():
     assert min(counts) == 81 and max(counts) == 3125
 
 
-def test_the_robustness_target_no_collision_under_the_combined_fault():
-    """Issue 5's target: noise 1 m + 10 % dropout + 0.3 m/s current on the suite's non-trap scenarios, each
-    flown three times with its own draws, as ``python -m fnn_torch.evaluate --faults`` flies them: the expert
-    network behind the default SonarHold never collides; the same network on raw readings does (so the fault
-    is real and the hold is what answers it). Over 400 draws the held expert still collides in 2 (README)."""
-    from pathlib import Path
+def test_the_robustness_target_under_the_combined_fault_over_1000_draws():
+    """The held expert's collision rate under the combined fault (1 m noise, 10 % dropouts, 0.3 m/s) is low,
+    as a rate over independent draws, not one lucky seed.
 
+    N = 1000 flights (the 20 calm non-trap suite scenarios, 50 draws each), at most k = 11 collisions.
+    For a true rate p the count is Binomial(N, p): p = 0.5 % (the rate seen over 400 earlier draws) passes
+    with probability P(X <= 11 | N, 0.005) = 0.995, and p = 3 % fails with P(X > 11 | N, 0.03) > 0.9999
+    (mean 30). The same network on raw readings, whose rate is about 5 %, must fail the bound.
+    """
     import yaml
 
+    from fnn_torch.faults import COMBINED, disturbance
     from fnn_torch.models.auv import NETWORKS, AUVController, TorchController
     from fnn_torch.rules import parse_rule_bases
     from fnn_torch.runtime import HeldController, SonarHold
+    from fnn_torch.sim.episode import run_episodes
 
+    n, k = 1000, 11
+    cdf = lambda p: sum(math.comb(n, i) * p**i * (1 - p) ** (n - i) for i in range(k + 1))  # noqa: E731
+    assert cdf(0.005) >= 0.99 and 1 - cdf(0.03) >= 0.9999  # the bound's calculation
     rules = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs/rule_base/expert.yaml").read_text())
     expert = TorchController(AUVController(parse_rule_bases(rules, tuple(NETWORKS))))
-    rows = fault_sweep({"held": HeldController(expert, SonarHold(50.0, 1.0, 2)), "raw": expert},
-                       levels={"latency_steps": ()}, repeats=3, seed=0)
-    combined = {r["controller"]: r for r in rows if r["fault"] == "combined"}
-    assert combined["held"]["episodes"] == 3 * len([s for s in suite(disturbed=False) if not s.trap])
-    assert combined["held"]["collision"] == 0.0 and combined["held"]["success"] == 1.0
-    assert combined["raw"]["collision"] > 0.0
+    base = [s for s in suite(disturbed=False) if not s.trap]
+    flights = [replace(s, disturbance=disturbance(s, **COMBINED)) for s in base for _ in range(n // len(base))]
+    held = run_episodes(flights, HeldController(expert, SonarHold(50.0, 1.0, 2)), seed=1, path_ratio=False)
+    raw = run_episodes(flights, expert, seed=1, path_ratio=False)
+    assert len(flights) == n
+    assert held.metrics["collided"].sum() <= k
+    assert raw.metrics["collided"].sum() > k
