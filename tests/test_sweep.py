@@ -64,6 +64,14 @@ def test_single_run_end_to_end(single_run, data_root):
     assert overrides == ["experiment=smoke", f"data.root={data_root}"]  # hydra.* overrides go to hydra.yaml
     assert (out / "metrics.csv").is_file() and (out / "model.pt").is_file()
     assert len(list(data_root.glob("typical-*/samples.npz"))) == 1
+    # the config trains, so what ships is not the expert rules: the selection says so, and the files differ
+    assert "expert" not in result["selection"]["networks"].values()
+    import onnx
+    from onnx import numpy_helper
+
+    weights = {name: {i.name: numpy_helper.to_array(i) for i in onnx.load(out / f"{name}.onnx").graph.initializer}
+               for name in ("controller", "expert")}
+    assert any(not (weights["controller"][k] == v).all() for k, v in weights["expert"].items())
 
 
 def check_sweep(sweep: Path, proc: subprocess.CompletedProcess) -> None:
