@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 import torch
 from hypothesis import HealthCheck, given, settings
@@ -220,3 +221,40 @@ def test_torch_export_with_dynamic_batch_and_no_gather():
     targets = {str(n.target) for n in ep.graph.nodes if n.op == "call_function"}
     assert not any("gather" in t or "index" in t for t in targets), targets
     assert any("mm" in t or "matmul" in t for t in targets)
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.lists(st.integers(1, 4), min_size=1, max_size=3), st.sampled_from([0, 1]), st.integers(1, 2),
+       st.booleans(), st.integers(0, 2**31 - 1))
+def test_any_network_exports_to_onnx_with_parity(n_mfs, order, n_out, explicit_rules, seed):
+    """Random structures (MF counts, zero- or first-order, one or two outputs, a full grid or an explicit
+    rule list with don't-cares, random parameters) exported by torch.onnx and run by onnxruntime give the
+    torch outputs, inside and far outside the ranges."""
+    import io
+    import warnings
+
+    import onnxruntime as ort
+
+    rng = np.random.default_rng(seed)
+    rules = None
+    if explicit_rules:
+        grid = np.array(np.meshgrid(*[np.arange(-1, m) for m in n_mfs], indexing="ij")).reshape(len(n_mfs), -1).T
+        keep = rng.permutation(len(grid))[: max(1, len(grid) // 2)]
+        rules = tuple(tuple(int(v) for v in grid[k]) for k in sorted(keep))
+    net = FuzzyNeuralNetwork(n_mfs=tuple(n_mfs), ranges=tuple((-1.0, 2.0) for _ in n_mfs), order=order,
+                             n_out=n_out, rules=rules).eval()
+    with torch.no_grad():
+        for p in net.parameters():
+            p.add_(torch.as_tensor(rng.normal(0, 0.3, p.shape), dtype=p.dtype))
+    buf = io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(net, (torch.zeros(2, len(n_mfs)),), buf, input_names=["x"], output_names=["y"],
+                          opset_version=17, dynamic_axes={"x": {0: "N"}, "y": {0: "N"}}, dynamo=False)
+    sess = ort.InferenceSession(buf.getvalue(), providers=["CPUExecutionProvider"])
+    x = rng.uniform(-5.0, 6.0, (64, len(n_mfs))).astype(np.float32)
+    with torch.no_grad():
+        want = net(torch.from_numpy(x)).numpy()
+    got = sess.run(None, {"x": x})[0]
+    assert got.shape == want.shape == (64, n_out)
+    assert np.allclose(got, want, rtol=1e-4, atol=1e-4)
