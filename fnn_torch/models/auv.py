@@ -26,8 +26,7 @@ from torch import nn
 from fnn_torch import contract
 from fnn_torch.models.fnn import FNNConfig, FuzzyNeuralNetwork
 from fnn_torch.rules import RuleBase, RuleError
-from fnn_torch.sim.sonar import SonarConfig
-from fnn_torch.sim.vehicle import VehicleParams
+from fnn_torch.spec import SonarConfig, VehicleParams
 
 NETWORKS = {  # network -> (inputs, output column of the command)
     "heading": (("S1", "S2", "S3", "T_H"), 0),

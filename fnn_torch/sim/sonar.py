@@ -16,49 +16,12 @@ Readings are ranges in metres in [0, D]; no echo reads D (the sonar range).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
 
-SONAR_NAMES = ("S1", "S2", "S3", "S4", "S5")
-
-
-@dataclass(frozen=True)
-class SonarConfig:
-    """Beam layout and fault model of the five sonars and the altimeter (configs/sonar/*.yaml)."""
-
-    range_m: float = 50.0  # D: maximum detection distance; no echo reads D
-    side_angle_deg: float = 30.0  # theta between the forward beam and each of the four others
-    cone_half_angle_deg: float = 0.0  # > 0 samples each beam as a cone and reports the nearest echo
-    cone_rays: int = 1  # rays per beam: the axis plus (cone_rays - 1) on the cone's rim
-    noise_std_m: float = 0.0  # Gaussian range noise
-    dropout_prob: float = 0.0  # chance that a reading is lost (reads D)
-    spurious_prob: float = 0.0  # chance of a spurious short echo
-    spurious_max_m: float = 20.0  # spurious echoes are uniform in [0, spurious_max_m]
-    altimeter_range_m: float = 100.0
-
-    def __post_init__(self) -> None:
-        for name in ("range_m", "altimeter_range_m", "spurious_max_m"):
-            if not np.isfinite(getattr(self, name)) or getattr(self, name) <= 0:
-                raise ValueError(f"SonarConfig.{name} must be a finite number > 0, got {getattr(self, name)!r}")
-        if not 0 < self.side_angle_deg < 90:
-            raise ValueError(f"SonarConfig.side_angle_deg must be in (0, 90), got {self.side_angle_deg!r}")
-        if not 0 <= self.cone_half_angle_deg < 90:
-            raise ValueError(
-                f"SonarConfig.cone_half_angle_deg must be in [0, 90), got {self.cone_half_angle_deg!r}"
-            )
-        if int(self.cone_rays) != self.cone_rays or self.cone_rays < 1:
-            raise ValueError(f"SonarConfig.cone_rays must be an integer >= 1, got {self.cone_rays!r}")
-        if self.noise_std_m < 0:
-            raise ValueError(f"SonarConfig.noise_std_m must be >= 0, got {self.noise_std_m!r}")
-        for name in ("dropout_prob", "spurious_prob"):
-            if not 0 <= getattr(self, name) <= 1:
-                raise ValueError(f"SonarConfig.{name} must be a probability in [0, 1], got {getattr(self, name)!r}")
-
-    @property
-    def noisy(self) -> bool:
-        return self.noise_std_m > 0 or self.dropout_prob > 0 or self.spurious_prob > 0
+from fnn_torch.spec import SONAR_NAMES as SONAR_NAMES  # re-exported: the layout lives in spec
+from fnn_torch.spec import SonarConfig
 
 
 def body_axes(heading, pitch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -18,55 +18,12 @@ Command (N,3): H = heading change over the period (deg), P = pitch change (deg),
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from fnn_torch import contract
-
-PLANES = ("horizontal", "vertical", "free")
-
-
-@dataclass(frozen=True)
-class VehicleParams:
-    """Limits of the vehicle (configs/vehicle/default.yaml)."""
-
-    max_speed_mps: float = 4.0  # paper: speed range [0, 4] m/s
-    min_speed_mps: float = 0.0
-    max_accel_mps2: float = 0.5  # |dV/dt|
-    max_heading_rate_dps: float = 10.0  # |H| per second
-    max_pitch_rate_dps: float = 10.0  # |P| per second
-    max_pitch_deg: float = 30.0  # |pitch|
-    length_m: float = 3.0  # l in eq. (7)
-    radius_m: float = 1.0  # collision when the true clearance of the vehicle centre drops below this
-    dt_s: float = 1.0  # control period
-
-    def __post_init__(self) -> None:
-        for name in ("max_speed_mps", "max_accel_mps2", "max_heading_rate_dps", "max_pitch_rate_dps",
-                     "max_pitch_deg", "length_m", "radius_m", "dt_s"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0:
-                raise ValueError(f"VehicleParams.{name} must be a finite number > 0, got {value!r}")
-        if not 0 <= self.min_speed_mps <= self.max_speed_mps:
-            raise ValueError(
-                f"VehicleParams: need 0 <= min_speed_mps <= max_speed_mps, got {self.min_speed_mps}, "
-                f"{self.max_speed_mps}"
-            )
-        if self.max_pitch_deg >= 90:
-            raise ValueError(f"VehicleParams.max_pitch_deg must be < 90, got {self.max_pitch_deg}")
-
-    @property
-    def max_heading_change_deg(self) -> float:
-        """Largest |H| the vehicle can fly in one control period."""
-        return self.max_heading_rate_dps * self.dt_s
-
-    @property
-    def max_pitch_change_deg(self) -> float:
-        """Largest |P| the vehicle can fly in one control period."""
-        return self.max_pitch_rate_dps * self.dt_s
-
-    def replace(self, **changes) -> VehicleParams:
-        return replace(self, **changes)
+from fnn_torch.spec import PLANES, VehicleParams
 
 
 def turning_radius(speed, params: VehicleParams) -> np.ndarray:

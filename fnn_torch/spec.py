@@ -1,0 +1,95 @@
+"""The vehicle's specification: its sonar layout and fault model, and its limits. Numpy only.
+
+Both the simulator (``fnn_torch.sim``) and the networks (``fnn_torch.models``) are built from these, so they
+live below both; ``fnn_torch.sim.sonar`` and ``fnn_torch.sim.vehicle`` re-export them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+SONAR_NAMES = ("S1", "S2", "S3", "S4", "S5")
+
+
+@dataclass(frozen=True)
+class SonarConfig:
+    """Beam layout and fault model of the five sonars and the altimeter (configs/sonar/*.yaml)."""
+
+    range_m: float = 50.0  # D: maximum detection distance; no echo reads D
+    side_angle_deg: float = 30.0  # theta between the forward beam and each of the four others
+    cone_half_angle_deg: float = 0.0  # > 0 samples each beam as a cone and reports the nearest echo
+    cone_rays: int = 1  # rays per beam: the axis plus (cone_rays - 1) on the cone's rim
+    noise_std_m: float = 0.0  # Gaussian range noise
+    dropout_prob: float = 0.0  # chance that a reading is lost (reads D)
+    spurious_prob: float = 0.0  # chance of a spurious short echo
+    spurious_max_m: float = 20.0  # spurious echoes are uniform in [0, spurious_max_m]
+    altimeter_range_m: float = 100.0
+
+    def __post_init__(self) -> None:
+        for name in ("range_m", "altimeter_range_m", "spurious_max_m"):
+            if not np.isfinite(getattr(self, name)) or getattr(self, name) <= 0:
+                raise ValueError(f"SonarConfig.{name} must be a finite number > 0, got {getattr(self, name)!r}")
+        if not 0 < self.side_angle_deg < 90:
+            raise ValueError(f"SonarConfig.side_angle_deg must be in (0, 90), got {self.side_angle_deg!r}")
+        if not 0 <= self.cone_half_angle_deg < 90:
+            raise ValueError(
+                f"SonarConfig.cone_half_angle_deg must be in [0, 90), got {self.cone_half_angle_deg!r}"
+            )
+        if int(self.cone_rays) != self.cone_rays or self.cone_rays < 1:
+            raise ValueError(f"SonarConfig.cone_rays must be an integer >= 1, got {self.cone_rays!r}")
+        if self.noise_std_m < 0:
+            raise ValueError(f"SonarConfig.noise_std_m must be >= 0, got {self.noise_std_m!r}")
+        for name in ("dropout_prob", "spurious_prob"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"SonarConfig.{name} must be a probability in [0, 1], got {getattr(self, name)!r}")
+
+    @property
+    def noisy(self) -> bool:
+        return self.noise_std_m > 0 or self.dropout_prob > 0 or self.spurious_prob > 0
+
+
+PLANES = ("horizontal", "vertical", "free")
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Limits of the vehicle (configs/vehicle/default.yaml)."""
+
+    max_speed_mps: float = 4.0  # paper: speed range [0, 4] m/s
+    min_speed_mps: float = 0.0
+    max_accel_mps2: float = 0.5  # |dV/dt|
+    max_heading_rate_dps: float = 10.0  # |H| per second
+    max_pitch_rate_dps: float = 10.0  # |P| per second
+    max_pitch_deg: float = 30.0  # |pitch|
+    length_m: float = 3.0  # l in eq. (7)
+    radius_m: float = 1.0  # collision when the true clearance of the vehicle centre drops below this
+    dt_s: float = 1.0  # control period
+
+    def __post_init__(self) -> None:
+        for name in ("max_speed_mps", "max_accel_mps2", "max_heading_rate_dps", "max_pitch_rate_dps",
+                     "max_pitch_deg", "length_m", "radius_m", "dt_s"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                raise ValueError(f"VehicleParams.{name} must be a finite number > 0, got {value!r}")
+        if not 0 <= self.min_speed_mps <= self.max_speed_mps:
+            raise ValueError(
+                f"VehicleParams: need 0 <= min_speed_mps <= max_speed_mps, got {self.min_speed_mps}, "
+                f"{self.max_speed_mps}"
+            )
+        if self.max_pitch_deg >= 90:
+            raise ValueError(f"VehicleParams.max_pitch_deg must be < 90, got {self.max_pitch_deg}")
+
+    @property
+    def max_heading_change_deg(self) -> float:
+        """Largest |H| the vehicle can fly in one control period."""
+        return self.max_heading_rate_dps * self.dt_s
+
+    @property
+    def max_pitch_change_deg(self) -> float:
+        """Largest |P| the vehicle can fly in one control period."""
+        return self.max_pitch_rate_dps * self.dt_s
+
+    def replace(self, **changes) -> VehicleParams:
+        return replace(self, **changes)
