@@ -255,3 +255,47 @@ def test_the_hybrid_step_solves_the_least_squares_problem(ridge, order):
     assert fitted <= best * (1 + 1e-5) + 1e-9  # as good a fit (minimum-norm aside, when A is rank-deficient)
     if ridge > 0:  # a unique minimiser
         assert np.allclose(got, want, rtol=1e-4, atol=1e-5)
+
+
+def _gd_problem():
+    torch.manual_seed(2)
+    x = torch.rand(150, 2, dtype=torch.float64) * 2 - 1
+    y = torch.sin(2 * x[:, 0]) * x[:, 1]
+    model = FuzzyNeuralNetwork(n_mfs=(3, 3), ranges=((-1, 1), (-1, 1))).double()
+    with torch.no_grad():
+        model.consequent.w.normal_()
+    return model, x, y
+
+
+def test_weight_decay_acts_on_w_only():
+    """One gd epoch with weight_decay lambda: w moves by -eta_w (dE/dw + lambda w); c and the widths move as
+    without it (the decay is on w only)."""
+    plain, x, y = _gd_problem()
+    decayed, _, _ = _gd_problem()
+    w0, c0 = plain.consequent.w.detach().clone(), plain.membership.c.detach().clone()
+    (grad_w,) = torch.autograd.grad(loss_fn(plain(x), y[:, None]), [plain.consequent.w])
+    cfg = FitConfig(method="gd", epochs=1, batch_size=None, lr_w=1e-3, lr_c=1e-3, lr_sigma=1e-3)
+    fit(plain, x, y, x, y, config=cfg)
+    fit(decayed, x, y, x, y, config=FitConfig(**{**cfg.__dict__, "weight_decay": 0.5}))
+    assert torch.allclose(decayed.consequent.w - w0, -1e-3 * (grad_w + 0.5 * w0), rtol=1e-6, atol=1e-12)
+    assert torch.allclose(decayed.membership.c, plain.membership.c, rtol=0, atol=1e-12)
+    assert not torch.equal(decayed.membership.c, c0)
+
+
+def test_an_improvement_below_min_delta_does_not_count():
+    """One small gd step lowers the validation loss by less than min_delta: the untrained state is kept."""
+    model, x, y = _gd_problem()
+    start = {k: v.detach().clone() for k, v in model.state_dict().items()}
+    r = fit(model, x, y, x, y, config=FitConfig(method="gd", epochs=1, batch_size=None, lr_w=1e-4, lr_c=1e-4,
+                                                 lr_sigma=1e-4, min_delta=1.0))
+    assert r.best_epoch == 0 and r.best_val_loss == r.initial_val_loss
+    assert all(torch.equal(v, start[k]) for k, v in model.state_dict().items())
+    moved = fit(model, x, y, x, y, config=FitConfig(method="gd", epochs=1, batch_size=None, lr_w=1e-4,
+                                                     lr_c=1e-4, lr_sigma=1e-4))
+    assert moved.best_epoch == 1 and moved.best_val_loss < moved.initial_val_loss  # the same step counts at 0
+
+
+def test_a_split_that_leaves_no_training_or_no_validation_sample_is_refused():
+    x = torch.rand(3, 2)
+    with pytest.raises(ValueError, match=r"fit: 3 samples cannot be split with val_fraction=0.1; pass x_val"):
+        fit(net(), x, x[:, 0], config=FitConfig(val_fraction=0.1))
