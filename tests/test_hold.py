@@ -49,8 +49,13 @@ def test_copies_and_pickles_of_a_held_controller_work():
     import pickle
 
     held = HeldController(Recorder(), SonarHold(D, 1.0, 2))
-    assert copy.deepcopy(held).hold.hold_periods == 2
-    assert pickle.loads(pickle.dumps(held)).hold.range_m == D
+    held(np.array([[10.0, D, D, D, D]]), np.zeros((1, 2)), np.array([[2.0]]))  # an echo, then copy
+    for twin in (copy.deepcopy(held), pickle.loads(pickle.dumps(held))):
+        assert twin.hold.hold_periods == 2 and twin.hold.range_m == D
+        command = twin(np.array([[D, D, D, D, D]]), np.zeros((1, 2)), np.array([[2.0]]))  # the echo is lost
+        np.testing.assert_allclose(command, [[0.0, 0.0, 2.0]])
+        np.testing.assert_allclose(twin.controller.seen[-1], [[8.0, D, D, D, D]])  # the copy holds its state
+    assert len(held.controller.seen) == 1  # the original was not touched by its copies
 
 
 def test_with_confirm_a_single_glimpse_is_not_held():
