@@ -50,8 +50,9 @@ def command(model, sonar, target_angle=(0.0, 0.0), speed=2.0) -> np.ndarray:
 # --- preprocessing by hand -----------------------------------------------------------------------------------
 
 
-def test_s_c_at_top_speed_is_25_918_m():
-    assert pytest.approx(25.918, abs=1e-3) == S_C_TOP
+def test_s_c_at_top_speed_is_25_918_m(model):
+    """By hand: R = V / omega_max = 4 m/s / 0.17453 rad/s = 22.918 m, plus l = 3 m (eq. 7)."""
+    assert model.limit_distance(t32([[4.0]])).item() == pytest.approx(25.918, abs=1e-3)
 
 
 @pytest.mark.parametrize(("speed", "s_c"), [
