@@ -8,16 +8,15 @@ from __future__ import annotations
 
 import argparse
 
-from fnn_torch.evaluate import evaluate_controllers
+from fnn_torch.evaluate import add_scenario_argument, evaluate_controllers
 from fnn_torch.io import new_run_dir
 from fnn_torch.sim.episode import outcome_text
-from fnn_torch.sim.scenarios import SCENARIOS, make_scenarios
+from fnn_torch.sim.scenarios import make_scenarios
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
-    ap.add_argument("--scenario", default="paper_horizontal", choices=sorted(SCENARIOS), metavar="NAME",
-                    help=f"what to fly (default: paper_horizontal), one of: {', '.join(sorted(SCENARIOS))}")
+    add_scenario_argument(ap, "paper_horizontal")
     ap.add_argument("--out", default="runs/demo", help="parent folder; a new dated folder is made inside "
                     "(default: runs/demo/<date>/<time>/)")
     ap.add_argument("--seed", type=int, default=0)

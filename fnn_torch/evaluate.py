@@ -76,19 +76,26 @@ def paper_figures(runs: dict, out_dir: Path, controllers: dict) -> None:
         plot_control_surfaces(getattr(ctrl, "unwrapped", ctrl), out_dir / f"control_surfaces_{name}.png")
 
 
+def add_scenario_argument(ap, default: str) -> None:
+    """``--scenario NAME`` for a CLI: a name of ``scenarios.SCENARIOS``, all of them listed in ``--help``."""
+    from fnn_torch.sim.scenarios import SCENARIOS
+
+    ap.add_argument("--scenario", default=default, choices=sorted(SCENARIOS), metavar="NAME",
+                    help=f"what to fly (default: {default}), one of: {', '.join(sorted(SCENARIOS))}")
+
+
 def main(argv=None) -> None:
     """``python -m fnn_torch.evaluate <controller.onnx> [--expert expert.onnx] [--scenario suite] [--out DIR]``."""
     import argparse
 
     from fnn_torch.io import new_run_dir
     from fnn_torch.runtime import HeldController, OnnxController
-    from fnn_torch.sim.scenarios import SCENARIOS, make_scenarios
+    from fnn_torch.sim.scenarios import make_scenarios
 
     ap = argparse.ArgumentParser(description="Fly an ONNX controller through scenarios next to the baselines.")
     ap.add_argument("onnx", help="a controller.onnx (contract fnn_torch.controller/1)")
     ap.add_argument("--expert", help="another ONNX controller to fly alongside (e.g. the run's expert.onnx)")
-    ap.add_argument("--scenario", default="suite", choices=sorted(SCENARIOS), metavar="NAME",
-                    help=f"what to fly (default: suite), one of: {', '.join(sorted(SCENARIOS))}")
+    add_scenario_argument(ap, "suite")
     ap.add_argument("--out", default="runs/eval", help="parent folder; a new dated folder is made inside "
                     "(default: runs/eval/<date>/<time>/)")
     ap.add_argument("--seed", type=int, default=0)

@@ -6,6 +6,8 @@ Without tqdm installed (the vehicle-side install) every bar is a no-op.
 
 from __future__ import annotations
 
+import math
+
 
 class _NoBar:
     """What ``bar`` returns without tqdm: accepts the calls the project makes, draws nothing."""
@@ -28,13 +30,13 @@ class _NoBar:
         self.close()
 
 
-def bar(total: int | None = None, desc: str = "", unit: str = "it", initial: int = 0):
+def bar(total: int | None = None, desc: str = "", unit: str = "it"):
     """A tqdm bar on a terminal; disabled elsewhere. Use as a context manager, or ``close()`` it."""
     try:
         from tqdm import tqdm
     except ImportError:
         return _NoBar()
-    return tqdm(total=total, desc=desc, unit=unit, initial=initial, disable=None, leave=False, dynamic_ncols=True)
+    return tqdm(total=total, desc=desc, unit=unit, disable=None, leave=False, dynamic_ncols=True)
 
 
 class Stepped:
@@ -61,8 +63,6 @@ class Stepped:
         return command
 
 
-def max_periods(scenarios, dt_s: float, max_time_s: float | None = None) -> int:
+def max_periods(scenarios, dt_s: float) -> int:
     """Control periods of the longest flight in ``scenarios``: the length of a ``Stepped`` bar."""
-    import math
-
-    return math.ceil(max(max_time_s or s.max_time_s for s in scenarios) / dt_s)
+    return math.ceil(max(s.max_time_s for s in scenarios) / dt_s)

@@ -87,14 +87,19 @@ class EpisodeBatch:
             "mean_path_ratio": float(np.nanmean(m["path_ratio"])) if np.any(m["reached"]) else float("nan"),
         }
 
+    def outcome(self, i: int) -> str:
+        """Episode ``i``'s end: "goal", "collision" or "timeout", with ", stalled" after a stall."""
+        m = self.metrics
+        end = "goal" if m["reached"][i] else "collision" if m["collided"][i] else "timeout"
+        return end + (", stalled" if m["stalled"][i] else "")
+
     def table(self) -> str:
         """A markdown table, one row per episode."""
         m = self.metrics
         rows = ["| scenario | outcome | min clearance m | path ratio | time s | heading chg deg | "
                 "pitch chg deg | avoid from m |", "|---|---|---:|---:|---:|---:|---:|---:|"]
         for i, s in enumerate(self.scenarios):
-            outcome = "goal" if m["reached"][i] else "collision" if m["collided"][i] else "timeout"
-            outcome += ", stalled" if m["stalled"][i] else ""
+            outcome = self.outcome(i)
             rows.append(
                 f"| {s.name} | {outcome} | {m['min_clearance_m'][i]:.1f} | {m['path_ratio'][i]:.2f} | "
                 f"{m['time_s'][i]:.0f} | {m['heading_change_deg'][i]:.0f} | {m['pitch_change_deg'][i]:.0f} | "

@@ -33,9 +33,3 @@ def drawing_order(names) -> list:
     names = list(names)
     return [n for n in names if n not in SHIPPED] + [n for n in names if n in SHIPPED]
 
-
-def outcome(batch, i: int) -> str:
-    """"goal", "collision" or "timeout" (", stalled" added) of episode ``i`` of an ``EpisodeBatch``."""
-    m = batch.metrics
-    text = "goal" if m["reached"][i] else "collision" if m["collided"][i] else "timeout"
-    return text + (", stalled" if m.get("stalled", [False] * (i + 1))[i] else "")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fnn_torch.viz import drawing_order, outcome, require_matplotlib, style
+from fnn_torch.viz import drawing_order, require_matplotlib, style
 from fnn_torch.viz.trajectories import save_figure
 
 
@@ -19,7 +19,7 @@ def plot_time_series(runs: dict, index: int, angle: str, path: str | Path, title
         b, st = runs[name], style(name, k)
         n = b.n_steps[index]
         t = np.arange(n + 1) * b.dt_s
-        ax_v.plot(t, b.speed[: n + 1, index], label=f"{name}: {outcome(b, index)}", **st)
+        ax_v.plot(t, b.speed[: n + 1, index], label=f"{name}: {b.outcome(index)}", **st)
         series = b.heading if angle == "H" else b.pitch
         ax_a.plot(t, np.rad2deg(series[: n + 1, index]), **st)
     ax_v.set_xlabel("time (s)")
@@ -61,7 +61,7 @@ def plot_3d(runs: dict, index: int, path: str | Path) -> Path:
     for k, name in enumerate(drawing_order(runs)):
         b, st = runs[name], style(name, k)
         traj = b.trajectory(index)
-        ax.plot(traj[:, 0], traj[:, 1], traj[:, 2], label=f"{name}: {outcome(b, index)}", **st)
+        ax.plot(traj[:, 0], traj[:, 1], traj[:, 2], label=f"{name}: {b.outcome(index)}", **st)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")

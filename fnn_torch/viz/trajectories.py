@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fnn_torch.viz import OUTCOME_MARKERS, drawing_order, outcome, require_matplotlib, style
+from fnn_torch.viz import OUTCOME_MARKERS, drawing_order, require_matplotlib, style
 
 
 def draw_obstacles(ax, env, plane: str, at: float) -> None:
@@ -51,7 +51,7 @@ def plot_trajectories(runs: dict, index: int, path: str | Path, title: str | Non
         draw_obstacles(ax, scenario.env, plane, scenario.start[1])
         for k, name in enumerate(drawing_order(runs)):
             batch, st = runs[name], style(name, k)
-            traj, end = batch.trajectory(index), outcome(batch, index)
+            traj, end = batch.trajectory(index), batch.outcome(index)
             ax.plot(traj[:, 0], traj[:, j], ".-", ms=2.5, label=f"{name}: {end}", **st)
             ax.plot(traj[-1, 0], traj[-1, j], OUTCOME_MARKERS[end.split(",")[0]], ms=7, mec="k", mew=0.6,
                     color=st["color"], zorder=st["zorder"] + 1)
