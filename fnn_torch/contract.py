@@ -58,15 +58,17 @@ def clean_sonar(d, range_m: float):
 
 
 def _finite(x):
-    """``isfinite`` as one comparison, |x| < inf (False for NaN and +-inf): three ONNX nodes, not six."""
+    """``isfinite`` as one comparison, |x| < inf (False for NaN and +-inf)."""
     xp = _xp(x)
     return xp.abs(x) < math.inf
 
 
 def clean_speed(v, min_speed_mps: float, max_speed_mps: float):
-    """Speed (..., 1) m/s as the contract reads it: non-finite -> the top speed, clamped to the range."""
+    """Speed (..., 1) m/s as the contract reads it: non-finite -> the top speed, clamped to the range.
+
+    ``v > -inf`` is False for NaN and -inf only; +inf passes and the clamp takes it to the top speed."""
     xp = _xp(v)
-    return xp.clip(xp.where(_finite(v), v, max_speed_mps), min_speed_mps, max_speed_mps)
+    return xp.clip(xp.where(v > -math.inf, v, max_speed_mps), min_speed_mps, max_speed_mps)
 
 
 def limit_distance(v, max_heading_rate_dps: float, length_m: float):
@@ -91,12 +93,17 @@ def distance_feature(d, s_c, range_m: float):
     return xp.where(d < s_c, d / s_c, 1.0 + (d - s_c) / (range_m - s_c))
 
 
+def _unclipped_wrap(a, half_turn: float):
+    """a - 2 h ceil((a - h) / 2 h): finite angles into (-h, h] up to the last ulp; NaN and +-inf -> NaN."""
+    xp = _xp(a)
+    # the ceil puts a exactly on -half_turn + 2 k half_turn at +half_turn
+    return a - 2.0 * half_turn * xp.ceil((a - half_turn) / (2.0 * half_turn))
+
+
 def wrap(a, half_turn: float):
     """Angles into (-half_turn, half_turn] (180 for degrees, pi for radians); NaN stays NaN."""
     xp = _xp(a)
-    # the ceil puts a exactly on -half_turn + 2 k half_turn at +half_turn; the clip catches the last ulp
-    # that rounding can add
-    return xp.clip(a - 2.0 * half_turn * xp.ceil((a - half_turn) / (2.0 * half_turn)), -half_turn, half_turn)
+    return xp.clip(_unclipped_wrap(a, half_turn), -half_turn, half_turn)  # the clip catches the last ulp
 
 
 def wrap_deg(a):
@@ -118,6 +125,27 @@ def features(sonar, target_angle, speed, range_m: float, min_speed_mps: float, m
     return distance_feature(d, s_c, range_m), clean_angle(target_angle)
 
 
+def graph_features(sonar, target_angle, speed, range_m: float, min_speed_mps: float, max_speed_mps: float,
+                   max_heading_rate_dps: float, length_m: float):
+    """X = [u - 1, T] (..., 7): ``features`` arranged in the fewest ONNX nodes, for the exported graph.
+
+    The same rules in another order, equal to ``features`` up to float rounding (tested on any input):
+    the clamp of the ranges lets NaN through, the unclipped wrap turns every non-finite angle into NaN,
+    and one Where replaces every NaN of X by its column's clean value (u - 1 = -1, i.e. 0 m, for a range;
+    0 for an angle); one clamp to [-180, 180] then ends the wrap (u - 1 lies in [-1, 1]). The distance
+    feature is written as e / (S_c or D - S_c) with e = d - S_c, which is u - 1; the graph folds the 1
+    into the membership centres. Twenty ONNX nodes, where ``features`` takes twenty-six. onnxruntime's
+    Clip and torch.clamp both propagate NaN, which the tests check through onnxruntime.
+    """
+    xp = _xp(sonar)
+    d = xp.clip(sonar, 0.0, range_m)  # NaN stays NaN
+    s_c = limit_distance(clean_speed(speed, min_speed_mps, max_speed_mps), max_heading_rate_dps, length_m)
+    offset = (d - s_c) / xp.where(d < s_c, s_c, range_m - s_c)  # u - 1
+    x = xp.concat([offset, _unclipped_wrap(target_angle, 180.0)], axis=-1)
+    fill = xp.asarray([-1.0] * 5 + [0.0] * 2, dtype=x.dtype)
+    return xp.clip(xp.where(xp.isnan(x), fill, x), -180.0, 180.0)
+
+
 def clean_altitude(a):
     """Altimeter ranges (..., 1) m as the contract reads them: NaN -> 0 m (fail safe); +-inf stay (below /
     above any floor)."""
@@ -127,6 +155,11 @@ def clean_altitude(a):
 
 def command_floor(lo, lift, altitude, min_altitude_m: float):
     """The lower bound (N, 3) of the command [H, P, V]: ``lo`` (3,) and, where the clean altitude (N, 1) is
-    below ``min_altitude_m``, ``lo + lift`` (``lift`` = (0, -lo_P, 0) raises P's bound to 0)."""
+    below ``min_altitude_m``, ``lo + lift`` (``lift`` = (0, -lo_P, 0) raises P's bound to 0).
+
+    One comparison on the raw reading: for a floor above 0 m, ``altitude >= floor`` is False exactly where
+    the clean altitude is below it (NaN reads as 0 m); at a floor of 0 m no reading is below it."""
     xp = _xp(altitude)
-    return lo + xp.where(clean_altitude(altitude) < min_altitude_m, lift, 0.0 * lift)
+    if min_altitude_m > 0.0:
+        return xp.where(altitude >= min_altitude_m, lo, lo + lift)
+    return xp.where(altitude < min_altitude_m, lo + lift, lo)

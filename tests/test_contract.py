@@ -72,6 +72,56 @@ def test_wrap_law(a):
     assert math.remainder(w - a, 360.0) == pytest.approx(0.0, abs=1e-6)
 
 
+@settings(max_examples=80)
+@given(st.integers(1, 9).flatmap(lambda n: st.tuples(
+    arrays(np.float64, (n, 5), elements=st.one_of(st.floats(-10.0, 70.0), special)),
+    arrays(np.float64, (n, 2), elements=angles), arrays(np.float64, (n, 1), elements=speeds))))
+def test_the_graph_arrangement_is_the_contracts_features(inputs):
+    """``graph_features`` (the exported graph's order of the rules) is [u - 1, T] of ``features`` on any
+    input, non-finite ones included, in numpy and in torch."""
+    limits = (D, 0.0, 4.0, 10.0, 3.0)
+    u, a = contract.features(*inputs, *limits)
+    want = np.concatenate([u - 1.0, a], axis=1)
+    with np.errstate(invalid="ignore"):  # inf - inf inside the unclipped wrap is the point
+        got = contract.graph_features(*inputs, *limits)
+    tgot = contract.graph_features(*(torch.from_numpy(x) for x in inputs), *limits).numpy()
+    for g in (got, tgot):
+        assert np.isfinite(g).all()
+        assert g == pytest.approx(want, abs=1e-9)
+
+
+def test_the_graph_arrangement_hand_computed():
+    sonar = np.array([[math.nan, -math.inf, math.inf, 12.0, S_C_TOP]])
+    with np.errstate(invalid="ignore"):
+        x = contract.graph_features(sonar, np.array([[math.inf, -180.0]]), np.array([[math.nan]]), D, 0.0, 4.0,
+                                    10.0, 3.0)
+    assert x[0] == pytest.approx([-1.0, -1.0, 1.0, 12.0 / S_C_TOP - 1.0, 0.0, 0.0, 180.0])
+
+
+def test_a_floor_of_zero_metres_reads_no_altitude_as_below_it():
+    """At min_altitude_m = 0 the floor is off for every reading but a negative one (NaN reads as 0 m)."""
+    lo, lift = [-10.0, -10.0, 0.0], [0.0, 10.0, 0.0]
+    for got in both(contract.command_floor, lo, lift, [[math.nan], [0.0], [math.inf], [-math.inf], [-0.5]], 0.0):
+        assert got[:, 1].tolist() == [-10.0, -10.0, -10.0, 0.0, 0.0]
+
+
+def test_the_padded_rules_never_fire():
+    """The graph pads the three networks to one rule count (heading and pitch 189 of speed's 243): on
+    random inputs the padded rules' softmax weight is exactly 0."""
+    model = AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), VehicleParams())
+    graph = CompactController(model)
+    rng = np.random.default_rng(0)
+    x = torch.from_numpy(np.concatenate([rng.uniform(-1, 1, (500, 5)), rng.uniform(-180, 180, (500, 2))], 1)
+                         .astype(np.float32))
+    z = x @ graph.p - graph.c
+    firing = torch.softmax((z * z) @ graph.neg_incidence, dim=-1)  # (3, N, R)
+    rules = [inc.shape[1] for inc in graph.incidence]
+    assert rules == [189, 189, 243]
+    for k, n_rules in enumerate(rules):
+        assert (firing[k, :, n_rules:] == 0).all()
+        assert torch.allclose(firing[k, :, :n_rules].sum(dim=1), torch.ones(500))
+
+
 # ---- the three implementations of the graph's math agree ----------------------------------------------------
 
 @pytest.fixture(scope="module")

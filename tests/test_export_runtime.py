@@ -213,11 +213,14 @@ def test_contract_2_adds_the_altitude_input_and_states_the_floor(v2_file):
 
 
 def test_the_graph_keeps_its_node_budget(v2_file, onnx_file):
-    """Each onnxruntime node costs about a microsecond per call: the contract-2 graph has 48 compute nodes
-    (the clean-up's |x| < inf stands for isfinite's five), contract 1 five fewer (the floor's IsNaN, Less,
-    Add and two Where)."""
-    counts = [sum(n.op_type != "Constant" for n in onnx.load(f).graph.node) for f in (v2_file, onnx_file)]
-    assert counts == [48, 43]
+    """Each onnxruntime node costs about half a microsecond per call on this machine: the contract-2 graph
+    has 32 compute nodes (20 for the inputs, ``contract.graph_features``; 8 for the three networks stacked
+    under one Softmax; 4 for the limits and the altitude floor), contract 1 two fewer (the floor's
+    GreaterOrEqual and Where). One Softmax, no Gather, no Einsum."""
+    protos = [onnx.load(f) for f in (v2_file, onnx_file)]
+    assert [sum(n.op_type != "Constant" for n in p.graph.node) for p in protos] == [32, 30]
+    ops = [n.op_type for n in protos[0].graph.node]
+    assert ops.count("Softmax") == 1 and "Gather" not in ops and "Einsum" not in ops
 
 
 def test_each_contract_asks_for_exactly_its_inputs(v2_file, ctrl):

@@ -1,12 +1,17 @@
 """A compact inference graph of the three zero-order networks: the same math in few ONNX nodes.
 
 The training modules keep sigma behind a softplus, inputs behind a clamp, and each network's features
-gathered column by column; at inference all of that is constant. Here every membership unit k of all
-three networks (47 for the paper's 16 + 16 + 15 MFs) reads one column of the features X = [u, T] (N, 7),
-so layer 2 is one MatMul and a scale: z = (X @ P - c) * (1 / sigma), log mu = -z^2; layers 3-4 one MatMul
-per network with its rule incidence (e.g. 16 x 189), then a Softmax; layer 5 one MatMul with its
-consequents w. No Gather anywhere. With the altimeter (contract 2) the command's lower bound rises to
-P >= 0 below the altitude floor.
+gathered column by column; at inference all of that is constant. Here the inputs become X = [u - 1, T]
+(N, 7) in the contract's graph arrangement (``contract.graph_features``), and the three networks run as
+one stack: each is padded to the same K membership units and R rules, so that
+
+    z = X @ P - c                (3, N, K)   P (3, 7, K) picks each unit's column and scales it by 1 / sigma
+    log firing = z^2 @ -A        (3, N, R)   A (3, K, R): the rule incidence (layers 2-3, log mu = -z^2)
+    command = softmax(.) @ w     (N, 3)      one Softmax for all three networks (layer 4), then layer 5
+
+A padded rule never fires: it reads a padded unit whose z is 1e15, so its log firing is -1e30 and its
+softmax weight exactly 0. No Gather anywhere. With the altimeter (contract 2) the command's lower bound
+rises to P >= 0 below the altitude floor.
 """
 
 from __future__ import annotations
@@ -17,9 +22,18 @@ from torch import nn
 from fnn_torch import contract
 from fnn_torch.models.auv import ANGLE_INDEX, NETWORKS, SONAR_INDEX, AUVController
 
+#: z of the padded unit that the padded rules read: z^2 = 1e30, far below any real log firing, finite
+NEVER = 1e15
+
 
 class CompactController(nn.Module):
-    """Inference-only twin of a zero-order ``AUVController`` (same inputs, same output)."""
+    """Inference-only twin of a zero-order ``AUVController`` (same inputs, same output).
+
+    Besides the stacked buffers of the graph, it keeps the networks' structure unpadded for the numpy
+    reference (``export.reference``): ``select`` (the feature column of each of the K membership units of
+    all three networks, in order), ``units`` (K_k per network), ``unit_scale`` (1 / sigma, float32),
+    ``unit_centre`` (c / sigma, float32), ``incidence`` [(K_k, R_k)] and ``consequents`` [(R_k,)].
+    """
 
     def __init__(self, model: AUVController) -> None:
         super().__init__()
@@ -29,7 +43,7 @@ class CompactController(nn.Module):
         self.heading_rate_dps, self.length_m = float(v.max_heading_rate_dps), float(v.length_m)
         contract.check_limit_below_range(self.v_max, self.heading_rate_dps, self.length_m, self.range_m,
                                          "CompactController")
-        select, centre, inv_sigma, blocks, w, self.sizes = [], [], [], [], [], []
+        self.select, centre, inv_sigma, self.incidence, self.consequents = [], [], [], [], []
         for name, (inputs, _) in NETWORKS.items():
             net = model.nets[name]
             if net.config.order != 0:
@@ -41,37 +55,52 @@ class CompactController(nn.Module):
                 col = SONAR_INDEX[inp] if inp in SONAR_INDEX else 5 + ANGLE_INDEX[inp]
                 for j in range(net.config.n_mfs[i]):
                     units.append((i, j))
-                    select.append(col)
+                    self.select.append(col)
                     centre.append(float(net.c.detach()[i, j]))
                     inv_sigma.append(1.0 / float(sigma[i, j]))
             m = net.membership.c.shape[1]
             inc = net.rules.incidence  # (n_in * M, R), rows i * M + j
-            blocks.append(torch.stack([inc[i * m + j] for i, j in units]))  # (units, R)
-            w.append(net.w.detach().clone())  # (R, 1)
-            self.sizes.append(inc.shape[1])
-        p = torch.zeros(7, len(select))
-        p[torch.tensor(select), torch.arange(len(select))] = 1.0
-        g = torch.tensor(inv_sigma)
-        self.register_buffer("p_scaled", p * g)  # (7, K): picks and scales each unit's feature
-        self.register_buffer("c_scaled", torch.tensor(centre) * g)  # (K,)
-        self.units = [b.shape[0] for b in blocks]  # membership units per network (16, 16, 15)
-        self.select = select  # feature column of each unit: the structure that ``export.reference`` reuses
-        for k, (inc_k, wk) in enumerate(zip(blocks, w, strict=True)):
-            self.register_buffer(f"neg_incidence{k}", -inc_k)  # (K_k, R_k); the sign makes log mu = -z^2
-            self.register_buffer(f"w{k}", wk)  # (R_k, 1)
+            self.incidence.append(torch.stack([inc[i * m + j] for i, j in units]))  # (K_k, R_k)
+            self.consequents.append(net.w.detach()[:, 0].clone())  # (R_k,)
+        self.units = [b.shape[0] for b in self.incidence]  # membership units per network (16, 16, 15)
+        self.unit_scale = torch.tensor(inv_sigma)  # (K,) 1 / sigma
+        self.unit_centre = torch.tensor(centre) * self.unit_scale  # (K,) c / sigma
+        self._stack()
         self.register_buffer("lo", model.lo.clone())
         self.register_buffer("hi", model.hi.clone())
         self.register_buffer("lift", model.lift.clone())
         self.min_altitude_m = float(v.min_altitude_m)
 
+    def _stack(self) -> None:
+        """The graph's buffers: the three networks padded to K units (the most + 1 padded) and R rules."""
+        k_pad = max(self.units) + 1
+        r_pad = max(b.shape[1] for b in self.incidence)
+        p, c = torch.zeros(3, 7, k_pad), torch.zeros(3, 1, k_pad)
+        neg_inc, w = torch.zeros(3, k_pad, r_pad), torch.zeros(3, r_pad, 1)
+        first = 0
+        for k, (inc, wk) in enumerate(zip(self.incidence, self.consequents, strict=True)):
+            n_units, n_rules = inc.shape
+            for slot in range(n_units):
+                col, g = self.select[first + slot], self.unit_scale[first + slot]
+                p[k, col, slot] = g
+                # X holds u - 1 for a range: z = (u - c) / sigma = (u - 1) / sigma - (c - 1) / sigma
+                c[k, 0, slot] = self.unit_centre[first + slot] - (g if col < 5 else 0.0)
+            first += n_units
+            neg_inc[k, :n_units, :n_rules] = -inc  # the sign makes log mu = -z^2
+            c[k, 0, -1] = -NEVER  # the padded unit: P's column is 0, so z = NEVER
+            neg_inc[k, -1, n_rules:] = -1.0  # the padded rules read only the padded unit
+            w[k, :n_rules, 0] = wk
+        self.register_buffer("p", p)
+        self.register_buffer("c", c)
+        self.register_buffer("neg_incidence", neg_inc)
+        self.register_buffer("w", w)
+
     def forward(self, sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor,
                 altitude: torch.Tensor | None = None) -> torch.Tensor:
-        u, a = contract.features(sonar, target_angle, speed, self.range_m, self.v_min, self.v_max,
-                                 self.heading_rate_dps, self.length_m)  # (N, 5), (N, 2)
-        x = torch.cat([u, a], dim=1)  # (N, 7)
-        z = x @ self.p_scaled - self.c_scaled  # (N, K)
-        parts = torch.split(z * z, self.units, dim=1)  # per network (N, K_k)
-        out = torch.cat([torch.softmax(zz @ getattr(self, f"neg_incidence{k}"), dim=1) @ getattr(self, f"w{k}")
-                         for k, zz in enumerate(parts)], dim=1)  # (N, 3)
+        x = contract.graph_features(sonar, target_angle, speed, self.range_m, self.v_min, self.v_max,
+                                    self.heading_rate_dps, self.length_m)  # (N, 7)
+        z = x @ self.p - self.c  # (3, N, K)
+        firing = torch.softmax((z * z) @ self.neg_incidence, dim=-1)  # (3, N, R)
+        out = (firing @ self.w).reshape(3, -1).T  # (N, 3); onnxruntime's Einsum and broadcast Mul are slower
         lo = self.lo if altitude is None else contract.command_floor(self.lo, self.lift, altitude, self.min_altitude_m)
         return torch.minimum(torch.maximum(out, lo), self.hi)

@@ -24,16 +24,18 @@ class NumpyGraph:
 
     def __init__(self, compact, dtype=np.float64) -> None:
         self.dtype = dtype  # float32 computes as the ONNX file does; float64 for training
-        b = {k: v.detach().cpu().numpy().astype(np.float64) for k, v in compact.state_dict().items()}
+        def arr(t):
+            return t.detach().cpu().numpy().astype(np.float64)
+
         self.select = np.asarray(compact.select, dtype=np.intp)
         self.units = list(compact.units)
-        self.neg_incidence = [b[f"neg_incidence{k}"].astype(dtype) for k in range(3)]
-        self.lo, self.hi, self.lift = (b[k].astype(dtype) for k in ("lo", "hi", "lift"))
+        self.neg_incidence = [-arr(inc).astype(dtype) for inc in compact.incidence]
+        self.lo, self.hi, self.lift = (arr(getattr(compact, k)).astype(dtype) for k in ("lo", "hi", "lift"))
         self.min_altitude_m = compact.min_altitude_m
         self.limits = (compact.range_m, compact.v_min, compact.v_max, compact.heading_rate_dps, compact.length_m)
-        inv_sigma = b["p_scaled"][self.select, np.arange(len(self.select))]  # the scale of each unit: 1 / sigma
-        self.set_params(b["c_scaled"][None] / inv_sigma, 1.0 / inv_sigma[None],
-                        [b[f"w{k}"][:, 0][None] for k in range(3)])  # the compact graph's own, as member 0
+        inv_sigma = arr(compact.unit_scale)  # the scale of each unit: 1 / sigma
+        self.set_params(arr(compact.unit_centre)[None] / inv_sigma, 1.0 / inv_sigma[None],
+                        [arr(w)[None] for w in compact.consequents])  # the compact graph's own, as member 0
         self.member = None  # (N,) parameter set of each vehicle; None: set 0 for every vehicle
 
     def set_params(self, c, sigma, w) -> None:

@@ -85,6 +85,7 @@ class OnnxController:
             self._binding.bind_cpu_input(name, buf)
         self._binding.bind_output(OUTPUT[0], "cpu", 0, np.float32, list(self._one_out.shape),
                                   self._one_out.ctypes.data)
+        self._one_rows = [buf[0] for buf in self._one.values()]  # views the inputs are copied into
 
     @classmethod
     def load(cls, path: str | Path, threads: int = 1) -> OnnxController:
@@ -114,39 +115,46 @@ class OnnxController:
     def step(self, sonar, target_angle, speed, altitude=None) -> np.ndarray:
         """Command(s) for one vehicle (1-D inputs -> (3,)) or a batch ((N, 5), (N, 2), (N, 1) [, (N, 1)] ->
         (N, 3)). ``altitude`` is required by a contract-2 file and refused by a contract-1 file."""
-        sonar = np.asarray(sonar)
-        if sonar.ndim not in (1, 2):
-            raise ValueError(f"sonar must have shape (5,) for one vehicle or (N, 5) for a batch, got {sonar.shape}")
-        single = sonar.ndim == 1
-        checked = [self._checked(name, width, value, None if single else len(sonar))
-                   for (name, width), value in zip(self.inputs, (sonar, target_angle, speed), strict=False)]
         if self.reads_altitude:
             if altitude is None:
                 raise ValueError(f"{self.path or 'this controller'} is a {self.metadata.contract} file: pass the "
                                  "altimeter's range as altitude (NaN if invalid; it then never pitches down)")
-            checked.append(self._checked("altitude", 1, altitude, None if single else len(sonar)))
+            values = (sonar, target_angle, speed, altitude)
         elif altitude is not None:
             raise ValueError(f"{self.path or 'this controller'} is a {CONTRACT_V1} file, which has no altitude "
                              "input; call it without altitude")
-        if single:
-            for (name, _), value in zip(self.inputs, checked, strict=True):
-                self._one[name][0] = value
+        else:
+            values = (sonar, target_angle, speed)
+        sonar = np.asarray(sonar)
+        if sonar.ndim == 1:  # one vehicle: copied into the bound buffers
+            for (name, width), buf, value in zip(self.inputs, self._one_rows, values, strict=True):
+                value = np.asarray(value)
+                if value.shape not in _ONE_SHAPES[width] or value.dtype.kind not in "fiu":
+                    _check_one(name, width, value)
+                buf[:] = value
             self.session.run_with_iobinding(self._binding)
             return self._one_out[0].copy()
-        feeds = {name: np.ascontiguousarray(v, dtype=np.float32) for (name, _), v in zip(self.inputs, checked,
-                                                                                        strict=True)}
+        if sonar.ndim != 2:
+            raise ValueError(f"sonar must have shape (5,) for one vehicle or (N, 5) for a batch, got {sonar.shape}")
+        feeds = {}
+        for (name, width), value in zip(self.inputs, values, strict=True):
+            value = np.asarray(value)
+            if value.shape != (len(sonar), width):
+                raise ValueError(f"{name} must have shape ({len(sonar)}, {width}) for a batch of {len(sonar)}, "
+                                 f"got {value.shape}")
+            _check_dtype(name, value)
+            feeds[name] = np.ascontiguousarray(value, dtype=np.float32)
         return self.session.run(self._out, feeds)[0]
 
-    @staticmethod
-    def _checked(name: str, width: int, value, n: int | None) -> np.ndarray:
-        """``value`` as an array of one vehicle's (n None: (width,), or () for width 1) or n vehicles' shape."""
-        value = np.asarray(value)
-        if n is None and value.shape not in ((width,), () if width == 1 else (width,)):
-            raise ValueError(f"{name} must have shape ({width},) for one vehicle, got {value.shape}")
-        if n is not None and value.shape != (n, width):
-            raise ValueError(f"{name} must have shape ({n}, {width}) for a batch of {n}, got {value.shape}")
-        _check_dtype(name, value)
-        return value
+
+#: the shapes one vehicle's input may have: (width,), and () for a single number
+_ONE_SHAPES = {w: ((w,), ()) if w == 1 else ((w,),) for inputs in INPUTS.values() for _, w in inputs}
+
+
+def _check_one(name: str, width: int, value: np.ndarray) -> None:
+    if value.shape not in _ONE_SHAPES[width]:
+        raise ValueError(f"{name} must have shape ({width},) for one vehicle, got {value.shape}")
+    _check_dtype(name, value)
 
 
 def _check_dtype(name: str, value: np.ndarray) -> None:
