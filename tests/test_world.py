@@ -394,3 +394,76 @@ def test_large_batch_agrees_with_each_ray_cast_alone():
                       for i in sample])
     assert np.array_equal(dist[sample], alone)
     assert np.isfinite(alone).sum() > 30  # enough hits among them to mean something
+
+
+# ---- the broad phase: obstacles beyond the range are skipped, never one that can be hit ------------------
+
+
+@pytest.mark.parametrize("solid, ahead", [
+    (lambda x: Sphere((x + 5.0, 0.0, 0.0), 5.0), 0.0),  # the surface x m ahead
+    (lambda x: Box((x, -1.0, -1.0), (x + 40.0, 1.0, 1.0)), 0.0),  # a long box: its bounding sphere is big
+    (lambda x: Cylinder(x + 3.0, 0.0, 3.0, -50.0, 50.0), 0.0),  # a tall cylinder
+])
+def test_the_broad_phase_keeps_what_the_range_reaches(solid, ahead):
+    """A surface 1 mm inside the range is hit at its distance, 1 mm beyond it is not, for each solid (the
+    broad phase tests bounding spheres, larger than the solid)."""
+    for x, want in ((49.999, 49.999), (50.001, math.inf)):
+        w = one(solid(x))
+        assert cast(w, (0, 0, 0), (1, 0, 0), 50.0) == pytest.approx(want, abs=1e-9)
+
+
+def test_runs_of_rays_per_origin_answer_as_single_rays():
+    """Rays in runs of one origin (a vehicle's beams) give the ranges they give one by one, with exact axis
+    directions (parallel to slab faces) and origins on faces among them."""
+    rng = np.random.default_rng(3)
+    envs = [random_env(rng, hf=i % 5 == 1, flat=i % 5 == 2) for i in range(40)]
+    w = World.from_environments(envs)
+    k, g = 6, 700
+    og = rng.uniform(-25, 25, (g, 3))
+    for i, e in enumerate(envs[:20]):  # some origins exactly on a box face
+        box = next((o for o in e.obstacles if isinstance(o, Box)), None)
+        if box is not None:
+            og[i] = (box.lo[0], 0.5 * (box.lo[1] + box.hi[1]), box.hi[2])
+    d = rng.normal(size=(g, k, 3))
+    d[:, :3] = np.eye(3)[None]  # exact axes
+    d /= np.linalg.norm(d, axis=2, keepdims=True)
+    env = np.repeat(np.arange(g) % len(envs), k)
+    o = np.repeat(og, k, axis=0)
+    runs = w.ray_cast(env, o, d.reshape(-1, 3), 30.0, rays_per_origin=k)
+    assert np.array_equal(runs, w.ray_cast(env, o, d.reshape(-1, 3), 30.0))
+    sample = rng.choice(g * k, 200, replace=False)
+    alone = [World.single(envs[env[i]]).ray_cast(None, o[i:i + 1], d.reshape(-1, 3)[i:i + 1], 30.0)[0]
+             for i in sample]
+    assert np.array_equal(runs[sample], alone)
+    assert np.isfinite(runs).sum() > g  # enough hits to mean something
+
+
+def test_rays_per_origin_is_checked():
+    w = one(BOX)
+    o, d = np.zeros((4, 3)), np.tile([1.0, 0, 0], (4, 1))
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="rays_per_origin must be an integer >= 1"):
+            w.ray_cast(None, o, d, 10.0, rays_per_origin=bad)
+    with pytest.raises(ValueError, match="4 rays are not whole runs of rays_per_origin=3"):
+        w.ray_cast(None, o, d, 10.0, rays_per_origin=3)
+    o[3] = 1.0
+    with pytest.raises(ValueError, match="must share one origin and env"):
+        w.ray_cast(None, o, d, 10.0, rays_per_origin=2)
+
+
+def test_clearance_is_the_nearest_obstacle_of_all():
+    """The broad phase of the distance query measures only obstacles that can be the nearest: over random
+    points (inside solids too) it equals the minimum over one-obstacle worlds of every obstacle."""
+    rng = np.random.default_rng(8)
+    envs = [random_env(rng) for _ in range(30)]
+    envs = [e for e in envs if e.obstacles]
+    w = World.from_environments(envs)
+    n = 3000
+    env = rng.integers(0, len(envs), n)
+    p = rng.uniform(-25, 25, (n, 3))
+    got = w.clearance(env, p)
+    for e, sub in enumerate(envs):
+        s = env == e
+        brute = np.min([World.single(Environment((ob,))).clearance(0, p[s]) for ob in sub.obstacles], axis=0)
+        assert np.array_equal(got[s], brute)
+    assert (got < 0).sum() > 10  # points inside solids among them

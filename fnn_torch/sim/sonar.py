@@ -91,7 +91,7 @@ def read_sonars(world, env, pos, heading, pitch, cfg: SonarConfig, rng: np.rando
     k = dirs.shape[2]  # (N, 6, K, 3)
     max_range = max(cfg.range_m, cfg.altimeter_range_m)
     hits = world.ray_cast(
-        np.repeat(env, 6 * k), np.repeat(pos, 6 * k, axis=0), dirs.reshape(-1, 3), max_range
+        np.repeat(env, 6 * k), np.repeat(pos, 6 * k, axis=0), dirs.reshape(-1, 3), max_range, rays_per_origin=6 * k
     ).reshape(n, 6, k).min(axis=2)  # (N, 6)
     sonar = np.minimum(hits[:, :5], cfg.range_m)
     altitude = np.minimum(hits[:, 5], cfg.altimeter_range_m)

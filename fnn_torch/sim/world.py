@@ -257,8 +257,9 @@ class Environment:
 #: Coordinate of the far-away sentinel solids that pad environments with fewer obstacles of a type.  Rays
 #: (finite origins, range << 1e150 m) can never reach them, so the kernels need no per-obstacle mask.
 PAD_FAR = 1e150
-#: Rays / points per block in the analytic kernels: keeps the (M, block) temporaries small enough to be
-#: recycled by the allocator (large ones are mmap'd and page-faulted afresh each time, ~8x slower).
+#: Points per block of the distance queries, and a quarter of the rays per block of the analytic ray
+#: casts: keeps the (block, M) temporaries small enough to be recycled by the allocator (large ones are
+#: mmap'd and page-faulted afresh each time, ~8x slower).
 CHUNK = 4096
 #: Rays per block of the height-field march (its temporaries are (R,) so blocks can be larger).
 HF_CHUNK = 16384
@@ -276,6 +277,21 @@ def _pad(rows_per_env: list[list[tuple[float, ...]]], pad_row: tuple[float, ...]
             arr[i, : len(rows)] = rows
             mask[i, : len(rows)] = True
     return arr, mask
+
+
+def _span(env: np.ndarray):
+    """``env`` as a slice when it lists consecutive environments (a batch of flights in order), so that
+    per-env fields are read as views, not gathered; otherwise ``env`` itself."""
+    if len(env) and env[-1] - env[0] == len(env) - 1 and (np.diff(env) == 1).all():
+        return slice(int(env[0]), int(env[-1]) + 1)
+    return env
+
+
+def _pair_env(env, rows: np.ndarray):
+    """The environment of each pair whose ray / point is ``rows``: int, slice or (R,) ``env``."""
+    if isinstance(env, slice):
+        return env.start + rows
+    return env if isinstance(env, int) else env[rows]
 
 
 class World:
@@ -330,6 +346,16 @@ class World:
         self._box_f = [np.ascontiguousarray(b[..., k].T) for k in range(6)]
         self._cyl_f = [np.ascontiguousarray(self.cylinders[..., k].T) for k in range(5)]
         self._sph_f = [np.ascontiguousarray(self.spheres[..., k].T) for k in range(4)]
+        # each slot's bounding sphere, centre x, y, z and radius, each (E, M), for the broad phase of rays
+        # and distances; the centre lies inside the solid
+        cyl, sph = self.cylinders, self.spheres
+        box_c = 0.5 * (b[..., :3] + b[..., 3:])
+        self._bounds = {k: tuple(np.ascontiguousarray(a) for a in v) for k, v in {
+            "boxes": (*np.moveaxis(box_c, -1, 0), 0.5 * np.linalg.norm(b[..., 3:] - b[..., :3], axis=-1)),
+            "cylinders": (cyl[..., 0], cyl[..., 1], 0.5 * (cyl[..., 3] + cyl[..., 4]),
+                          np.hypot(cyl[..., 2], 0.5 * (cyl[..., 4] - cyl[..., 3]))),
+            "spheres": (sph[..., 0], sph[..., 1], sph[..., 2], sph[..., 3]),
+        }.items()}
 
         self.seabed_z = np.array([e.seabed.z if e.seabed is not None and e.seabed.is_flat else -np.inf
                                   for e in envs])
@@ -424,7 +450,7 @@ class World:
 
     # ---- ray casting ------------------------------------------------------------------------------------
 
-    def ray_cast(self, env, origins, directions, max_range: float) -> np.ndarray:
+    def ray_cast(self, env, origins, directions, max_range: float, rays_per_origin: int = 1) -> np.ndarray:
         """Distance along each ray to the first solid surface.
 
         Parameters
@@ -437,18 +463,24 @@ class World:
             Unit direction vectors (``| |d| - 1 | <= 1e-6``).
         max_range : float
             Maximum range, m, > 0.
+        rays_per_origin : int
+            The rays come in consecutive runs of this many with one origin and one environment (a
+            vehicle's sonar beams): the broad phase then tests each run once.
 
         Returns
         -------
         dist : ndarray (R,)
             Hit distance ``0 <= t <= max_range`` (m), ``0`` if the origin is inside or on a solid,
             ``np.inf`` where nothing is hit within ``max_range``.
+
+        Boxes, cylinders and spheres are tested only where their bounding sphere lies within
+        ``max_range`` of the ray's origin (the others cannot be hit), one (slot, ray) pair at a time.
         """
         o = self._points(origins, "origins")
         d = self._points(directions, "directions")
         if d.shape != o.shape:
             raise ValueError(f"World: directions shape {d.shape} must match origins shape {o.shape}")
-        norm = np.sqrt(np.einsum("ij,ij->i", d, d))  # (R,)
+        norm = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])  # (R,)
         if d.shape[0] and np.abs(norm - 1.0).max() > UNIT_TOL:
             bad = int(np.argmax(np.abs(norm - 1.0)))
             raise ValueError(f"World: directions must be unit vectors (within {UNIT_TOL:g}), "
@@ -458,19 +490,21 @@ class World:
             raise ValueError(f"World: max_range must be a finite float > 0, got {max_range}")
         n = o.shape[0]
         env = self._env(env, n)
+        k = self._runs(rays_per_origin, env, o)
         best = np.full(n, np.inf)  # (R,)
         if n == 0:
             return best
 
-        ot = np.ascontiguousarray(o.T)  # (3, R)
-        dt = np.ascontiguousarray(d.T)  # (3, R)
         analytic = self.box_mask.shape[1] or self.cylinder_mask.shape[1] or self.sphere_mask.shape[1]
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             if analytic:
-                for s in range(0, n, CHUNK):
-                    sl = slice(s, s + CHUNK)
-                    e = env if isinstance(env, int) else env[sl]
-                    best[sl] = self._ray_analytic(e, ot[:, sl], dt[:, sl])
+                og, dg = o[::k], d.reshape(-1, k, 3)  # (G, 3), (G, k, 3)
+                eg = env if isinstance(env, int) else env[::k]
+                per = max(1, 4 * CHUNK // k)  # runs per block: 4 CHUNK rays
+                for s in range(0, len(og), per):
+                    sl = slice(s, s + per)
+                    e = eg if isinstance(eg, int) else _span(eg[sl])
+                    best[s * k:(s + per) * k] = self._ray_analytic(e, og[sl], dg[sl], max_range).ravel()
             if self._has_flat:
                 np.minimum(best, self._ray_flat(env, o, d), out=best)
             if self._has_hf:
@@ -481,84 +515,125 @@ class World:
         best[best > max_range] = np.inf
         return best
 
-    def _ray_analytic(self, env, oc, dc):
-        """First hit (R,) over boxes, cylinders and spheres; ``oc``, ``dc`` are (3, R)."""
-        best = np.full(oc.shape[1], np.inf)  # (R,)
-        if self.box_mask.shape[1]:
-            np.minimum(best, self._ray_boxes(env, oc, dc), out=best)
-        if self.cylinder_mask.shape[1]:
-            np.minimum(best, self._ray_cylinders(env, oc, dc), out=best)
-        if self.sphere_mask.shape[1]:
-            np.minimum(best, self._ray_spheres(env, oc, dc), out=best)
+    @staticmethod
+    def _runs(k, env, o) -> int:
+        """``rays_per_origin`` checked against the rays: a whole number of runs, each of one origin and env."""
+        if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
+            raise ValueError(f"World: rays_per_origin must be an integer >= 1, got {k!r}")
+        k = int(k)
+        if k == 1:
+            return 1
+        if len(o) % k:
+            raise ValueError(f"World: {len(o)} rays are not whole runs of rays_per_origin={k}")
+        same_env = isinstance(env, int) or bool((env.reshape(-1, k) == env[::k, None]).all())
+        if not (same_env and (o.reshape(-1, k, 3) == o[::k, None]).all()):
+            raise ValueError(f"World: the rays of each run of rays_per_origin={k} must share one origin and env")
+        return k
+
+    def _ray_analytic(self, env, og, dg, max_range: float):
+        """First hit (G, k) over boxes, cylinders and spheres of runs of k rays with origins ``og`` (G, 3),
+        directions ``dg`` (G, k, 3), in environments ``env`` (int, (G,) or a slice of consecutive envs)."""
+        best = np.full(dg.shape[:2], np.inf)  # (G, k)
+        for kind, fields, kernel in (("boxes", self._box_f, self._ray_boxes),
+                                     ("cylinders", self._cyl_f, self._ray_cylinders),
+                                     ("spheres", self._sph_f, self._ray_spheres)):
+            if not fields[0].shape[0]:
+                continue
+            run, slot = self._near(kind, env, og, max_range)
+            if not run.size:
+                continue
+            e = _pair_env(env, run)
+            t = kernel(og[run].T[..., None], np.moveaxis(dg[run], -1, 0),
+                       [f[slot, e][:, None] for f in fields])  # (P, k): entry of each pair's k rays
+            first = np.flatnonzero(np.r_[True, run[1:] != run[:-1]])  # the pairs are sorted by run
+            rows = run[first]
+            best[rows] = np.minimum(best[rows], np.minimum.reduceat(t, first, axis=0))
         return best
+
+    def _near(self, kind: str, env, og, max_range: float):
+        """(run, slot) index pairs (P,), sorted by run, of the slots whose bounding sphere comes within
+        ``max_range`` of the run's origin (a micrometre of slack for rounding): no other slot can be hit."""
+        cx, cy, cz, radius = self._bounds_of(kind, env)  # (G|1, M)
+        gap2 = np.square(og[:, 0:1] - cx) + np.square(og[:, 1:2] - cy) + np.square(og[:, 2:3] - cz)  # (G, M)
+        return np.nonzero(gap2 <= np.square(radius + (max_range + 1e-6)))
+
+    def _bounds_of(self, kind: str, env):
+        """The bounding spheres (x, y, z, radius, each (R, M), or (1, M) for one env) of each ray's env
+        (views for a slice of consecutive envs)."""
+        if isinstance(env, int):
+            return tuple(a[env:env + 1] for a in self._bounds[kind])
+        return tuple(a[env] for a in self._bounds[kind])
 
     @staticmethod
     def _slab(o_k, d_k, lo, hi):
-        """Entry / exit parameters (M, R) of the slabs ``lo <= p_k <= hi``; ray components o_k, d_k (R,)."""
-        par = np.flatnonzero(d_k == 0)
-        inv = 1.0 / (d_k + (d_k == 0)) if par.size else 1.0 / d_k  # (R,); parallel rays are fixed below
-        t1 = (lo - o_k) * inv  # (M, R)
-        t2 = (hi - o_k) * inv  # (M, R)
+        """Entry / exit parameters (P, k) of the slabs ``lo <= p_k <= hi``: one slab and origin component
+        per pair (``o_k``, ``lo``, ``hi`` (P, 1)), the pair's k ray components ``d_k`` (P, k).
+
+        A parallel ray (d_k = 0, 1 / d_k = +-inf) gets (-inf, +inf) inside the slab and an empty or
+        infinitely far interval outside it; only an origin exactly on a face, where 0 * inf is NaN, needs
+        its parallel rays set by hand (inside, as the face belongs to the slab)."""
+        inv = 1.0 / d_k
+        t1 = (lo - o_k) * inv
+        t2 = (hi - o_k) * inv
         near = np.minimum(t1, t2)
         far = np.maximum(t1, t2, out=t1)
-        if par.size:
-            # A parallel ray is inside the slab for all t or for none.
-            lo_p = lo[:, par] if lo.shape[1] > 1 else lo
-            hi_p = hi[:, par] if hi.shape[1] > 1 else hi
-            inside = (o_k[par] >= lo_p) & (o_k[par] <= hi_p)  # (M, P)
-            near[:, par] = np.where(inside, -np.inf, np.inf)
-            far[:, par] = np.where(inside, np.inf, -np.inf)
+        on = np.flatnonzero((lo[:, 0] == o_k[:, 0]) | (hi[:, 0] == o_k[:, 0]))
+        if on.size:
+            par = d_k[on] == 0
+            near[on] = np.where(par, -np.inf, near[on])
+            far[on] = np.where(par, np.inf, far[on])
         return near, far
 
     @staticmethod
-    def _first(near, far):
-        """Closest non-negative entry of each ray over M convex solids, (R,); ``inf`` if none.
+    def _entry(near, far):
+        """Non-negative entry of each (solid, ray) pair into a convex solid; ``inf`` if it misses.
 
         A NaN interval (negative discriminant) compares false and so counts as a miss.
         """
-        t = np.maximum(near, 0.0, out=near)  # (M, R)
-        return np.where(t <= far, t, np.inf).min(axis=0)
+        t = np.maximum(near, 0.0, out=near)
+        return np.where(t <= far, t, np.inf)
 
-    def _ray_boxes(self, env, oc, dc):
-        f = self._box_f
+    def _ray_boxes(self, oc, dc, f):
+        """Entries (P, k) into boxes; ray origins ``oc`` (3, P, 1), directions ``dc`` (3, P, k), fields (P, 1)."""
         tn = tf = None
         for k in range(3):
-            near, far = self._slab(oc[k], dc[k], self._g(f[k], env), self._g(f[k + 3], env))
+            near, far = self._slab(oc[k], dc[k], f[k], f[k + 3])
             tn = near if tn is None else np.maximum(tn, near, out=tn)
             tf = far if tf is None else np.minimum(tf, far, out=tf)
-        return self._first(tn, tf)
+        return self._entry(tn, tf)
 
-    def _ray_cylinders(self, env, oc, dc):
-        cx, cy, r, z0, z1 = (self._g(a, env) for a in self._cyl_f)  # (Mc, R|1)
-        px = oc[0] - cx  # (Mc, R)
-        py = oc[1] - cy  # (Mc, R)
-        a = dc[0] * dc[0] + dc[1] * dc[1]  # (R,)
-        vert = np.flatnonzero(a == 0)
-        inv_a = 1.0 / (a + (a == 0)) if vert.size else 1.0 / a  # (R,); vertical rays are fixed below
-        b = px * dc[0] + py * dc[1]  # (Mc, R)
-        c = px * px + py * py - r * r  # (Mc, R)
-        sq = np.sqrt(b * b - a * c)  # (Mc, R); NaN (a miss) where the discriminant is negative
+    def _ray_cylinders(self, oc, dc, f):
+        cx, cy, r, z0, z1 = f  # (P, 1)
+        px = oc[0] - cx  # (P, 1)
+        py = oc[1] - cy
+        a = dc[0] * dc[0] + dc[1] * dc[1]  # (P, k)
+        vert = a == 0
+        any_vert = bool(vert.any())
+        inv_a = 1.0 / (a + vert) if any_vert else 1.0 / a  # vertical rays are fixed below
+        b = px * dc[0] + py * dc[1]  # (P, k)
+        c = px * px + py * py - r * r  # (P, 1)
+        sq = np.sqrt(b * b - a * c)  # (P, k); NaN (a miss) where the discriminant is negative
         # The solid is the intersection of the infinite cylinder with the z slab: both intervals are convex.
-        near = (-b - sq) * inv_a  # (Mc, R)
-        far = (sq - b) * inv_a  # (Mc, R)
-        if vert.size:
-            inside = c[:, vert] <= 0
-            near[:, vert] = np.where(inside, -np.inf, np.inf)
-            far[:, vert] = np.where(inside, np.inf, -np.inf)
+        near = (-b - sq) * inv_a
+        far = (sq - b) * inv_a
+        if any_vert:
+            inside = c <= 0
+            near = np.where(vert, np.where(inside, -np.inf, np.inf), near)
+            far = np.where(vert, np.where(inside, np.inf, -np.inf), far)
         zn, zf = self._slab(oc[2], dc[2], z0, z1)
         np.maximum(near, zn, out=near)
         np.minimum(far, zf, out=far)
-        return self._first(near, far)
+        return self._entry(near, far)
 
-    def _ray_spheres(self, env, oc, dc):
-        cx, cy, cz, r = (self._g(a, env) for a in self._sph_f)  # (Ms, R|1)
-        px = oc[0] - cx  # (Ms, R)
+    def _ray_spheres(self, oc, dc, f):
+        cx, cy, cz, r = f  # (P, 1)
+        px = oc[0] - cx  # (P, 1)
         py = oc[1] - cy
         pz = oc[2] - cz
-        b = px * dc[0] + py * dc[1] + pz * dc[2]  # (Ms, R)
-        c = px * px + py * py + pz * pz - r * r  # (Ms, R)
-        sq = np.sqrt(b * b - c)  # (Ms, R); NaN (a miss) where the discriminant is negative
-        return self._first(-b - sq, sq - b)
+        b = px * dc[0] + py * dc[1] + pz * dc[2]  # (P, k)
+        c = px * px + py * py + pz * pz - r * r  # (P, 1)
+        sq = np.sqrt(b * b - c)  # (P, k); NaN (a miss) where the discriminant is negative
+        return self._entry(-b - sq, sq - b)
 
     def _ray_flat(self, env, o, d):
         zb = self.seabed_z[env]  # scalar or (R,)
@@ -661,37 +736,66 @@ class World:
         with np.errstate(over="ignore"):
             for s in range(0, n, CHUNK):
                 sl = slice(s, s + CHUNK)
-                best[sl] = self._clearance_solids(env if isinstance(env, int) else env[sl], pt[:, sl])
+                best[sl] = self._clearance_solids(env if isinstance(env, int) else _span(env[sl]), pt[:, sl])
         best[best > 0.5 * PAD_FAR] = np.inf  # only padding sentinels are that far
         if self._has_flat or self._has_hf:
             np.minimum(best, self._altitude(env, p), out=best)
         return best
 
     def _clearance_solids(self, env, pc):
-        """Signed distance (R,) to boxes, cylinders and spheres; ``pc`` is (3, R)."""
-        best = np.full(pc.shape[1], np.inf)  # (R,)
-        if self.box_mask.shape[1]:
-            f = self._box_f
-            out2 = qmax = None
-            for k in range(3):
-                q = np.maximum(self._g(f[k], env) - pc[k], pc[k] - self._g(f[k + 3], env))  # (Mb, R)
-                qmax = q.copy() if qmax is None else np.maximum(qmax, q, out=qmax)
-                np.maximum(q, 0.0, out=q)
-                out2 = q * q if out2 is None else out2 + q * q
-            dist = np.sqrt(out2) + np.minimum(qmax, 0.0)  # (Mb, R)
-            np.minimum(best, dist.min(axis=0), out=best)
-        if self.cylinder_mask.shape[1]:
-            cx, cy, r, z0, z1 = (self._g(a, env) for a in self._cyl_f)
-            qr = np.hypot(pc[0] - cx, pc[1] - cy) - r  # (Mc, R)
-            qz = np.maximum(z0 - pc[2], pc[2] - z1)  # (Mc, R)
-            outside = np.hypot(np.maximum(qr, 0.0), np.maximum(qz, 0.0))  # (Mc, R)
-            dist = outside + np.minimum(np.maximum(qr, qz), 0.0)
-            np.minimum(best, dist.min(axis=0), out=best)
-        if self.sphere_mask.shape[1]:
-            cx, cy, cz, r = (self._g(a, env) for a in self._sph_f)
-            dist = np.sqrt((pc[0] - cx) ** 2 + (pc[1] - cy) ** 2 + (pc[2] - cz) ** 2) - r  # (Ms, R)
-            np.minimum(best, dist.min(axis=0), out=best)
+        """Signed distance (R,) to boxes, cylinders and spheres; ``pc`` is (3, R).
+
+        Broad phase: every slot's centre lies inside its solid, so the distance to the nearest centre U
+        bounds the answer from above, and a slot whose bounding sphere is farther than U (a micrometre of
+        slack for rounding) cannot be the nearest; only the others are measured, one (slot, point) pair
+        at a time."""
+        n = pc.shape[1]
+        best = np.full(n, np.inf)  # (R,)
+        kinds = [(kind, fields, kernel) for kind, fields, kernel in (
+            ("boxes", self._box_f, self._box_distance), ("cylinders", self._cyl_f, self._cylinder_distance),
+            ("spheres", self._sph_f, self._sphere_distance)) if fields[0].shape[0]]
+        gaps = {}
+        upper2 = np.full((n, 1), np.inf)  # squared distance to the nearest centre
+        px, py, pz = pc[:, :, None]  # (R, 1) each
+        for kind, _, _ in kinds:
+            cx, cy, cz, radius = self._bounds_of(kind, env)  # (R|1, M)
+            gap2 = np.square(px - cx) + np.square(py - cy) + np.square(pz - cz)  # (R, M)
+            gaps[kind] = gap2, radius
+            np.minimum(upper2, gap2.min(axis=1, keepdims=True), out=upper2)
+        upper = np.sqrt(upper2) + 1e-6
+        for kind, fields, kernel in kinds:
+            gap2, radius = gaps[kind]
+            point, slot = np.nonzero(gap2 <= np.square(upper + radius))  # sorted by point
+            if not point.size:
+                continue
+            dist = kernel(pc[:, point], [f[slot, _pair_env(env, point)] for f in fields])  # (P,)
+            first = np.flatnonzero(np.r_[True, point[1:] != point[:-1]])
+            rows = point[first]
+            best[rows] = np.minimum(best[rows], np.minimum.reduceat(dist, first))
         return best
+
+    @staticmethod
+    def _box_distance(pc, f):
+        out2 = qmax = None
+        for k in range(3):
+            q = np.maximum(f[k] - pc[k], pc[k] - f[k + 3])
+            qmax = q.copy() if qmax is None else np.maximum(qmax, q, out=qmax)
+            np.maximum(q, 0.0, out=q)
+            out2 = q * q if out2 is None else out2 + q * q
+        return np.sqrt(out2) + np.minimum(qmax, 0.0)
+
+    @staticmethod
+    def _cylinder_distance(pc, f):
+        cx, cy, r, z0, z1 = f
+        qr = np.hypot(pc[0] - cx, pc[1] - cy) - r
+        qz = np.maximum(z0 - pc[2], pc[2] - z1)
+        outside = np.hypot(np.maximum(qr, 0.0), np.maximum(qz, 0.0))
+        return outside + np.minimum(np.maximum(qr, qz), 0.0)
+
+    @staticmethod
+    def _sphere_distance(pc, f):
+        cx, cy, cz, r = f
+        return np.sqrt((pc[0] - cx) ** 2 + (pc[1] - cy) ** 2 + (pc[2] - cz) ** 2) - r
 
     def altitude(self, env, points) -> np.ndarray:
         """Vertical height (m) of each point above its environment's seabed.
