@@ -120,7 +120,7 @@ def table(r: dict) -> str:
             f"| simulator, batched closed loop ({s['vehicles']} vehicles, 10 obstacles) | "
             f"{s['batched_vehicle_steps_per_s']:,.0f} vehicle-steps/s | one at a time: "
             f"{s['loop_vehicle_steps_per_s']:,.0f}/s | {s['ratio']:.0f}x | >= 50x, >= 300k/s |",
-            *([f"| the same, against commit {a['rev']} (in turns, best of 3 each) | "
+            *([f"| the same, against commit {a['rev']} (in turns, best of 8 runs each) | "
                f"{a['this_vehicle_steps_per_s']:,.0f} vehicle-steps/s | "
                f"{a['rev']}: {a['rev_vehicle_steps_per_s']:,.0f}/s | {a['ratio']:.2f} | >= 2 |"]
               if (a := r.get("sim_against")) else []),

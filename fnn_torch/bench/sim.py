@@ -33,9 +33,12 @@ vehicles, steps, distinct = (int(a) for a in sys.argv[1:4])
 worlds = [clutter(seed) for seed in range(distinct)]
 scenarios = [worlds[i % distinct] for i in range(vehicles)]
 run_episodes(scenarios[:8], PotentialField(), max_time_s=2, path_ratio=False)
-t0 = time.perf_counter()
-batch = run_episodes(scenarios, PotentialField(), max_time_s=steps, path_ratio=False)
-print(json.dumps(int(batch.n_steps.sum()) / (time.perf_counter() - t0)))
+best = 0.0
+for _ in range(2):
+    t0 = time.perf_counter()
+    batch = run_episodes(scenarios, PotentialField(), max_time_s=steps, path_ratio=False)
+    best = max(best, int(batch.n_steps.sum()) / (time.perf_counter() - t0))
+print(json.dumps(best))
 """
 
 
@@ -88,8 +91,9 @@ def _run_batched(root: Path, vehicles: int, steps: int, distinct: int) -> float:
     return float(json.loads(out.stdout.strip().splitlines()[-1]))
 
 
-def bench_against(rev: str, vehicles: int = 4096, steps: int = 60, distinct: int = 64, rounds: int = 3) -> dict:
-    """Batched vehicle-steps/s of this checkout and of commit ``rev``, timed in turns ``rounds`` times."""
+def bench_against(rev: str, vehicles: int = 4096, steps: int = 60, distinct: int = 64, rounds: int = 4) -> dict:
+    """Batched vehicle-steps/s of this checkout and of commit ``rev``: ``rounds`` turns of each, the best of two
+    runs per turn, the best turn reported."""
     here = Path(__file__).resolve().parents[2]
     top = subprocess.run(["git", "rev-parse", "--show-toplevel"], cwd=here, capture_output=True, text=True)
     if top.returncode != 0:

@@ -46,7 +46,9 @@ def beam_directions(heading, pitch, side_angle_deg: float) -> np.ndarray:
     """Unit vectors of S1..S5 and the altimeter (body down), (N, 6, 3), in the world frame."""
     forward, left, up = body_axes(heading, pitch)
     axes = np.stack([forward, left, up], axis=1)  # (N, 3, 3): rows are the body axes in the world frame
-    sonars = np.einsum("bk,nkj->nbj", beam_body_vectors(side_angle_deg), axes)  # (N, 5, 3)
+    b = beam_body_vectors(side_angle_deg)[None, :, :, None]  # (1, 5, 3, 1)
+    # sum_k b_k axes_k in order k = 0, 1, 2 (numpy's einsum gives the same bits, several times slower)
+    sonars = b[:, :, 0] * axes[:, None, 0] + b[:, :, 1] * axes[:, None, 1] + b[:, :, 2] * axes[:, None, 2]  # (N, 5, 3)
     return np.concatenate([sonars, -up[:, None, :]], axis=1)
 
 

@@ -331,16 +331,24 @@ class World:
         self.environments = envs
         n = len(envs)
 
-        boxes = [[(*o.lo, *o.hi) for o in e.obstacles if isinstance(o, Box)] for e in envs]
+        # a batch of flights often shares environment objects: pack each once, then copy rows
+        first: dict[int, int] = {}
+        shared, row = [], np.empty(n, dtype=np.intp)  # the distinct environments; the one of each env
+        for i, e in enumerate(envs):
+            if id(e) not in first:
+                first[id(e)] = len(shared)
+                shared.append(e)
+            row[i] = first[id(e)]
+        boxes = [[(*o.lo, *o.hi) for o in e.obstacles if isinstance(o, Box)] for e in shared]
         cyls = [[(o.x, o.y, o.radius, o.z_min, o.z_max) for o in e.obstacles if isinstance(o, Cylinder)]
-                for e in envs]
-        sphs = [[(*o.center, o.radius) for o in e.obstacles if isinstance(o, Sphere)] for e in envs]
+                for e in shared]
+        sphs = [[(*o.center, o.radius) for o in e.obstacles if isinstance(o, Sphere)] for e in shared]
         far, far2 = PAD_FAR, 2 * PAD_FAR
-        b, self.box_mask = _pad(boxes, (far, far, far, far2, far2, far2))
+        b, self.box_mask = (a[row] for a in _pad(boxes, (far, far, far, far2, far2, far2)))
         self.boxes_lo = b[..., :3]
         self.boxes_hi = b[..., 3:]
-        self.cylinders, self.cylinder_mask = _pad(cyls, (far, far, 1.0, 0.0, 1.0))
-        self.spheres, self.sphere_mask = _pad(sphs, (far, far, far, 1.0))
+        self.cylinders, self.cylinder_mask = (a[row] for a in _pad(cyls, (far, far, 1.0, 0.0, 1.0)))
+        self.spheres, self.sphere_mask = (a[row] for a in _pad(sphs, (far, far, far, 1.0)))
         # Kernels work on (M, R) arrays: the long ray axis innermost keeps numpy's inner loops long and
         # reductions over obstacles cheap, hence per-field contiguous (M, E) copies gathered along axis 1.
         self._box_f = [np.ascontiguousarray(b[..., k].T) for k in range(6)]
@@ -350,12 +358,14 @@ class World:
         # and distances; the centre lies inside the solid
         cyl, sph = self.cylinders, self.spheres
         box_c = 0.5 * (b[..., :3] + b[..., 3:])
-        self._bounds = {k: tuple(np.ascontiguousarray(a) for a in v) for k, v in {
+        bounds = {k: tuple(np.ascontiguousarray(a) for a in v) for k, v in {
             "boxes": (*np.moveaxis(box_c, -1, 0), 0.5 * np.linalg.norm(b[..., 3:] - b[..., :3], axis=-1)),
             "cylinders": (cyl[..., 0], cyl[..., 1], 0.5 * (cyl[..., 3] + cyl[..., 4]),
                           np.hypot(cyl[..., 2], 0.5 * (cyl[..., 4] - cyl[..., 3]))),
             "spheres": (sph[..., 0], sph[..., 1], sph[..., 2], sph[..., 3]),
         }.items()}
+        self._bounds = bounds  # (E, M): a run of rays reads its env's row
+        self._bounds_t = {k: tuple(np.ascontiguousarray(a.T) for a in v) for k, v in bounds.items()}  # (M, E)
 
         self.seabed_z = np.array([e.seabed.z if e.seabed is not None and e.seabed.is_flat else -np.inf
                                   for e in envs])
@@ -443,9 +453,12 @@ class World:
 
     @staticmethod
     def _g(arr: np.ndarray, env):
-        """Per-ray columns of an (M, E) per-env field: (M, 1) for a single env, else (M, R)."""
+        """Per-ray columns of an (M, E) per-env field: (M, 1) for a single env, else (M, R) (a view for a
+        slice of consecutive envs)."""
         if isinstance(env, int):
             return arr[:, env : env + 1]
+        if isinstance(env, slice):
+            return arr[:, env]
         return np.take(arr, env, axis=1)
 
     # ---- ray casting ------------------------------------------------------------------------------------
@@ -542,20 +555,25 @@ class World:
             run, slot = self._near(kind, env, og, max_range)
             if not run.size:
                 continue
-            e = _pair_env(env, run)
+            flat = slot * self.n_envs + _pair_env(env, run)  # each pair's cell of the (M, E) fields
             t = kernel(og[run].T[..., None], np.moveaxis(dg[run], -1, 0),
-                       [f[slot, e][:, None] for f in fields])  # (P, k): entry of each pair's k rays
+                       [np.take(f, flat)[:, None] for f in fields])  # (P, k): entry of each pair's k rays
             first = np.flatnonzero(np.r_[True, run[1:] != run[:-1]])  # the pairs are sorted by run
             rows = run[first]
             best[rows] = np.minimum(best[rows], np.minimum.reduceat(t, first, axis=0))
         return best
 
     def _near(self, kind: str, env, og, max_range: float):
-        """(run, slot) index pairs (P,), sorted by run, of the slots whose bounding sphere comes within
-        ``max_range`` of the run's origin (a micrometre of slack for rounding): no other slot can be hit."""
-        cx, cy, cz, radius = self._bounds_of(kind, env)  # (G|1, M)
-        gap2 = np.square(og[:, 0:1] - cx) + np.square(og[:, 1:2] - cy) + np.square(og[:, 2:3] - cz)  # (G, M)
-        return np.nonzero(gap2 <= np.square(radius + (max_range + 1e-6)))
+        """(run, slot) index pairs (P,), sorted by run, of the solids that come within ``max_range`` of the
+        run's origin (their exact distance, a micrometre of slack for rounding): no other can be hit."""
+        fields, distance = {"boxes": (self._box_f, self._box_distance),
+                            "cylinders": (self._cyl_f, self._cylinder_distance),
+                            "spheres": (self._sph_f, self._sphere_distance)}[kind]
+        dist = distance(og.T[:, None, :], [self._g(f, env) for f in fields])  # (M, G|1)
+        near = dist <= max_range + 1e-6
+        if near.shape[1] != len(og):  # one env for every run
+            near = np.broadcast_to(near, (near.shape[0], len(og)))
+        return np.nonzero(near.T)
 
     def _bounds_of(self, kind: str, env):
         """The bounding spheres (x, y, z, radius, each (R, M), or (1, M) for one env) of each ray's env
@@ -755,20 +773,20 @@ class World:
             ("boxes", self._box_f, self._box_distance), ("cylinders", self._cyl_f, self._cylinder_distance),
             ("spheres", self._sph_f, self._sphere_distance)) if fields[0].shape[0]]
         gaps = {}
-        upper2 = np.full((n, 1), np.inf)  # squared distance to the nearest centre
-        px, py, pz = pc[:, :, None]  # (R, 1) each
+        upper2 = np.full(n, np.inf)  # squared distance to the nearest centre
         for kind, _, _ in kinds:
-            cx, cy, cz, radius = self._bounds_of(kind, env)  # (R|1, M)
-            gap2 = np.square(px - cx) + np.square(py - cy) + np.square(pz - cz)  # (R, M)
+            cx, cy, cz, radius = (self._g(a, env) for a in self._bounds_t[kind])  # (M, R|1)
+            gap2 = np.square(pc[0] - cx) + np.square(pc[1] - cy) + np.square(pc[2] - cz)  # (M, R)
             gaps[kind] = gap2, radius
-            np.minimum(upper2, gap2.min(axis=1, keepdims=True), out=upper2)
+            np.minimum(upper2, gap2.min(axis=0), out=upper2)
         upper = np.sqrt(upper2) + 1e-6
         for kind, fields, kernel in kinds:
             gap2, radius = gaps[kind]
-            point, slot = np.nonzero(gap2 <= np.square(upper + radius))  # sorted by point
+            point, slot = np.nonzero((gap2 <= np.square(upper + radius)).T)  # sorted by point
             if not point.size:
                 continue
-            dist = kernel(pc[:, point], [f[slot, _pair_env(env, point)] for f in fields])  # (P,)
+            flat = slot * self.n_envs + _pair_env(env, point)  # each pair's cell of the (M, E) fields
+            dist = kernel(pc[:, point], [np.take(f, flat) for f in fields])  # (P,)
             first = np.flatnonzero(np.r_[True, point[1:] != point[:-1]])
             rows = point[first]
             best[rows] = np.minimum(best[rows], np.minimum.reduceat(dist, first))
