@@ -40,6 +40,9 @@ class ClosedLoopConfig:
     passages_per_generation: int = 2  # fresh narrowing corridors and walls with a gap, at random exits and widths
     episode_time_s: float = 160.0
     anchor: float = 0.02  # pull towards the start: anchor * mean squared scaled deviation, off the score
+    # nothing in range, pursue the goal as the start did: pursuit * the largest |command - the start's command|
+    # (in units of the limits) with every sonar at D, off the score (0: off)
+    pursuit: float = 2.0
     val_every: int = 5  # generations between validation flights of the current estimate
     val_draws: int = 3  # the validation flights as they are, then val_draws - 1 times with faults as in training
     val_repeats: int = 1  # the given validation scenarios flown this many times as they are (own noise draws each)
@@ -66,6 +69,6 @@ class ClosedLoopConfig:
                        "average_last", low=0)
         checks.positive(self, "sigma0", "episode_time_s", "scale_c_distance", "scale_c_angle_deg", "scale_log_sigma",
                         "scale_w_deg", "scale_w_mps")
-        checks.non_negative(self, "anchor")
+        checks.non_negative(self, "anchor", "pursuit")
         if not 0 <= self.safety_percentile < 100:
             raise ValueError(f"ClosedLoopConfig.safety_percentile must be in [0, 100), got {self.safety_percentile!r}")

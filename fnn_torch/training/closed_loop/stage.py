@@ -37,6 +37,8 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
     ``fit_config`` (a ``FitConfig``) sets the refit of the filtered method; only ``networks`` are trained.
     """
     pv = ParameterVector(model, cfg, networks)
+    if cfg.pursuit:
+        pv.open_water(sonar.range_m, vehicle.max_speed_mps)
     path = out / STATE
     state = pickle.loads(path.read_bytes()) if path.is_file() else None
     if state is not None:
@@ -124,8 +126,13 @@ def _randn(*shape) -> np.ndarray:
     return np.random.standard_normal(shape)  # noqa: NPY002
 
 
-def _anchored(cfg, thetas, scores) -> np.ndarray:
-    return scores.mean(axis=1) - cfg.anchor * np.mean(np.atleast_2d(thetas) ** 2, axis=1)
+def _anchored(cfg, thetas, scores, pv=None) -> np.ndarray:
+    """A candidate's score: its mean flight objective, less the pulls towards the start (``anchor``) and
+    towards the start's pursuit in open water (``pursuit``)."""
+    score = scores.mean(axis=1) - cfg.anchor * np.mean(np.atleast_2d(thetas) ** 2, axis=1)
+    if cfg.pursuit and pv is not None:
+        score = score - cfg.pursuit * pv.open_water_deviation(thetas)
+    return score
 
 
 def _cmaes_generation(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold, g, model, fit_config) -> dict:
@@ -134,7 +141,7 @@ def _cmaes_generation(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold, g
     x = np.array(es.ask())
     thetas = np.vstack([np.zeros(pv.n), es.mean, x])
     scores, batch = fly(pv, thetas, scenarios, vehicle, sonar, hold, cfg.objective, seed=cfg.seed + g, lagged=lagged)
-    es.tell(list(x), list(-_anchored(cfg, x, scores[2:])))
+    es.tell(list(x), list(-_anchored(cfg, x, scores[2:], pv)))
     state["search"]["theta"] = np.array(es.mean, dtype=float)
     state["steps"] += int(batch.n_steps.sum())
     return _row(scores, batch, len(scenarios), es.sigma)

@@ -46,6 +46,30 @@ class ParameterVector:
                             for inp in range(speed.n_in)]
         self.speed_ends = np.array(speed.config.ranges, dtype=float)  # (n_in, 2)
 
+    def open_water(self, range_m: float, max_speed_mps: float) -> None:
+        """Set the grid of open-water inputs (every sonar at D; goal bearings and elevations, speeds, high
+        above the bottom) and the start's commands on it, for ``open_water_deviation``."""
+        # denser near the course: on course in open water a controller should not turn
+        bearings = np.array([0.0, 1.0, 3.0, 10.0, 30.0, 90.0, 180.0])
+        bearings = np.unique(np.concatenate([-bearings, bearings]))
+        th, tv, v = np.meshgrid(bearings, bearings[np.abs(bearings) <= 60.0], np.linspace(0.0, max_speed_mps, 3),
+                                indexing="ij")
+        n = th.size
+        self._open = (np.full((n, 5), range_m), np.stack([th.ravel(), tv.ravel()], axis=1), v.reshape(-1, 1),
+                      np.full((n, 1), np.inf))
+        hi = self.graph.hi.astype(float)
+        self._open_scale = 1.0 / np.where(hi > 0, hi, 1.0)  # H, P, V by their limits
+        self._open_start = self.controller(np.zeros((1, self.n)))(*self._open)
+
+    def open_water_deviation(self, thetas) -> np.ndarray:
+        """Per parameter vector (P, n), the largest |command - the start's command| over the open-water grid,
+        each of H, P, V in units of its limit (``open_water`` first)."""
+        thetas = np.atleast_2d(thetas)
+        m = len(self._open_start)
+        graph = self.controller(thetas, member=np.repeat(np.arange(len(thetas)), m))
+        got = graph(*(np.tile(a, (len(thetas), 1)) for a in self._open)).reshape(len(thetas), m, 3)
+        return (np.abs(got - self._open_start[None]) * self._open_scale).max(axis=(1, 2))
+
     @property
     def n(self) -> int:
         return int(self.active.sum())
