@@ -116,6 +116,39 @@ def test_a_population_flies_each_member_as_its_own_graph():
         assert np.abs(together[k::3] - torch_out[k::3]).max() < 2e-3
 
 
+def test_the_pursuit_term_measures_the_open_water_deviation_from_the_start():
+    """Zero for the start; for a vector that moves one open-water rule's consequent (every sonar D, the
+    goal dead ahead) by 3 deg, that 3 deg in units of the 10 deg limit; and the candidate score loses
+    ``pursuit`` times it."""
+    from fnn_torch.training.closed_loop.stage import _anchored
+
+    model = expert()
+    pv = ParameterVector(model, TINY)
+    pv.open_water(S.range_m, V.max_speed_mps)
+    assert pv.open_water_deviation(np.zeros((1, pv.n))) == pytest.approx([0.0], abs=1e-12)
+    # the pitch rule (S3, S4, S5 all D, T_V ZO): its consequent w moves by 3 deg
+    net = model.nets["pitch"]
+    table = net.rule_table.numpy()  # (R, n_in) MF index of each input
+    d, zo = net.config.n_mfs[0] - 1, net.config.n_mfs[3] // 2
+    rule = int(np.flatnonzero((table[:, :3] == d).all(axis=1) & (table[:, 3] == zo))[0])
+    theta = np.zeros(pv.n)
+    first_w_pitch = 2 * len(pv.units) + len(pv.w0[0])
+    theta[first_w_pitch + rule] = 3.0 / TINY.scale_w_deg
+    dev = float(pv.open_water_deviation(theta[None])[0])
+    # the command moves by 3 deg times that rule's share of the firing, largest on the grid at T_V = 0:
+    # the product over inputs of its MF's share (u = 2 for D; the full-grid rule base separates)
+    c, sigma = net.c.detach().numpy().astype(float), net.sigma.detach().numpy().astype(float)
+    share = 1.0
+    for i, (x, j) in enumerate(((2.0, d), (2.0, d), (2.0, d), (0.0, zo))):
+        mu = np.exp(-(((x - c[i]) / sigma[i]) ** 2))[: net.config.n_mfs[i]]
+        share *= mu[j] / mu.sum()
+    assert dev == pytest.approx(0.3 * share, rel=1e-6)
+    scores = np.zeros((2, 4))
+    cfg = dataclasses.replace(TINY, pursuit=2.0, anchor=0.0)
+    got = _anchored(cfg, np.vstack([np.zeros(pv.n), theta]), scores, pv)
+    assert got == pytest.approx([0.0, -2.0 * dev])
+
+
 def test_training_worlds_are_fresh_per_generation_and_seeded():
     a, lag_a = training_flights(TINY, 0)
     b, _ = training_flights(TINY, 1)

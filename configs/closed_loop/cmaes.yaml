@@ -9,7 +9,7 @@ clutter_per_generation: 2  # fresh clutter fields per generation (seeds far from
 passages_per_generation: 2 # fresh narrowing corridors and walls with a gap, exits and widths of their own
 episode_time_s: 160.0
 anchor: 0.02           # score penalty: anchor * mean squared scaled deviation from the start
-pursuit: 2.0           # score penalty: pursuit * the largest |command - the start's| / limits in open water (all sonars at D)
+pursuit: 0.0           # > 0: score penalty pursuit * the largest |command - the start's| / limits in open water (all sonars at D)
 val_every: 5           # generations between flights of the estimate on the validation set
 val_draws: 3           # the validation flights as they are, then val_draws - 1 times with faults drawn as in training
 val_repeats: 1         # the validation scenarios flown this many times as they are (own noise draws each)
