@@ -59,7 +59,7 @@ def default_run(request, tmp_path_factory) -> Path:
     from fnn_torch.config import build_job, register
     from fnn_torch.training.pipeline import run
 
-    cache = request.config.cache
+    cache = getattr(request.config, "cache", None)  # absent with -p no:cacheprovider
     base = cache.mkdir("default_run") if cache is not None else tmp_path_factory.mktemp("default_run")
     done = base / source_key()
     if (done / "result.json").is_file():
