@@ -39,7 +39,8 @@ def main(argv=None) -> int:
                                   f"written)")
         info = export_controller(model, out, run=run_id(ckpt.parent),
                                  contract=CONTRACT_V1 if args.contract == 1 else CONTRACT_V2)
-        print(f"wrote {info['path']} ({info['nodes']} nodes, opset {info['opset']}, parity {info['parity']})")
+        print(f"wrote {info['path']} ({info['compute_nodes']} compute nodes, opset {info['opset']}, "
+              f"parity {info['parity']})")
         if args.per_network:
             for p in export_networks(model, out.parent):
                 print(f"wrote {p}")

@@ -118,7 +118,8 @@ def parity_check(model: AUVController, onnx_bytes: bytes, batches=PARITY_BATCHES
 
 def export_controller(model: AUVController, path: str | Path, run: str = "", overwrite: bool = False,
                       contract: str = CONTRACT) -> dict:
-    """Write ``path`` (atomically) after the parity check; returns {path, max_abs_error, nodes, opset}."""
+    """Write ``path`` (atomically) after the parity check; returns {path, parity, nodes, compute_nodes, opset}
+    (``nodes`` counts the graph's constants too)."""
     path = Path(path)
     if path.exists() and not overwrite:
         raise FileExistsError(f"{path} exists; choose another output path (nothing was overwritten)")
@@ -126,7 +127,8 @@ def export_controller(model: AUVController, path: str | Path, run: str = "", ove
     data = proto.SerializeToString()
     err = parity_check(model, data)
     atomic_write_bytes(path, data)
-    return {"path": str(path), "parity": err, "nodes": len(proto.graph.node), "opset": OPSET}
+    return {"path": str(path), "parity": err, "nodes": len(proto.graph.node),
+            "compute_nodes": sum(n.op_type != "Constant" for n in proto.graph.node), "opset": OPSET}
 
 
 def export_networks(model: AUVController, folder: str | Path) -> list[Path]:

@@ -241,8 +241,8 @@ class _Run:
             for name, m in (("controller", self.model), ("expert", self.expert)):
                 exported[name] = export_controller(m, out / f"{name}.onnx", run=run_id(out), overwrite=overwrite)
                 files.update(1)
-        self.log(f"exported {exported['controller']['path']} ({exported['controller']['nodes']} nodes, parity "
-                 f"{exported['controller']['parity']})")
+        info = exported["controller"]
+        self.log(f"exported {info['path']} ({info['compute_nodes']} compute nodes, parity {info['parity']})")
         evaluation = {}
         if job.eval_scenarios:  # through the ONNX path, as another program would fly it
             from fnn_torch.evaluate import evaluate_controllers
