@@ -467,26 +467,3 @@ def test_clearance_is_the_nearest_obstacle_of_all():
         brute = np.min([World.single(Environment((ob,))).clearance(0, p[s]) for ob in sub.obstacles], axis=0)
         assert np.array_equal(got[s], brute)
     assert (got < 0).sum() > 10  # points inside solids among them
-
-
-def test_each_ray_of_a_run_reaches_its_own_range():
-    """Ranges per ray of a run (sonars 30 m, altimeter 60 m here) answer as one cast at the longest range,
-    cut at each ray's own; a wrong count of ranges is refused."""
-    rng = np.random.default_rng(4)
-    envs = [random_env(rng, hf=i % 3 == 1, flat=i % 3 == 2) for i in range(20)]
-    w = World.from_environments(envs)
-    k, g = 6, 500
-    o = np.repeat(rng.uniform(-25, 25, (g, 3)), k, axis=0)
-    d = rng.normal(size=(g * k, 3))
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    env = np.repeat(np.arange(g) % len(envs), k)
-    reach = np.array([30.0] * 5 + [60.0])
-    got = w.ray_cast(env, o, d, reach, rays_per_origin=k)
-    far = w.ray_cast(env, o, d, 60.0, rays_per_origin=k)
-    want = np.where(far > np.tile(reach, g), np.inf, far)
-    assert np.array_equal(got, want)
-    assert (np.isfinite(got) & (got > 30.0)).sum() > 0  # some altimeter rays reach beyond the sonars
-    with pytest.raises(ValueError, match="max_range has 2 values"):
-        w.ray_cast(env, o, d, [30.0, 60.0], rays_per_origin=k)
-    with pytest.raises(ValueError, match="max_range must be a finite float > 0"):
-        w.ray_cast(env, o, d, [30.0] * 5 + [-1.0], rays_per_origin=k)

@@ -474,9 +474,8 @@ class World:
             Ray origins, m, finite.
         directions : array (R, 3)
             Unit direction vectors (``| |d| - 1 | <= 1e-6``).
-        max_range : float, or ``rays_per_origin`` floats
-            Maximum range, m, > 0: one for every ray, or one for each ray of a run (a vehicle's sonars
-            and its altimeter reach differently far).
+        max_range : float
+            Maximum range, m, > 0.
         rays_per_origin : int
             The rays come in consecutive runs of this many with one origin and one environment (a
             vehicle's sonar beams): the broad phase then tests each run once.
@@ -485,10 +484,10 @@ class World:
         -------
         dist : ndarray (R,)
             Hit distance ``0 <= t <= max_range`` (m), ``0`` if the origin is inside or on a solid,
-            ``np.inf`` where nothing is hit within the ray's ``max_range``.
+            ``np.inf`` where nothing is hit within ``max_range``.
 
-        Boxes, cylinders and spheres are tested only where they come within the ray's range of its
-        origin (the others cannot be hit), one (solid, ray) pair at a time.
+        Boxes, cylinders and spheres are tested only where their bounding sphere lies within
+        ``max_range`` of the ray's origin (the others cannot be hit), one (slot, ray) pair at a time.
         """
         o = self._points(origins, "origins")
         d = self._points(directions, "directions")
@@ -499,16 +498,12 @@ class World:
             bad = int(np.argmax(np.abs(norm - 1.0)))
             raise ValueError(f"World: directions must be unit vectors (within {UNIT_TOL:g}), "
                              f"ray {bad} has norm {norm[bad]:.9g}")
-        ranges = np.atleast_1d(np.asarray(max_range, dtype=float))
-        if ranges.ndim != 1 or not ranges.size or not (np.isfinite(ranges) & (ranges > 0)).all():
-            raise ValueError(f"World: max_range must be a finite float > 0 (or one per ray of a run), got {max_range}")
+        max_range = float(max_range)
+        if not (max_range > 0 and math.isfinite(max_range)):
+            raise ValueError(f"World: max_range must be a finite float > 0, got {max_range}")
         n = o.shape[0]
         env = self._env(env, n)
         k = self._runs(rays_per_origin, env, o)
-        if ranges.size not in (1, k):
-            raise ValueError(f"World: max_range has {ranges.size} values; give one, or one per ray of a run of "
-                             f"rays_per_origin={k}")
-        max_range = float(ranges.max())
         best = np.full(n, np.inf)  # (R,)
         if n == 0:
             return best
@@ -518,14 +513,11 @@ class World:
             if analytic:
                 og, dg = o[::k], d.reshape(-1, k, 3)  # (G, 3), (G, k, 3)
                 eg = env if isinstance(env, int) else env[::k]
-                runs = best.reshape(-1, k)  # a view: (G, k)
                 per = max(1, 4 * CHUNK // k)  # runs per block: 4 CHUNK rays
-                for reach in np.unique(ranges):  # the rays of a run that reach as far, together
-                    cols = np.flatnonzero(ranges == reach) if ranges.size == k else np.arange(k)
-                    for s in range(0, len(og), per):
-                        sl = slice(s, s + per)
-                        e = eg if isinstance(eg, int) else _span(eg[sl])
-                        runs[sl, cols] = self._ray_analytic(e, og[sl], dg[sl][:, cols], float(reach))
+                for s in range(0, len(og), per):
+                    sl = slice(s, s + per)
+                    e = eg if isinstance(eg, int) else _span(eg[sl])
+                    best[s * k:(s + per) * k] = self._ray_analytic(e, og[sl], dg[sl], max_range).ravel()
             if self._has_flat:
                 np.minimum(best, self._ray_flat(env, o, d), out=best)
             if self._has_hf:
@@ -533,7 +525,7 @@ class World:
                     sl = slice(s, s + HF_CHUNK)
                     e = env if isinstance(env, int) else env[sl]
                     np.minimum(best[sl], self._ray_hf(e, o[sl], d[sl], max_range), out=best[sl])
-        best[best > (np.tile(ranges, n // k) if ranges.size > 1 else max_range)] = np.inf
+        best[best > max_range] = np.inf
         return best
 
     @staticmethod
