@@ -20,6 +20,9 @@ angle wrap          degrees into (-180, 180], the paper's range of theta_St and 
                     exactly astern is +180 (PB: turn left); non-finite -> 0 (hold the course)
 altitude floor      (contract 2) altimeter range NaN (invalid) -> 0 m (fail safe), +inf -> no bottom in
                     range; below ``min_altitude_m`` the pitch command is at least 0: never nose down
+stop envelope       (optional, metadata ``stop_margin_m``) V <= sqrt(a^2 dt^2 + 2 a max(0, S3 - d0)) - a dt
+                    on the clean forward range S3: the vehicle flies V dt this period and can still stop
+                    d0 short of the echo (a the deceleration limit, dt the control period)
 ==================  =====================================================================================
 
 Two versions of the ONNX file's inputs exist; every loader accepts both (``INPUTS``).
@@ -144,6 +147,25 @@ def graph_features(sonar, target_angle, speed, range_m: float, min_speed_mps: fl
     x = xp.concat([offset, _unclipped_wrap(target_angle, 180.0)], axis=-1)
     fill = xp.asarray([-1.0] * 5 + [0.0] * 2, dtype=x.dtype)
     return xp.clip(xp.where(xp.isnan(x), fill, x), -180.0, 180.0)
+
+
+def stop_speed(forward_m, accel_mps2: float, dt_s: float, margin_m: float):
+    """The stop envelope's top speed (..., 1) for clean forward ranges (..., 1) m: the largest V with
+    V dt + V^2 / 2a <= S3 - margin, so that after this period at V the vehicle can still stop short of the
+    echo by ``margin_m``. A vehicle that keeps within it and decelerates at ``accel_mps2`` never comes
+    closer than the margin to a static obstacle ahead (``tests/test_contract.py`` holds the law)."""
+    xp = _xp(forward_m)
+    room = xp.clip(forward_m - margin_m, 0.0, None)
+    return xp.sqrt((accel_mps2 * dt_s) ** 2 + 2.0 * accel_mps2 * room) - accel_mps2 * dt_s
+
+
+def command_ceiling(hi, sonar, range_m: float, accel_mps2: float, dt_s: float, margin_m: float):
+    """The upper bound (N, 3) of the command [H, P, V] under the stop envelope: ``hi`` (3,) with V's bound
+    lowered to ``stop_speed`` of the clean forward range S3 (NaN reads as 0 m: the vehicle stops)."""
+    xp = _xp(sonar)
+    stop = stop_speed(clean_sonar(sonar[:, 2:3], range_m), accel_mps2, dt_s, margin_m)  # (N, 1)
+    top = hi[2:3]
+    return xp.concat([hi[:2] + 0.0 * stop, xp.minimum(stop, top)], axis=-1)
 
 
 def clean_altitude(a):

@@ -62,11 +62,17 @@ class VehicleParams:
     radius_m: float = 1.0  # collision when the true clearance of the vehicle centre drops below this
     dt_s: float = 1.0  # control period
     min_altitude_m: float = 3.0  # below this altimeter reading the controller never pitches down (contract 2)
+    # the stop envelope (off by default): V never exceeds what lets the vehicle stop stop_margin_m short of
+    # the forward sonar's echo (contract.stop_speed)
+    stop_envelope: bool = False
+    stop_margin_m: float = 3.0
 
     def __post_init__(self) -> None:
         checks.positive(self, "max_speed_mps", "max_accel_mps2", "max_heading_rate_dps", "max_pitch_rate_dps",
                         "max_pitch_deg", "length_m", "radius_m", "dt_s")
-        checks.non_negative(self, "min_altitude_m")
+        checks.non_negative(self, "min_altitude_m", "stop_margin_m")
+        if not isinstance(self.stop_envelope, bool):
+            raise ValueError(f"VehicleParams.stop_envelope must be true or false, got {self.stop_envelope!r}")
         if not 0 <= self.min_speed_mps <= self.max_speed_mps:
             raise ValueError(
                 f"VehicleParams: need 0 <= min_speed_mps <= max_speed_mps, got {self.min_speed_mps}, "

@@ -160,6 +160,38 @@ def test_torch_onnx_and_numpy_agree_on_any_input(three, inputs):
     assert np.abs(got_ref - want).max() <= 2e-3
 
 
+def test_stop_speed_hand_computed():
+    # 10 m ahead, a 3 m margin: V dt + V^2 / 2a = 7 m with a = 0.5 m/s^2, dt = 1 s gives V = sqrt(7.25) - 0.5
+    for got in both(contract.stop_speed, [[0.0], [3.0], [10.0], [50.0]], 0.5, 1.0, 3.0):
+        assert got[:, 0] == pytest.approx([0.0, 0.0, math.sqrt(7.25) - 0.5, math.sqrt(47.25) - 0.5])
+    hi = np.array([10.0, 10.0, 4.0])
+    ceiling = contract.command_ceiling(hi, np.array([[D, D, 10.0, D, D], [D, D, math.nan, D, D],
+                                                     [D, D, D, D, D]]), D, 0.5, 1.0, 3.0)
+    assert ceiling[:, :2].tolist() == [[10.0, 10.0]] * 3
+    assert ceiling[:, 2] == pytest.approx([math.sqrt(7.25) - 0.5, 0.0, 4.0])  # NaN reads as 0 m: stop
+
+
+@settings(max_examples=200)
+@given(st.floats(0.0, 80.0), st.floats(0.0, 4.0), st.floats(0.1, 2.0), st.floats(0.25, 2.0), st.floats(0.0, 6.0),
+       st.lists(st.floats(0.0, 4.0), min_size=80, max_size=80))
+def test_the_stop_envelope_stops_the_vehicle_short_of_what_is_ahead(gap, v0, accel, dt, margin, wanted):
+    """The law of the envelope: a vehicle flying straight at a static obstacle, whose speed moves towards the
+    command within its deceleration limit and which then moves at the new speed (``sim.vehicle.step``), never
+    comes closer than the margin (nor, started inside it, any closer than it started), whatever the networks
+    ask for, from any state it can still stop from: gap - margin >= v0^2 / 2a - a dt^2 / 2, the base of the
+    induction (then the envelope's speed is reachable within one period's deceleration, and after it
+    d - margin >= V^2 / 2a holds again)."""
+    from hypothesis import assume
+
+    assume(gap - margin >= v0 * v0 / (2 * accel) - accel * dt * dt / 2)
+    d, v = gap, v0
+    for want in wanted:
+        command = min(want, float(contract.stop_speed(np.array([d]), accel, dt, margin)[0]))
+        v = min(max(command, v - accel * dt), v + accel * dt)
+        d -= v * dt
+        assert d >= min(gap, margin) - 1e-9
+
+
 def test_clean_altitude_and_the_floor_hand_computed():
     for got in both(contract.clean_altitude, [math.nan, -math.inf, math.inf, -1.0, 2.0]):
         assert got.tolist() == [0.0, -math.inf, math.inf, -1.0, 2.0]

@@ -280,3 +280,43 @@ def test_the_altitude_law_over_seabed_scenarios(v2_file, peak, plane, start_alt,
     low = alive & (b.altitude[:, 0] < ctrl.metadata.min_altitude_m)
     assert low[0]
     assert (b.command[low, 0, 1] >= 0.0).all()
+
+
+@pytest.fixture(scope="module")
+def stop_file(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("onnx_stop") / "controller.onnx"
+    export_controller(expert(stop_envelope=True, stop_margin_m=4.0), path, run="test-run")
+    return path
+
+
+@settings(max_examples=40)
+@given(st.tuples(st.integers(1, 64), st.integers(0, 2**32 - 1)))
+def test_the_stop_envelope_is_in_the_exported_graph(stop_file, case):
+    """A file trained with the stop envelope states its margin, and onnxruntime's V never exceeds
+    ``contract.stop_speed`` of the clean forward range on random inputs (NaN, +-inf and ranges past D among
+    them): V is the rules' own speed capped there, and H and P are the rules' own."""
+    from fnn_torch import contract
+
+    n, seed = case
+    ctrl = OnnxController.load(stop_file)
+    assert ctrl.metadata.stop_margin_m == 4.0
+    rng = np.random.default_rng(seed)
+    sonar = rng.uniform(-5.0, 70.0, (n, 5)).astype(np.float32)
+    sonar[rng.random((n, 5)) < 0.1] = rng.choice([np.nan, np.inf, -np.inf])
+    target = rng.uniform(-200, 200, (n, 2)).astype(np.float32)
+    speed = rng.uniform(0, 4, (n, 1)).astype(np.float32)
+    altitude = np.full((n, 1), 40.0, np.float32)
+    out = ctrl.step(sonar, target, speed, altitude)
+    m = ctrl.metadata
+    stop = contract.stop_speed(contract.clean_sonar(sonar[:, 2:3].astype(float), m.sonar_range_m),
+                               m.max_accel_mps2, m.control_period_s, m.stop_margin_m)[:, 0]
+    assert (out[:, 2] <= stop + 1e-5).all()
+    with torch.no_grad():
+        free = expert()(*(torch.from_numpy(a) for a in (sonar, target, speed, altitude))).numpy()
+    assert np.abs(out[:, :2] - free[:, :2]).max() <= 1e-4
+    assert np.abs(out[:, 2] - np.minimum(free[:, 2], stop)).max() <= 1e-4
+
+
+def test_without_the_envelope_the_file_has_no_margin(v2_file):
+    assert OnnxController.load(v2_file).metadata.stop_margin_m is None
+    assert "stop_margin_m" not in {p.key for p in onnx.load(v2_file).metadata_props}

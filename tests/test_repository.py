@@ -66,7 +66,7 @@ def test_the_provenance_table_states_the_configs_defaults():
     for key, (_, value, source) in rows.items():
         group, name = key.split(".")
         default = yaml.safe_load((ROOT / "configs" / group / "default.yaml").read_text())[name]
-        assert float(value) == default, key
+        assert yaml.safe_load(value) == default, key  # numbers, and true / false
         assert source.startswith(("paper", "assumed")), key
     vehicle = yaml.safe_load((ROOT / "configs" / "vehicle" / "default.yaml").read_text())
     assert {f"vehicle.{k}" for k in vehicle} <= set(rows)

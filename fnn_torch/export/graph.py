@@ -11,7 +11,8 @@ one stack: each is padded to the same K membership units and R rules, so that
 
 A padded rule never fires: it reads a padded unit whose z is 1e15, so its log firing is -1e30 and its
 softmax weight exactly 0. No Gather anywhere. With the altimeter (contract 2) the command's lower bound
-rises to P >= 0 below the altitude floor.
+rises to P >= 0 below the altitude floor; with the stop envelope (``vehicle.stop_envelope``) V's upper
+bound falls to ``contract.stop_speed`` of the forward range.
 """
 
 from __future__ import annotations
@@ -70,6 +71,8 @@ class CompactController(nn.Module):
         self.register_buffer("hi", model.hi.clone())
         self.register_buffer("lift", model.lift.clone())
         self.min_altitude_m = float(v.min_altitude_m)
+        # the stop envelope: (deceleration, period, margin), or None
+        self.stop = (float(v.max_accel_mps2), float(v.dt_s), float(v.stop_margin_m)) if v.stop_envelope else None
 
     def _stack(self) -> None:
         """The graph's buffers: the three networks padded to K units (the most + 1 padded) and R rules."""
@@ -103,4 +106,5 @@ class CompactController(nn.Module):
         firing = torch.softmax((z * z) @ self.neg_incidence, dim=-1)  # (3, N, R)
         out = (firing @ self.w).reshape(3, -1).T  # (N, 3); onnxruntime's Einsum and broadcast Mul are slower
         lo = self.lo if altitude is None else contract.command_floor(self.lo, self.lift, altitude, self.min_altitude_m)
-        return torch.minimum(torch.maximum(out, lo), self.hi)
+        hi = self.hi if self.stop is None else contract.command_ceiling(self.hi, sonar, self.range_m, *self.stop)
+        return torch.minimum(torch.maximum(out, lo), hi)

@@ -32,6 +32,7 @@ class NumpyGraph:
         self.neg_incidence = [-arr(inc).astype(dtype) for inc in compact.incidence]
         self.lo, self.hi, self.lift = (arr(getattr(compact, k)).astype(dtype) for k in ("lo", "hi", "lift"))
         self.min_altitude_m = compact.min_altitude_m
+        self.stop = compact.stop
         self.limits = (compact.range_m, compact.v_min, compact.v_max, compact.heading_rate_dps, compact.length_m)
         inv_sigma = arr(compact.unit_scale)  # the scale of each unit: 1 / sigma
         self.set_params(arr(compact.unit_centre)[None] / inv_sigma, 1.0 / inv_sigma[None],
@@ -64,4 +65,6 @@ class NumpyGraph:
             out.append(np.einsum("nr,nr->n", e, w[m]) / e.sum(axis=1))
         lo = self.lo if altitude is None else contract.command_floor(
             self.lo, self.lift, np.asarray(altitude, self.dtype), self.min_altitude_m)
-        return np.minimum(np.maximum(np.stack(out, axis=1), lo), self.hi)
+        hi = self.hi if self.stop is None else contract.command_ceiling(
+            self.hi, np.asarray(sonar, self.dtype), self.limits[0], *self.stop)
+        return np.minimum(np.maximum(np.stack(out, axis=1), lo), hi)

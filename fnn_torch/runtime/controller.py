@@ -7,7 +7,7 @@ A contract-2 file also reads the altimeter (``step(..., altitude)``); a contract
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import MISSING, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -38,11 +38,16 @@ class ControllerMetadata:
     package_version: str
     run: str
     min_altitude_m: float | None = None  # contract 2: below this altitude P >= 0
+    stop_margin_m: float | None = None  # the stop envelope, if the file has one (contract.stop_speed)
 
     @classmethod
     def from_props(cls, props: dict[str, str], path) -> ControllerMetadata:
         contract = props.get("contract")
-        required = [f.name for f in fields(cls) if f.name != "min_altitude_m" or contract == CONTRACT_V2]
+        required = [f.name for f in fields(cls) if f.default is MISSING]
+        if contract == CONTRACT_V2:
+            required.append("min_altitude_m")
+        if "stop_margin_m" in props:  # a file with the stop envelope states its margin
+            required.append("stop_margin_m")
         missing = [name for name in required if name not in props]
         if missing:
             raise ContractError(f"{path}: metadata_props lack {missing} (contract {contract})")
