@@ -185,3 +185,12 @@ def command_floor(lo, lift, altitude, min_altitude_m: float):
     if min_altitude_m > 0.0:
         return xp.where(altitude >= min_altitude_m, lo, lo + lift)
     return xp.where(altitude < min_altitude_m, lo + lift, lo)
+
+
+def limit_command(command, lo, hi, lift, sonar, altitude, min_altitude_m: float, range_m: float, stop=None):
+    """The command (N, 3) within its limits: at least ``lo`` (raised by the altitude floor when ``altitude``
+    is given), at most ``hi`` (lowered by the stop envelope when ``stop`` = (deceleration, period, margin))."""
+    xp = _xp(command)
+    floor = lo if altitude is None else command_floor(lo, lift, altitude, min_altitude_m)
+    ceiling = hi if stop is None else command_ceiling(hi, sonar, range_m, *stop)
+    return xp.minimum(xp.maximum(command, floor), ceiling)

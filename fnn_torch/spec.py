@@ -67,6 +67,11 @@ class VehicleParams:
     stop_envelope: bool = False
     stop_margin_m: float = 3.0
 
+    @property
+    def stop(self) -> tuple[float, float, float] | None:
+        """The stop envelope's (deceleration, control period, margin), or None when it is off."""
+        return (float(self.max_accel_mps2), float(self.dt_s), float(self.stop_margin_m)) if self.stop_envelope else None
+
     def __post_init__(self) -> None:
         checks.positive(self, "max_speed_mps", "max_accel_mps2", "max_heading_rate_dps", "max_pitch_rate_dps",
                         "max_pitch_deg", "length_m", "radius_m", "dt_s")

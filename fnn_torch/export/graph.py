@@ -71,8 +71,7 @@ class CompactController(nn.Module):
         self.register_buffer("hi", model.hi.clone())
         self.register_buffer("lift", model.lift.clone())
         self.min_altitude_m = float(v.min_altitude_m)
-        # the stop envelope: (deceleration, period, margin), or None
-        self.stop = (float(v.max_accel_mps2), float(v.dt_s), float(v.stop_margin_m)) if v.stop_envelope else None
+        self.stop = v.stop  # the stop envelope: (deceleration, period, margin), or None
 
     def _stack(self) -> None:
         """The graph's buffers: the three networks padded to K units (the most + 1 padded) and R rules."""
@@ -105,6 +104,5 @@ class CompactController(nn.Module):
         z = x @ self.p - self.c  # (3, N, K)
         firing = torch.softmax((z * z) @ self.neg_incidence, dim=-1)  # (3, N, R)
         out = (firing @ self.w).reshape(3, -1).T  # (N, 3); onnxruntime's Einsum and broadcast Mul are slower
-        lo = self.lo if altitude is None else contract.command_floor(self.lo, self.lift, altitude, self.min_altitude_m)
-        hi = self.hi if self.stop is None else contract.command_ceiling(self.hi, sonar, self.range_m, *self.stop)
-        return torch.minimum(torch.maximum(out, lo), hi)
+        return contract.limit_command(out, self.lo, self.hi, self.lift, sonar, altitude, self.min_altitude_m,
+                                      self.range_m, self.stop)

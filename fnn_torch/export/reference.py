@@ -63,8 +63,6 @@ class NumpyGraph:
             f = zz @ inc  # (N, R_k) log firing
             e = np.exp(f - f.max(axis=1, keepdims=True))
             out.append(np.einsum("nr,nr->n", e, w[m]) / e.sum(axis=1))
-        lo = self.lo if altitude is None else contract.command_floor(
-            self.lo, self.lift, np.asarray(altitude, self.dtype), self.min_altitude_m)
-        hi = self.hi if self.stop is None else contract.command_ceiling(
-            self.hi, np.asarray(sonar, self.dtype), self.limits[0], *self.stop)
-        return np.minimum(np.maximum(np.stack(out, axis=1), lo), hi)
+        return contract.limit_command(np.stack(out, axis=1), self.lo, self.hi, self.lift, np.asarray(sonar, self.dtype),
+                                      None if altitude is None else np.asarray(altitude, self.dtype),
+                                      self.min_altitude_m, self.limits[0], self.stop)

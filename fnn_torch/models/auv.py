@@ -142,10 +142,8 @@ class AUVController(nn.Module):
         feats = self.features(sonar, target_angle, speed)
         raw = torch.cat([self.nets[name](feats[name]) for name in NETWORKS], dim=1)  # (N, 3)
         v = self.vehicle
-        lo = self.lo if altitude is None else contract.command_floor(self.lo, self.lift, altitude, v.min_altitude_m)
-        hi = self.hi if not v.stop_envelope else contract.command_ceiling(
-            self.hi, sonar, self.sonar.range_m, v.max_accel_mps2, v.dt_s, v.stop_margin_m)
-        return torch.minimum(torch.maximum(raw, lo), hi)
+        return contract.limit_command(raw, self.lo, self.hi, self.lift, sonar, altitude, v.min_altitude_m,
+                                      self.sonar.range_m, v.stop)
 
 
 def _check_shapes(sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor) -> None:

@@ -287,6 +287,13 @@ def _span(env: np.ndarray):
     return env
 
 
+def _min_into(best: np.ndarray, rows: np.ndarray, values: np.ndarray) -> None:
+    """best[r] = min(best[r], every value of a pair of row r), for pairs sorted by row (``rows`` (P,))."""
+    first = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
+    at = rows[first]
+    best[at] = np.minimum(best[at], np.minimum.reduceat(values, first, axis=0))
+
+
 def _pair_env(env, rows: np.ndarray):
     """The environment of each pair whose ray / point is ``rows``: int, slice or (R,) ``env``."""
     if isinstance(env, slice):
@@ -354,18 +361,21 @@ class World:
         self._box_f = [np.ascontiguousarray(b[..., k].T) for k in range(6)]
         self._cyl_f = [np.ascontiguousarray(self.cylinders[..., k].T) for k in range(5)]
         self._sph_f = [np.ascontiguousarray(self.spheres[..., k].T) for k in range(4)]
-        # each slot's bounding sphere, centre x, y, z and radius, each (E, M), for the broad phase of rays
-        # and distances; the centre lies inside the solid
+        # each slot's bounding sphere, centre x, y, z and radius, each (M, E), for the broad phase of the
+        # distance queries; the centre lies inside the solid
         cyl, sph = self.cylinders, self.spheres
         box_c = 0.5 * (b[..., :3] + b[..., 3:])
-        bounds = {k: tuple(np.ascontiguousarray(a) for a in v) for k, v in {
+        bounds = {
             "boxes": (*np.moveaxis(box_c, -1, 0), 0.5 * np.linalg.norm(b[..., 3:] - b[..., :3], axis=-1)),
             "cylinders": (cyl[..., 0], cyl[..., 1], 0.5 * (cyl[..., 3] + cyl[..., 4]),
                           np.hypot(cyl[..., 2], 0.5 * (cyl[..., 4] - cyl[..., 3]))),
             "spheres": (sph[..., 0], sph[..., 1], sph[..., 2], sph[..., 3]),
-        }.items()}
-        self._bounds = bounds  # (E, M): a run of rays reads its env's row
-        self._bounds_t = {k: tuple(np.ascontiguousarray(a.T) for a in v) for k, v in bounds.items()}  # (M, E)
+        }
+        self._bounds = {k: tuple(np.ascontiguousarray(a.T) for a in v) for k, v in bounds.items()}
+        # each kind of solid: its (M, E) fields, its ray-entry kernel and its distance kernel
+        self._solids = {"boxes": (self._box_f, self._ray_boxes, self._box_distance),
+                        "cylinders": (self._cyl_f, self._ray_cylinders, self._cylinder_distance),
+                        "spheres": (self._sph_f, self._ray_spheres, self._sphere_distance)}
 
         self.seabed_z = np.array([e.seabed.z if e.seabed is not None and e.seabed.is_flat else -np.inf
                                   for e in envs])
@@ -547,40 +557,24 @@ class World:
         """First hit (G, k) over boxes, cylinders and spheres of runs of k rays with origins ``og`` (G, 3),
         directions ``dg`` (G, k, 3), in environments ``env`` (int, (G,) or a slice of consecutive envs)."""
         best = np.full(dg.shape[:2], np.inf)  # (G, k)
-        for kind, fields, kernel in (("boxes", self._box_f, self._ray_boxes),
-                                     ("cylinders", self._cyl_f, self._ray_cylinders),
-                                     ("spheres", self._sph_f, self._ray_spheres)):
+        for fields, kernel, distance in self._solids.values():
             if not fields[0].shape[0]:
                 continue
-            run, slot = self._near(kind, env, og, max_range)
+            # the broad phase: only the solids within max_range of the run's origin (their exact distance, a
+            # micrometre of slack for rounding) can be hit
+            near = distance(og.T[:, None, :], [self._g(f, env) for f in fields]) <= max_range + 1e-6  # (M, G|1)
+            run, slot = np.nonzero(np.broadcast_to(near, (near.shape[0], len(og))).T)  # sorted by run
             if not run.size:
                 continue
-            flat = slot * self.n_envs + _pair_env(env, run)  # each pair's cell of the (M, E) fields
             t = kernel(og[run].T[..., None], np.moveaxis(dg[run], -1, 0),
-                       [np.take(f, flat)[:, None] for f in fields])  # (P, k): entry of each pair's k rays
-            first = np.flatnonzero(np.r_[True, run[1:] != run[:-1]])  # the pairs are sorted by run
-            rows = run[first]
-            best[rows] = np.minimum(best[rows], np.minimum.reduceat(t, first, axis=0))
+                       self._pair_fields(fields, env, run, slot, (-1, 1)))  # (P, k): each pair's k rays
+            _min_into(best, run, t)
         return best
 
-    def _near(self, kind: str, env, og, max_range: float):
-        """(run, slot) index pairs (P,), sorted by run, of the solids that come within ``max_range`` of the
-        run's origin (their exact distance, a micrometre of slack for rounding): no other can be hit."""
-        fields, distance = {"boxes": (self._box_f, self._box_distance),
-                            "cylinders": (self._cyl_f, self._cylinder_distance),
-                            "spheres": (self._sph_f, self._sphere_distance)}[kind]
-        dist = distance(og.T[:, None, :], [self._g(f, env) for f in fields])  # (M, G|1)
-        near = dist <= max_range + 1e-6
-        if near.shape[1] != len(og):  # one env for every run
-            near = np.broadcast_to(near, (near.shape[0], len(og)))
-        return np.nonzero(near.T)
-
-    def _bounds_of(self, kind: str, env):
-        """The bounding spheres (x, y, z, radius, each (R, M), or (1, M) for one env) of each ray's env
-        (views for a slice of consecutive envs)."""
-        if isinstance(env, int):
-            return tuple(a[env:env + 1] for a in self._bounds[kind])
-        return tuple(a[env] for a in self._bounds[kind])
+    def _pair_fields(self, fields, env, rows, slot, shape=(-1,)):
+        """Each (M, E) field at the (slot, env of the ray / point) of every pair, shaped ``shape``."""
+        flat = slot * self.n_envs + _pair_env(env, rows)
+        return [np.take(f, flat).reshape(shape) for f in fields]
 
     @staticmethod
     def _slab(o_k, d_k, lo, hi):
@@ -769,27 +763,21 @@ class World:
         at a time."""
         n = pc.shape[1]
         best = np.full(n, np.inf)  # (R,)
-        kinds = [(kind, fields, kernel) for kind, fields, kernel in (
-            ("boxes", self._box_f, self._box_distance), ("cylinders", self._cyl_f, self._cylinder_distance),
-            ("spheres", self._sph_f, self._sphere_distance)) if fields[0].shape[0]]
+        kinds = [kind for kind, (fields, _, _) in self._solids.items() if fields[0].shape[0]]
         gaps = {}
         upper2 = np.full(n, np.inf)  # squared distance to the nearest centre
-        for kind, _, _ in kinds:
-            cx, cy, cz, radius = (self._g(a, env) for a in self._bounds_t[kind])  # (M, R|1)
+        for kind in kinds:
+            cx, cy, cz, radius = (self._g(a, env) for a in self._bounds[kind])  # (M, R|1)
             gap2 = np.square(pc[0] - cx) + np.square(pc[1] - cy) + np.square(pc[2] - cz)  # (M, R)
             gaps[kind] = gap2, radius
             np.minimum(upper2, gap2.min(axis=0), out=upper2)
         upper = np.sqrt(upper2) + 1e-6
-        for kind, fields, kernel in kinds:
+        for kind in kinds:
+            fields, _, distance = self._solids[kind]
             gap2, radius = gaps[kind]
             point, slot = np.nonzero((gap2 <= np.square(upper + radius)).T)  # sorted by point
-            if not point.size:
-                continue
-            flat = slot * self.n_envs + _pair_env(env, point)  # each pair's cell of the (M, E) fields
-            dist = kernel(pc[:, point], [np.take(f, flat) for f in fields])  # (P,)
-            first = np.flatnonzero(np.r_[True, point[1:] != point[:-1]])
-            rows = point[first]
-            best[rows] = np.minimum(best[rows], np.minimum.reduceat(dist, first))
+            if point.size:
+                _min_into(best, point, distance(pc[:, point], self._pair_fields(fields, env, point, slot)))
         return best
 
     @staticmethod

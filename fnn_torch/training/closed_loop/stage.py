@@ -126,11 +126,11 @@ def _randn(*shape) -> np.ndarray:
     return np.random.standard_normal(shape)  # noqa: NPY002
 
 
-def _anchored(cfg, thetas, scores, pv=None) -> np.ndarray:
+def _anchored(cfg, thetas, scores, pv: ParameterVector) -> np.ndarray:
     """A candidate's score: its mean flight objective, less the pulls towards the start (``anchor``) and
     towards the start's pursuit in open water (``pursuit``)."""
     score = scores.mean(axis=1) - cfg.anchor * np.mean(np.atleast_2d(thetas) ** 2, axis=1)
-    if cfg.pursuit and pv is not None:
+    if cfg.pursuit:
         score = score - cfg.pursuit * pv.open_water_deviation(thetas)
     return score
 
