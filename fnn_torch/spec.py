@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from fnn_torch import checks
+from fnn_torch import checks, contract
 
 SONAR_NAMES = ("S1", "S2", "S3", "S4", "S5")
 
@@ -63,19 +63,24 @@ class VehicleParams:
     dt_s: float = 1.0  # control period
     min_altitude_m: float = 3.0  # below this altimeter reading the controller never pitches down (contract 2)
     # the stop envelope (off by default): V never exceeds what lets the vehicle stop stop_margin_m short of
-    # the forward sonar's echo (contract.stop_speed)
+    # the nearest echo of stop_beams ("all" five, or "forward": S3) (contract.stop_speed)
     stop_envelope: bool = False
     stop_margin_m: float = 3.0
+    stop_beams: str = "all"
 
     @property
-    def stop(self) -> tuple[float, float, float] | None:
-        """The stop envelope's (deceleration, control period, margin), or None when it is off."""
-        return (float(self.max_accel_mps2), float(self.dt_s), float(self.stop_margin_m)) if self.stop_envelope else None
+    def stop(self) -> tuple[float, float, float, str] | None:
+        """The stop envelope's (deceleration, control period, margin, beams), or None when it is off."""
+        if not self.stop_envelope:
+            return None
+        return float(self.max_accel_mps2), float(self.dt_s), float(self.stop_margin_m), self.stop_beams
 
     def __post_init__(self) -> None:
         checks.positive(self, "max_speed_mps", "max_accel_mps2", "max_heading_rate_dps", "max_pitch_rate_dps",
                         "max_pitch_deg", "length_m", "radius_m", "dt_s")
         checks.non_negative(self, "min_altitude_m", "stop_margin_m")
+        if self.stop_beams not in contract.STOP_BEAMS:
+            raise ValueError(f"VehicleParams.stop_beams must be one of {contract.STOP_BEAMS}, got {self.stop_beams!r}")
         if not isinstance(self.stop_envelope, bool):
             raise ValueError(f"VehicleParams.stop_envelope must be true or false, got {self.stop_envelope!r}")
         if not 0 <= self.min_speed_mps <= self.max_speed_mps:

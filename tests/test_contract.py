@@ -165,10 +165,14 @@ def test_stop_speed_hand_computed():
     for got in both(contract.stop_speed, [[0.0], [3.0], [10.0], [50.0]], 0.5, 1.0, 3.0):
         assert got[:, 0] == pytest.approx([0.0, 0.0, math.sqrt(7.25) - 0.5, math.sqrt(47.25) - 0.5])
     hi = np.array([10.0, 10.0, 4.0])
-    ceiling = contract.command_ceiling(hi, np.array([[D, D, 10.0, D, D], [D, D, math.nan, D, D],
-                                                     [D, D, D, D, D]]), D, 0.5, 1.0, 3.0)
-    assert ceiling[:, :2].tolist() == [[10.0, 10.0]] * 3
-    assert ceiling[:, 2] == pytest.approx([math.sqrt(7.25) - 0.5, 0.0, 4.0])  # NaN reads as 0 m: stop
+    sonar = np.array([[D, D, 10.0, D, D], [D, D, math.nan, D, D], [D, D, D, D, D], [10.0, D, D, D, 40.0]])
+    forward = contract.command_ceiling(hi, sonar, D, 0.5, 1.0, 3.0, "forward")
+    assert forward[:, :2].tolist() == [[10.0, 10.0]] * 4
+    assert forward[:, 2] == pytest.approx([math.sqrt(7.25) - 0.5, 0.0, 4.0, 4.0])  # NaN reads as 0 m: stop
+    for nearest in both(contract.command_ceiling, hi.tolist(), sonar.tolist(), D, 0.5, 1.0, 3.0, "all"):  # S1 binds too
+        assert np.asarray(nearest)[:, 2] == pytest.approx([math.sqrt(7.25) - 0.5, 0.0, 4.0, math.sqrt(7.25) - 0.5])
+    with pytest.raises(ValueError, match="stop_beams must be one of"):
+        contract.nearest_echo(sonar, D, "left")
 
 
 @settings(max_examples=200)

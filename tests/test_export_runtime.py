@@ -292,14 +292,14 @@ def stop_file(tmp_path_factory) -> Path:
 @settings(max_examples=40)
 @given(st.tuples(st.integers(1, 64), st.integers(0, 2**32 - 1)))
 def test_the_stop_envelope_is_in_the_exported_graph(stop_file, case):
-    """A file trained with the stop envelope states its margin, and onnxruntime's V never exceeds
-    ``contract.stop_speed`` of the clean forward range on random inputs (NaN, +-inf and ranges past D among
-    them): V is the rules' own speed capped there, and H and P are the rules' own."""
+    """A file trained with the stop envelope states its margin and its beams, and onnxruntime's V never
+    exceeds ``contract.stop_speed`` of the nearest clean echo of the five on random inputs (NaN, +-inf and
+    ranges past D among them): V is the rules' own speed capped there, and H and P are the rules' own."""
     from fnn_torch import contract
 
     n, seed = case
     ctrl = OnnxController.load(stop_file)
-    assert ctrl.metadata.stop_margin_m == 4.0
+    assert (ctrl.metadata.stop_margin_m, ctrl.metadata.stop_beams) == (4.0, "all")
     rng = np.random.default_rng(seed)
     sonar = rng.uniform(-5.0, 70.0, (n, 5)).astype(np.float32)
     sonar[rng.random((n, 5)) < 0.1] = rng.choice([np.nan, np.inf, -np.inf])
@@ -308,8 +308,8 @@ def test_the_stop_envelope_is_in_the_exported_graph(stop_file, case):
     altitude = np.full((n, 1), 40.0, np.float32)
     out = ctrl.step(sonar, target, speed, altitude)
     m = ctrl.metadata
-    stop = contract.stop_speed(contract.clean_sonar(sonar[:, 2:3].astype(float), m.sonar_range_m),
-                               m.max_accel_mps2, m.control_period_s, m.stop_margin_m)[:, 0]
+    nearest = contract.clean_sonar(sonar.astype(float), m.sonar_range_m).min(axis=1, keepdims=True)
+    stop = contract.stop_speed(nearest, m.max_accel_mps2, m.control_period_s, m.stop_margin_m)[:, 0]
     assert (out[:, 2] <= stop + 1e-5).all()
     with torch.no_grad():
         free = expert()(*(torch.from_numpy(a) for a in (sonar, target, speed, altitude))).numpy()
@@ -319,4 +319,4 @@ def test_the_stop_envelope_is_in_the_exported_graph(stop_file, case):
 
 def test_without_the_envelope_the_file_has_no_margin(v2_file):
     assert OnnxController.load(v2_file).metadata.stop_margin_m is None
-    assert "stop_margin_m" not in {p.key for p in onnx.load(v2_file).metadata_props}
+    assert not {"stop_margin_m", "stop_beams"} & {p.key for p in onnx.load(v2_file).metadata_props}

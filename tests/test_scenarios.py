@@ -17,7 +17,9 @@ from fnn_torch.sim.scenarios import (
     Scenario,
     clutter,
     corridor,
+    edge_set,
     make_scenarios,
+    tall_face,
     open_water,
     paper,
     seabed_ridge,
@@ -36,7 +38,7 @@ BUILT = [paper(p) for p in PLANES] + [
     single_obstacle(-10.0), single_obstacle(15.0, 5.0), sphere("vertical"), sphere("horizontal"), wall(),
     wall_gap(), wall_gap(-30.0, 40.0), corridor(), corridor(4, -20.0, 40.0), u_trap(), clutter(0), clutter(99, 20),
     seabed_ridge("vertical"), seabed_ridge("free", 230.0), open_water("horizontal"), open_water("free"),
-]
+] + edge_set(disturbed=False)
 
 
 def track_clearance(s: Scenario, n: int = 1001) -> np.ndarray:
@@ -256,6 +258,33 @@ def test_mirrored_swinging_current():
     m = s.mirrored()
     t = 25.0  # a quarter period: the swing points along +y
     assert m.disturbance.current_at(t) == pytest.approx(s.disturbance.current_at(t) * [1, -1, 1])
+
+
+EDGE = edge_set()
+
+
+def test_edge_set_names_and_twins():
+    names = [s.name for s in EDGE]
+    calm = ["tall_face", "wide_box", "double_vertical", "double_horizontal", "dead_end", "u_trap"]
+    assert names == calm + [n + "+disturbed" for n in calm]
+    assert [s.name for s in EDGE if s.trap] == ["dead_end", "u_trap", "dead_end+disturbed", "u_trap+disturbed"]
+    assert make_scenarios("edge") == EDGE
+    assert not {n for n in names} & {s.name for s in SUITE} - {"u_trap", "u_trap+disturbed"}
+
+
+@pytest.mark.parametrize("s", edge_set(disturbed=False), ids=lambda s: s.name)
+def test_edge_obstacles_block_the_straight_track(s):
+    assert track_clearance(s).min() < 1.0
+    assert s.start == START and s.goal == GOAL
+
+
+def test_the_tall_face_cannot_be_climbed_within_the_sonar_range():
+    """Seen at the 50 m range and climbed at the 30 deg pitch limit at once, the vehicle gains 50 tan 30 =
+    28.9 m before the face, less than its 40 m; and the face reaches 80 m below the cruise depth."""
+    (face,) = tall_face().env.obstacles
+    assert face.hi[2] - START[2] > 50.0 * math.tan(math.radians(30.0)) + 10.0
+    assert START[2] - face.lo[2] > 50.0
+    assert tall_face().plane == "vertical"
 
 
 # ---- make_scenarios ----------------------------------------------------------------------------------------

@@ -32,8 +32,9 @@ def metadata(model: AUVController, run: str = "", contract: str = CONTRACT) -> d
     """The contract's metadata_props, all strings."""
     v, s = model.vehicle, model.sonar
     floor = {} if contract == CONTRACT_V1 else {"min_altitude_m": repr(v.min_altitude_m)}
-    if v.stop_envelope:  # V never above what stops the vehicle stop_margin_m short of the forward echo
+    if v.stop_envelope:  # V never above what stops the vehicle stop_margin_m short of the nearest echo
         floor["stop_margin_m"] = repr(v.stop_margin_m)
+        floor["stop_beams"] = v.stop_beams
     return {
         "contract": contract,
         "sonar_range_m": repr(s.range_m),

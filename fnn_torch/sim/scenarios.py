@@ -217,6 +217,56 @@ def seabed_ridge(plane: str = "vertical", peak_z_m: float = 215.0) -> Scenario:
                     env=Environment(seabed=Seabed.heightfield(xs[0], ys[0], 5.0, 50.0, heights)))
 
 
+# --- edge scenarios: where avoidance alone may not succeed in time, and a collision is never forced --------
+
+def tall_face(top_m: float = 40.0) -> Scenario:
+    """A face across the track whose top stands ``top_m`` above the cruise depth, in the vertical plane: more
+    than the ~29 m a 30 deg climb gains over the 50 m of warning, and too deep to dive under."""
+    face = Box((240.0, 100.0, 120.0), (260.0, 400.0, START[2] + top_m))
+    return Scenario(name="tall_face", plane="vertical", env=Environment(obstacles=(face,)))
+
+
+def wide_box() -> Scenario:
+    """A 200 m wide, 60 m tall box centred on the track in the free plane: no side is nearer, and neither
+    around nor over can be cleared within the sonar's range."""
+    box = Box((240.0, START[1] - 100.0, START[2] - 30.0), (260.0, START[1] + 100.0, START[2] + 30.0))
+    return Scenario(name="wide_box", plane="free", env=Environment(obstacles=(box,)))
+
+
+def double_vertical() -> Scenario:
+    """Vertical plane: a box to climb over (top 15 m above the cruise depth, as the paper's), and 40 m after
+    it a second one hanging from above down to 5 m above the cruise depth, met while still high."""
+    return Scenario(name="double_vertical", plane="vertical", env=Environment(obstacles=(
+        Box((150.0, 100.0, 165.0), (180.0, 400.0, START[2] + 15.0)),
+        Box((220.0, 100.0, START[2] + 5.0), (260.0, 400.0, 280.0)),
+    )))
+
+
+def double_horizontal() -> Scenario:
+    """Horizontal plane: a post on the track, and 60 m after it two more 30 m either side of the track, so
+    whichever way the first is passed the second is met while still off course."""
+    posts = [Cylinder(x=200.0, y=START[1], radius=20.0, z_min=120.0, z_max=280.0)]
+    posts += [Cylinder(x=260.0, y=START[1] + dy, radius=15.0, z_min=120.0, z_max=280.0) for dy in (-30.0, 30.0)]
+    return Scenario(name="double_horizontal", env=Environment(obstacles=tuple(posts)))
+
+
+def dead_end() -> Scenario:
+    """A 50 m wide, 150 m long passage open towards the start and closed at its end, the goal behind it."""
+    return Scenario(name="dead_end", trap=True, env=Environment(obstacles=(
+        Box((150.0, START[1] - 30.0, 120.0), (310.0, START[1] - 25.0, 280.0)),  # right wall
+        Box((150.0, START[1] + 25.0, 120.0), (310.0, START[1] + 30.0, 280.0)),  # left wall
+        Box((300.0, START[1] - 30.0, 120.0), (310.0, START[1] + 30.0, 280.0)),  # the closed end
+    )))
+
+
+def edge_set(disturbed: bool = True) -> list[Scenario]:
+    """The edge scenarios (success not expected in all; a collision is a failure in every one): the tall face,
+    the wide box, a second obstacle after the first in the vertical and the horizontal plane, the dead end
+    and the U-trap, each calm and, with ``disturbed``, with the standard disturbance."""
+    base = [tall_face(), wide_box(), double_vertical(), double_horizontal(), dead_end(), u_trap()]
+    return base + ([s.with_disturbance() for s in base] if disturbed else [])
+
+
 def open_water(plane: str = "horizontal") -> Scenario:
     """Nothing between start and goal."""
     return Scenario(name=f"open_{plane}", env=Environment(), plane=plane)
@@ -256,6 +306,7 @@ _BUILDERS: dict[str, Callable[..., list[Scenario]]] = {
     "open": lambda plane="horizontal": [open_water(plane)],
     "suite": suite,
     "validation": validation_set,
+    "edge": edge_set,
 }
 
 
@@ -265,6 +316,7 @@ _BUILDERS: dict[str, Callable[..., list[Scenario]]] = {
 SCENARIOS: dict[str, tuple[str, dict, Disturbance | None]] = {
     "suite": ("suite", {}, None),
     "validation": ("validation", {}, None),
+    "edge": ("edge", {}, None),
     "paper_horizontal": ("paper", {"plane": "horizontal"}, None),
     "paper_vertical": ("paper", {"plane": "vertical"}, None),
     "paper_free": ("paper", {"plane": "free"}, None),
