@@ -12,6 +12,7 @@ defaults:
   - closed_loop: cmaes
   - data: typical
   - scenario: suite
+  - guidance: point
   - hydra: default
   - experiment: null
   - sweep: null

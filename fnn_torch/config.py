@@ -15,6 +15,7 @@ from typing import Any
 
 from fnn_torch.data.typical import TypicalConfig
 from fnn_torch.models.auv import AUVNetConfig
+from fnn_torch.sim.guidance import Guidance
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
 from fnn_torch.training.closed_loop import ClosedLoopConfig, FlightFaults, Objective
@@ -36,6 +37,7 @@ def schema_of(cls: type, extra: tuple = (), nested: dict | None = None) -> type:
 
 VehicleSchema = schema_of(VehicleParams)
 SonarSchema = schema_of(SonarConfig)
+GuidanceSchema = schema_of(Guidance)
 NetSchema = schema_of(AUVNetConfig)
 OptimSchema = schema_of(FitConfig)
 ClosedLoopSchema = schema_of(ClosedLoopConfig, nested={"objective": schema_of(Objective),
@@ -52,6 +54,7 @@ class ScenarioSchema:
     name: str = "suite"  # a name of fnn_torch.sim.scenarios.SCENARIOS (configs/scenario/<name>.yaml)
     params: dict[str, Any] = field(default_factory=dict)  # overrides of its builder's keyword arguments
     disturbance: dict[str, Any] | None = None  # fields of scenarios.Disturbance, applied to every scenario
+    waypoints: list[Any] | None = None  # [[x, y, z], ...] m: every scenario's track between start and goal
 
 
 @dataclass
@@ -71,6 +74,7 @@ class TrainSchema:
     data: DataSchema = field(default_factory=DataSchema)  # type: ignore[valid-type]
     rule_base: dict[str, Any] = field(default_factory=dict)  # network -> rule table (checked by the parser)
     scenario: ScenarioSchema = field(default_factory=ScenarioSchema)
+    guidance: GuidanceSchema = field(default_factory=GuidanceSchema)  # type: ignore[valid-type]
 
 
 def register() -> None:
@@ -95,7 +99,8 @@ def build(cfg) -> tuple[VehicleParams, SonarConfig, list]:
     from fnn_torch.sim.scenarios import make_scenarios
 
     sc = _plain(cfg.scenario)
-    scenarios = make_scenarios(sc["name"], disturbance=sc.get("disturbance"), **sc.get("params", {}))
+    scenarios = make_scenarios(sc["name"], disturbance=sc.get("disturbance"), waypoints=sc.get("waypoints"),
+                               **sc.get("params", {}))
     return (VehicleParams(**_options("vehicle", _plain(cfg.vehicle), VehicleParams)),
             SonarConfig(**_options("sonar", _plain(cfg.sonar), SonarConfig)), scenarios)
 
@@ -154,6 +159,7 @@ def _job(cfg, vehicle, sonar, scenarios, data, extra):
         networks=tuple(cfg.networks), eval_scenarios=tuple(scenarios) if cfg.evaluate else (), seed=cfg.seed,
         plots=cfg.plots, select_closed_loop=cfg.select_closed_loop, sonar_hold=cfg.sonar_hold,
         closed_loop=_closed_loop(_plain(cfg.closed_loop)),
+        guidance=Guidance(**_options("guidance", _plain(cfg.guidance), Guidance)),
     )
 
 

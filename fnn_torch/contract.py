@@ -21,9 +21,10 @@ angle wrap          degrees into (-180, 180], the paper's range of theta_St and 
 altitude floor      (contract 2) altimeter range NaN (invalid) -> 0 m (fail safe), +inf -> no bottom in
                     range; below ``min_altitude_m`` the pitch command is at least 0: never nose down
 stop envelope       (optional, metadata ``stop_margin_m``, ``stop_beams``) V <= sqrt(a^2 dt^2 + 2 a max(0, d - d0))
-                    - a dt on the clean range d of the nearest echo of the beams it reads (``all``: the five,
-                    ``forward``: S3): the vehicle flies V dt this period and can still stop d0 short of the
-                    echo (a the deceleration limit, dt the control period)
+                    - a dt, d the distance ahead of the nearest echo it reads (``nearest_echo``; ``path``: the
+                    echoes within d0 of the line of travel, at their distance along it): the vehicle flies
+                    V dt this period and can still stop d0 short of the echo (a the deceleration limit, dt
+                    the control period)
 ==================  =====================================================================================
 
 Two versions of the ONNX file's inputs exist; every loader accepts both (``INPUTS``).
@@ -160,27 +161,40 @@ def stop_speed(forward_m, accel_mps2: float, dt_s: float, margin_m: float):
     return xp.sqrt((accel_mps2 * dt_s) ** 2 + 2.0 * accel_mps2 * room) - accel_mps2 * dt_s
 
 
-#: the sonar beams the stop envelope reads (``VehicleParams.stop_beams``, metadata ``stop_beams``)
-STOP_BEAMS = ("all", "forward")
+#: the echoes the stop envelope reads (``VehicleParams.stop_beams``, metadata ``stop_beams``)
+STOP_BEAMS = ("path", "all", "forward")
 
 
-def nearest_echo(sonar, range_m: float, beams: str = "all"):
-    """The clean range (N, 1) m the stop envelope reads: the nearest of the five beams (``all``; every beam
-    looks ahead, within the side angle of the nose), or the forward beam S3 (``forward``)."""
+def nearest_echo(sonar, range_m: float, beams: str = "path", side_angle_deg: float = 30.0, width_m: float = 0.0):
+    """The clean distance (N, 1) m ahead that the stop envelope keeps the vehicle short of:
+
+    ``path``     the nearest echo inside the path: a beam at angle theta off the nose whose echo at range d
+                 lies within ``width_m`` of the line of travel (d sin theta <= width_m) counts at its distance
+                 along that line, d cos theta; S3 always counts (theta = 0)
+    ``all``      the nearest echo of the five beams
+    ``forward``  the forward beam S3
+    """
     if beams == "forward":
         return clean_sonar(sonar[:, 2:3], range_m)
-    if beams != "all":
+    if beams not in STOP_BEAMS:
         raise ValueError(f"stop_beams must be one of {STOP_BEAMS}, got {beams!r}")
     d = clean_sonar(sonar, range_m)
+    if beams == "path":
+        theta = math.radians(side_angle_deg)
+        side = _xp(d).asarray([1.0, 1.0, 0.0, 1.0, 1.0], dtype=d.dtype)
+        ahead = 1.0 - side * (1.0 - math.cos(theta))  # (5,) cos of each beam's angle off the nose
+        across = side * math.sin(theta)
+        d = _xp(d).where(d * across <= width_m, d * ahead, range_m)
     return d.amin(dim=-1, keepdim=True) if _xp(d) is not np else d.min(axis=-1, keepdims=True)
 
 
 def command_ceiling(hi, sonar, range_m: float, accel_mps2: float, dt_s: float, margin_m: float,
-                    beams: str = "all"):
+                    beams: str = "path", side_angle_deg: float = 30.0):
     """The upper bound (N, 3) of the command [H, P, V] under the stop envelope: ``hi`` (3,) with V's bound
-    lowered to ``stop_speed`` of the nearest echo (``nearest_echo``; NaN reads as 0 m: the vehicle stops)."""
+    lowered to ``stop_speed`` of ``nearest_echo`` (the path's width is the margin; NaN reads as 0 m: stop)."""
     xp = _xp(sonar)
-    stop = stop_speed(nearest_echo(sonar, range_m, beams), accel_mps2, dt_s, margin_m)  # (N, 1)
+    near = nearest_echo(sonar, range_m, beams, side_angle_deg, margin_m)
+    stop = stop_speed(near, accel_mps2, dt_s, margin_m)  # (N, 1)
     top = hi[2:3]
     return xp.concat([hi[:2] + 0.0 * stop, xp.minimum(stop, top)], axis=-1)
 
@@ -207,7 +221,7 @@ def command_floor(lo, lift, altitude, min_altitude_m: float):
 def limit_command(command, lo, hi, lift, sonar, altitude, min_altitude_m: float, range_m: float, stop=None):
     """The command (N, 3) within its limits: at least ``lo`` (raised by the altitude floor when ``altitude``
     is given), at most ``hi`` (lowered by the stop envelope when ``stop`` = (deceleration, period, margin,
-    beams))."""
+    beams, side angle))."""
     xp = _xp(command)
     floor = lo if altitude is None else command_floor(lo, lift, altitude, min_altitude_m)
     ceiling = hi if stop is None else command_ceiling(hi, sonar, range_m, *stop)

@@ -13,6 +13,7 @@ from fnn_torch.io import atomic_write_json, atomic_write_text
 from fnn_torch.progress import Stepped, bar, max_periods
 from fnn_torch.sim.controllers import PotentialField, StraightToGoal, Teacher
 from fnn_torch.sim.episode import STALL_PERIODS, STALL_SPEED_MPS, EpisodeBatch, outcome_text, run_episodes
+from fnn_torch.sim.guidance import GUIDANCE, Guidance
 from fnn_torch.sim.scenarios import Scenario
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
@@ -28,8 +29,10 @@ def reference_controllers(vehicle: VehicleParams, sonar: SonarConfig) -> dict:
 
 def evaluate_controllers(controllers: dict, scenarios: list[Scenario], out_dir: str | Path,
                          vehicle: VehicleParams | None = None, sonar: SonarConfig | None = None, seed: int = 0,
-                         plots: bool = True, baselines: bool = True) -> dict:
+                         plots: bool = True, baselines: bool = True, guidance: Guidance | None = None) -> dict:
     """Fly every controller (plus the baselines) in every scenario; write metrics.json, table.md, figures.
+
+    ``guidance`` turns each scenario's track into target angles (default: the paper's, ``Guidance()``).
 
     Returns ``{controller: summary}`` (success, collision and timeout rates, ...).
     """
@@ -41,7 +44,7 @@ def evaluate_controllers(controllers: dict, scenarios: list[Scenario], out_dir: 
     runs = {}
     for name, ctrl in everyone.items():
         with bar(max_periods(scenarios, vehicle.dt_s), f"evaluate {name}", unit="period") as progress:
-            runs[name] = run_episodes(scenarios, Stepped(ctrl, progress), vehicle, sonar, seed=seed)
+            runs[name] = run_episodes(scenarios, Stepped(ctrl, progress), vehicle, sonar, seed=seed, guidance=guidance)
     metrics = {name: {"summary": b.summary(),
                       "episodes": {s.name: {k: v[i] for k, v in b.metrics.items()}
                                    for i, s in enumerate(b.scenarios)}}
@@ -104,6 +107,11 @@ def main(argv=None) -> None:
     ap.add_argument("--hold", type=int, default=2, metavar="N",
                     help="hold a lost sonar echo for up to N control periods (runtime.SonarHold; 0 = off; "
                     "default 2, as python train.py flies it)")
+    ap.add_argument("--guidance", choices=GUIDANCE, default="point",
+                    help="target angles: point (the paper's eq. 2-6 towards the next waypoint, default) or los "
+                    "(line of sight along each scenario's track)")
+    ap.add_argument("--lookahead", type=float, default=Guidance.lookahead_m, metavar="M",
+                    help=f"with --guidance los: the lookahead distance in metres (default {Guidance.lookahead_m:g})")
     ap.add_argument("--no-plots", action="store_true")
     ap.add_argument("--faults", action="store_true", help="also sweep sonar noise, dropouts, spurious echoes, "
                     "current and latency (faults.md / faults.png)")
@@ -112,6 +120,10 @@ def main(argv=None) -> None:
         ap.error(f"--hold must be >= 0 control periods, got {args.hold}")
     if args.repeats < 1:
         ap.error(f"--repeats must be >= 1, got {args.repeats}")
+    try:
+        guidance = Guidance(args.guidance, args.lookahead)
+    except ValueError as err:
+        ap.error(str(err))
     try:  # a user's mistake (missing file, not a controller) is one line, not a traceback
         ctrl = OnnxController.load(args.onnx)
         expert = OnnxController.load(args.expert) if args.expert else None
@@ -128,7 +140,7 @@ def main(argv=None) -> None:
     scenarios = make_scenarios(args.scenario)  # a bad name fails here, before any folder is made
     out = new_run_dir(args.out)
     summary = evaluate_controllers(controllers, scenarios, out, vehicle, sonar, seed=args.seed,
-                                   plots=not args.no_plots)
+                                   plots=not args.no_plots, guidance=guidance)
     for name, s in summary.items():
         print(f"{name:>9}: {outcome_text(s)}")
     if args.faults:
@@ -146,13 +158,15 @@ def main(argv=None) -> None:
 def suite_table(runs: dict[str, EpisodeBatch]) -> str:
     """Markdown: one row per controller with goal / collision / timeout counts."""
     rows = [f"| controller | episodes | goal | collision | timeout | stalled (< {STALL_SPEED_MPS:g} m/s for > "
-            f"{STALL_PERIODS} periods) | mean min clearance m | mean path ratio |",
-            "|---|---:|---:|---:|---:|---:|---:|---:|"]
+            f"{STALL_PERIODS} periods) | mean min clearance m | mean path ratio | mean cross-track m | "
+            f"mean depth error m |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for name, b in runs.items():
         m = b.metrics
         ratio = np.nanmean(m["path_ratio"]) if m["reached"].any() else float("nan")
         counts = " | ".join(str(int(m[k].sum())) for k in ("reached", "collided", "timeout", "stalled"))
-        rows.append(f"| {name} | {len(b.scenarios)} | {counts} | {np.mean(m['min_clearance_m']):.1f} | {ratio:.2f} |")
+        rows.append(f"| {name} | {len(b.scenarios)} | {counts} | {np.mean(m['min_clearance_m']):.1f} | {ratio:.2f} | "
+                    f"{np.mean(m['cross_track_m']):.1f} | {np.mean(m['depth_error_m']):.1f} |")
     return "\n".join(rows)
 
 

@@ -63,17 +63,18 @@ class VehicleParams:
     dt_s: float = 1.0  # control period
     min_altitude_m: float = 3.0  # below this altimeter reading the controller never pitches down (contract 2)
     # the stop envelope (off by default): V never exceeds what lets the vehicle stop stop_margin_m short of
-    # the nearest echo of stop_beams ("all" five, or "forward": S3) (contract.stop_speed)
+    # the nearest echo of stop_beams (contract.nearest_echo: "path", "all" five, or "forward": S3)
     stop_envelope: bool = False
     stop_margin_m: float = 3.0
-    stop_beams: str = "all"
+    stop_beams: str = "path"
 
-    @property
-    def stop(self) -> tuple[float, float, float, str] | None:
-        """The stop envelope's (deceleration, control period, margin, beams), or None when it is off."""
+    def stop(self, sonar: SonarConfig) -> tuple[float, float, float, str, float] | None:
+        """The stop envelope's (deceleration, control period, margin, beams, side angle) with ``sonar``'s
+        layout (``contract.command_ceiling``), or None when it is off."""
         if not self.stop_envelope:
             return None
-        return float(self.max_accel_mps2), float(self.dt_s), float(self.stop_margin_m), self.stop_beams
+        return (float(self.max_accel_mps2), float(self.dt_s), float(self.stop_margin_m), self.stop_beams,
+                float(sonar.side_angle_deg))
 
     def __post_init__(self) -> None:
         checks.positive(self, "max_speed_mps", "max_accel_mps2", "max_heading_rate_dps", "max_pitch_rate_dps",

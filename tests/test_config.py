@@ -22,7 +22,8 @@ from fnn_torch.training.fit import FitConfig
 from fnn_torch.training.pipeline import TrainJob
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
-GROUPS = ("vehicle", "sonar", "net", "rule_base", "optim", "closed_loop", "data", "scenario", "experiment", "sweep")
+GROUPS = ("vehicle", "sonar", "net", "rule_base", "optim", "closed_loop", "data", "scenario", "guidance", "experiment",
+          "sweep")
 OPTIONS = [(g, p.stem) for g in GROUPS for p in sorted((CONFIGS / g).glob("*.yaml"))]
 
 register()
@@ -50,6 +51,8 @@ def test_every_option_composes_and_builds(group, option):
     assert isinstance(job, TrainJob)
     if group == "scenario":
         assert len(job.eval_scenarios) >= 1
+    if group == "guidance":
+        assert job.guidance.name == option
     if group in ("rule_base", "net", "vehicle", "sonar"):
         model = build_model(model_spec(job.vehicle, job.sonar, job.net, job.rule_base))  # parses the rules
         assert model.nets["heading"].n_rules == 189 and model.nets["speed"].n_rules == 243

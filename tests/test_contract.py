@@ -165,12 +165,20 @@ def test_stop_speed_hand_computed():
     for got in both(contract.stop_speed, [[0.0], [3.0], [10.0], [50.0]], 0.5, 1.0, 3.0):
         assert got[:, 0] == pytest.approx([0.0, 0.0, math.sqrt(7.25) - 0.5, math.sqrt(47.25) - 0.5])
     hi = np.array([10.0, 10.0, 4.0])
-    sonar = np.array([[D, D, 10.0, D, D], [D, D, math.nan, D, D], [D, D, D, D, D], [10.0, D, D, D, 40.0]])
+    sonar = np.array([[D, D, 10.0, D, D], [D, D, math.nan, D, D], [D, D, D, D, D], [10.0, D, D, D, 40.0],
+                      [D, D, D, D, 4.0]])
     forward = contract.command_ceiling(hi, sonar, D, 0.5, 1.0, 3.0, "forward")
-    assert forward[:, :2].tolist() == [[10.0, 10.0]] * 4
-    assert forward[:, 2] == pytest.approx([math.sqrt(7.25) - 0.5, 0.0, 4.0, 4.0])  # NaN reads as 0 m: stop
-    for nearest in both(contract.command_ceiling, hi.tolist(), sonar.tolist(), D, 0.5, 1.0, 3.0, "all"):  # S1 binds too
-        assert np.asarray(nearest)[:, 2] == pytest.approx([math.sqrt(7.25) - 0.5, 0.0, 4.0, math.sqrt(7.25) - 0.5])
+    assert forward[:, :2].tolist() == [[10.0, 10.0]] * 5
+    assert forward[:, 2] == pytest.approx([math.sqrt(7.25) - 0.5, 0.0, 4.0, 4.0, 4.0])  # NaN reads as 0 m: stop
+    for nearest in both(contract.command_ceiling, hi.tolist(), sonar.tolist(), D, 0.5, 1.0, 3.0, "all"):
+        assert np.asarray(nearest)[:, 2] == pytest.approx([math.sqrt(7.25) - 0.5, 0.0, 4.0, math.sqrt(7.25) - 0.5,
+                                                           math.sqrt(1.25) - 0.5])
+    # path: S1's echo at 10 m lies 10 sin 30 = 5 m off the line of travel, outside the 3 m margin: ignored;
+    # S5's at 4 m lies 2 m off it, inside: it counts at 4 cos 30 = 3.46 m ahead
+    ahead = 4.0 * math.cos(math.radians(30.0))
+    for path in both(contract.command_ceiling, hi.tolist(), sonar.tolist(), D, 0.5, 1.0, 3.0, "path", 30.0):
+        assert np.asarray(path)[:, 2] == pytest.approx([math.sqrt(7.25) - 0.5, 0.0, 4.0, 4.0,
+                                                        math.sqrt(0.25 + (ahead - 3.0)) - 0.5])
     with pytest.raises(ValueError, match="stop_beams must be one of"):
         contract.nearest_echo(sonar, D, "left")
 

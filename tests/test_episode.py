@@ -107,7 +107,7 @@ def test_metrics_of_a_scripted_flight_by_hand():
     # the first command left pure pursuit (T_H = 0) by 10 deg while S3 read the wall at 2.5 m
     assert m["avoidance_start_m"][0] == pytest.approx(2.5)
     # S1, S3, S2 all on the wall's square face: eq. (1) holds on both sides
-    assert m["avoidance_shape"][0] == Shape.PLANAR and b.table().endswith("| 2.5 | planar |")
+    assert m["avoidance_shape"][0] == Shape.PLANAR and b.table().endswith("| 2.5 | planar | 0.0 (0) | 0.0 |")
     assert m["shortest_path_m"][0] > 120.0 - s.goal_tol_m  # the wall is in the way
     # 10 periods at 0 m/s: a stall needs more than STALL_PERIODS = 10
     assert m["longest_stall_s"][0] == pytest.approx(10.0) and not m["stalled"][0]
@@ -371,3 +371,26 @@ def test_shortest_path_free_plane_takes_the_shorter_plane():
     assert math.isnan(shortest_path_length(horiz))  # no way round inside the bounds
     assert shortest_path_length(free) == pytest.approx(shortest_path_length(vert))
     assert shortest_path_length(vert) < 100.0
+
+
+def test_line_of_sight_holds_the_line_in_a_cross_current_where_pursuit_drifts_off_it():
+    """A 0.8 m/s current across the track: pursuit of the goal (eq. 2-6) is carried 38 m off the line before it
+    crabs back to the goal; line of sight (40 m lookahead) settles where the crab angle atan(e / 40) holds
+    the current, about 8 m off. A waypoint dog-leg is flown through both waypoints' lines."""
+    import dataclasses
+
+    from fnn_torch.sim.controllers import StraightToGoal
+    from fnn_torch.sim.guidance import Guidance
+    from fnn_torch.sim.scenarios import Disturbance, open_water
+
+    crossed = open_water().with_disturbance(Disturbance(current_mps=(0.0, 0.8, 0.0)))
+    dogleg = dataclasses.replace(open_water(), waypoints=((250.0, 350.0, 200.0),))
+    runs = {g: run_episodes([crossed, dogleg], StraightToGoal(), guidance=Guidance(g), path_ratio=False).metrics
+            for g in ("point", "los")}
+    for m in runs.values():
+        assert m["reached"].all()
+        assert m["max_cross_track_m"][1] < 2.0  # the dog-leg: on its two lines throughout
+    assert runs["point"]["max_cross_track_m"][0] > 30.0
+    assert runs["los"]["max_cross_track_m"][0] < 10.0
+    # the steady crab: speed 4 m/s, current 0.8 m/s across: sin(atan(e / 40)) = 0.8 / 4
+    assert runs["los"]["max_cross_track_m"][0] == pytest.approx(40.0 * np.tan(np.arcsin(0.2)), abs=0.5)

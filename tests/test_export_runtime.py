@@ -293,13 +293,14 @@ def stop_file(tmp_path_factory) -> Path:
 @given(st.tuples(st.integers(1, 64), st.integers(0, 2**32 - 1)))
 def test_the_stop_envelope_is_in_the_exported_graph(stop_file, case):
     """A file trained with the stop envelope states its margin and its beams, and onnxruntime's V never
-    exceeds ``contract.stop_speed`` of the nearest clean echo of the five on random inputs (NaN, +-inf and
-    ranges past D among them): V is the rules' own speed capped there, and H and P are the rules' own."""
+    exceeds ``contract.stop_speed`` of the nearest echo in the path (``contract.nearest_echo``) on random
+    inputs (NaN, +-inf and ranges past D among them): V is the rules' own speed capped there, and H and P
+    are the rules' own."""
     from fnn_torch import contract
 
     n, seed = case
     ctrl = OnnxController.load(stop_file)
-    assert (ctrl.metadata.stop_margin_m, ctrl.metadata.stop_beams) == (4.0, "all")
+    assert (ctrl.metadata.stop_margin_m, ctrl.metadata.stop_beams) == (4.0, "path")
     rng = np.random.default_rng(seed)
     sonar = rng.uniform(-5.0, 70.0, (n, 5)).astype(np.float32)
     sonar[rng.random((n, 5)) < 0.1] = rng.choice([np.nan, np.inf, -np.inf])
@@ -308,7 +309,7 @@ def test_the_stop_envelope_is_in_the_exported_graph(stop_file, case):
     altitude = np.full((n, 1), 40.0, np.float32)
     out = ctrl.step(sonar, target, speed, altitude)
     m = ctrl.metadata
-    nearest = contract.clean_sonar(sonar.astype(float), m.sonar_range_m).min(axis=1, keepdims=True)
+    nearest = contract.nearest_echo(sonar.astype(float), m.sonar_range_m, "path", m.sonar_side_angle_deg, 4.0)
     stop = contract.stop_speed(nearest, m.max_accel_mps2, m.control_period_s, m.stop_margin_m)[:, 0]
     assert (out[:, 2] <= stop + 1e-5).all()
     with torch.no_grad():

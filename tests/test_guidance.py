@@ -152,3 +152,94 @@ def test_target_angles_stacks_th_and_tv():
     assert ta.shape == (2, 2)
     assert ta[0] == pytest.approx([90.0, 40.0])
     assert ta[1] == pytest.approx([-math.degrees(1.0), 0.0])
+
+
+# ---- tracks: point and line-of-sight guidance (fnn_torch.track) ----------------------------------------------
+
+LINE = [[0.0, 0.0, 200.0], [500.0, 0.0, 200.0]]
+
+
+def los(points=LINE, **kw):
+    from fnn_torch.track import Track
+
+    return Track(points, "los", **kw)
+
+
+def test_on_the_line_the_target_is_the_lines_direction():
+    t = los()
+    assert t([[100.0, 0.0, 200.0]], 0.0, 0.0)[0] == pytest.approx([0.0, 0.0])
+    assert t([[100.0, 0.0, 200.0]], math.radians(30.0), math.radians(-10.0))[0] == pytest.approx([-30.0, 10.0])
+    sloped = los([[0.0, 0.0, 200.0], [400.0, 0.0, 240.0]])  # 40 m up over 400 m: a 5.71 deg slope
+    assert sloped([[200.0, 0.0, 220.0]], 0.0, 0.0)[0] == pytest.approx([0.0, math.degrees(math.atan(0.1))])
+
+
+def test_off_the_line_the_course_turns_back_by_atan_of_error_over_lookahead():
+    # 40 m left of the line with a 40 m lookahead: course -45 deg; 30 m above it: elevation -atan(30/40)
+    assert los(lookahead_m=40.0)([[100.0, 40.0, 230.0]], 0.0, 0.0)[0] == pytest.approx(
+        [-45.0, -math.degrees(math.atan(30.0 / math.hypot(40.0, 40.0)))])
+    far = los()([[100.0, -4000.0, 200.0], [100.0, 0.0, -3800.0]], 0.0, 0.0)  # far right; far below
+    assert far[0, 0] == pytest.approx(90.0, abs=0.6)  # close to perpendicular, back towards the line
+    assert far[1, 1] == pytest.approx(90.0, abs=0.6)
+
+
+def test_the_next_segment_begins_within_the_acceptance_distance():
+    t = los([[0.0, 0.0, 200.0], [100.0, 0.0, 200.0], [100.0, 100.0, 200.0]], lookahead_m=40.0, acceptance_m=10.0)
+    assert t([[85.0, 0.0, 200.0]], 0.0, 0.0)[0, 0] == pytest.approx(0.0) and t.segment.tolist() == [0]
+    # at x = 95 the first segment's end is 5 m ahead: on the second, 5 m left of its line (heading north), the
+    # aim point (100, 40) lies atan2(40, 5) = 82.87 deg to the left of a vehicle heading east
+    assert t([[95.0, 0.0, 200.0]], 0.0, 0.0)[0, 0] == pytest.approx(math.degrees(math.atan2(40.0, 5.0)))
+    assert t.segment.tolist() == [1]
+    t.reset()
+    assert t.segment.tolist() == [0]
+
+
+def test_on_the_last_segment_the_aim_stops_at_the_goal():
+    t = los(lookahead_m=40.0)
+    got = t([[490.0, 20.0, 200.0]], 0.0, 0.0)[0]
+    assert got == pytest.approx(target_angles(np.array([[490.0, 20.0, 200.0]]), np.array(LINE[1]), 0.0, 0.0)[0])
+
+
+def test_point_guidance_without_waypoints_is_the_papers():
+    from fnn_torch.track import Track
+
+    rng = np.random.default_rng(0)
+    pos = rng.uniform([-50, 0, 150], [550, 500, 250], (64, 3))
+    heading, pitch = rng.uniform(-3, 3, 64), rng.uniform(-0.5, 0.5, 64)
+    goal = np.array([500.0, 250.0, 200.0])
+    t = Track([[0.0, 250.0, 200.0], goal], "point")
+    assert np.array_equal(t(pos, heading, pitch), target_angles(pos, goal, heading, pitch))
+
+
+def test_a_batch_flies_tracks_of_different_lengths_and_measures_errors():
+    from fnn_torch.track import Track
+
+    t = Track([LINE, [[0.0, 0.0, 200.0], [100.0, 0.0, 200.0], [100.0, 100.0, 190.0]]], "los")
+    assert t.n_seg.tolist() == [1, 2]
+    cross, depth = t.errors(np.array([[300.0, -7.0, 203.0], [104.0, 50.0, 190.0]]))
+    assert cross == pytest.approx([7.0, 4.0])  # the second: 4 m from the leg x = 100
+    assert depth == pytest.approx([3.0, -5.0])  # that leg falls from 200 to 190 m: at y = 50 it is at 195 m
+    assert t(np.array([[300.0, 0.0, 200.0], [50.0, 0.0, 200.0]]), 0.0, 0.0)[:, 0] == pytest.approx([0.0, 0.0])
+
+
+@pytest.mark.parametrize(("points", "kw", "match"), [
+    ([[0.0, 0.0, 0.0]], {}, "at least 2 waypoints"),
+    ([[0.0, 0.0], [1.0, 1.0]], {}, "at least 2 waypoints"),
+    ([[0.0, 0.0, 0.0], [math.nan, 0.0, 0.0]], {}, "finite"),
+    ([[0.0, 0.0, 0.0], [0.0, 0.0, 50.0]], {}, "differ horizontally"),
+    (LINE, {"lookahead_m": 0.0}, "lookahead_m must be a positive"),
+    (LINE, {"acceptance_m": -1.0}, "acceptance_m must be a positive"),
+])
+def test_bad_tracks_are_refused(points, kw, match):
+    with pytest.raises(ValueError, match=match):
+        los(points, **kw)
+    from fnn_torch.track import Guidance
+
+    with pytest.raises(ValueError, match="guidance must be one of"):
+        Guidance("pure")
+
+
+def test_the_runtime_computes_target_angles_with_the_simulators_track():
+    from fnn_torch import runtime
+    from fnn_torch.sim import guidance
+
+    assert runtime.Track is guidance.Track

@@ -23,8 +23,8 @@ def test_no_large_tracked_file_outside_docs_images():
 
 # the rooms and what each may import from the package: imports flow one way (sim and runtime at the bottom)
 BELOW = {
-    "sim": {"sim", "contract", "spec", "checks"},
-    "runtime": {"runtime", "contract", "spec", "checks"},
+    "sim": {"sim", "contract", "spec", "checks", "track"},
+    "runtime": {"runtime", "contract", "spec", "checks", "track"},
     "models": {"models", "contract", "spec", "rules", "checks"},
     "rules": {"rules"},
 }

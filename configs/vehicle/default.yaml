@@ -12,4 +12,4 @@ dt_s: 1.0
 min_altitude_m: 3.0
 stop_envelope: false   # true: V never above what stops the vehicle stop_margin_m short of the nearest echo
 stop_margin_m: 3.0
-stop_beams: all        # the echoes the envelope reads: all (the nearest of the five beams) or forward (S3)
+stop_beams: path       # the echoes it reads: path (those within the margin of the line of travel), all five, or forward (S3)

@@ -71,7 +71,7 @@ class CompactController(nn.Module):
         self.register_buffer("hi", model.hi.clone())
         self.register_buffer("lift", model.lift.clone())
         self.min_altitude_m = float(v.min_altitude_m)
-        self.stop = v.stop  # the stop envelope: (deceleration, period, margin), or None
+        self.stop = v.stop(model.sonar)  # the stop envelope (contract.command_ceiling), or None
 
     def _stack(self) -> None:
         """The graph's buffers: the three networks padded to K units (the most + 1 padded) and R rules."""

@@ -143,7 +143,7 @@ class AUVController(nn.Module):
         raw = torch.cat([self.nets[name](feats[name]) for name in NETWORKS], dim=1)  # (N, 3)
         v = self.vehicle
         return contract.limit_command(raw, self.lo, self.hi, self.lift, sonar, altitude, v.min_altitude_m,
-                                      self.sonar.range_m, v.stop)
+                                      self.sonar.range_m, v.stop(self.sonar))
 
 
 def _check_shapes(sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor) -> None:

@@ -2,5 +2,7 @@
 
 from fnn_torch.runtime.controller import CONTRACTS, ContractError, ControllerMetadata, OnnxController
 from fnn_torch.runtime.hold import HeldController, SonarHold
+from fnn_torch.track import Track  # the simulator's own guidance: T_H, T_V from a program's waypoints
 
-__all__ = ["CONTRACTS", "ContractError", "ControllerMetadata", "HeldController", "OnnxController", "SonarHold"]
+__all__ = ["CONTRACTS", "ContractError", "ControllerMetadata", "HeldController", "OnnxController", "SonarHold",
+           "Track"]

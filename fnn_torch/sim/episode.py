@@ -29,7 +29,7 @@ from functools import lru_cache
 import numpy as np
 
 from fnn_torch.sim import planner
-from fnn_torch.sim.guidance import target_angles
+from fnn_torch.sim.guidance import Guidance
 from fnn_torch.sim.scenarios import Scenario
 from fnn_torch.sim.sonar import Shape, SonarConfig, apply_faults, plane_shape, read_sonars, shape_name
 from fnn_torch.sim.vehicle import PLANES, VehicleParams, VehicleState, limit_distance, step, wrap_angle
@@ -115,20 +115,23 @@ class EpisodeBatch:
         """A markdown table, one row per episode."""
         m = self.metrics
         rows = ["| scenario | outcome | min clearance m | path ratio | time s | heading chg deg | "
-                "pitch chg deg | avoid from m | shape seen |", "|---|---|---:|---:|---:|---:|---:|---:|---|"]
+                "pitch chg deg | avoid from m | shape seen | cross-track m (max) | depth error m |",
+                "|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|"]
         for i, s in enumerate(self.scenarios):
             outcome = self.outcome(i)
             rows.append(
                 f"| {s.name} | {outcome} | {m['min_clearance_m'][i]:.1f} | {m['path_ratio'][i]:.2f} | "
                 f"{m['time_s'][i]:.0f} | {m['heading_change_deg'][i]:.0f} | {m['pitch_change_deg'][i]:.0f} | "
-                f"{m['avoidance_start_m'][i]:.1f} | {shape_name(m['avoidance_shape'][i])} |"
+                f"{m['avoidance_start_m'][i]:.1f} | {shape_name(m['avoidance_shape'][i])} | "
+                f"{m['cross_track_m'][i]:.1f} ({m['max_cross_track_m'][i]:.0f}) | {m['depth_error_m'][i]:.1f} |"
             )
         return "\n".join(rows)
 
 
 def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehicleParams | None = None,
                  sonar: SonarConfig | None = None, seed: int = 0, max_time_s: float | None = None,
-                 latency_steps: int = 0, world: World | None = None, path_ratio: bool = True) -> EpisodeBatch:
+                 latency_steps: int = 0, world: World | None = None, path_ratio: bool = True,
+                 guidance: Guidance | None = None) -> EpisodeBatch:
     """Fly ``controller`` once in each scenario, all vehicles stepped together.
 
     Parameters
@@ -143,6 +146,8 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     world : a prebuilt ``World.from_environments([s.env for s in scenarios])`` to skip the packing
     path_ratio : False skips the grid shortest path of each new world plane (shortest_path_m and path_ratio
         are then NaN): a loop that flies fresh worlds needs only the outcomes
+    guidance : how each scenario's track (start, waypoints, goal) becomes the target angles (default
+        ``Guidance()``: eq. 2-6 towards the next waypoint, the paper's guidance)
 
     Returns
     -------
@@ -150,8 +155,9 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     NaN if not reached); stalled (see ``STALL_SPEED_MPS``) and longest_stall_s; min_clearance_m;
     time_inside_sc_s (true clearance below S_c(V)); path_length_m;
     shortest_path_m (grid planner in the plane of motion); path_ratio; heading_change_deg and
-    pitch_change_deg (total absolute); avoidance_start_m (nearest sonar range when the command first left
-    pure pursuit of the goal by more than 2 deg, NaN if never).
+    pitch_change_deg (total absolute); cross_track_m and depth_error_m (mean absolute distance from the
+    planned line, horizontally and vertically) and max_cross_track_m; avoidance_start_m (nearest sonar
+    range when the command first left pure pursuit of the goal by more than 2 deg, NaN if never).
     """
     scenarios = tuple(scenarios)
     if not scenarios:
@@ -159,7 +165,7 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     vehicle = vehicle or VehicleParams()
     sonar = sonar or SonarConfig()
     world = world or World.from_environments([s.env for s in scenarios])
-    batch = _Batch(scenarios, world, vehicle, sonar, max_time_s, seed)
+    batch = _Batch(scenarios, world, vehicle, sonar, max_time_s, seed, guidance or Guidance())
     state = batch.initial_state()
     rec = _Recorder(batch.max_steps, batch.n)
     rec.put_state(0, state, world.clearance(batch.env, state.pos))
@@ -170,7 +176,7 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     with_altitude = reads_altitude(controller)
     for t in range(batch.max_steps):
         ranges, altitude = batch.sense(state)
-        target = target_angles(state.pos, batch.goal, state.heading, state.pitch)
+        target = batch.track(state.pos, state.heading, state.pitch)
         if hasattr(controller, "observe"):
             controller.observe(state, t * vehicle.dt_s)
         command = _command(controller, ranges, target, state.speed, altitude if with_altitude else None)
@@ -187,13 +193,15 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
             break
     out = rec.finish(scenarios, vehicle.dt_s, ends.n_steps)
     out.metrics = _metrics(out, ends.reached, ends.collided, ends.min_swept, vehicle, sonar, path_ratio)
+    out.metrics |= _track_errors(out, batch.track)
     return out
 
 
 class _Batch:
     """What stays fixed while a batch flies: starts, goals, planes, time limits, sonar faults and currents."""
 
-    def __init__(self, scenarios, world: World, vehicle: VehicleParams, sonar: SonarConfig, max_time_s, seed) -> None:
+    def __init__(self, scenarios, world: World, vehicle: VehicleParams, sonar: SonarConfig, max_time_s, seed,
+                 guidance: Guidance) -> None:
         self.scenarios, self.world, self.vehicle, self.sonar = scenarios, world, vehicle, sonar
         self.n = len(scenarios)
         self.env = np.arange(self.n)
@@ -212,6 +220,7 @@ class _Batch:
         self.currents = [(i, s.disturbance) for i, s in enumerate(scenarios)
                          if any(s.disturbance.current_mps) or s.disturbance.current_swing_mps]
         self.hold_heading = np.deg2rad([s.heading_deg for s in scenarios])  # a vertical-plane flight keeps it
+        self.track = guidance.track([s.track for s in scenarios])
 
     def initial_state(self) -> VehicleState:
         v, sc = self.vehicle, self.scenarios
@@ -410,6 +419,16 @@ def _metrics(b: EpisodeBatch, reached, collided, min_clearance, vehicle: Vehicle
         "avoidance_start_m": avoid_from,
         "avoidance_shape": avoid_shape,
     }
+
+
+def _track_errors(b: EpisodeBatch, track) -> dict:
+    """Mean and largest horizontal distance from the planned line, and the mean depth error, over each flight."""
+    alive = np.arange(len(b.pos))[:, None] <= b.n_steps[None, :]  # (T+1, N)
+    cross, depth = track.errors(np.nan_to_num(b.pos))
+    count = alive.sum(axis=0)
+    return {"cross_track_m": np.where(alive, cross, 0.0).sum(axis=0) / count,
+            "max_cross_track_m": np.where(alive, cross, 0.0).max(axis=0),
+            "depth_error_m": np.where(alive, np.abs(depth), 0.0).sum(axis=0) / count}
 
 
 def _avoidance_shape(ranges, first, alive, dev_h, dev_p, sonar: SonarConfig) -> np.ndarray:

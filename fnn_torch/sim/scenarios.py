@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from fnn_torch import checks
+from fnn_torch import checks, track
 from fnn_torch.sim.vehicle import PLANES
 from fnn_torch.sim.world import Box, Cylinder, Environment, Seabed, Sphere
 
@@ -82,18 +82,30 @@ class Scenario:
     max_time_s: float = 600.0
     trap: bool = False  # a local minimum by design (U-shape): reactive controllers may fail it
     disturbance: Disturbance = field(default_factory=Disturbance)
+    waypoints: tuple[tuple[float, float, float], ...] = ()  # the track between start and goal (none: straight)
+
+    @property
+    def track(self) -> tuple[tuple[float, float, float], ...]:
+        """The planned line: start, the waypoints, goal."""
+        return (tuple(self.start), *map(tuple, self.waypoints), tuple(self.goal))
 
     def __post_init__(self) -> None:
         if self.plane not in PLANES:
             raise ValueError(f"Scenario {self.name!r}: plane must be one of {PLANES}, got {self.plane!r}")
         if self.goal_tol_m <= 0 or self.max_time_s <= 0:
             raise ValueError(f"Scenario {self.name!r}: goal_tol_m and max_time_s must be > 0")
-        for p, what in ((self.start, "start"), (self.goal, "goal")):
+        named = [(self.start, "start"), (self.goal, "goal")]
+        named += [(w, f"waypoint {k}") for k, w in enumerate(self.waypoints)]
+        for p, what in named:
             if len(p) != 3 or not np.all(np.isfinite(p)):
                 raise ValueError(f"Scenario {self.name!r}: {what} must be 3 finite coordinates, got {p!r}")
             if np.any(np.asarray(p) < self.bounds_lo) or np.any(np.asarray(p) > self.bounds_hi):
                 raise ValueError(f"Scenario {self.name!r}: {what} {p} lies outside the bounds "
                                  f"{self.bounds_lo}..{self.bounds_hi}")
+        try:
+            track.polyline(self.track)
+        except ValueError as err:
+            raise ValueError(f"Scenario {self.name!r}: {err}") from None
 
     @property
     def disturbed(self) -> bool:
@@ -117,7 +129,7 @@ class Scenario:
         lo, hi = flip(self.bounds_lo), flip(self.bounds_hi)
         return replace(
             self, name=self.name + "+mirrored", env=self.env.mirrored_y(y0), start=flip(self.start),
-            goal=flip(self.goal), heading_deg=-self.heading_deg,
+            goal=flip(self.goal), heading_deg=-self.heading_deg, waypoints=tuple(flip(w) for w in self.waypoints),
             bounds_lo=(lo[0], min(lo[1], hi[1]), lo[2]), bounds_hi=(hi[0], max(lo[1], hi[1]), hi[2]),
             disturbance=replace(self.disturbance, current_mps=(c[0], -c[1], c[2]),
                                 current_swing_ccw=not self.disturbance.current_swing_ccw),
@@ -259,6 +271,26 @@ def dead_end() -> Scenario:
     )))
 
 
+def survey() -> Scenario:
+    """A lawnmower survey: three 380 m legs 80 m apart joined by turns, two obstacles on each leg's line."""
+    legs = (170.0, 250.0, 330.0)
+    waypoints = []
+    for k, y in enumerate(legs):
+        ends = (60.0, 440.0) if k % 2 == 0 else (440.0, 60.0)
+        waypoints += [(x, y, START[2]) for x in ends]
+    z = (120.0, 280.0)
+    obstacles = (
+        Cylinder(x=180.0, y=171.0, radius=12.0, z_min=z[0], z_max=z[1]),
+        Box((300.0, 160.0, z[0]), (320.0, 185.0, z[1])),
+        Sphere((320.0, 250.0, START[2]), 15.0),
+        Cylinder(x=150.0, y=252.0, radius=10.0, z_min=z[0], z_max=z[1]),
+        Cylinder(x=200.0, y=328.0, radius=15.0, z_min=z[0], z_max=z[1]),
+        Box((340.0, 320.0, z[0]), (355.0, 345.0, z[1])),
+    )
+    return Scenario(name="survey", env=Environment(obstacles=obstacles), goal=(500.0, 330.0, START[2]),
+                    waypoints=tuple(waypoints), max_time_s=1200.0)
+
+
 def edge_set(disturbed: bool = True) -> list[Scenario]:
     """The edge scenarios (success not expected in all; a collision is a failure in every one): the tall face,
     the wide box, a second obstacle after the first in the vertical and the horizontal plane, the dead end
@@ -307,6 +339,7 @@ _BUILDERS: dict[str, Callable[..., list[Scenario]]] = {
     "suite": suite,
     "validation": validation_set,
     "edge": edge_set,
+    "survey": lambda disturbed=False: [survey()] + ([survey().with_disturbance()] if disturbed else []),
 }
 
 
@@ -317,6 +350,7 @@ SCENARIOS: dict[str, tuple[str, dict, Disturbance | None]] = {
     "suite": ("suite", {}, None),
     "validation": ("validation", {}, None),
     "edge": ("edge", {}, None),
+    "survey": ("survey", {}, None),
     "paper_horizontal": ("paper", {"plane": "horizontal"}, None),
     "paper_vertical": ("paper", {"plane": "vertical"}, None),
     "paper_free": ("paper", {"plane": "free"}, None),
@@ -333,11 +367,13 @@ SCENARIOS: dict[str, tuple[str, dict, Disturbance | None]] = {
 }
 
 
-def make_scenarios(name: str, disturbance: dict | Disturbance | None = None, **params) -> list[Scenario]:
+def make_scenarios(name: str, disturbance: dict | Disturbance | None = None, waypoints=None,
+                   **params) -> list[Scenario]:
     """The scenarios ``name`` (a key of ``SCENARIOS``) stands for, ``params`` overriding its builder's keywords.
 
     ``disturbance``, when given, is applied to every scenario built (a dict of ``Disturbance`` fields), in
-    place of the name's own.
+    place of the name's own. ``waypoints``, when given (a list of [x, y, z] m), becomes every scenario's
+    track between its start and goal, in place of its own.
     """
     if name not in SCENARIOS:
         raise ValueError(f"unknown scenario {name!r}; expected one of {sorted(SCENARIOS)}")
@@ -348,6 +384,9 @@ def make_scenarios(name: str, disturbance: dict | Disturbance | None = None, **p
         scenarios = _BUILDERS[builder](**params)
     except TypeError as err:
         raise ValueError(f"scenario {name!r}: bad parameters {params}: {err}") from None
+    if waypoints is not None:
+        points = tuple(tuple(float(c) for c in w) for w in waypoints)
+        scenarios = [replace(s, waypoints=points) for s in scenarios]
     if disturbance:
         if not isinstance(disturbance, Disturbance):
             try:

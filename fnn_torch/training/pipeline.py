@@ -24,6 +24,7 @@ from fnn_torch.data.typical import TypicalConfig, balance, generate, label_rollo
 from fnn_torch.io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from fnn_torch.models.auv import NETWORKS, AUVController, AUVNetConfig, TorchController
 from fnn_torch.progress import bar
+from fnn_torch.sim.guidance import Guidance
 from fnn_torch.sim.scenarios import Scenario
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import PLANES, VehicleParams
@@ -51,6 +52,7 @@ class TrainJob:
     sonar_hold: int = 2  # the networks fly behind a SonarHold of this many periods (0 = raw readings)
     networks: tuple[str, ...] = ("heading", "pitch", "speed")  # which networks to train (others stay expert)
     eval_scenarios: tuple[Scenario, ...] = ()  # closed-loop evaluation after training (empty: skip)
+    guidance: Guidance = field(default_factory=Guidance)  # how the evaluation's flights get their target angles
     val_fraction: float = 0.2  # of the rollouts (whole rollouts, so neighbouring samples never straddle)
     seed: int = 0
     plots: bool = True
@@ -250,7 +252,7 @@ class _Run:
             onnx = {kind: held(job, OnnxController.load(out / f"{name}.onnx"))
                     for kind, name in (("trained", "controller"), ("expert", "expert"))}
             evaluation = evaluate_controllers(onnx, list(job.eval_scenarios), out / "eval", job.vehicle, job.sonar,
-                                              seed=job.seed, plots=job.plots)
+                                              seed=job.seed, plots=job.plots, guidance=job.guidance)
         return exported, evaluation
 
 

@@ -49,6 +49,8 @@ def plot_trajectories(runs: dict, index: int, path: str | Path, title: str | Non
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[j], hi[j])
         draw_obstacles(ax, scenario.env, plane, scenario.start[1])
+        line = np.array(scenario.track)
+        ax.plot(line[:, 0], line[:, j], "--", color="0.45", lw=0.9, label="planned line", zorder=1)
         for k, name in enumerate(drawing_order(runs)):
             batch, st = runs[name], style(name, k)
             traj, end = batch.trajectory(index), batch.outcome(index)
