@@ -135,7 +135,7 @@ def test_pure_pursuit_never_counts_as_avoidance_with_a_slower_pitch_rate():
     assert b.command[0, 0, 1] == pytest.approx(5.0)  # P = clip(T_V = 18.4 deg, 5)
     assert b.sonar[0, 0, 4] < 50.0  # an echo in view, so the avoidance detector is armed
     assert math.isnan(b.metrics["avoidance_start_m"][0])
-    assert b.metrics["avoidance_shape"][0] == -1 and b.table().endswith("| nan | - |")
+    assert b.metrics["avoidance_shape"][0] == -1 and b.table().endswith("| nan | - | 0.0 (0) | 0.2 |")
 
 
 def test_max_time_override_and_timeout():
