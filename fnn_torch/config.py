@@ -64,6 +64,7 @@ class TrainSchema:
     evaluate: bool = True  # fly the result through ``scenario`` after training
     select_closed_loop: bool = True  # keep the round (expert included) that flies best on the validation set
     sonar_hold: int = 2  # periods a lost echo is held (runtime.SonarHold) when flying the networks; 0 = off
+    trap_escape: bool = False  # the evaluation flies the controllers behind runtime.TrapEscape
     plots: bool = True  # write figures (needs matplotlib)
     resume: str | None = None  # a run directory interrupted before it finished: continue it with its own config
     vehicle: VehicleSchema = field(default_factory=VehicleSchema)  # type: ignore[valid-type]
@@ -159,7 +160,7 @@ def _job(cfg, vehicle, sonar, scenarios, data, extra):
         networks=tuple(cfg.networks), eval_scenarios=tuple(scenarios) if cfg.evaluate else (), seed=cfg.seed,
         plots=cfg.plots, select_closed_loop=cfg.select_closed_loop, sonar_hold=cfg.sonar_hold,
         closed_loop=_closed_loop(_plain(cfg.closed_loop)),
-        guidance=Guidance(**_options("guidance", _plain(cfg.guidance), Guidance)),
+        guidance=Guidance(**_options("guidance", _plain(cfg.guidance), Guidance)), trap_escape=cfg.trap_escape,
     )
 
 

@@ -92,7 +92,7 @@ def main(argv=None) -> None:
     import argparse
 
     from fnn_torch.io import new_run_dir
-    from fnn_torch.runtime import HeldController, OnnxController
+    from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
     from fnn_torch.sim.scenarios import make_scenarios
 
     ap = argparse.ArgumentParser(description="Fly an ONNX controller through scenarios next to the baselines.")
@@ -112,6 +112,9 @@ def main(argv=None) -> None:
                     "(line of sight along each scenario's track)")
     ap.add_argument("--lookahead", type=float, default=Guidance.lookahead_m, metavar="M",
                     help=f"with --guidance los: the lookahead distance in metres (default {Guidance.lookahead_m:g})")
+    ap.add_argument("--escape", action="store_true",
+                    help="fly behind runtime.TrapEscape: a vehicle stopped in front of an obstacle turns until its "
+                    "way is open")
     ap.add_argument("--no-plots", action="store_true")
     ap.add_argument("--faults", action="store_true", help="also sweep sonar noise, dropouts, spurious echoes, "
                     "current and latency (faults.md / faults.png)")
@@ -137,6 +140,8 @@ def main(argv=None) -> None:
     sonar = SonarConfig(range_m=m.sonar_range_m, side_angle_deg=m.sonar_side_angle_deg)
     raw = {"controller": ctrl} | ({"expert": expert} if expert else {})
     controllers = {name: HeldController.wrap(c, args.hold) for name, c in raw.items()}
+    if args.escape:
+        controllers = {name: TrapEscape.wrap(c) for name, c in controllers.items()}
     scenarios = make_scenarios(args.scenario)  # a bad name fails here, before any folder is made
     out = new_run_dir(args.out)
     summary = evaluate_controllers(controllers, scenarios, out, vehicle, sonar, seed=args.seed,

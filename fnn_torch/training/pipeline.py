@@ -53,6 +53,7 @@ class TrainJob:
     networks: tuple[str, ...] = ("heading", "pitch", "speed")  # which networks to train (others stay expert)
     eval_scenarios: tuple[Scenario, ...] = ()  # closed-loop evaluation after training (empty: skip)
     guidance: Guidance = field(default_factory=Guidance)  # how the evaluation's flights get their target angles
+    trap_escape: bool = False  # the evaluation flies the controllers behind runtime.TrapEscape
     val_fraction: float = 0.2  # of the rollouts (whole rollouts, so neighbouring samples never straddle)
     seed: int = 0
     plots: bool = True
@@ -251,6 +252,10 @@ class _Run:
 
             onnx = {kind: held(job, OnnxController.load(out / f"{name}.onnx"))
                     for kind, name in (("trained", "controller"), ("expert", "expert"))}
+            if job.trap_escape:
+                from fnn_torch.runtime import TrapEscape
+
+                onnx = {kind: TrapEscape.wrap(c) for kind, c in onnx.items()}
             evaluation = evaluate_controllers(onnx, list(job.eval_scenarios), out / "eval", job.vehicle, job.sonar,
                                               seed=job.seed, plots=job.plots, guidance=job.guidance)
         return exported, evaluation
