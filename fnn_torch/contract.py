@@ -20,9 +20,10 @@ angle wrap          degrees into (-180, 180], the paper's range of theta_St and 
                     exactly astern is +180 (PB: turn left); non-finite -> 0 (hold the course)
 altitude floor      (contract 2) altimeter range NaN (invalid) -> 0 m (fail safe), +inf -> no bottom in
                     range; below ``min_altitude_m`` the pitch command is at least 0: never nose down
-stop envelope       (optional, metadata ``stop_margin_m``, ``stop_beams``) V <= sqrt(a^2 dt^2 + 2 a max(0, d - d0))
-                    - a dt, d the distance ahead of the nearest echo it reads (``nearest_echo``; ``path``: the
-                    echoes within d0 of the line of travel, at their distance along it): the vehicle flies
+stop envelope       (optional, metadata ``stop_margin_m``, ``stop_beams``, ``stop_width_m``) V <= sqrt(a^2 dt^2
+                    + 2 a max(0, d - d0)) - a dt, d the distance ahead of the nearest echo it reads
+                    (``nearest_echo``; ``path``: the echoes within ``stop_width_m`` of the line of travel, at
+                    their distance along it): the vehicle flies
                     V dt this period and can still stop d0 short of the echo (a the deceleration limit, dt
                     the control period)
 ==================  =====================================================================================
@@ -189,11 +190,11 @@ def nearest_echo(sonar, range_m: float, beams: str = "path", side_angle_deg: flo
 
 
 def command_ceiling(hi, sonar, range_m: float, accel_mps2: float, dt_s: float, margin_m: float,
-                    beams: str = "path", side_angle_deg: float = 30.0):
+                    beams: str = "path", side_angle_deg: float = 30.0, width_m: float = 2.0):
     """The upper bound (N, 3) of the command [H, P, V] under the stop envelope: ``hi`` (3,) with V's bound
-    lowered to ``stop_speed`` of ``nearest_echo`` (the path's width is the margin; NaN reads as 0 m: stop)."""
+    lowered to ``stop_speed`` of ``nearest_echo`` (NaN reads as 0 m: the vehicle stops)."""
     xp = _xp(sonar)
-    near = nearest_echo(sonar, range_m, beams, side_angle_deg, margin_m)
+    near = nearest_echo(sonar, range_m, beams, side_angle_deg, width_m)
     stop = stop_speed(near, accel_mps2, dt_s, margin_m)  # (N, 1)
     top = hi[2:3]
     return xp.concat([hi[:2] + 0.0 * stop, xp.minimum(stop, top)], axis=-1)
@@ -221,7 +222,7 @@ def command_floor(lo, lift, altitude, min_altitude_m: float):
 def limit_command(command, lo, hi, lift, sonar, altitude, min_altitude_m: float, range_m: float, stop=None):
     """The command (N, 3) within its limits: at least ``lo`` (raised by the altitude floor when ``altitude``
     is given), at most ``hi`` (lowered by the stop envelope when ``stop`` = (deceleration, period, margin,
-    beams, side angle))."""
+    beams, side angle, path half-width))."""
     xp = _xp(command)
     floor = lo if altitude is None else command_floor(lo, lift, altitude, min_altitude_m)
     ceiling = hi if stop is None else command_ceiling(hi, sonar, range_m, *stop)

@@ -67,19 +67,20 @@ class VehicleParams:
     stop_envelope: bool = False
     stop_margin_m: float = 3.0
     stop_beams: str = "path"
+    stop_width_m: float = 2.0  # path: an echo this close to the line of travel is in the vehicle's way
 
-    def stop(self, sonar: SonarConfig) -> tuple[float, float, float, str, float] | None:
-        """The stop envelope's (deceleration, control period, margin, beams, side angle) with ``sonar``'s
-        layout (``contract.command_ceiling``), or None when it is off."""
+    def stop(self, sonar: SonarConfig) -> tuple[float, float, float, str, float, float] | None:
+        """The stop envelope's (deceleration, control period, margin, beams, side angle, path half-width) with
+        ``sonar``'s layout (``contract.command_ceiling``), or None when it is off."""
         if not self.stop_envelope:
             return None
         return (float(self.max_accel_mps2), float(self.dt_s), float(self.stop_margin_m), self.stop_beams,
-                float(sonar.side_angle_deg))
+                float(sonar.side_angle_deg), float(self.stop_width_m))
 
     def __post_init__(self) -> None:
         checks.positive(self, "max_speed_mps", "max_accel_mps2", "max_heading_rate_dps", "max_pitch_rate_dps",
                         "max_pitch_deg", "length_m", "radius_m", "dt_s")
-        checks.non_negative(self, "min_altitude_m", "stop_margin_m")
+        checks.non_negative(self, "min_altitude_m", "stop_margin_m", "stop_width_m")
         if self.stop_beams not in contract.STOP_BEAMS:
             raise ValueError(f"VehicleParams.stop_beams must be one of {contract.STOP_BEAMS}, got {self.stop_beams!r}")
         if not isinstance(self.stop_envelope, bool):

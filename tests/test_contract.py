@@ -173,10 +173,10 @@ def test_stop_speed_hand_computed():
     for nearest in both(contract.command_ceiling, hi.tolist(), sonar.tolist(), D, 0.5, 1.0, 3.0, "all"):
         assert np.asarray(nearest)[:, 2] == pytest.approx([math.sqrt(7.25) - 0.5, 0.0, 4.0, math.sqrt(7.25) - 0.5,
                                                            math.sqrt(1.25) - 0.5])
-    # path: S1's echo at 10 m lies 10 sin 30 = 5 m off the line of travel, outside the 3 m margin: ignored;
+    # path: S1's echo at 10 m lies 10 sin 30 = 5 m off the line of travel, outside the 2 m half-width: ignored;
     # S5's at 4 m lies 2 m off it, inside: it counts at 4 cos 30 = 3.46 m ahead
     ahead = 4.0 * math.cos(math.radians(30.0))
-    for path in both(contract.command_ceiling, hi.tolist(), sonar.tolist(), D, 0.5, 1.0, 3.0, "path", 30.0):
+    for path in both(contract.command_ceiling, hi.tolist(), sonar.tolist(), D, 0.5, 1.0, 3.0, "path", 30.0, 2.0):
         assert np.asarray(path)[:, 2] == pytest.approx([math.sqrt(7.25) - 0.5, 0.0, 4.0, 4.0,
                                                         math.sqrt(0.25 + (ahead - 3.0)) - 0.5])
     with pytest.raises(ValueError, match="stop_beams must be one of"):

@@ -300,7 +300,7 @@ def test_the_stop_envelope_is_in_the_exported_graph(stop_file, case):
 
     n, seed = case
     ctrl = OnnxController.load(stop_file)
-    assert (ctrl.metadata.stop_margin_m, ctrl.metadata.stop_beams) == (4.0, "path")
+    assert (ctrl.metadata.stop_margin_m, ctrl.metadata.stop_beams, ctrl.metadata.stop_width_m) == (4.0, "path", 2.0)
     rng = np.random.default_rng(seed)
     sonar = rng.uniform(-5.0, 70.0, (n, 5)).astype(np.float32)
     sonar[rng.random((n, 5)) < 0.1] = rng.choice([np.nan, np.inf, -np.inf])
@@ -309,7 +309,8 @@ def test_the_stop_envelope_is_in_the_exported_graph(stop_file, case):
     altitude = np.full((n, 1), 40.0, np.float32)
     out = ctrl.step(sonar, target, speed, altitude)
     m = ctrl.metadata
-    nearest = contract.nearest_echo(sonar.astype(float), m.sonar_range_m, "path", m.sonar_side_angle_deg, 4.0)
+    nearest = contract.nearest_echo(sonar.astype(float), m.sonar_range_m, "path", m.sonar_side_angle_deg,
+                                    m.stop_width_m)
     stop = contract.stop_speed(nearest, m.max_accel_mps2, m.control_period_s, m.stop_margin_m)[:, 0]
     assert (out[:, 2] <= stop + 1e-5).all()
     with torch.no_grad():
@@ -320,4 +321,4 @@ def test_the_stop_envelope_is_in_the_exported_graph(stop_file, case):
 
 def test_without_the_envelope_the_file_has_no_margin(v2_file):
     assert OnnxController.load(v2_file).metadata.stop_margin_m is None
-    assert not {"stop_margin_m", "stop_beams"} & {p.key for p in onnx.load(v2_file).metadata_props}
+    assert not {"stop_margin_m", "stop_beams", "stop_width_m"} & {p.key for p in onnx.load(v2_file).metadata_props}

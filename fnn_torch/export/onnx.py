@@ -35,6 +35,7 @@ def metadata(model: AUVController, run: str = "", contract: str = CONTRACT) -> d
     if v.stop_envelope:  # V never above what stops the vehicle stop_margin_m short of the nearest echo
         floor["stop_margin_m"] = repr(v.stop_margin_m)
         floor["stop_beams"] = v.stop_beams
+        floor["stop_width_m"] = repr(v.stop_width_m)
     return {
         "contract": contract,
         "sonar_range_m": repr(s.range_m),

@@ -39,7 +39,8 @@ class ControllerMetadata:
     run: str
     min_altitude_m: float | None = None  # contract 2: below this altitude P >= 0
     stop_margin_m: float | None = None  # the stop envelope, if the file has one (contract.stop_speed)
-    stop_beams: str | None = None  # the beams it reads: "all" (the nearest of the five) or "forward" (S3)
+    stop_beams: str | None = None  # the echoes it reads: "path", "all" five or "forward" (contract.nearest_echo)
+    stop_width_m: float | None = None  # the half-width of the path (stop_beams "path")
 
     @classmethod
     def from_props(cls, props: dict[str, str], path) -> ControllerMetadata:
@@ -48,7 +49,7 @@ class ControllerMetadata:
         if contract == CONTRACT_V2:
             required.append("min_altitude_m")
         if "stop_margin_m" in props:  # a file with the stop envelope states its margin and its beams
-            required += ["stop_margin_m", "stop_beams"]
+            required += ["stop_margin_m", "stop_beams", "stop_width_m"]
         missing = [name for name in required if name not in props]
         if missing:
             raise ContractError(f"{path}: metadata_props lack {missing} (contract {contract})")
