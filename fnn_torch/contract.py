@@ -181,11 +181,10 @@ def nearest_echo(sonar, range_m: float, beams: str = "path", side_angle_deg: flo
         raise ValueError(f"stop_beams must be one of {STOP_BEAMS}, got {beams!r}")
     d = clean_sonar(sonar, range_m)
     if beams == "path":
-        theta = math.radians(side_angle_deg)
-        side = _xp(d).asarray([1.0, 1.0, 0.0, 1.0, 1.0], dtype=d.dtype)
-        ahead = 1.0 - side * (1.0 - math.cos(theta))  # (5,) cos of each beam's angle off the nose
-        across = side * math.sin(theta)
-        d = _xp(d).where(d * across <= width_m, d * ahead, range_m)
+        xp, c, reach = _xp(d), math.cos(math.radians(side_angle_deg)), width_m / math.sin(math.radians(side_angle_deg))
+        ahead = xp.asarray([c, c, 1.0, c, c], dtype=d.dtype)  # cos of each beam's angle off the nose
+        within = xp.asarray([reach, reach, math.inf, reach, reach], dtype=d.dtype)  # d sin(theta) <= width_m
+        d = xp.where(d <= within, d * ahead, range_m)
     return d.amin(dim=-1, keepdim=True) if _xp(d) is not np else d.min(axis=-1, keepdims=True)
 
 
@@ -196,8 +195,8 @@ def command_ceiling(hi, sonar, range_m: float, accel_mps2: float, dt_s: float, m
     xp = _xp(sonar)
     near = nearest_echo(sonar, range_m, beams, side_angle_deg, width_m)
     stop = stop_speed(near, accel_mps2, dt_s, margin_m)  # (N, 1)
-    top = hi[2:3]
-    return xp.concat([hi[:2] + 0.0 * stop, xp.minimum(stop, top)], axis=-1)
+    only_v = xp.asarray([0.0, 0.0, 1.0], dtype=stop.dtype)
+    return xp.minimum(hi, stop * only_v + xp.asarray([math.inf, math.inf, 0.0], dtype=stop.dtype))
 
 
 def clean_altitude(a):

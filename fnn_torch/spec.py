@@ -62,9 +62,9 @@ class VehicleParams:
     radius_m: float = 1.0  # collision when the true clearance of the vehicle centre drops below this
     dt_s: float = 1.0  # control period
     min_altitude_m: float = 3.0  # below this altimeter reading the controller never pitches down (contract 2)
-    # the stop envelope (off by default): V never exceeds what lets the vehicle stop stop_margin_m short of
+    # the stop envelope (on by default): V never exceeds what lets the vehicle stop stop_margin_m short of
     # the nearest echo of stop_beams (contract.nearest_echo: "path", "all" five, or "forward": S3)
-    stop_envelope: bool = False
+    stop_envelope: bool = True
     stop_margin_m: float = 3.0
     stop_beams: str = "path"
     stop_width_m: float = 2.0  # path: an echo this close to the line of travel is in the vehicle's way

@@ -10,7 +10,7 @@ length_m: 3.0
 radius_m: 1.0
 dt_s: 1.0
 min_altitude_m: 3.0
-stop_envelope: false   # true: V never above what stops the vehicle stop_margin_m short of the nearest echo
+stop_envelope: true    # V never above what stops the vehicle stop_margin_m short of the nearest echo in its path
 stop_margin_m: 3.0
 stop_beams: path       # the echoes it reads: path (within stop_width_m of the line of travel), all five, or forward (S3)
 stop_width_m: 2.0      # the path's half-width: the vehicle's 1 m radius and 1 m to spare

@@ -3,8 +3,9 @@
     python -m fnn_torch.bench.learning runs/<seed 0 run> runs/<seed 1 run> ... [-o out_dir]
 
 Each run directory holds ``controller.onnx`` (what shipped) and ``expert.onnx``. Both fly through the ONNX
-path behind the 2-period ``SonarHold``, on the same seeds: the validation set and the evaluation suite (each
-calm and disturbed), and the whole fault sweep with 3 draws per level. Reported per run and as mean and
+path behind the 2-period ``SonarHold`` (and ``TrapEscape`` with ``--escape``), on the same seeds: the
+validation set, the evaluation suite and the edge scenarios (each calm and disturbed), and the whole fault
+sweep with 3 draws per level. Reported per run and as mean and
 spread (min-max) over the runs: collisions, success, mean time to goal on suite flights that both reached,
 and the 5th percentile of the minimum clearance over the suite. Writes ``learning.json`` and ``learning.md``.
 """
@@ -20,18 +21,20 @@ import numpy as np
 from fnn_torch.io import atomic_write_json, atomic_write_text
 
 
-def compare(run_dir: str | Path, repeats: int = 3) -> dict:
+def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False) -> dict:
     """Trained against expert for one run directory."""
     from fnn_torch.faults import fault_sweep
-    from fnn_torch.runtime import HeldController, OnnxController
+    from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
     from fnn_torch.sim.episode import run_episodes
-    from fnn_torch.sim.scenarios import suite, validation_set
+    from fnn_torch.sim.scenarios import edge_set, suite, validation_set
 
     run_dir = Path(run_dir)
     ctrls = {k: HeldController.wrap(OnnxController.load(run_dir / f"{f}.onnx"))
              for k, f in (("trained", "controller"), ("expert", "expert"))}
-    out = {"run": str(run_dir)}
-    for set_name, scenarios in (("validation", validation_set()), ("suite", suite())):
+    if escape:
+        ctrls = {k: TrapEscape.wrap(c) for k, c in ctrls.items()}
+    out = {"run": str(run_dir), "escape": escape}
+    for set_name, scenarios in (("validation", validation_set()), ("suite", suite()), ("edge", edge_set())):
         m = {k: run_episodes(scenarios, c, path_ratio=False, seed=0).metrics for k, c in ctrls.items()}
         both = m["trained"]["reached"] & m["expert"]["reached"]
         for k, mk in m.items():
@@ -62,7 +65,8 @@ def _spread(values) -> str:
 
 def table(results: list[dict]) -> str:
     lines = ["| measure | trained | expert |", "|---|---:|---:|"]
-    for key, label in (("validation", "validation set"), ("suite", "suite"), ("faults", "fault sweep")):
+    for key, label in (("validation", "validation set"), ("suite", "suite"), ("edge", "edge scenarios"),
+                       ("faults", "fault sweep")):
         for what in ("collision", "success"):
             noun = "collisions" if what == "collision" else "goals"
             lines.append(f"| {label}: {noun} (of {results[0][f'{key}_trained']['flights']}) | "
@@ -81,11 +85,12 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", help="train.py run directories (one per seed)")
     ap.add_argument("-o", "--out", default=None, help="where to write learning.json / .md (default: the first run)")
+    ap.add_argument("--escape", action="store_true", help="fly behind runtime.TrapEscape too")
     args = ap.parse_args(argv)
     from fnn_torch.bench.sim import machine
 
     t0 = time.perf_counter()
-    results = [compare(r) for r in args.runs]
+    results = [compare(r, escape=args.escape) for r in args.runs]
     text = table(results)
     out = Path(args.out or args.runs[0])
     atomic_write_json(out / "learning.json", {"machine": machine(), "results": results,
