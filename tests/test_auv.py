@@ -31,7 +31,9 @@ def spec() -> dict:
 
 @pytest.fixture(scope="module")
 def model(spec) -> AUVController:
-    return AUVController(parse_rule_bases(spec, tuple(NETWORKS))).eval()
+    """The expert rules' own commands: without the stop envelope, whose cap on V test_contract.py and
+    test_export_runtime.py hold."""
+    return AUVController(parse_rule_bases(spec, tuple(NETWORKS)), VehicleParams(stop_envelope=False)).eval()
 
 
 def t32(a) -> torch.Tensor:
@@ -172,7 +174,8 @@ def test_expert_at_rule_centres(model, sonar_u, h, p, v):
 
 
 def test_order_one_expert_is_the_same_controller(spec, model):
-    tsk = AUVController(parse_rule_bases(spec, tuple(NETWORKS)), net=AUVNetConfig(order=1, monotone_speed=False)).eval()
+    tsk = AUVController(parse_rule_bases(spec, tuple(NETWORKS)), VehicleParams(stop_envelope=False),
+                        net=AUVNetConfig(order=1, monotone_speed=False)).eval()
     rng = np.random.default_rng(0)
     sonar, ang, speed = rng.uniform(0, 60, (64, 5)), rng.uniform(-180, 180, (64, 2)), rng.uniform(0, 4, 64)
     assert command(tsk, sonar, ang, speed) == pytest.approx(command(model, sonar, ang, speed), abs=1e-4)

@@ -28,8 +28,9 @@ def expert(**vehicle) -> AUVController:
 
 
 def perturbed() -> AUVController:
-    """An expert controller with every parameter moved, so parity is not checked on a special point only."""
-    m = expert()
+    """An expert controller with every parameter moved, so parity is not checked on a special point only (and
+    without the stop envelope, as a file of an earlier release)."""
+    m = expert(stop_envelope=False)
     g = torch.Generator().manual_seed(0)
     with torch.no_grad():
         for p in m.parameters():
@@ -198,7 +199,7 @@ def test_scalar_sonar_is_a_clear_error(ctrl):
 @pytest.fixture(scope="module")
 def v2_file(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("onnx2") / "controller.onnx"
-    export_controller(expert(), path, run="test-run")  # the default contract
+    export_controller(expert(stop_envelope=False), path, run="test-run")  # the default contract, no envelope
     return path
 
 
@@ -212,13 +213,14 @@ def test_contract_2_adds_the_altitude_input_and_states_the_floor(v2_file):
     assert ctrl.metadata.min_altitude_m == VehicleParams().min_altitude_m == 3.0
 
 
-def test_the_graph_keeps_its_node_budget(v2_file, onnx_file):
-    """Each onnxruntime node costs about half a microsecond per call on this machine: the contract-2 graph
-    has 32 compute nodes (20 for the inputs, ``contract.graph_features``; 8 for the three networks stacked
-    under one Softmax; 4 for the limits and the altitude floor), contract 1 two fewer (the floor's
-    GreaterOrEqual and Where). One Softmax, no Gather, no Einsum."""
-    protos = [onnx.load(f) for f in (v2_file, onnx_file)]
-    assert [sum(n.op_type != "Constant" for n in p.graph.node) for p in protos] == [32, 30]
+def test_the_graph_keeps_its_node_budget(v2_file, onnx_file, stop_file):
+    """Each onnxruntime node costs about half a microsecond per call on this machine: without the stop
+    envelope the contract-2 graph has 32 compute nodes (20 for the inputs, ``contract.graph_features``; 8 for
+    the three networks stacked under one Softmax; 4 for the limits and the altitude floor), contract 1 two
+    fewer (the floor's GreaterOrEqual and Where). The envelope (the default) adds 16: 7 for the nearest echo
+    in the path, 6 for the stopping speed, 3 for the ceiling. One Softmax, no Gather, no Einsum."""
+    protos = [onnx.load(f) for f in (v2_file, onnx_file, stop_file)]
+    assert [sum(n.op_type != "Constant" for n in p.graph.node) for p in protos] == [32, 30, 48]
     ops = [n.op_type for n in protos[0].graph.node]
     assert ops.count("Softmax") == 1 and "Gather" not in ops and "Einsum" not in ops
 
@@ -319,6 +321,7 @@ def test_the_stop_envelope_is_in_the_exported_graph(stop_file, case):
     assert np.abs(out[:, 2] - np.minimum(free[:, 2], stop)).max() <= 1e-4
 
 
-def test_without_the_envelope_the_file_has_no_margin(v2_file):
+def test_the_default_vehicle_has_the_envelope_and_a_file_without_it_has_no_margin(v2_file):
+    assert VehicleParams().stop_envelope and VehicleParams().stop_beams == "path"
     assert OnnxController.load(v2_file).metadata.stop_margin_m is None
     assert not {"stop_margin_m", "stop_beams", "stop_width_m"} & {p.key for p in onnx.load(v2_file).metadata_props}

@@ -21,6 +21,7 @@ from fnn_torch.models import FNNConfig, FuzzyNeuralNetwork
 from fnn_torch.models import monotone as mono
 from fnn_torch.models.auv import AUVController, AUVNetConfig
 from fnn_torch.rules import parse_rule_bases
+from fnn_torch.sim.vehicle import VehicleParams
 from fnn_torch.training.fit import FitConfig, fit
 
 EXPERT = Path(__file__).resolve().parents[1] / "configs" / "rule_base" / "expert.yaml"
@@ -127,7 +128,7 @@ def test_the_mf_order_check_is_the_same_for_a_falling_input():
 def adversarial_speed(net: AUVNetConfig | None = None) -> AUVController:
     """The AUV speed network fitted to a speed that RISES as the forward obstacle closes in."""
     model = AUVController(parse_rule_bases(yaml.safe_load(EXPERT.read_text()), ("heading", "pitch", "speed")),
-                          net=net)
+                          VehicleParams(stop_envelope=False), net=net)  # the network's own speed, uncapped
     rng = np.random.default_rng(0)
     sonar = torch.tensor(rng.uniform(0.0, 50.0, (4000, 5)), dtype=torch.float32)
     speed = torch.tensor(rng.uniform(0.0, 4.0, (4000, 1)), dtype=torch.float32)
