@@ -12,7 +12,8 @@ degrees (+ = left, + = above the nose), the controller contract's ``target_angle
            Motion Control*, ch. 12): the vehicle is projected onto the segment's line, at along-track s and
            cross-track error e (+ = left of the line), and the aim point lies Delta further along the line,
            so the course is alpha + atan(-e / Delta) for the segment's direction alpha and the elevation
-           gamma + atan(-e_z / Delta) for its slope gamma and the depth error e_z (+ = above the line). After
+           about gamma + atan(-e_z / Delta) for its slope gamma and the depth error e_z (+ = above the
+           line; the aim's horizontal distance is sqrt(Delta^2 + e^2)). After
            avoiding an obstacle the vehicle turns back onto its line and depth instead of flying a new
            straight line to the goal. On the last segment the aim point stops at the goal.
 
@@ -135,13 +136,20 @@ class Track:
 
     def __init__(self, tracks, guidance: str = "los", lookahead_m: float = 40.0, acceptance_m: float = 10.0) -> None:
         _check(guidance, lookahead_m, acceptance_m)
-        lines = [polyline(tracks)] if _is_one_polyline(tracks) else [polyline(t) for t in tracks]
+        if _is_one_polyline(tracks):
+            lines, which = [polyline(tracks)], np.zeros(1, dtype=int)
+        else:  # a batch repeats few distinct tracks: each is checked and padded once
+            distinct: dict = {}
+            which = np.array([distinct.setdefault(_key(t), len(distinct)) for t in tracks], dtype=int)
+            lines = [polyline(t) for t in distinct]
         if not lines:
             raise ValueError("Track needs at least one polyline")
         k = max(len(p) for p in lines)
         # padded to one length by repeating the goal; n_seg says how many segments each line has
-        self.points = np.stack([np.concatenate([p, np.repeat(p[-1:], k - len(p), axis=0)]) for p in lines])
-        self.n_seg = np.array([len(p) - 1 for p in lines])
+        padded = np.stack([np.concatenate([p, np.repeat(p[-1:], k - len(p), axis=0)]) for p in lines])
+        self.points = padded[which]
+        self.n_seg = np.array([len(p) - 1 for p in lines])[which]
+        self._straight = bool((self.n_seg == 1).all())  # start -> goal only: nothing to switch
         self.guidance, self.lookahead_m, self.acceptance_m = guidance, float(lookahead_m), float(acceptance_m)
         self.reset()
 
@@ -160,6 +168,8 @@ class Track:
 
     def __call__(self, pos, heading_rad, pitch_rad) -> np.ndarray:
         pos = np.atleast_2d(np.asarray(pos, dtype=float))
+        if self._straight and self.guidance == "point" and len(self.points) == len(pos):
+            return target_angles(pos, self.points[:, 1], heading_rad, pitch_rad)  # eq. 2-6 towards the goal
         a, b, last = self._segments(len(pos))
         s, length = _along(pos, a, b)
         advance = ~last & (s >= length - self.acceptance_m)
@@ -173,18 +183,25 @@ class Track:
     def errors(self, pos) -> tuple[np.ndarray, np.ndarray]:
         """Cross-track and depth error (..., N) m of positions (..., N, 3) against each vehicle's whole polyline:
         the horizontal distance to the nearest segment, and the height above (+) or below the line there."""
-        pos = np.asarray(pos, dtype=float)
-        a, b = self.points[:, :-1], self.points[:, 1:]  # (N, K-1, 3)
-        valid = np.arange(a.shape[1])[None, :] < self.n_seg[:, None]  # (N, K-1)
-        p = pos[..., None, :]  # (..., N, 1, 3)
-        u = b[..., :2] - a[..., :2]
-        length2 = np.where(valid, np.einsum("nki,nki->nk", u, u), 1.0)  # padded segments have no length
-        t = np.clip(np.einsum("...nki,nki->...nk", p[..., :2] - a[..., :2], u) / length2, 0.0, 1.0)
-        near = a + t[..., None] * (b - a)  # (..., N, K-1, 3)
-        cross = np.where(valid, np.hypot(*np.moveaxis(p[..., :2] - near[..., :2], -1, 0)), np.inf)
+        pos = np.asarray(pos, dtype=float)[..., None, :]  # (..., N, 1, 3)
+        a, ab = self.points[:, :-1], np.diff(self.points, axis=1)  # (N, K-1, 3)
+        valid = np.arange(a.shape[1])[None, :] < self.n_seg[:, None]  # (N, K-1); padded segments have no length
+        length2 = np.where(valid, ab[..., 0] ** 2 + ab[..., 1] ** 2, 1.0)
+        dx, dy = pos[..., 0] - a[..., 0], pos[..., 1] - a[..., 1]  # (..., N, K-1)
+        t = np.clip((dx * ab[..., 0] + dy * ab[..., 1]) / length2, 0.0, 1.0)
+        cross = np.where(valid, np.hypot(dx - t * ab[..., 0], dy - t * ab[..., 1]), np.inf)
+        depth = pos[..., 2] - (a[..., 2] + t * ab[..., 2])
+        if cross.shape[-1] == 1:
+            return cross[..., 0], depth[..., 0]
         k = cross.argmin(axis=-1)[..., None]
-        depth = np.take_along_axis(p[..., 0, 2:3] - near[..., 2], k, axis=-1)[..., 0]
-        return cross.min(axis=-1), depth
+        return np.take_along_axis(cross, k, axis=-1)[..., 0], np.take_along_axis(depth, k, axis=-1)[..., 0]
+
+def _key(track):
+    """A hashable form of one polyline (tuples of floats), to find the distinct ones of a batch."""
+    try:
+        return tuple(tuple(float(c) for c in p) for p in track)
+    except (TypeError, ValueError):
+        raise ValueError(f"track waypoints must be sequences of 3 numbers (x, y, z m), got {track!r}") from None
 
 
 def _is_one_polyline(tracks) -> bool:

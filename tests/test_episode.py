@@ -385,7 +385,7 @@ def test_line_of_sight_holds_the_line_in_a_cross_current_where_pursuit_drifts_of
 
     crossed = open_water().with_disturbance(Disturbance(current_mps=(0.0, 0.8, 0.0)))
     dogleg = dataclasses.replace(open_water(), waypoints=((250.0, 350.0, 200.0),))
-    runs = {g: run_episodes([crossed, dogleg], StraightToGoal(), guidance=Guidance(g), path_ratio=False).metrics
+    runs = {g: run_episodes([crossed, dogleg], StraightToGoal(), guidance=Guidance(g)).metrics
             for g in ("point", "los")}
     for m in runs.values():
         assert m["reached"].all()

@@ -48,6 +48,31 @@ def test_a_stopped_vehicle_turns_to_the_open_side_then_leaves_without_turning_ba
     assert esc(blocked, target, still).tolist() == [[0.0, 0.0, 0.0]]
 
 
+def test_stuck_again_while_leaving_it_turns_again_and_a_side_echo_in_the_path_counts():
+    inner = Parked()
+    esc = TrapEscape(inner, 10.0, D, 1.0, stuck_periods=2, leave_m=50.0, beams="path", width_m=2.0)
+    side = np.array([[3.0, 20.0, D, D, D]])  # S1's echo 1.5 m off the line of travel: in the way
+    still, target = np.zeros((1, 1)), np.array([[30.0, 0.0]])
+    esc(side, target, still)
+    assert esc(side, target, still)[0].tolist() == [-10.0, 0.0, 0.0]  # stuck: it turns right, away from S1
+    esc(np.full((1, 5), D), target, still)
+    assert esc.mode.tolist() == [2]  # leaving, 50 m to go
+    for _ in range(2):
+        esc(side, target, still)
+    assert esc.mode.tolist() == [1] and esc.escapes.tolist() == [1]  # stopped again while leaving: turns again
+
+
+def test_reset_without_the_simulator_resets_the_hold_inside():
+    from fnn_torch.runtime import SonarHold
+
+    held = HeldController(Parked(), SonarHold(D, 1.0))
+    esc = TrapEscape(held, 10.0, D, 1.0)
+    esc(np.array([[10.0, D, D, D, D]]), np.zeros((1, 2)), np.zeros((1, 1)))
+    assert np.isfinite(held.hold._last).any()
+    esc.reset()
+    assert held.hold._last is None
+
+
 def test_a_moving_vehicle_or_open_water_never_triggers_it():
     inner = Parked()
     esc = TrapEscape(inner, 10.0, D, 1.0, stuck_periods=1)

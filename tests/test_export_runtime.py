@@ -325,3 +325,19 @@ def test_the_default_vehicle_has_the_envelope_and_a_file_without_it_has_no_margi
     assert VehicleParams().stop_envelope and VehicleParams().stop_beams == "path"
     assert OnnxController.load(v2_file).metadata.stop_margin_m is None
     assert not {"stop_margin_m", "stop_beams", "stop_width_m"} & {p.key for p in onnx.load(v2_file).metadata_props}
+
+
+def test_files_and_checkpoints_from_before_the_envelopes_rule_keep_their_meaning(tmp_path):
+    """A file that states only ``stop_margin_m`` read S3 alone; a checkpoint without ``stop_envelope`` had none."""
+    from fnn_torch.runtime.controller import ControllerMetadata
+    from fnn_torch.training.checkpoint import build_model, model_spec
+
+    props = {p.key: p.value for p in onnx.load(export_controller(expert(), tmp_path / "c.onnx")["path"]).metadata_props}
+    old = {k: v for k, v in props.items() if k not in ("stop_beams", "stop_width_m")}
+    meta = ControllerMetadata.from_props(old, "old.onnx")
+    assert (meta.stop_margin_m, meta.stop_beams, meta.stop_width_m) == (3.0, "forward", 0.0)
+    spec = model_spec(VehicleParams(), expert().sonar, AUVNetConfig(), RULES)
+    del spec["vehicle"]["stop_envelope"], spec["vehicle"]["stop_beams"]
+    assert build_model(spec).vehicle.stop_envelope is False
+    spec["vehicle"]["stop_envelope"] = True
+    assert build_model(spec).vehicle.stop_beams == "forward"

@@ -401,3 +401,14 @@ def test_the_validation_set_shares_no_scenario_seed_or_geometry_with_the_suite()
     seeds = [{int(s.name.split("_")[1].split("+")[0]) for s in group if s.name.startswith("clutter_")}
              for group in (val, ev)]
     assert seeds[0] and seeds[1] and not seeds[0] & seeds[1]
+
+
+def test_a_track_must_stay_in_the_plane_of_motion():
+    import dataclasses
+
+    with pytest.raises(ValueError, match=r"horizontal-plane track must keep z = 200\.0"):
+        dataclasses.replace(open_water(), waypoints=((250.0, 300.0, 210.0),))
+    with pytest.raises(ValueError, match=r"vertical-plane track must keep y = 250\.0"):
+        dataclasses.replace(open_water("vertical"), waypoints=((250.0, 300.0, 210.0),))
+    flipped = dataclasses.replace(open_water(), waypoints=((250.0, 300.0, 200.0),)).mirrored()
+    assert flipped.waypoints == ((250.0, 200.0, 200.0),)

@@ -48,8 +48,10 @@ class ControllerMetadata:
         required = [f.name for f in fields(cls) if f.default is MISSING]
         if contract == CONTRACT_V2:
             required.append("min_altitude_m")
-        if "stop_margin_m" in props:  # a file with the stop envelope states its margin and its beams
-            required += ["stop_margin_m", "stop_beams", "stop_width_m"]
+        if "stop_margin_m" in props:  # a file with the stop envelope states its margin (and its rule, but one
+            required.append("stop_margin_m")  # written before the rule was a key read S3 alone)
+            props = {"stop_beams": "forward", "stop_width_m": "0.0"} | props
+            required += ["stop_beams", "stop_width_m"]
         missing = [name for name in required if name not in props]
         if missing:
             raise ContractError(f"{path}: metadata_props lack {missing} (contract {contract})")

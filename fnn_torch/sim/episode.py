@@ -144,8 +144,9 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     latency_steps : the command computed at step t is applied at step t + latency_steps (control latency);
         until then the vehicle holds its course and speed
     world : a prebuilt ``World.from_environments([s.env for s in scenarios])`` to skip the packing
-    path_ratio : False skips the grid shortest path of each new world plane (shortest_path_m and path_ratio
-        are then NaN): a loop that flies fresh worlds needs only the outcomes
+    path_ratio : False skips the grid shortest path of each new world plane and the distances from the
+        planned line (shortest_path_m, path_ratio and the track metrics are then NaN): a loop that flies
+        fresh worlds needs only the outcomes
     guidance : how each scenario's track (start, waypoints, goal) becomes the target angles (default
         ``Guidance()``: eq. 2-6 towards the next waypoint, the paper's guidance)
 
@@ -153,8 +154,8 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     -------
     EpisodeBatch with trajectories and ``metrics``: reached, collided, timeout (bool); time_s (to the goal,
     NaN if not reached); stalled (see ``STALL_SPEED_MPS``) and longest_stall_s; min_clearance_m;
-    time_inside_sc_s (true clearance below S_c(V)); path_length_m;
-    shortest_path_m (grid planner in the plane of motion); path_ratio; heading_change_deg and
+    time_inside_sc_s (true clearance below S_c(V)); path_length_m; shortest_path_m (grid planner in the
+    plane of motion; NaN for a track with waypoints); path_ratio; heading_change_deg and
     pitch_change_deg (total absolute); cross_track_m and depth_error_m (mean absolute distance from the
     planned line, horizontally and vertically) and max_cross_track_m; avoidance_start_m (nearest sonar
     range when the command first left pure pursuit of the goal by more than 2 deg, NaN if never).
@@ -193,7 +194,8 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
             break
     out = rec.finish(scenarios, vehicle.dt_s, ends.n_steps)
     out.metrics = _metrics(out, ends.reached, ends.collided, ends.min_swept, vehicle, sonar, path_ratio)
-    out.metrics |= _track_errors(out, batch.track)
+    unmeasured = {k: np.full(len(scenarios), np.nan) for k in TRACK_METRICS}
+    out.metrics |= _track_errors(out, batch.track) if path_ratio else unmeasured
     return out
 
 
@@ -400,8 +402,8 @@ def _metrics(b: EpisodeBatch, reached, collided, min_clearance, vehicle: Vehicle
     avoid_shape = _avoidance_shape(b.sonar, first, alive, dev_h, dev_p, sonar)
     slow = (b.speed[1:] < STALL_SPEED_MPS) & alive
     longest_slow = _longest_run(slow)
-    shortest = (np.array([shortest_path_length(s, vehicle.radius_m) for s in b.scenarios]) if path_ratio
-                else np.full(n, np.nan))
+    shortest = (np.array([np.nan if s.waypoints else shortest_path_length(s, vehicle.radius_m)
+                          for s in b.scenarios]) if path_ratio else np.full(n, np.nan))
     return {
         "reached": reached.copy(),
         "collided": collided.copy(),
@@ -421,10 +423,13 @@ def _metrics(b: EpisodeBatch, reached, collided, min_clearance, vehicle: Vehicle
     }
 
 
+TRACK_METRICS = ("cross_track_m", "max_cross_track_m", "depth_error_m")
+
+
 def _track_errors(b: EpisodeBatch, track) -> dict:
     """Mean and largest horizontal distance from the planned line, and the mean depth error, over each flight."""
     alive = np.arange(len(b.pos))[:, None] <= b.n_steps[None, :]  # (T+1, N)
-    cross, depth = track.errors(np.nan_to_num(b.pos))
+    cross, depth = track.errors(b.pos)
     count = alive.sum(axis=0)
     return {"cross_track_m": np.where(alive, cross, 0.0).sum(axis=0) / count,
             "max_cross_track_m": np.where(alive, cross, 0.0).max(axis=0),

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -84,7 +85,7 @@ class Scenario:
     disturbance: Disturbance = field(default_factory=Disturbance)
     waypoints: tuple[tuple[float, float, float], ...] = ()  # the track between start and goal (none: straight)
 
-    @property
+    @cached_property
     def track(self) -> tuple[tuple[float, float, float], ...]:
         """The planned line: start, the waypoints, goal."""
         return (tuple(self.start), *map(tuple, self.waypoints), tuple(self.goal))
@@ -103,9 +104,13 @@ class Scenario:
                 raise ValueError(f"Scenario {self.name!r}: {what} {p} lies outside the bounds "
                                  f"{self.bounds_lo}..{self.bounds_hi}")
         try:
-            track.polyline(self.track)
+            line = track.polyline(self.track)
         except ValueError as err:
             raise ValueError(f"Scenario {self.name!r}: {err}") from None
+        held = {"horizontal": 2, "vertical": 1}.get(self.plane)  # the coordinate a plane of motion keeps
+        if held is not None and np.any(line[1:-1, held] != self.start[held]):
+            raise ValueError(f"Scenario {self.name!r}: a {self.plane}-plane track must keep "
+                             f"{'xyz'[held]} = {self.start[held]} (its start's), got waypoints {self.waypoints}")
 
     @property
     def disturbed(self) -> bool:
@@ -373,7 +378,7 @@ def make_scenarios(name: str, disturbance: dict | Disturbance | None = None, way
 
     ``disturbance``, when given, is applied to every scenario built (a dict of ``Disturbance`` fields), in
     place of the name's own. ``waypoints``, when given (a list of [x, y, z] m), becomes every scenario's
-    track between its start and goal, in place of its own.
+    track between its start and goal, in place of its own (``Scenario.mirrored`` flips it).
     """
     if name not in SCENARIOS:
         raise ValueError(f"unknown scenario {name!r}; expected one of {sorted(SCENARIOS)}")
@@ -386,7 +391,7 @@ def make_scenarios(name: str, disturbance: dict | Disturbance | None = None, way
         raise ValueError(f"scenario {name!r}: bad parameters {params}: {err}") from None
     if waypoints is not None:
         points = tuple(tuple(float(c) for c in w) for w in waypoints)
-        scenarios = [replace(s, waypoints=points) for s in scenarios]
+        scenarios = [replace(s, waypoints=points) for s in scenarios]  # builders make no mirrored scenario
     if disturbance:
         if not isinstance(disturbance, Disturbance):
             try:

@@ -28,7 +28,17 @@ def build_model(spec: dict) -> AUVController:
     """The (untrained, expert) controller a ``model_spec`` describes."""
     net = AUVNetConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in spec["net"].items()})
     rule_bases = parse_rule_bases(spec["rule_base"], ("heading", "pitch", "speed"))
-    return AUVController(rule_bases, VehicleParams(**spec["vehicle"]), SonarConfig(**spec["sonar"]), net)
+    return AUVController(rule_bases, VehicleParams(**_vehicle(spec["vehicle"])), SonarConfig(**spec["sonar"]), net)
+
+
+def _vehicle(fields: dict) -> dict:
+    """A checkpoint's vehicle as it was trained: one written before the stop envelope had none, and one with
+    the envelope but without its rule read S3 alone."""
+    if "stop_envelope" not in fields:
+        return {**fields, "stop_envelope": False}
+    if "stop_beams" not in fields:
+        return {**fields, "stop_beams": "forward", "stop_width_m": 0.0}
+    return fields
 
 
 def save_checkpoint(path: str | Path, model: AUVController, spec: dict, extra: dict | None = None) -> Path:
