@@ -154,7 +154,7 @@ def main(argv=None) -> None:
 
         unheld = {"controller, no hold": ctrl} if args.hold else {}
         rows = fault_sweep(controllers | unheld | {"apf": PotentialField(vehicle, sonar)}, vehicle=vehicle,
-                           sonar=sonar, seed=args.seed, repeats=args.repeats)
+                           sonar=sonar, seed=args.seed, repeats=args.repeats, guidance=guidance)
         print(f"fault sweep: {write_report(rows, out, plots=not args.no_plots)}")
     print(f"wrote {out}")
 
@@ -168,7 +168,7 @@ def suite_table(runs: dict[str, EpisodeBatch]) -> str:
             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for name, b in runs.items():
         m = b.metrics
-        ratio = np.nanmean(m["path_ratio"]) if m["reached"].any() else float("nan")
+        ratio = np.nanmean(m["path_ratio"]) if np.isfinite(m["path_ratio"]).any() else float("nan")
         counts = " | ".join(str(int(m[k].sum())) for k in ("reached", "collided", "timeout", "stalled"))
         rows.append(f"| {name} | {len(b.scenarios)} | {counts} | {np.mean(m['min_clearance_m']):.1f} | {ratio:.2f} | "
                     f"{np.mean(m['cross_track_m']):.1f} | {np.mean(m['depth_error_m']):.1f} |")

@@ -37,10 +37,11 @@ def disturbance(s: Scenario, noise_std_m=0.0, dropout_prob=0.0, spurious_prob=0.
 
 def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehicle: VehicleParams | None = None,
                 sonar: SonarConfig | None = None, seed: int = 0, levels: dict | None = None,
-                repeats: int = 1) -> list[dict]:
+                repeats: int = 1, guidance=None) -> list[dict]:
     """Rows {controller, fault, level, success, collision, timeout, episodes}, one per fault level.
 
-    ``repeats`` flies every scenario that many times per level, each with its own fault draws.
+    ``repeats`` flies every scenario that many times per level, each with its own fault draws; ``guidance``
+    (a ``sim.guidance.Guidance``) is how every flight gets its target angles (default: the paper's).
     """
     if int(repeats) != repeats or repeats < 1:
         raise ValueError(f"fault_sweep: repeats must be an integer >= 1, got {repeats!r}")
@@ -63,13 +64,14 @@ def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehi
         periods = max_periods(base, vehicle.dt_s)
         with bar(periods * (1 + len(latencies)), f"fault sweep {name}", unit="period") as progress:
             ctrl = Stepped(ctrl, progress)
-            runs = [(run_episodes(batch, ctrl, vehicle, sonar, seed=seed).metrics, tags)]
+            runs = [(run_episodes(batch, ctrl, vehicle, sonar, seed=seed, guidance=guidance).metrics, tags)]
             for lat in levels.get("latency_steps", ()):
                 if lat == 0 and clean is not None:
                     sel = np.array([t == clean for t in tags])
                     runs.append(({k: v[sel] for k, v in runs[0][0].items()}, [("latency_steps", 0)] * int(sel.sum())))
                     continue
-                runs.append((run_episodes(base, ctrl, vehicle, sonar, seed=seed, latency_steps=lat).metrics,
+                runs.append((run_episodes(base, ctrl, vehicle, sonar, seed=seed, latency_steps=lat,
+                                          guidance=guidance).metrics,
                              [("latency_steps", lat)] * len(base)))
         for m, tg in runs:
             tg = np.array([f"{f}\0{lv}" for f, lv in tg])

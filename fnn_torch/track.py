@@ -156,6 +156,11 @@ class Track:
     def reset(self) -> None:
         self.segment = np.zeros(len(self.points), dtype=int)
 
+    @property
+    def on_last_segment(self) -> np.ndarray:
+        """(N,) True where a vehicle flies its polyline's last segment, the one that ends at the goal."""
+        return self.segment == self.n_seg - 1
+
     def _segments(self, n: int):
         rows = np.arange(len(self.points)) if len(self.points) == n else np.zeros(n, dtype=int)
         if len(self.points) not in (1, n):

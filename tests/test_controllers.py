@@ -220,3 +220,14 @@ def test_beam_body_vectors():
     assert np.linalg.norm(b, axis=1) == pytest.approx(np.ones(5))
     assert b[0] == pytest.approx([math.cos(math.radians(30)), 0.5, 0.0])  # S1 to the left (+y body)
     assert b[3] == pytest.approx([math.cos(math.radians(30)), 0.0, 0.5])  # S4 up
+
+
+def test_the_teacher_follows_a_track_segment_by_segment():
+    """On the survey (waypoints, two obstacles on each leg) the privileged teacher plans each segment to its
+    waypoint, as the simulator's guidance passes them, and reaches the goal without a collision."""
+    from fnn_torch.sim.episode import run_episodes
+    from fnn_torch.sim.scenarios import survey
+
+    b = run_episodes([survey()], Teacher())
+    assert b.outcome(0).startswith("goal")
+    assert b.metrics["path_length_m"][0] > 1300.0  # the three legs, not the straight 500 m to the goal

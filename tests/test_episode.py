@@ -394,3 +394,18 @@ def test_line_of_sight_holds_the_line_in_a_cross_current_where_pursuit_drifts_of
     assert runs["los"]["max_cross_track_m"][0] < 10.0
     # the steady crab: speed 4 m/s, current 0.8 m/s across: sin(atan(e / 40)) = 0.8 / 4
     assert runs["los"]["max_cross_track_m"][0] == pytest.approx(40.0 * np.tan(np.arcsin(0.2)), abs=0.5)
+
+
+def test_a_track_that_passes_the_goal_early_is_flown_to_its_end():
+    """Waypoints out and back past the goal: the flight ends at the goal only on the track's last segment."""
+    import dataclasses
+
+    from fnn_torch.sim.controllers import StraightToGoal
+    from fnn_torch.sim.scenarios import open_water
+
+    out_and_back = dataclasses.replace(open_water(), waypoints=((540.0, 250.0, 200.0), (540.0, 300.0, 200.0),
+                                                                (450.0, 300.0, 200.0)), max_time_s=900.0)
+    b = run_episodes([out_and_back], StraightToGoal())
+    assert b.outcome(0) == "goal"
+    assert b.metrics["path_length_m"][0] > 540.0 + 50.0 + 90.0  # not the 490 m straight to the goal
+    assert np.isnan(b.metrics["path_ratio"][0])  # the start-to-goal planner knows no waypoints

@@ -9,12 +9,14 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from fnn_torch import contract
 from fnn_torch.sim import planner
 from fnn_torch.sim.episode import SimContext, plane_cost
-from fnn_torch.sim.guidance import wrap_deg
+from fnn_torch.sim.guidance import Track, wrap_deg
 from fnn_torch.sim.sonar import SonarConfig, beam_body_vectors, beam_directions, body_axes
 from fnn_torch.sim.vehicle import VehicleParams, VehicleState
 
@@ -114,12 +116,13 @@ class Teacher:
     def reset(self, ctx: SimContext) -> None:
         self._ctx = ctx
         self.vehicle, self.sonar = ctx.vehicle, ctx.sonar
-        groups: dict = {}
-        for i, s in enumerate(ctx.scenarios):
-            plan = self._plan(s)
-            groups.setdefault(id(plan[2]), (plan, []))[1].append(i)
-        self._groups = [(plan, np.array(idx)) for plan, idx in groups.values()]
-        self._goal = np.array([s.goal for s in ctx.scenarios])
+        # one plan per segment of each track (start -> goal when it has no waypoints), followed segment by
+        # segment as the simulator's guidance passes the waypoints
+        g = ctx.guidance
+        self._track = Track([s.track for s in ctx.scenarios], "point", g.lookahead_m, g.acceptance_m)
+        self._plans = [[self._plan(replace(s, start=a, goal=b, waypoints=()))
+                        for a, b in zip(s.track[:-1], s.track[1:], strict=True)] for s in ctx.scenarios]
+        self._group()
         self._avoiding = np.zeros(len(ctx.scenarios), dtype=bool)
         self._state = None
         self._drifting = [(i, s.disturbance) for i, s in enumerate(ctx.scenarios)
@@ -127,6 +130,19 @@ class Teacher:
 
     def observe(self, state: VehicleState, t_s: float = 0.0) -> None:
         self._state, self._t = state, t_s
+        before = self._track.segment.copy()
+        self._track(state.pos, state.heading, state.pitch)  # passes waypoints as the simulator's guidance does
+        if not np.array_equal(before, self._track.segment):
+            self._group()
+
+    def _group(self) -> None:
+        """The vehicles grouped by the plan of the segment each flies, and each one's segment end."""
+        groups: dict = {}
+        for i, k in enumerate(self._track.segment):
+            plan = self._plans[i][k]
+            groups.setdefault(id(plan[2]), (plan, []))[1].append(i)
+        self._groups = [(plan, np.array(idx)) for plan, idx in groups.values()]
+        self._goal = self._track.points[np.arange(len(self._plans)), self._track.segment + 1]
 
     def _plan(self, scenario):
         """(plane, grid, cost) of the plane of motion with the cheaper path (see the class docstring)."""

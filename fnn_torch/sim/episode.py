@@ -64,6 +64,7 @@ class SimContext:
     world: World  # environment i is scenarios[i].env
     vehicle: VehicleParams
     sonar: SonarConfig
+    guidance: Guidance = field(default_factory=Guidance)  # how the flights follow their tracks
 
 
 @dataclass
@@ -102,7 +103,7 @@ class EpisodeBatch:
             "timeout": int(np.sum(m["timeout"])),
             "stalled": int(np.sum(m["stalled"])),
             "mean_min_clearance_m": float(np.mean(m["min_clearance_m"])),
-            "mean_path_ratio": float(np.nanmean(m["path_ratio"])) if np.any(m["reached"]) else float("nan"),
+            "mean_path_ratio": float(np.nanmean(m["path_ratio"])) if np.isfinite(m["path_ratio"]).any() else np.nan,
         }
 
     def outcome(self, i: int) -> str:
@@ -173,7 +174,7 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     ends = _Ends(batch.n, rec.clearance[0])
     delayed = _Delay(latency_steps, state.speed)
     if hasattr(controller, "reset"):
-        controller.reset(SimContext(scenarios, world, vehicle, sonar))
+        controller.reset(SimContext(scenarios, world, vehicle, sonar, guidance or Guidance()))
     with_altitude = reads_altitude(controller)
     for t in range(batch.max_steps):
         ranges, altitude = batch.sense(state)
@@ -262,7 +263,8 @@ class _Ends:
         active = ~self.done
         self.n_steps += active
         now_collided = active & (swept < batch.vehicle.radius_m)
-        now_reached = active & ~now_collided & (_segment_goal_distance(before, after, batch.goal) <= batch.tol)
+        near_goal = _segment_goal_distance(before, after, batch.goal) <= batch.tol
+        now_reached = active & ~now_collided & near_goal & batch.track.on_last_segment  # every waypoint passed
         self.collided |= now_collided
         self.reached |= now_reached
         self.done |= now_collided | now_reached | (self.n_steps >= batch.step_limit)
