@@ -15,9 +15,9 @@ from typing import Any
 
 from fnn_torch.data.typical import TypicalConfig
 from fnn_torch.models.auv import AUVNetConfig
-from fnn_torch.sim.guidance import Guidance
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
+from fnn_torch.track import Guidance
 from fnn_torch.training.closed_loop import ClosedLoopConfig, FlightFaults, Objective
 from fnn_torch.training.fit import FitConfig
 

@@ -23,9 +23,8 @@ altitude floor      (contract 2) altimeter range NaN (invalid) -> 0 m (fail safe
 stop envelope       (optional, metadata ``stop_margin_m``, ``stop_beams``, ``stop_width_m``) V <= sqrt(a^2 dt^2
                     + 2 a max(0, d - d0)) - a dt, d the distance ahead of the nearest echo it reads
                     (``nearest_echo``; ``path``: the echoes within ``stop_width_m`` of the line of travel, at
-                    their distance along it): the vehicle flies
-                    V dt this period and can still stop d0 short of the echo (a the deceleration limit, dt
-                    the control period)
+                    their distance along it): the vehicle flies V dt this period and can still stop d0 short
+                    of the echo (a the deceleration limit, dt the control period)
 ==================  =====================================================================================
 
 Two versions of the ONNX file's inputs exist; every loader accepts both (``INPUTS``).
@@ -153,8 +152,8 @@ def graph_features(sonar, target_angle, speed, range_m: float, min_speed_mps: fl
 
 
 def stop_speed(forward_m, accel_mps2: float, dt_s: float, margin_m: float):
-    """The stop envelope's top speed (..., 1) for clean forward ranges (..., 1) m: the largest V with
-    V dt + V^2 / 2a <= S3 - margin, so that after this period at V the vehicle can still stop short of the
+    """The stop envelope's top speed (..., 1) for clean distances ahead d (..., 1) m: the largest V with
+    V dt + V^2 / 2a <= d - margin, so that after this period at V the vehicle can still stop short of the
     echo by ``margin_m``. A vehicle that keeps within it and decelerates at ``accel_mps2`` never comes
     closer than the margin to a static obstacle ahead (``tests/test_contract.py`` holds the law)."""
     xp = _xp(forward_m)
@@ -164,6 +163,8 @@ def stop_speed(forward_m, accel_mps2: float, dt_s: float, margin_m: float):
 
 #: the echoes the stop envelope reads (``VehicleParams.stop_beams``, metadata ``stop_beams``)
 STOP_BEAMS = ("path", "all", "forward")
+#: the rule of an envelope whose file or checkpoint predates the rule's keys: the forward beam S3 alone
+LEGACY_STOP_RULE = {"stop_beams": "forward", "stop_width_m": 0.0}
 
 
 def nearest_echo(sonar, range_m: float, beams: str = "path", side_angle_deg: float = 30.0, width_m: float = 0.0):
@@ -180,12 +181,13 @@ def nearest_echo(sonar, range_m: float, beams: str = "path", side_angle_deg: flo
     if beams not in STOP_BEAMS:
         raise ValueError(f"stop_beams must be one of {STOP_BEAMS}, got {beams!r}")
     d = clean_sonar(sonar, range_m)
+    xp = _xp(d)
     if beams == "path":
-        xp, c, reach = _xp(d), math.cos(math.radians(side_angle_deg)), width_m / math.sin(math.radians(side_angle_deg))
+        c, reach = math.cos(math.radians(side_angle_deg)), width_m / math.sin(math.radians(side_angle_deg))
         ahead = xp.asarray([c, c, 1.0, c, c], dtype=d.dtype)  # cos of each beam's angle off the nose
         within = xp.asarray([reach, reach, math.inf, reach, reach], dtype=d.dtype)  # d sin(theta) <= width_m
         d = xp.where(d <= within, d * ahead, range_m)
-    return d.amin(dim=-1, keepdim=True) if _xp(d) is not np else d.min(axis=-1, keepdims=True)
+    return d.min(axis=-1, keepdims=True) if xp is np else d.amin(dim=-1, keepdim=True)
 
 
 def command_ceiling(hi, sonar, range_m: float, accel_mps2: float, dt_s: float, margin_m: float,

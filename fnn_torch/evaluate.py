@@ -13,10 +13,10 @@ from fnn_torch.io import atomic_write_json, atomic_write_text
 from fnn_torch.progress import Stepped, bar, max_periods
 from fnn_torch.sim.controllers import PotentialField, StraightToGoal, Teacher
 from fnn_torch.sim.episode import STALL_PERIODS, STALL_SPEED_MPS, EpisodeBatch, outcome_text, run_episodes
-from fnn_torch.sim.guidance import GUIDANCE, Guidance
 from fnn_torch.sim.scenarios import Scenario
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
+from fnn_torch.track import GUIDANCE, Guidance
 
 MAX_FIGURES = 12
 

@@ -41,7 +41,7 @@ def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehi
     """Rows {controller, fault, level, success, collision, timeout, episodes}, one per fault level.
 
     ``repeats`` flies every scenario that many times per level, each with its own fault draws; ``guidance``
-    (a ``sim.guidance.Guidance``) is how every flight gets its target angles (default: the paper's).
+    (a ``track.Guidance``) is how every flight gets its target angles (default: the paper's).
     """
     if int(repeats) != repeats or repeats < 1:
         raise ValueError(f"fault_sweep: repeats must be an integer >= 1, got {repeats!r}")

@@ -167,9 +167,7 @@ class Track:
             raise ValueError(f"Track holds {len(self.points)} polylines, but positions of {n} vehicles were given")
         if len(self.segment) != n:
             self.segment = np.broadcast_to(self.segment[:1], (n,)).copy()
-        a = self.points[rows, self.segment]
-        b = self.points[rows, self.segment + 1]
-        return a, b, self.segment == self.n_seg[rows] - 1
+        return self.points[rows, self.segment], self.points[rows, self.segment + 1], self.on_last_segment
 
     def __call__(self, pos, heading_rad, pitch_rad) -> np.ndarray:
         pos = np.atleast_2d(np.asarray(pos, dtype=float))
@@ -200,6 +198,7 @@ class Track:
             return cross[..., 0], depth[..., 0]
         k = cross.argmin(axis=-1)[..., None]
         return np.take_along_axis(cross, k, axis=-1)[..., 0], np.take_along_axis(depth, k, axis=-1)[..., 0]
+
 
 def _key(track):
     """A hashable form of one polyline (tuples of floats), to find the distinct ones of a batch."""

@@ -19,8 +19,8 @@ from fnn_torch.export.reference import NumpyGraph
 from fnn_torch.models.auv import AUVController
 from fnn_torch.rules import parse_rule_bases
 from fnn_torch.runtime import OnnxController
-from fnn_torch.sim.guidance import horizontal_target_angle
 from fnn_torch.sim.vehicle import VehicleParams
+from fnn_torch.track import horizontal_target_angle
 
 RULES = yaml.safe_load((Path(__file__).parents[1] / "configs/rule_base/expert.yaml").read_text())
 D = 50.0

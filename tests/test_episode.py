@@ -380,8 +380,8 @@ def test_line_of_sight_holds_the_line_in_a_cross_current_where_pursuit_drifts_of
     import dataclasses
 
     from fnn_torch.sim.controllers import StraightToGoal
-    from fnn_torch.sim.guidance import Guidance
     from fnn_torch.sim.scenarios import Disturbance, open_water
+    from fnn_torch.track import Guidance
 
     crossed = open_water().with_disturbance(Disturbance(current_mps=(0.0, 0.8, 0.0)))
     dogleg = dataclasses.replace(open_water(), waypoints=((250.0, 350.0, 200.0),))

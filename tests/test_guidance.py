@@ -1,4 +1,4 @@
-"""Tests for fnn_torch.sim.guidance: eq. 2-3 quadrant by quadrant with every special case, T_H (eq. 4) and T_V."""
+"""Tests for fnn_torch.track: eq. 2-3 quadrant by quadrant with every special case, T_H (eq. 4) and T_V."""
 
 import math
 
@@ -7,7 +7,7 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from fnn_torch.sim.guidance import (
+from fnn_torch.track import (
     horizontal_target_angle,
     target_angles,
     target_course_angle,
@@ -239,7 +239,7 @@ def test_bad_tracks_are_refused(points, kw, match):
 
 
 def test_the_runtime_computes_target_angles_with_the_simulators_track():
-    from fnn_torch import runtime
-    from fnn_torch.sim import guidance
+    from fnn_torch import runtime, track
+    from fnn_torch.sim import controllers
 
-    assert runtime.Track is guidance.Track
+    assert runtime.Track is track.Track is controllers.Track

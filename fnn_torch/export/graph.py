@@ -12,7 +12,7 @@ one stack: each is padded to the same K membership units and R rules, so that
 A padded rule never fires: it reads a padded unit whose z is 1e15, so its log firing is -1e30 and its
 softmax weight exactly 0. No Gather anywhere. With the altimeter (contract 2) the command's lower bound
 rises to P >= 0 below the altitude floor; with the stop envelope (``vehicle.stop_envelope``) V's upper
-bound falls to ``contract.stop_speed`` of the forward range.
+bound falls to ``contract.stop_speed`` of the nearest echo in the path (``contract.nearest_echo``).
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fnn_torch.contract import CONTRACT_V1, CONTRACT_V2, INPUTS, OUTPUT
+from fnn_torch.contract import CONTRACT_V1, CONTRACT_V2, INPUTS, LEGACY_STOP_RULE, OUTPUT
 
 CONTRACTS = tuple(INPUTS)
 
@@ -50,7 +50,7 @@ class ControllerMetadata:
             required.append("min_altitude_m")
         if "stop_margin_m" in props:  # a file with the stop envelope states its margin (and its rule, but one
             required.append("stop_margin_m")  # written before the rule was a key read S3 alone)
-            props = {"stop_beams": "forward", "stop_width_m": "0.0"} | props
+            props = {k: str(v) for k, v in LEGACY_STOP_RULE.items()} | props
             required += ["stop_beams", "stop_width_m"]
         missing = [name for name in required if name not in props]
         if missing:

@@ -16,9 +16,9 @@ import numpy as np
 from fnn_torch import contract
 from fnn_torch.sim import planner
 from fnn_torch.sim.episode import SimContext, plane_cost
-from fnn_torch.sim.guidance import Track, wrap_deg
 from fnn_torch.sim.sonar import SonarConfig, beam_body_vectors, beam_directions, body_axes
 from fnn_torch.sim.vehicle import VehicleParams, VehicleState
+from fnn_torch.track import Track, wrap_deg
 
 
 def _validated(sonar, target_angle, speed, range_m: float = 50.0):

@@ -29,11 +29,11 @@ from functools import lru_cache
 import numpy as np
 
 from fnn_torch.sim import planner
-from fnn_torch.sim.guidance import Guidance
 from fnn_torch.sim.scenarios import Scenario
 from fnn_torch.sim.sonar import Shape, SonarConfig, apply_faults, plane_shape, read_sonars, shape_name
 from fnn_torch.sim.vehicle import PLANES, VehicleParams, VehicleState, limit_distance, step, wrap_angle
 from fnn_torch.sim.world import World
+from fnn_torch.track import Guidance
 
 AVOIDANCE_THRESHOLD_DEG = 2.0  # a command this far from pure pursuit of the goal counts as avoidance
 #: a stall: slower than STALL_SPEED_MPS for more than STALL_PERIODS control periods in a row. A torpedo AUV
@@ -167,14 +167,15 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     vehicle = vehicle or VehicleParams()
     sonar = sonar or SonarConfig()
     world = world or World.from_environments([s.env for s in scenarios])
-    batch = _Batch(scenarios, world, vehicle, sonar, max_time_s, seed, guidance or Guidance())
+    guidance = guidance or Guidance()
+    batch = _Batch(scenarios, world, vehicle, sonar, max_time_s, seed, guidance)
     state = batch.initial_state()
     rec = _Recorder(batch.max_steps, batch.n)
     rec.put_state(0, state, world.clearance(batch.env, state.pos))
     ends = _Ends(batch.n, rec.clearance[0])
     delayed = _Delay(latency_steps, state.speed)
     if hasattr(controller, "reset"):
-        controller.reset(SimContext(scenarios, world, vehicle, sonar, guidance or Guidance()))
+        controller.reset(SimContext(scenarios, world, vehicle, sonar, guidance))
     with_altitude = reads_altitude(controller)
     for t in range(batch.max_steps):
         ranges, altitude = batch.sense(state)
@@ -195,8 +196,8 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
             break
     out = rec.finish(scenarios, vehicle.dt_s, ends.n_steps)
     out.metrics = _metrics(out, ends.reached, ends.collided, ends.min_swept, vehicle, sonar, path_ratio)
-    unmeasured = {k: np.full(len(scenarios), np.nan) for k in TRACK_METRICS}
-    out.metrics |= _track_errors(out, batch.track) if path_ratio else unmeasured
+    out.metrics |= (_track_errors(out, batch.track) if path_ratio
+                    else {k: np.full(len(scenarios), np.nan) for k in TRACK_METRICS})
     return out
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import torch
 
+from fnn_torch import contract
 from fnn_torch.io import atomic_write_bytes
 from fnn_torch.models.auv import AUVController, AUVNetConfig
 from fnn_torch.rules import parse_rule_bases
@@ -37,7 +38,7 @@ def _vehicle(fields: dict) -> dict:
     if "stop_envelope" not in fields:
         return {**fields, "stop_envelope": False}
     if "stop_beams" not in fields:
-        return {**fields, "stop_beams": "forward", "stop_width_m": 0.0}
+        return {**fields, **contract.LEGACY_STOP_RULE}
     return fields
 
 

@@ -24,10 +24,10 @@ from fnn_torch.data.typical import TypicalConfig, balance, generate, label_rollo
 from fnn_torch.io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from fnn_torch.models.auv import NETWORKS, AUVController, AUVNetConfig, TorchController
 from fnn_torch.progress import bar
-from fnn_torch.sim.guidance import Guidance
 from fnn_torch.sim.scenarios import Scenario
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import PLANES, VehicleParams
+from fnn_torch.track import Guidance
 from fnn_torch.training.checkpoint import build_model, model_spec, save_checkpoint
 from fnn_torch.training.closed_loop import ClosedLoopConfig, validation_score
 from fnn_torch.training.fit import FitConfig, fit
