@@ -4,7 +4,7 @@
 defaults:
   - train_schema
   - _self_
-  - vehicle: default
+  - vehicle: kinematic
   - sonar: default
   - net: default
   - rule_base: expert

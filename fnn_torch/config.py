@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from fnn_torch.data.typical import TypicalConfig
+from fnn_torch.hull import Remus100
 from fnn_torch.models.auv import AUVNetConfig
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
@@ -35,7 +36,7 @@ def schema_of(cls: type, extra: tuple = (), nested: dict | None = None) -> type:
     return dataclasses.make_dataclass(f"{cls.__name__}Schema", fields)
 
 
-VehicleSchema = schema_of(VehicleParams)
+VehicleSchema = schema_of(VehicleParams, nested={"hull": schema_of(Remus100)})
 SonarSchema = schema_of(SonarConfig)
 GuidanceSchema = schema_of(Guidance)
 NetSchema = schema_of(AUVNetConfig)
@@ -102,8 +103,35 @@ def build(cfg) -> tuple[VehicleParams, SonarConfig, list]:
     sc = _plain(cfg.scenario)
     scenarios = make_scenarios(sc["name"], disturbance=sc.get("disturbance"), waypoints=sc.get("waypoints"),
                                **sc.get("params", {}))
-    return (VehicleParams(**_options("vehicle", _plain(cfg.vehicle), VehicleParams)),
-            SonarConfig(**_options("sonar", _plain(cfg.sonar), SonarConfig)), scenarios)
+    return (vehicle_params(_plain(cfg.vehicle)), SonarConfig(**_options("sonar", _plain(cfg.sonar), SonarConfig)),
+            scenarios)
+
+
+#: the limits a REMUS 100's model measures (``remus.measured_limits``); a config cannot set them
+MEASURED = ("max_speed_mps", "min_speed_mps", "max_accel_mps2", "max_heading_rate_dps", "max_pitch_rate_dps",
+            "max_pitch_deg")
+
+
+def vehicle_params(values: dict) -> VehicleParams:
+    """``VehicleParams`` of a composed ``vehicle`` node: the kinematic vehicle as written; a REMUS 100 with its
+    hull and the limits measured from its model."""
+    values = dict(_options("vehicle", values, VehicleParams))
+    hull = _options("vehicle.hull", values.pop("hull", None) or {}, Remus100)
+    if values.get("dynamics", "kinematic") != "remus100":
+        changed = sorted(k for k, v in hull.items() if v != getattr(Remus100(), k))
+        if changed:
+            raise ValueError(f"vehicle.hull.{changed[0]}: the hull applies to vehicle=remus100 only "
+                             f"(vehicle.dynamics is {values.get('dynamics', 'kinematic')!r})")
+        return VehicleParams(**values)
+    from fnn_torch.sim.remus import measured_limits
+
+    default = VehicleParams()
+    set_by_hand = [k for k in MEASURED if k in values and values[k] != getattr(default, k)]
+    if set_by_hand:
+        raise ValueError(f"vehicle.{set_by_hand[0]} is measured from the remus100 model and cannot be set; "
+                         "change the hull instead (vehicle.hull.*, fnn_torch.hull.Remus100)")
+    base = VehicleParams(**{**{k: v for k, v in values.items() if k not in MEASURED}, "hull": Remus100(**hull)})
+    return measured_limits(base.hull, base)
 
 
 def _options(group: str, values: dict, cls) -> dict:

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from fnn_torch import checks, contract
+from fnn_torch.hull import Remus100
 
 SONAR_NAMES = ("S1", "S2", "S3", "S4", "S5")
 
@@ -45,11 +46,13 @@ class SonarConfig:
 
 
 PLANES = ("horizontal", "vertical", "free")
+#: what flies: the paper's rate-limited kinematic point, or a 6-DOF REMUS 100 with its autopilots
+DYNAMICS = ("kinematic", "remus100")
 
 
 @dataclass(frozen=True)
 class VehicleParams:
-    """Limits of the vehicle (configs/vehicle/default.yaml)."""
+    """Limits of the vehicle (configs/vehicle/kinematic.yaml)."""
 
     max_speed_mps: float = 4.0  # paper: speed range [0, 4] m/s
     min_speed_mps: float = 0.0
@@ -68,6 +71,8 @@ class VehicleParams:
     stop_margin_m: float = 3.0
     stop_beams: str = "path"
     stop_width_m: float = 2.0  # path: an echo this close to the line of travel is in the vehicle's way
+    dynamics: str = "kinematic"  # one of DYNAMICS; "remus100" flies fnn_torch.sim.remus
+    hull: Remus100 | None = None  # the REMUS 100's parameters (None: Prestero's); only with "remus100"
 
     def stop(self, sonar: SonarConfig) -> tuple[float, float, float, str, float, float] | None:
         """The stop envelope's (deceleration, control period, margin, beams, side angle, path half-width) with
@@ -83,6 +88,13 @@ class VehicleParams:
         checks.non_negative(self, "min_altitude_m", "stop_margin_m", "stop_width_m")
         if self.stop_beams not in contract.STOP_BEAMS:
             raise ValueError(f"VehicleParams.stop_beams must be one of {contract.STOP_BEAMS}, got {self.stop_beams!r}")
+        checks.one_of(self, "dynamics", DYNAMICS)
+        if isinstance(self.hull, dict):  # as read back from JSON
+            object.__setattr__(self, "hull", Remus100(**self.hull))
+        if self.hull is not None and not isinstance(self.hull, Remus100):
+            raise ValueError(f"VehicleParams.hull must be a Remus100 or None, got {self.hull!r}")
+        if self.dynamics == "remus100":
+            self.model_hull.check_period(self.dt_s)
         if not isinstance(self.stop_envelope, bool):
             raise ValueError(f"VehicleParams.stop_envelope must be true or false, got {self.stop_envelope!r}")
         if not 0 <= self.min_speed_mps <= self.max_speed_mps:
@@ -92,6 +104,11 @@ class VehicleParams:
             )
         if self.max_pitch_deg >= 90:
             raise ValueError(f"VehicleParams.max_pitch_deg must be < 90, got {self.max_pitch_deg}")
+
+    @property
+    def model_hull(self) -> Remus100:
+        """The REMUS 100 parameters this vehicle flies with (``hull``, or Prestero's)."""
+        return self.hull or Remus100()
 
     @property
     def max_heading_change_deg(self) -> float:

@@ -23,9 +23,9 @@ def test_no_large_tracked_file_outside_docs_images():
 
 # the rooms and what each may import from the package: imports flow one way (sim and runtime at the bottom)
 BELOW = {
-    "sim": {"sim", "contract", "spec", "checks", "track"},
-    "runtime": {"runtime", "contract", "spec", "checks", "track"},
-    "models": {"models", "contract", "spec", "rules", "checks"},
+    "sim": {"sim", "contract", "spec", "hull", "checks", "track"},
+    "runtime": {"runtime", "contract", "spec", "hull", "checks", "track"},
+    "models": {"models", "contract", "spec", "hull", "rules", "checks"},
     "rules": {"rules"},
 }
 
@@ -65,10 +65,11 @@ def test_the_provenance_table_states_the_configs_defaults():
     rows = {r[0].strip("`"): r for r in _provenance_rows() if r[0].count("`") == 2 and "." in r[0]}
     for key, (_, value, source) in rows.items():
         group, name = key.split(".")
-        default = yaml.safe_load((ROOT / "configs" / group / "default.yaml").read_text())[name]
+        option = "kinematic" if group == "vehicle" else "default"
+        default = yaml.safe_load((ROOT / "configs" / group / f"{option}.yaml").read_text())[name]
         assert yaml.safe_load(value) == default, key  # numbers, and true / false
         assert source.startswith(("paper", "assumed")), key
-    vehicle = yaml.safe_load((ROOT / "configs" / "vehicle" / "default.yaml").read_text())
+    vehicle = yaml.safe_load((ROOT / "configs" / "vehicle" / "kinematic.yaml").read_text())
     assert {f"vehicle.{k}" for k in vehicle} <= set(rows)
     assert {"sonar.range_m", "sonar.side_angle_deg", "sonar.altimeter_range_m"} <= set(rows)
 

@@ -29,9 +29,10 @@ from functools import lru_cache
 import numpy as np
 
 from fnn_torch.sim import planner
+from fnn_torch.sim.plant import make_plant
 from fnn_torch.sim.scenarios import Scenario
 from fnn_torch.sim.sonar import Shape, SonarConfig, apply_faults, plane_shape, read_sonars, shape_name
-from fnn_torch.sim.vehicle import PLANES, VehicleParams, VehicleState, limit_distance, step, wrap_angle
+from fnn_torch.sim.vehicle import PLANES, VehicleParams, VehicleState, limit_distance, wrap_angle
 from fnn_torch.sim.world import World
 from fnn_torch.track import Guidance
 
@@ -132,7 +133,7 @@ class EpisodeBatch:
 def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehicleParams | None = None,
                  sonar: SonarConfig | None = None, seed: int = 0, max_time_s: float | None = None,
                  latency_steps: int = 0, world: World | None = None, path_ratio: bool = True,
-                 guidance: Guidance | None = None) -> EpisodeBatch:
+                 guidance: Guidance | None = None, plant=None) -> EpisodeBatch:
     """Fly ``controller`` once in each scenario, all vehicles stepped together.
 
     Parameters
@@ -150,6 +151,8 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
         fresh worlds needs only the outcomes
     guidance : how each scenario's track (start, waypoints, goal) becomes the target angles (default
         ``Guidance()``: eq. 2-6 towards the next waypoint, the paper's guidance)
+    plant : what flies the commands (``fnn_torch.sim.plant``; default ``make_plant(vehicle)``, the dynamics
+        ``vehicle`` names); one whose physics differ from ``vehicle``'s limits is plant mismatch
 
     Returns
     -------
@@ -170,6 +173,8 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     guidance = guidance or Guidance()
     batch = _Batch(scenarios, world, vehicle, sonar, max_time_s, seed, guidance)
     state = batch.initial_state()
+    plant = plant or make_plant(vehicle)
+    plant.reset(state)
     rec = _Recorder(batch.max_steps, batch.n)
     rec.put_state(0, state, world.clearance(batch.env, state.pos))
     ends = _Ends(batch.n, rec.clearance[0])
@@ -184,8 +189,8 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
             controller.observe(state, t * vehicle.dt_s)
         command = _command(controller, ranges, target, state.speed, altitude if with_altitude else None)
         rec.put_obs(t, ranges, altitude, target, command)
-        new = step(state, delayed(command), vehicle, current=batch.current_at(t), plane=batch.planes,
-                   hold_heading=batch.hold_heading)
+        new = plant.step(state, delayed(command), current=batch.current_at(t), plane=batch.planes,
+                         hold_heading=batch.hold_heading)
         new = _frozen(state, new, ~ends.done)  # finished vehicles stay where they ended
         clearance = world.clearance(batch.env, new.pos)
         swept = _swept_clearance(world, batch.env, state.pos, new.pos, rec.clearance[t], clearance, vehicle.radius_m)
