@@ -16,6 +16,7 @@ from fnn_torch.sim.episode import STALL_PERIODS, STALL_SPEED_MPS, EpisodeBatch, 
 from fnn_torch.sim.scenarios import Scenario
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
+from fnn_torch.spec import DYNAMICS
 from fnn_torch.track import GUIDANCE, Guidance
 
 MAX_FIGURES = 12
@@ -79,6 +80,30 @@ def paper_figures(runs: dict, out_dir: Path, controllers: dict) -> None:
         plot_control_surfaces(getattr(ctrl, "unwrapped", ctrl), out_dir / f"control_surfaces_{name}.png")
 
 
+def vehicle_figures(controller, vehicle: VehicleParams, sonar: SonarConfig, out_dir: Path,
+                    guidance: Guidance | None = None) -> list[Path]:
+    """The paper's Figs. 7-11 of ``controller`` on ``vehicle`` (a REMUS 100) next to the kinematic vehicle with
+    the same limits, and its fin angles and shaft speed against time, in both paper planes."""
+    from fnn_torch.sim.scenarios import make_scenarios
+    from fnn_torch.viz.paper import plot_actuators, plot_time_series
+    from fnn_torch.viz.trajectories import plot_trajectories
+
+    scenarios = make_scenarios("paper_horizontal") + make_scenarios("paper_vertical")
+    kinematic = vehicle.replace(dynamics="kinematic", hull=None)
+    runs = {name: run_episodes(scenarios, controller, v, sonar, guidance=guidance)
+            for name, v in ((vehicle.dynamics, vehicle), ("kinematic", kinematic))}
+    written = []
+    for i, (s, angle) in enumerate(zip(scenarios, ("H", "P"), strict=True)):
+        written.append(plot_trajectories(runs, i, out_dir / f"vehicles_{s.name}.png",
+                                         f"{s.name}: the same controller on both vehicles"))
+        what = "heading" if angle == "H" else "pitch"
+        written.append(plot_time_series(runs, i, angle, out_dir / f"vehicles_{s.name}_V_{angle}.png",
+                                        f"{s.name}: speed and {what} angle on both vehicles"))
+        written.append(plot_actuators(runs, i, out_dir / f"actuators_{s.name}.png",
+                                      f"{s.name}: fins and shaft of the {vehicle.dynamics}"))
+    return written
+
+
 def add_scenario_argument(ap, default: str) -> None:
     """``--scenario NAME`` for a CLI: a name of ``scenarios.SCENARIOS``, all of them listed in ``--help``."""
     from fnn_torch.sim.scenarios import SCENARIOS
@@ -115,9 +140,12 @@ def main(argv=None) -> None:
     ap.add_argument("--escape", action="store_true",
                     help="fly behind runtime.TrapEscape: a vehicle stopped in front of an obstacle turns until its "
                     "way is open")
+    ap.add_argument("--vehicle", choices=DYNAMICS, default="kinematic",
+                    help="what flies the commands: kinematic (the paper's point, default) or remus100 (a 6-DOF "
+                    "REMUS 100 with autopilots); the controller keeps the limits of its metadata")
     ap.add_argument("--no-plots", action="store_true")
     ap.add_argument("--faults", action="store_true", help="also sweep sonar noise, dropouts, spurious echoes, "
-                    "current and latency (faults.md / faults.png)")
+                    "current, latency and plant mismatch (faults.md / faults.png)")
     args = ap.parse_args(argv)
     if args.hold < 0:
         ap.error(f"--hold must be >= 0 control periods, got {args.hold}")
@@ -136,7 +164,8 @@ def main(argv=None) -> None:
     vehicle = VehicleParams(max_speed_mps=m.max_speed_mps, max_accel_mps2=m.max_accel_mps2,
                             max_heading_rate_dps=m.max_heading_change_deg / m.control_period_s,
                             max_pitch_rate_dps=m.max_pitch_change_deg / m.control_period_s,
-                            max_pitch_deg=m.max_pitch_deg, length_m=m.vehicle_length_m, dt_s=m.control_period_s)
+                            max_pitch_deg=m.max_pitch_deg, length_m=m.vehicle_length_m, dt_s=m.control_period_s,
+                            dynamics=args.vehicle)
     sonar = SonarConfig(range_m=m.sonar_range_m, side_angle_deg=m.sonar_side_angle_deg)
     raw = {"controller": ctrl} | ({"expert": expert} if expert else {})
     controllers = {name: HeldController.wrap(c, args.hold) for name, c in raw.items()}
@@ -148,13 +177,16 @@ def main(argv=None) -> None:
                                    plots=not args.no_plots, guidance=guidance)
     for name, s in summary.items():
         print(f"{name:>9}: {outcome_text(s)}")
+    if args.vehicle != "kinematic" and not args.no_plots:
+        vehicle_figures(controllers["controller"], vehicle, sonar, out, guidance)
     if args.faults:
-        from fnn_torch.faults import fault_sweep, write_report
+        from fnn_torch.faults import PLANTS, fault_sweep, write_report
         from fnn_torch.sim.controllers import PotentialField
 
         unheld = {"controller, no hold": ctrl} if args.hold else {}
         rows = fault_sweep(controllers | unheld | {"apf": PotentialField(vehicle, sonar)}, vehicle=vehicle,
-                           sonar=sonar, seed=args.seed, repeats=args.repeats, guidance=guidance)
+                           sonar=sonar, seed=args.seed, repeats=args.repeats, guidance=guidance,
+                           plants=PLANTS if args.vehicle == "kinematic" else ())
         print(f"fault sweep: {write_report(rows, out, plots=not args.no_plots)}")
     print(f"wrote {out}")
 

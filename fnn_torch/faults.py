@@ -1,8 +1,9 @@
 """Fault sweeps: success and collision rates of controllers against one fault at a time, and combined.
 
 Faults: sonar noise sigma, dropouts, spurious short echoes, ocean current across the track (head-on in the
-vertical plane, where the heading is held), and one period of control latency. Flown on the suite's calm
-non-trap scenarios.
+vertical plane, where the heading is held), one period of control latency, and (with ``plants``) plant
+mismatch: another vehicle flies the controller's commands while the controller keeps its own limits. Flown
+on the suite's calm non-trap scenarios.
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ import numpy as np
 from fnn_torch.io import atomic_write_json, atomic_write_text
 from fnn_torch.progress import Stepped, bar, max_periods
 from fnn_torch.sim.episode import run_episodes
+from fnn_torch.sim.plant import Kinematic, Lagged
+from fnn_torch.sim.remus import Remus100Plant
 from fnn_torch.sim.scenarios import Disturbance, Scenario, suite
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
@@ -27,6 +30,20 @@ LEVELS = {
     "latency_steps": (0, 1),
 }
 COMBINED = {"noise_std_m": 1.0, "dropout_prob": 0.1, "current_mps": 0.3}  # the robustness target
+#: plant mismatch: a REMUS 100 (fnn_torch.sim.remus), a first-order lag on the turn and pitch rates, half the
+#: acceleration the controller's envelope assumes
+PLANTS = ("remus100", "lag 0.5 s", "lag 1 s", "lag 2 s", "accel x0.5")
+
+
+def mismatched_plant(label: str, vehicle: VehicleParams):
+    """The plant of a ``PLANTS`` label, flying commands of a controller made for ``vehicle``."""
+    if label == "remus100":
+        return Remus100Plant(vehicle.model_hull, vehicle)
+    if label.startswith("lag ") and label.endswith(" s"):
+        return Lagged(vehicle, float(label[4:-2]))
+    if label == "accel x0.5":
+        return Kinematic(vehicle.replace(max_accel_mps2=vehicle.max_accel_mps2 / 2))
+    raise ValueError(f"unknown plant mismatch {label!r}; known: {', '.join(PLANTS)}")
 
 
 def disturbance(s: Scenario, noise_std_m=0.0, dropout_prob=0.0, spurious_prob=0.0, current_mps=0.0) -> Disturbance:
@@ -37,11 +54,12 @@ def disturbance(s: Scenario, noise_std_m=0.0, dropout_prob=0.0, spurious_prob=0.
 
 def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehicle: VehicleParams | None = None,
                 sonar: SonarConfig | None = None, seed: int = 0, levels: dict | None = None,
-                repeats: int = 1, guidance=None) -> list[dict]:
+                repeats: int = 1, guidance=None, plants=()) -> list[dict]:
     """Rows {controller, fault, level, success, collision, timeout, episodes}, one per fault level.
 
     ``repeats`` flies every scenario that many times per level, each with its own fault draws; ``guidance``
-    (a ``track.Guidance``) is how every flight gets its target angles (default: the paper's).
+    (a ``track.Guidance``) is how every flight gets its target angles (default: the paper's); ``plants``
+    (labels of ``PLANTS``) adds one row of fault "plant" per mismatched plant, flown fault-free.
     """
     if int(repeats) != repeats or repeats < 1:
         raise ValueError(f"fault_sweep: repeats must be an integer >= 1, got {repeats!r}")
@@ -60,9 +78,11 @@ def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehi
     clean = next(((f, lv) for f, lv in settings if f != "combined" and not lv), None)
     rows = []
     latencies = [lat for lat in levels.get("latency_steps", ()) if lat or clean is None]
+    for label in plants:
+        mismatched_plant(label, vehicle)  # an unknown label fails before any flight
     for name, ctrl in controllers.items():
         periods = max_periods(base, vehicle.dt_s)
-        with bar(periods * (1 + len(latencies)), f"fault sweep {name}", unit="period") as progress:
+        with bar(periods * (1 + len(latencies) + len(plants)), f"fault sweep {name}", unit="period") as progress:
             ctrl = Stepped(ctrl, progress)
             runs = [(run_episodes(batch, ctrl, vehicle, sonar, seed=seed, guidance=guidance).metrics, tags)]
             for lat in levels.get("latency_steps", ()):
@@ -73,6 +93,10 @@ def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehi
                 runs.append((run_episodes(base, ctrl, vehicle, sonar, seed=seed, latency_steps=lat,
                                           guidance=guidance).metrics,
                              [("latency_steps", lat)] * len(base)))
+            for label in plants:
+                flown = run_episodes(base, ctrl, vehicle, sonar, seed=seed, guidance=guidance,
+                                     plant=mismatched_plant(label, vehicle))
+                runs.append((flown.metrics, [("plant", label)] * len(base)))
         for m, tg in runs:
             tg = np.array([f"{f}\0{lv}" for f, lv in tg])
             for key in dict.fromkeys(tg):
@@ -97,7 +121,7 @@ def write_report(rows: list[dict], out_dir: str | Path, plots: bool = True) -> P
         from fnn_torch.viz.trajectories import save_figure
 
         plt = require_matplotlib()
-        faults = [f for f in dict.fromkeys(r["fault"] for r in rows) if f != "combined"]
+        faults = [f for f in dict.fromkeys(r["fault"] for r in rows) if f not in ("combined", "plant")]
         fig, axes = plt.subplots(2, len(faults), figsize=(3.3 * len(faults), 5.5), squeeze=False)
         for j, fault in enumerate(faults):
             for k, name in enumerate(dict.fromkeys(r["controller"] for r in rows)):

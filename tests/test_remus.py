@@ -1,6 +1,8 @@
 """The REMUS 100 model (fnn_torch.sim.remus): laws of the equations, behaviour against Prestero's numbers,
 the limits measured from it, bad input, and contract-1 controllers flying on it."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -174,3 +176,52 @@ def test_the_shipped_contract_1_controller_flies_a_remus(default_run):
     scenarios = make_scenarios("paper_horizontal") + make_scenarios("paper_vertical")
     batch = run_episodes(scenarios, HeldController.wrap(ctrl, 2), vehicle, path_ratio=False)
     assert batch.metrics["reached"].all() and not batch.metrics["collided"].any()
+
+
+def test_a_remus_flight_records_its_fins_and_shaft_within_their_limits(remus_vehicle):
+    from fnn_torch.sim.controllers import PotentialField
+
+    batch = run_episodes(make_scenarios("paper_free"), PotentialField(remus_vehicle), remus_vehicle, path_ratio=False)
+    a = batch.actuators[: batch.n_steps[0] + 1, 0]
+    assert np.abs(a[:, :2]).max() <= HULL.fin_max_deg + 1e-9 and np.abs(a[:, :2]).max() > 1.0
+    assert np.abs(a[:, 2]).max() <= HULL.rpm_max + 1e-9
+    assert run_episodes(make_scenarios("paper_free"), PotentialField(), path_ratio=False).actuators is None
+
+
+def test_the_fault_sweep_flies_each_mismatched_plant_once():
+    from fnn_torch.faults import PLANTS, fault_sweep, mismatched_plant
+    from fnn_torch.sim.controllers import Teacher
+
+    scenarios = make_scenarios("paper_horizontal")
+    rows = fault_sweep({"teacher": Teacher()}, scenarios, levels={"noise_std_m": (0.0,)}, plants=PLANTS)
+    plant_rows = [r for r in rows if r["fault"] == "plant"]
+    assert [r["level"] for r in plant_rows] == list(PLANTS) and all(r["episodes"] == 1 for r in plant_rows)
+    assert isinstance(mismatched_plant("lag 0.5 s", VehicleParams()), Lagged)
+    assert mismatched_plant("accel x0.5", VehicleParams()).params.max_accel_mps2 == 0.25
+    with pytest.raises(ValueError, match="unknown plant mismatch 'lag'"):
+        fault_sweep({"teacher": Teacher()}, scenarios, plants=("lag",))
+
+
+@pytest.mark.parametrize(("override", "names"), [
+    ("vehicle.max_speed_mps=3", "vehicle.max_speed_mps is measured from the remus100 model"),
+    ("vehicle.hull.mass_kg=-1", "Remus100.mass_kg must be a finite number > 0"),
+    ("vehicle.hull.substep_s=2", "Remus100.substep_s"),
+])
+def test_a_remus_config_with_impossible_numbers_is_refused_before_any_flight(override, names):
+    from hydra import compose, initialize_config_dir
+
+    from fnn_torch.config import build_job, register
+
+    register()
+    root = Path(__file__).parents[1] / "configs"
+    with initialize_config_dir(config_dir=str(root), version_base="1.3"):
+        cfg = compose(config_name="train", overrides=["vehicle=remus100", override])
+    with pytest.raises(ValueError, match=names):
+        build_job(cfg)
+
+
+def test_the_hull_is_refused_on_the_kinematic_vehicle():
+    from fnn_torch.config import vehicle_params
+
+    with pytest.raises(ValueError, match=r"vehicle\.hull\.fin_max_deg: the hull applies to vehicle=remus100 only"):
+        vehicle_params({"hull": {"fin_max_deg": 20.0}})

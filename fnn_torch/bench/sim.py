@@ -1,7 +1,10 @@
 """Simulator throughput: batched closed-loop vehicle-steps per second against a one-vehicle-at-a-time loop,
 and against another commit of this repository, side by side in the same run.
 
-    python -m fnn_torch.bench.sim [--vehicles 4096] [--steps 60] [--against REV]
+    python -m fnn_torch.bench.sim [--vehicles 4096] [--steps 60] [--against REV] [--dynamics]
+
+``--dynamics`` times the same clutter flights on the kinematic vehicle and on the 6-DOF REMUS 100
+(``vehicle=remus100``), in turns.
 
 ``--against REV`` checks REV out in a temporary git worktree and times the same batched run there and
 here in turns (each in a fresh interpreter), so a machine whose speed drifts moves both alike.
@@ -82,6 +85,29 @@ def bench_sim(vehicles: int = 4096, steps: int = 60, distinct: int = 64, loop_ve
     }
 
 
+def bench_dynamics(vehicles: int = 512, steps: int = 60, distinct: int = 64, rounds: int = 2) -> dict:
+    """Batched vehicle-steps/s of the kinematic vehicle and of the REMUS 100 (its limits measured from the model)
+    over the same clutter flights, ``rounds`` turns each, the best turn reported."""
+    from fnn_torch.hull import Remus100
+    from fnn_torch.sim.remus import measured_limits
+    from fnn_torch.sim.vehicle import VehicleParams
+
+    worlds = [clutter(seed) for seed in range(distinct)]
+    scenarios = [worlds[i % distinct] for i in range(vehicles)]
+    kinds = {"kinematic": VehicleParams(), "remus100": measured_limits(Remus100(), VehicleParams(length_m=1.33))}
+    run_episodes(scenarios[:8], PotentialField(), max_time_s=2, path_ratio=False)
+    best = dict.fromkeys(kinds, 0.0)
+    for _ in range(rounds):
+        for name, vehicle in kinds.items():
+            t0 = time.perf_counter()
+            batch = run_episodes(scenarios, PotentialField(vehicle), vehicle, max_time_s=steps, path_ratio=False)
+            best[name] = max(best[name], int(batch.n_steps.sum()) / (time.perf_counter() - t0))
+    sub = Remus100().substep_s
+    return {"machine": machine(), "vehicles": vehicles, "steps": steps, "substep_s": sub,
+            "kinematic_vehicle_steps_per_s": best["kinematic"], "remus100_vehicle_steps_per_s": best["remus100"],
+            "ratio": best["kinematic"] / best["remus100"]}
+
+
 def _run_batched(root: Path, vehicles: int, steps: int, distinct: int) -> float:
     env = {**os.environ, "PYTHONPATH": str(root)}
     out = subprocess.run([sys.executable, "-c", _BATCHED, str(vehicles), str(steps), str(distinct)], env=env,
@@ -121,6 +147,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--vehicles", type=int, default=4096)
     ap.add_argument("--steps", type=int, default=60)
     ap.add_argument("--against", metavar="REV", help="also time commit REV's simulator, in turns with this one")
+    ap.add_argument("--dynamics", action="store_true", help="also time the REMUS 100 against the kinematic vehicle")
     args = ap.parse_args(argv)
     r = bench_sim(args.vehicles, args.steps)
     print(f"machine: {r['machine']}")
@@ -133,6 +160,12 @@ def main(argv=None) -> dict:
         r["against"] = a
         print(f"this checkout {a['this_vehicle_steps_per_s']:,.0f} vehicle-steps/s, {a['rev']} "
               f"{a['rev_vehicle_steps_per_s']:,.0f}: ratio {a['ratio']:.2f} (target >= 2)")
+    if args.dynamics:
+        d = bench_dynamics()
+        r["dynamics"] = d
+        print(f"{d['vehicles']} vehicles: kinematic {d['kinematic_vehicle_steps_per_s']:,.0f} vehicle-steps/s, "
+              f"remus100 ({d['substep_s']:g} s RK4 sub-steps) {d['remus100_vehicle_steps_per_s']:,.0f}: "
+              f"kinematic / remus100 = {d['ratio']:.1f}")
     return r
 
 

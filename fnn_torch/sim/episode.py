@@ -85,6 +85,7 @@ class EpisodeBatch:
     command: np.ndarray  # (T, N, 3) as returned by the controller
     n_steps: np.ndarray  # (N,) control periods flown before the episode ended
     metrics: dict[str, np.ndarray] = field(default_factory=dict)
+    actuators: np.ndarray | None = None  # (T+1, N, 3) rudder deg, stern planes deg, shaft rpm, if the plant has them
 
     def trajectory(self, i: int) -> np.ndarray:
         """Positions (n_steps + 1, 3) of episode i up to its end."""
@@ -175,8 +176,8 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     state = batch.initial_state()
     plant = plant or make_plant(vehicle)
     plant.reset(state)
-    rec = _Recorder(batch.max_steps, batch.n)
-    rec.put_state(0, state, world.clearance(batch.env, state.pos))
+    rec = _Recorder(batch.max_steps, batch.n, hasattr(plant, "actuators"))
+    rec.put_state(0, state, world.clearance(batch.env, state.pos), plant)
     ends = _Ends(batch.n, rec.clearance[0])
     delayed = _Delay(latency_steps, state.speed)
     if hasattr(controller, "reset"):
@@ -196,7 +197,7 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
         swept = _swept_clearance(world, batch.env, state.pos, new.pos, rec.clearance[t], clearance, vehicle.radius_m)
         ends.update(rec.pos[t], new.pos, swept, batch)
         state = new
-        rec.put_state(t + 1, state, clearance)
+        rec.put_state(t + 1, state, clearance, plant)
         if ends.done.all():
             break
     out = rec.finish(scenarios, vehicle.dt_s, ends.n_steps)
@@ -363,8 +364,9 @@ def _segment_goal_distance(a, b, goal) -> np.ndarray:
 class _Recorder:
     """Preallocated trajectory arrays (no growing lists in the loop)."""
 
-    def __init__(self, max_steps: int, n: int) -> None:
+    def __init__(self, max_steps: int, n: int, actuators: bool = False) -> None:
         t1 = max_steps + 1
+        self.actuators = np.full((t1, n, 3), np.nan) if actuators else None
         self.pos = np.full((t1, n, 3), np.nan)
         self.heading, self.pitch, self.speed, self.clearance = (np.full((t1, n), np.nan) for _ in range(4))
         self.sonar = np.full((max_steps, n, 5), np.nan)
@@ -373,9 +375,11 @@ class _Recorder:
         self.command = np.full((max_steps, n, 3), np.nan)
         self.last = 0
 
-    def put_state(self, t, state: VehicleState, clearance) -> None:
+    def put_state(self, t, state: VehicleState, clearance, plant) -> None:
         self.pos[t], self.heading[t], self.pitch[t], self.speed[t] = state.pos, state.heading, state.pitch, state.speed
         self.clearance[t] = clearance
+        if self.actuators is not None:  # after a flight's end they are not read (n_steps)
+            self.actuators[t] = plant.actuators()
         self.last = t
 
     def put_obs(self, t, sonar, altitude, target, command) -> None:
@@ -385,7 +389,8 @@ class _Recorder:
         t = self.last
         return EpisodeBatch(scenarios, dt_s, self.pos[: t + 1], self.heading[: t + 1], self.pitch[: t + 1],
                             self.speed[: t + 1], self.clearance[: t + 1], self.sonar[:t], self.altitude[:t],
-                            self.target[:t], self.command[:t], n_steps.copy())
+                            self.target[:t], self.command[:t], n_steps.copy(),
+                            actuators=None if self.actuators is None else self.actuators[: t + 1])
 
 
 def _metrics(b: EpisodeBatch, reached, collided, min_clearance, vehicle: VehicleParams, sonar: SonarConfig,

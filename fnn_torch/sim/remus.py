@@ -157,6 +157,10 @@ class Remus100Plant:
         return VehicleState(pos=self.pos * FLIP, heading=wrap_rad(-self.euler[:, 2]), pitch=self.euler[:, 1].copy(),
                             speed=np.maximum(self.nu[:, 0], 0.0))
 
+    def actuators(self) -> np.ndarray:
+        """Rudder and stern-plane angles (deg) and shaft speed (rpm) of every vehicle, (N, 3)."""
+        return np.column_stack([np.rad2deg(self.fins), self.rpm])
+
     def _demands(self, change, held, vertical, horizontal) -> tuple[np.ndarray, np.ndarray]:
         """Pitch and yaw demands (N, 2) at the start and the end of this period: the last ones moved by
         ``change``, kept within ``windup_periods`` periods' largest change of the actual attitude."""

@@ -33,6 +33,31 @@ def plot_time_series(runs: dict, index: int, angle: str, path: str | Path, title
     return save_figure(fig, path)
 
 
+def plot_actuators(runs: dict, index: int, path: str | Path, title: str = "") -> Path:
+    """Rudder and stern-plane angles and the shaft speed against time, one line per run that recorded them
+    (``EpisodeBatch.actuators``: flights on the REMUS 100)."""
+    plt = require_matplotlib()
+    fig, (ax_r, ax_s, ax_n) = plt.subplots(1, 3, figsize=(14, 3.6))
+    for k, name in enumerate(drawing_order(runs)):
+        b, st = runs[name], style(name, k)
+        if b.actuators is None:
+            continue
+        n = b.n_steps[index]
+        t = np.arange(n + 1) * b.dt_s
+        a = b.actuators[: n + 1, index]
+        ax_r.plot(t, a[:, 0], label=f"{name}: {b.outcome(index)}", **st)
+        ax_s.plot(t, a[:, 1], **st)
+        ax_n.plot(t, a[:, 2], **st)
+    for ax, label in ((ax_r, "rudder (deg, + turns to port)"), (ax_s, "stern planes (deg, + pitches down)"),
+                      (ax_n, "shaft speed (rpm)")):
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(label)
+    ax_r.legend(fontsize=8)
+    fig.suptitle(title or runs[next(iter(runs))].scenarios[index].name)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
 def plot_3d(runs: dict, index: int, path: str | Path) -> Path:
     """Trajectories of episode ``index`` in 3-D, obstacles as their bounding boxes' edges."""
     plt = require_matplotlib()
