@@ -168,20 +168,42 @@ def build_job(cfg):
     vehicle, sonar, scenarios = build(cfg)
     data = _plain(cfg.data)
     extra = {k: data.pop(k) for k in ("dagger_rounds", "val_fraction", "root")}
-    parse_rule_bases(_plain(cfg.rule_base), ("heading", "pitch", "speed"), name="rule_base")  # fail early
+    rule_base = fitted_levels(_plain(cfg.rule_base), vehicle)
+    parse_rule_bases(rule_base, ("heading", "pitch", "speed"), name="rule_base")  # fail early
     _options("data", data, TypicalConfig)
-    job = _job(cfg, vehicle, sonar, scenarios, data, extra)
+    job = _job(cfg, vehicle, sonar, scenarios, data, extra, rule_base)
     from fnn_torch.training.checkpoint import build_model, model_spec
 
     build_model(model_spec(job.vehicle, job.sonar, job.net, job.rule_base))  # MF counts, level limits
     return job
 
 
-def _job(cfg, vehicle, sonar, scenarios, data, extra):
+def fitted_levels(rule_base: dict, vehicle: VehicleParams) -> dict:
+    """``rule_base`` for a REMUS 100: each network whose output levels reach past the vehicle's measured
+    limits gets them scaled by one factor into those limits (the expert's FB = 4 m/s, written for the paper's
+    0-4 m/s vehicle, becomes the REMUS's top speed; TTU = 10 deg its largest pitch change per period), so
+    the rules keep their meaning of "as hard as the vehicle can". The kinematic vehicle's rule bases are
+    taken as written (and refused when a level lies outside its limits)."""
+    if vehicle.dynamics != "remus100":
+        return rule_base
+    limits = {"heading": vehicle.max_heading_change_deg, "pitch": vehicle.max_pitch_change_deg,
+              "speed": vehicle.max_speed_mps}
+    fitted = {}
+    for name, table in rule_base.items():
+        levels = table.get("levels", {}) if isinstance(table, dict) else {}
+        widest = max((abs(v) for v in levels.values() if isinstance(v, (int, float))), default=0.0)
+        if name in limits and widest > limits[name]:
+            factor = limits[name] / widest
+            table = {**table, "levels": {k: round(v * factor, 4) for k, v in levels.items()}}
+        fitted[name] = table
+    return fitted
+
+
+def _job(cfg, vehicle, sonar, scenarios, data, extra, rule_base):
     from fnn_torch.training.pipeline import TrainJob
 
     return TrainJob(
-        rule_base=_plain(cfg.rule_base), vehicle=vehicle, sonar=sonar,
+        rule_base=rule_base, vehicle=vehicle, sonar=sonar,
         net=AUVNetConfig(**_tuples(_options("net", _plain(cfg.net), AUVNetConfig))),
         optim=FitConfig(**_options("optim", _plain(cfg.optim), FitConfig)), data=TypicalConfig(**_tuples(data)),
         dagger_rounds=extra["dagger_rounds"], val_fraction=extra["val_fraction"], data_root=extra["root"],
