@@ -280,10 +280,13 @@ def turn_table(hull: Remus100, speeds, periods: int = 60) -> dict[str, np.ndarra
             "radius_m": radius}
 
 
-def pitch_rate(hull: Remus100, speed: float, periods: int = 4) -> float:
-    """Mean pitch rate (deg/s) over the first ``periods`` of a full nose-up command from level at ``speed``."""
+def pitch_rate(hull: Remus100, speed: float, periods: int = 8) -> float:
+    """Largest pitch change (deg) in one period of a full nose-up command from level at ``speed``, over the
+    periods that end below 90 % of the pitch limit (the limit itself would cut the last one short)."""
     states = _fly(hull, [speed], np.array([[0.0, 90.0, speed]]), periods)
-    return float(np.rad2deg(states[-1].pitch[0]) / periods)
+    pitch = np.rad2deg(np.concatenate([[0.0], [s.pitch[0] for s in states]]))
+    below = pitch[1:] < 0.9 * hull.max_pitch_deg
+    return float(np.diff(pitch)[below].max())
 
 
 def stopping_distance(hull: Remus100, speeds) -> np.ndarray:
