@@ -73,7 +73,7 @@ def test_defaults_build_the_job_of_the_yaml_files():
 
     job = build_job(make_cfg())
     assert job.networks == ("heading", "pitch", "speed")
-    assert dataclasses.asdict(job.vehicle) == option("vehicle", "default")
+    assert dataclasses.asdict(job.vehicle) == {**option("vehicle", "kinematic"), "dynamics": "kinematic", "hull": None}
     assert dataclasses.asdict(job.sonar) == option("sonar", "default")
     assert dataclasses.asdict(job.optim) == option("optim", "hybrid")
     data = option("data", "typical")
@@ -111,10 +111,17 @@ def test_hydra_output_dirs_and_sweep_callback():
     (VehicleSchema, VehicleParams), (SonarSchema, SonarConfig), (NetSchema, AUVNetConfig), (OptimSchema, FitConfig),
 ])
 def test_schemas_mirror_the_library_dataclasses(schema, cls):
+    """Same fields and defaults; the vehicle's ``hull`` (None in the library: Prestero's numbers) is in the
+    schema the REMUS 100's own schema, whose defaults are those numbers."""
+    from fnn_torch.hull import Remus100
+
     def fields(c):
-        return [(f.name, f.default) for f in dataclasses.fields(c)]
+        return [(f.name, f.default) for f in dataclasses.fields(c) if f.name != "hull"]
 
     assert fields(schema) == fields(cls)
+    if cls is VehicleParams:
+        hull = next(f for f in dataclasses.fields(schema) if f.name == "hull").default_factory()
+        assert dataclasses.asdict(hull) == dataclasses.asdict(Remus100())
 
 
 def test_data_schema_adds_only_the_job_fields():
