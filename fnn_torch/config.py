@@ -169,6 +169,7 @@ def build_job(cfg):
     data = _plain(cfg.data)
     extra = {k: data.pop(k) for k in ("dagger_rounds", "val_fraction", "root")}
     rule_base = fitted_levels(_plain(cfg.rule_base), vehicle)
+    data["episode_time_s"] *= slowness(vehicle)
     parse_rule_bases(rule_base, ("heading", "pitch", "speed"), name="rule_base")  # fail early
     _options("data", data, TypicalConfig)
     job = _job(cfg, vehicle, sonar, scenarios, data, extra, rule_base)
@@ -199,6 +200,15 @@ def fitted_levels(rule_base: dict, vehicle: VehicleParams) -> dict:
     return fitted
 
 
+def slowness(vehicle: VehicleParams) -> float:
+    """How much longer the generated worlds' flights may last on ``vehicle``: their time limits (data and
+    closed-loop ``episode_time_s``) are set for the paper's 4 m/s, so a REMUS 100 gets them scaled by
+    4 m/s over its top speed; 1 for the kinematic vehicle, whose limits are taken as written."""
+    if vehicle.dynamics != "remus100":
+        return 1.0
+    return max(VehicleParams().max_speed_mps / vehicle.max_speed_mps, 1.0)
+
+
 def _job(cfg, vehicle, sonar, scenarios, data, extra, rule_base):
     from fnn_torch.training.pipeline import TrainJob
 
@@ -209,13 +219,14 @@ def _job(cfg, vehicle, sonar, scenarios, data, extra, rule_base):
         dagger_rounds=extra["dagger_rounds"], val_fraction=extra["val_fraction"], data_root=extra["root"],
         networks=tuple(cfg.networks), eval_scenarios=tuple(scenarios) if cfg.evaluate else (), seed=cfg.seed,
         plots=cfg.plots, select_closed_loop=cfg.select_closed_loop, sonar_hold=cfg.sonar_hold,
-        closed_loop=_closed_loop(_plain(cfg.closed_loop)),
+        closed_loop=_closed_loop(_plain(cfg.closed_loop), slowness(vehicle)),
         guidance=Guidance(**_options("guidance", _plain(cfg.guidance), Guidance)), trap_escape=cfg.trap_escape,
     )
 
 
-def _closed_loop(d: dict) -> ClosedLoopConfig:
+def _closed_loop(d: dict, slowness: float = 1.0) -> ClosedLoopConfig:
     _options("closed_loop", d, ClosedLoopConfig)
+    d = {**d, "episode_time_s": d["episode_time_s"] * slowness}
     objective = Objective(**_options("closed_loop.objective", d["objective"], Objective))
     faults = FlightFaults(**_options("closed_loop.faults", d["faults"], FlightFaults))
     return ClosedLoopConfig(**{**d, "objective": objective, "faults": faults})

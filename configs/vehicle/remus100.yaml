@@ -2,6 +2,9 @@
 # heading, pitch and speed autopilots (fnn_torch.sim.remus; its parameters: fnn_torch.hull.Remus100, set
 # with hull.<name>=...). The speed range, the turn and pitch rates, the pitch limit and the deceleration are
 # measured from the model when the job is built (fnn_torch.sim.remus.measured_limits), never typed here.
+# The rule bases and the generated worlds are written for the paper's 4 m/s vehicle: on this one a rule
+# base's output levels are scaled into its limits (config.fitted_levels: FB = 4 m/s becomes its top speed)
+# and the generated worlds' time limits by 4 m/s over its top speed (config.slowness).
 dynamics: remus100
 length_m: 1.33         # l in eq. (7): the hull's length
 radius_m: 1.0          # the collision sphere of the kinematic vehicle, so the two vehicles' tables compare
