@@ -141,7 +141,7 @@ def main(argv=None) -> None:
                     help="fly behind runtime.TrapEscape: a vehicle stopped in front of an obstacle turns until its "
                     "way is open")
     ap.add_argument("--vehicle", choices=DYNAMICS, default="kinematic",
-                    help="what flies the commands: kinematic (the paper's point, default) or remus100 (a 6-DOF "
+                    help="what flies the commands: kinematic (the rate-limited point, default) or remus100 (a 6-DOF "
                     "REMUS 100 with autopilots); the controller keeps the limits of its metadata")
     ap.add_argument("--no-plots", action="store_true")
     ap.add_argument("--faults", action="store_true", help="also sweep sonar noise, dropouts, spurious echoes, "

@@ -46,7 +46,7 @@ class SonarConfig:
 
 
 PLANES = ("horizontal", "vertical", "free")
-#: what flies: the paper's rate-limited kinematic point, or a 6-DOF REMUS 100 with its autopilots
+#: what flies: the rate-limited kinematic point (the default), or a 6-DOF REMUS 100 with its autopilots
 DYNAMICS = ("kinematic", "remus100")
 
 

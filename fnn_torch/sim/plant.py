@@ -15,7 +15,7 @@ from fnn_torch.sim.vehicle import VehicleParams, VehicleState, step
 
 
 class Kinematic:
-    """The paper's vehicle: the rate-limited kinematic point of ``vehicle.step``."""
+    """The default vehicle: the rate-limited kinematic point of ``vehicle.step``."""
 
     def __init__(self, params: VehicleParams) -> None:
         self.params = params
