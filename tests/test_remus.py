@@ -43,10 +43,7 @@ def test_without_thrust_it_slows_down_and_never_reverses():
     plant.reset(state)
     speeds = []
     for _ in range(60):
-        for _ in range(plant.n_sub):
-            plant.fins[:] = 0.0
-            plant.rpm[:] = 0.0
-            plant._integrate(np.zeros((1, 3)))
+        plant.open_loop(0.0, 0.0, 0.0, seconds=1.0)
         speeds.append(plant.nu[0, 0])
     assert np.all(np.diff(speeds) < 0) and speeds[-1] > 0
     # axial drag alone: du/dt = X_uu u^2 / (m - X_udot), so 1/u grows by -X_uu / (m - X_udot) per second
@@ -76,12 +73,9 @@ def test_prestero_s_hull_is_directionally_unstable_and_the_autopilot_holds_it():
     assert HULL.y_uv * HULL.n_ur - HULL.n_uv * (HULL.y_ur - HULL.mass_kg) < 0
     plant = remus.Remus100Plant(HULL, VehicleParams(max_speed_mps=3.0))
     plant.reset(VehicleState.create(np.zeros((1, 3)), speed=1.5))
-    for _ in range(60 * plant.n_sub):
-        plant.fins[:] = 0.0
-        plant.rpm[:] = 1500.0
-        plant._integrate(np.zeros((1, 3)))
+    plant.open_loop(0.0, 0.0, 1500.0, seconds=60.0)
     assert abs(np.rad2deg(plant.nu[0, 5])) > 5  # deg/s
-    held = remus._fly(HULL, [1.5], np.array([[0.0, 0.0, 1.5]]), 60)[-1]
+    held = remus.fly(HULL, [1.5], np.array([[0.0, 0.0, 1.5]]), 60)[-1]
     assert abs(held.heading[0]) < np.deg2rad(1) and abs(held.pos[0, 1]) < 1.0 and abs(held.pos[0, 2]) < 1.0
 
 
@@ -108,13 +102,13 @@ def test_the_sub_step_converges():
     """The autopilots sample at the sub-step too, so a finer one changes them as well: over 30 s and 50 m of
     turning and climbing the paths of 0.05 s and 0.01 s agree to 25 cm (0.5 % of the distance flown)."""
     command = np.array([[8.0, 3.0, 2.0]])
-    fine = remus._fly(Remus100(substep_s=0.01), [1.0], command, 30)[-1]
-    coarse = remus._fly(HULL, [1.0], command, 30)[-1]
+    fine = remus.fly(Remus100(substep_s=0.01), [1.0], command, 30)[-1]
+    coarse = remus.fly(HULL, [1.0], command, 30)[-1]
     np.testing.assert_allclose(coarse.pos, fine.pos, atol=0.25)
 
 
 def test_a_broken_command_holds_the_course_and_stops():
-    states = remus._fly(HULL, [1.5], np.array([[np.nan, np.inf, np.nan]]), 40)
+    states = remus.fly(HULL, [1.5], np.array([[np.nan, np.inf, np.nan]]), 40)
     assert abs(states[-1].heading[0]) < np.deg2rad(1) and abs(states[-1].pitch[0]) < np.deg2rad(1)
     assert states[-1].speed[0] < 0.05
 

@@ -157,6 +157,14 @@ class Remus100Plant:
         return VehicleState(pos=self.pos * FLIP, heading=wrap_rad(-self.euler[:, 2]), pitch=self.euler[:, 1].copy(),
                             speed=np.maximum(self.nu[:, 0], 0.0))
 
+    def open_loop(self, rudder, stern, rpm, seconds: float) -> None:
+        """Fly ``seconds`` with the fins (rad) and the shaft (rpm) held where they are set, no autopilot."""
+        n = len(self.pos)
+        self.fins = np.column_stack([np.broadcast_to(rudder, (n,)), np.broadcast_to(stern, (n,))]).astype(float)
+        self.rpm = np.broadcast_to(np.asarray(rpm, dtype=float), (n,)).copy()
+        for _ in range(round(seconds / self.h)):
+            self._integrate(np.zeros((n, 3)))
+
     def actuators(self) -> np.ndarray:
         """Rudder and stern-plane angles (deg) and shaft speed (rpm) of every vehicle, (N, 3)."""
         return np.column_stack([np.rad2deg(self.fins), self.rpm])
@@ -236,7 +244,7 @@ def _free(hull: Remus100) -> VehicleParams:
                          max_pitch_deg=min(hull.max_pitch_deg, 89.0), dt_s=1.0)
 
 
-def _fly(hull: Remus100, speed0, command, periods: int, plane="free", vehicle=None) -> list[VehicleState]:
+def fly(hull: Remus100, speed0, command, periods: int, plane="free", vehicle=None) -> list[VehicleState]:
     """Fly N vehicles from straight and level at ``speed0`` (N,) under a fixed ``command`` (N, 3): the states
     after each period."""
     speed0 = np.asarray(speed0, dtype=float)
@@ -270,7 +278,7 @@ def turn_table(hull: Remus100, speeds, periods: int = 60) -> dict[str, np.ndarra
     and the turning radius (m) over the last 20 periods."""
     speeds = np.asarray(speeds, dtype=float)
     command = np.column_stack([np.full(len(speeds), 90.0), np.zeros(len(speeds)), speeds])
-    states = _fly(hull, speeds, command, periods, plane="horizontal")
+    states = fly(hull, speeds, command, periods, plane="horizontal")
     heading = np.unwrap(np.array([s.heading for s in states]), axis=0)
     rate = np.rad2deg(heading[-1] - heading[-21]) / 20.0
     pos = np.array([s.pos for s in states])[-20:]
@@ -283,7 +291,7 @@ def turn_table(hull: Remus100, speeds, periods: int = 60) -> dict[str, np.ndarra
 def pitch_rate(hull: Remus100, speed: float, periods: int = 8) -> float:
     """Largest pitch change (deg) in one period of a full nose-up command from level at ``speed``, over the
     periods that end below 90 % of the pitch limit (the limit itself would cut the last one short)."""
-    states = _fly(hull, [speed], np.array([[0.0, 90.0, speed]]), periods)
+    states = fly(hull, [speed], np.array([[0.0, 90.0, speed]]), periods)
     pitch = np.rad2deg(np.concatenate([[0.0], [s.pitch[0] for s in states]]))
     below = pitch[1:] < 0.9 * hull.max_pitch_deg
     return float(np.diff(pitch)[below].max())
@@ -292,7 +300,7 @@ def pitch_rate(hull: Remus100, speed: float, periods: int = 8) -> float:
 def stopping_distance(hull: Remus100, speeds) -> np.ndarray:
     """Distance (m) run from straight and level at each speed (N,) after a command to stop (V = 0)."""
     speeds = np.asarray(speeds, dtype=float)
-    states = _fly(hull, speeds, np.column_stack([np.zeros((len(speeds), 2)), np.zeros(len(speeds))]), 120)
+    states = fly(hull, speeds, np.column_stack([np.zeros((len(speeds), 2)), np.zeros(len(speeds))]), 120)
     x = np.array([s.pos[:, 0] for s in states])
     u = np.array([s.speed for s in states])
     stopped = np.argmax(u < 0.05, axis=0)  # first period below 5 cm/s
