@@ -104,6 +104,15 @@ def vehicle_figures(controller, vehicle: VehicleParams, sonar: SonarConfig, out_
     return written
 
 
+def metadata_vehicle(m, dynamics: str = "kinematic") -> VehicleParams:
+    """The vehicle a controller file states (its ``ControllerMetadata``), flown as ``dynamics``."""
+    return VehicleParams(max_speed_mps=m.max_speed_mps, max_accel_mps2=m.max_accel_mps2,
+                         max_heading_rate_dps=m.max_heading_change_deg / m.control_period_s,
+                         max_pitch_rate_dps=m.max_pitch_change_deg / m.control_period_s,
+                         max_pitch_deg=m.max_pitch_deg, length_m=m.vehicle_length_m, dt_s=m.control_period_s,
+                         dynamics=dynamics)
+
+
 def add_scenario_argument(ap, default: str) -> None:
     """``--scenario NAME`` for a CLI: a name of ``scenarios.SCENARIOS``, all of them listed in ``--help``."""
     from fnn_torch.sim.scenarios import SCENARIOS
@@ -161,11 +170,7 @@ def main(argv=None) -> None:
     except (FileNotFoundError, ValueError) as err:
         ap.exit(2, f"{ap.prog}: error: {err}\n")
     m = ctrl.metadata
-    vehicle = VehicleParams(max_speed_mps=m.max_speed_mps, max_accel_mps2=m.max_accel_mps2,
-                            max_heading_rate_dps=m.max_heading_change_deg / m.control_period_s,
-                            max_pitch_rate_dps=m.max_pitch_change_deg / m.control_period_s,
-                            max_pitch_deg=m.max_pitch_deg, length_m=m.vehicle_length_m, dt_s=m.control_period_s,
-                            dynamics=args.vehicle)
+    vehicle = metadata_vehicle(m, args.vehicle)
     sonar = SonarConfig(range_m=m.sonar_range_m, side_angle_deg=m.sonar_side_angle_deg)
     raw = {"controller": ctrl} | ({"expert": expert} if expert else {})
     controllers = {name: HeldController.wrap(c, args.hold) for name, c in raw.items()}

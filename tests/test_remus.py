@@ -157,16 +157,26 @@ def test_the_teacher_reaches_the_paper_goals_on_a_remus(remus_vehicle):
     assert batch.metrics["time_s"].min() > 500 / remus_vehicle.max_speed_mps  # no faster than its top speed
 
 
-def test_the_shipped_contract_1_controller_flies_a_remus(default_run):
-    """The kinematic-trained ONNX controller, unchanged, avoids the paper's obstacles on the REMUS."""
+@pytest.mark.parametrize("contract", ["fnn_torch.controller/1", "shipped"])
+def test_a_controller_file_made_for_the_kinematic_vehicle_flies_a_remus(contract, default_run, tmp_path):
+    """Unchanged, a contract-1 file of the expert rules and the shipped (contract-2) controller avoid the
+    paper's obstacles on the REMUS, flown with the limits their metadata state."""
+    import yaml
+
+    from fnn_torch.evaluate import metadata_vehicle
+    from fnn_torch.export.onnx import export_controller
+    from fnn_torch.models.auv import AUVController
+    from fnn_torch.rules import parse_rule_bases
     from fnn_torch.runtime import HeldController, OnnxController
 
-    ctrl = OnnxController.load(default_run / "controller.onnx")
-    m = ctrl.metadata
-    vehicle = VehicleParams(max_speed_mps=m.max_speed_mps, max_accel_mps2=m.max_accel_mps2,
-                            max_heading_rate_dps=m.max_heading_change_deg / m.control_period_s,
-                            max_pitch_rate_dps=m.max_pitch_change_deg / m.control_period_s,
-                            max_pitch_deg=m.max_pitch_deg, dt_s=m.control_period_s, dynamics="remus100")
+    if contract == "shipped":
+        path = default_run / "controller.onnx"
+    else:
+        rules = yaml.safe_load((Path(__file__).parents[1] / "configs/rule_base/expert.yaml").read_text())
+        model = AUVController(parse_rule_bases(rules, ("heading", "pitch", "speed")), VehicleParams())
+        path = export_controller(model, tmp_path / "v1.onnx", contract=contract)["path"]
+    ctrl = OnnxController.load(path)
+    vehicle = metadata_vehicle(ctrl.metadata, "remus100")
     scenarios = make_scenarios("paper_horizontal") + make_scenarios("paper_vertical")
     batch = run_episodes(scenarios, HeldController.wrap(ctrl, 2), vehicle, path_ratio=False)
     assert batch.metrics["reached"].all() and not batch.metrics["collided"].any()
