@@ -186,10 +186,9 @@ def main(argv=None) -> None:
         vehicle_figures(controllers["controller"], vehicle, sonar, out, guidance)
     if args.faults:
         from fnn_torch.faults import PLANTS, fault_sweep, write_report
-        from fnn_torch.sim.controllers import PotentialField
-
         unheld = {"controller, no hold": ctrl} if args.hold else {}
-        rows = fault_sweep(controllers | unheld | {"apf": PotentialField(vehicle, sonar)}, vehicle=vehicle,
+        references = {"apf": PotentialField(vehicle, sonar), "teacher": Teacher(vehicle, sonar)}
+        rows = fault_sweep(controllers | unheld | references, vehicle=vehicle,
                            sonar=sonar, seed=args.seed, repeats=args.repeats, guidance=guidance,
                            plants=PLANTS if args.vehicle == "kinematic" else ())
         print(f"fault sweep: {write_report(rows, out, plots=not args.no_plots)}")
