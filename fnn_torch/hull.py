@@ -35,7 +35,6 @@ class Remus100:
     i_xx: float = 0.177  # kg m^2
     i_yy: float = 3.45
     i_zz: float = 3.45
-    length_m: float = 1.33
     # added mass (kg, kg m, kg m^2)
     x_udot: float = -0.93
     y_vdot: float = -35.5
@@ -105,10 +104,10 @@ class Remus100:
     depth_gain_rad_per_m: float = 0.05  # pitch demand per metre off the held depth (horizontal plane)
     speed_lag_s: float = 1.0  # the speed loop asks for the thrust that closes the speed error in this time
     steerage_mps: float = 0.3  # the trim fin angle against the restoring moment is computed at >= this speed
-    windup_periods: float = 2.0  # the demanded attitude stays within this many periods' largest change
+    windup_periods: float = 2.0  # the demanded attitude stays within this many periods' largest change (< 90 deg)
 
     def __post_init__(self) -> None:
-        checks.positive(self, "mass_kg", "i_xx", "i_yy", "i_zz", "length_m", "thrust_ref_n",
+        checks.positive(self, "mass_kg", "i_xx", "i_yy", "i_zz", "thrust_ref_n",
                         "rpm_ref", "fin_max_deg", "fin_rate_dps", "rpm_max", "substep_s", "max_pitch_deg",
                         "attitude_gain", "rate_gain", "speed_lag_s", "steerage_mps", "windup_periods")
         checks.non_negative(self, "z_g_m", "fin_lag_s", "rpm_lag_s", "depth_gain_rad_per_m")

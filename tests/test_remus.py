@@ -19,7 +19,7 @@ HULL = Remus100()
 
 @pytest.fixture(scope="module")
 def remus_vehicle():
-    return remus.measured_limits(HULL, VehicleParams(length_m=HULL.length_m))
+    return remus.measured_limits(HULL, VehicleParams(length_m=1.33))
 
 
 def _accelerations(hull, u=1.5, rudder=0.0, stern=0.0, rpm=None, nu=None):
@@ -229,3 +229,25 @@ def test_the_hull_is_refused_on_the_kinematic_vehicle():
 
     with pytest.raises(ValueError, match=r"vehicle\.hull\.fin_max_deg: the hull applies to vehicle=remus100 only"):
         vehicle_params({"hull": {"fin_max_deg": 20.0}})
+
+
+def test_the_tightest_turn_is_steady_not_a_wrapped_heading_error():
+    """The turn's demand stays a fixed lead ahead (under a quarter turn), so the rate settles: every period of
+    the last 20 turns the same amount, within 2 %."""
+    states = remus.fly(HULL, [2.0], np.array([[45.0, 0.0, 2.0]]), 60, plane="horizontal",
+                       vehicle=VehicleParams(max_speed_mps=10.0, max_heading_rate_dps=45.0))
+    per_period = np.diff(np.unwrap([s.heading[0] for s in states]))[-20:]
+    assert np.ptp(per_period) < 0.02 * np.abs(per_period).mean()
+
+
+def test_a_hull_that_cannot_reverse_cannot_fly_the_stop_envelope():
+    coasting = Remus100(reverse=False)
+    assert np.isinf(remus.stopping_distance(coasting, [1.0])[0])
+    with pytest.raises(ValueError, match=r"vehicle\.hull\.reverse=false.*stop_envelope=false"):
+        remus.measured_limits(coasting, VehicleParams())
+    v = remus.measured_limits(coasting, VehicleParams(stop_envelope=False))
+    assert v.max_accel_mps2 == pytest.approx(-HULL.x_uu * v.max_speed_mps ** 2 / (HULL.mass_kg - HULL.x_udot))
+
+
+def test_a_small_pitch_limit_still_measures_a_pitch_rate():
+    assert 0 < remus.pitch_rate(Remus100(max_pitch_deg=10.0), 2.0) <= 10.0

@@ -4,7 +4,8 @@
 # measured from the model when the job is built (fnn_torch.sim.remus.measured_limits), never typed here.
 # The rule bases and the generated worlds are written for the paper's 4 m/s vehicle: on this one a rule
 # base's output levels are scaled into its limits (config.fitted_levels: FB = 4 m/s becomes its top speed)
-# and the generated worlds' time limits by 4 m/s over its top speed (config.slowness).
+# and the generated worlds' time limits (data and closed_loop episode_time_s, as set) by 4 m/s over its
+# top speed (config.slowness).
 dynamics: remus100
 length_m: 1.33         # l in eq. (7): the hull's length
 radius_m: 1.0          # the collision sphere of the kinematic vehicle, so the two vehicles' tables compare

@@ -174,7 +174,8 @@ class Remus100Plant:
         ``change``, kept within ``windup_periods`` periods' largest change of the actual attitude."""
         v, hl = self.vehicle, self.hull
         actual = self.euler[:, 1:]
-        span = hl.windup_periods * np.deg2rad([v.max_pitch_change_deg, v.max_heading_change_deg])
+        span = np.minimum(hl.windup_periods * np.deg2rad([v.max_pitch_change_deg, v.max_heading_change_deg]),
+                          0.5 * np.pi)  # a lead past 180 deg would wrap and turn the rudder the other way
         start = actual + np.clip(wrap_rad(self.demand - actual), -span, span)
         end = actual + np.clip(wrap_rad(start + change - actual), -span, span)
         end[:, 0] = np.clip(end[:, 0], -self.max_pitch, self.max_pitch)
@@ -240,7 +241,7 @@ class Remus100Plant:
 
 def _free(hull: Remus100) -> VehicleParams:
     """Limits wide enough that only the model's own physics bounds a manoeuvre."""
-    return VehicleParams(max_speed_mps=10.0, max_heading_rate_dps=90.0, max_pitch_rate_dps=90.0,
+    return VehicleParams(max_speed_mps=10.0, max_heading_rate_dps=45.0, max_pitch_rate_dps=45.0,
                          max_pitch_deg=min(hull.max_pitch_deg, 89.0), dt_s=1.0)
 
 
@@ -294,25 +295,40 @@ def pitch_rate(hull: Remus100, speed: float, periods: int = 8) -> float:
     states = fly(hull, [speed], np.array([[0.0, 90.0, speed]]), periods)
     pitch = np.rad2deg(np.concatenate([[0.0], [s.pitch[0] for s in states]]))
     below = pitch[1:] < 0.9 * hull.max_pitch_deg
+    below[0] = True  # the first period counts even when it already reaches the limit
     return float(np.diff(pitch)[below].max())
 
 
 def stopping_distance(hull: Remus100, speeds) -> np.ndarray:
-    """Distance (m) run from straight and level at each speed (N,) after a command to stop (V = 0)."""
+    """Distance (m) run from straight and level at each speed (N,) after a command to stop (V = 0), until the
+    speed is below 5 cm/s; inf for a vehicle still faster after 120 s (one that cannot reverse its shaft)."""
     speeds = np.asarray(speeds, dtype=float)
     states = fly(hull, speeds, np.column_stack([np.zeros((len(speeds), 2)), np.zeros(len(speeds))]), 120)
     x = np.array([s.pos[:, 0] for s in states])
     u = np.array([s.speed for s in states])
-    stopped = np.argmax(u < 0.05, axis=0)  # first period below 5 cm/s
-    return x[stopped, np.arange(len(speeds))]
+    stopped = u < 0.05  # 5 cm/s
+    first = np.argmax(stopped, axis=0)
+    return np.where(stopped.any(axis=0), x[first, np.arange(len(speeds))], np.inf)
 
 
 def measured_limits(hull: Remus100, base: VehicleParams) -> VehicleParams:
     """``base`` (length, radius, period, envelope) with the limits of the model: top speed at the shaft limit,
     the heading rate of its tightest turn at that speed (so S_c = V / omega + l equals R(V) + l there), the
     pitch rate of a full pitch-up, its pitch limit, and the deceleration a that bounds every measured stop
-    from above (d_stop <= V^2 / 2a)."""
-    return base.replace(dynamics="remus100", hull=hull, **_limits(hull))
+    from above (d_stop <= V^2 / 2a). A hull that cannot stop (``reverse=false``: it only coasts) cannot fly
+    the stop envelope, which is refused."""
+    limits = _limits(hull)
+    if limits["max_accel_mps2"] <= 0:
+        if base.stop_envelope:
+            raise ValueError("vehicle.hull.reverse=false: this REMUS cannot stop within 120 s, so the stop "
+                             "envelope has no deceleration to count on; set vehicle.stop_envelope=false")
+        limits["max_accel_mps2"] = _coasting_decel(hull, limits["max_speed_mps"])
+    return base.replace(dynamics="remus100", hull=hull, **limits)
+
+
+def _coasting_decel(hull: Remus100, speed: float) -> float:
+    """The drag's deceleration at ``speed`` (m/s^2): the limits' acceleration for a vehicle that only coasts."""
+    return float(-hull.x_uu * speed * speed / (hull.mass_kg - hull.x_udot))
 
 
 @lru_cache(maxsize=16)
@@ -320,7 +336,7 @@ def _limits(hull: Remus100) -> dict:
     v_max = float(steady_speed(hull, hull.rpm_max)[0])
     turn = turn_table(hull, [v_max])
     speeds = np.linspace(0.25, 1.0, 4) * v_max
-    decel = float(np.min(speeds ** 2 / (2 * stopping_distance(hull, speeds))))
+    decel = float(np.min(speeds ** 2 / (2 * stopping_distance(hull, speeds))))  # 0 if one never stops
     return {"max_speed_mps": round(v_max, 3), "min_speed_mps": 0.0,
             "max_heading_rate_dps": round(float(abs(turn["rate_dps"][0])), 2),
             "max_pitch_rate_dps": round(pitch_rate(hull, v_max), 2), "max_pitch_deg": hull.max_pitch_deg,
