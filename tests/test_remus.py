@@ -251,3 +251,31 @@ def test_a_hull_that_cannot_reverse_cannot_fly_the_stop_envelope():
 
 def test_a_small_pitch_limit_still_measures_a_pitch_rate():
     assert 0 < remus.pitch_rate(Remus100(max_pitch_deg=10.0), 2.0) <= 10.0
+
+
+def test_train_py_on_the_remus_ships_a_file_that_states_the_model_s_limits(tmp_path):
+    """``python train.py vehicle=remus100 experiment=smoke``: the exported controller's metadata are the
+    limits measured from the model (not the kinematic vehicle's), and it flies the REMUS."""
+    import subprocess
+    import sys
+
+    from fnn_torch.evaluate import metadata_vehicle
+    from fnn_torch.runtime import HeldController, OnnxController
+
+    root = Path(__file__).parents[1]
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "train.py", "vehicle=remus100", "experiment=smoke", f"hydra.run.dir={out}",
+                           f"data.root={tmp_path / 'data'}", "plots=false"], cwd=root, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    measured = remus.measured_limits(HULL, VehicleParams(length_m=1.33))
+    m = OnnxController.load(out / "controller.onnx").metadata
+    assert m.max_speed_mps == pytest.approx(measured.max_speed_mps, abs=1e-6)
+    assert m.max_heading_change_deg == pytest.approx(measured.max_heading_change_deg, abs=1e-6)
+    assert m.max_pitch_change_deg == pytest.approx(measured.max_pitch_change_deg, abs=1e-6)
+    assert m.max_accel_mps2 == pytest.approx(measured.max_accel_mps2, abs=1e-6)
+    assert m.vehicle_length_m == pytest.approx(1.33)
+    ctrl = OnnxController.load(out / "expert.onnx")  # the expert rules, their speed levels scaled to 2.47 m/s
+    batch = run_episodes(make_scenarios("paper_horizontal"), HeldController.wrap(ctrl, 2),
+                         metadata_vehicle(ctrl.metadata, "remus100"), path_ratio=False)
+    assert batch.metrics["reached"][0] and not batch.metrics["collided"][0]
+    assert batch.speed.max() <= measured.max_speed_mps + 0.05
