@@ -187,7 +187,7 @@ def main(argv=None) -> None:
     if args.faults:
         from fnn_torch.faults import PLANTS, fault_sweep, write_report
         unheld = {"controller, no hold": ctrl} if args.hold else {}
-        references = {"apf": PotentialField(vehicle, sonar), "teacher": Teacher(vehicle, sonar)}
+        references = {k: c for k, c in reference_controllers(vehicle, sonar).items() if k != "straight"}
         rows = fault_sweep(controllers | unheld | references, vehicle=vehicle,
                            sonar=sonar, seed=args.seed, repeats=args.repeats, guidance=guidance,
                            plants=PLANTS if args.vehicle == "kinematic" else ())

@@ -16,8 +16,7 @@ import numpy as np
 from fnn_torch.io import atomic_write_json, atomic_write_text
 from fnn_torch.progress import Stepped, bar, max_periods
 from fnn_torch.sim.episode import run_episodes
-from fnn_torch.sim.plant import Kinematic, Lagged
-from fnn_torch.sim.remus import Remus100Plant
+from fnn_torch.sim.plant import Kinematic, Lagged, make_plant
 from fnn_torch.sim.scenarios import Disturbance, Scenario, suite
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
@@ -38,7 +37,7 @@ PLANTS = ("remus100", "lag 0.5 s", "lag 1 s", "lag 2 s", "accel x0.5")
 def mismatched_plant(label: str, vehicle: VehicleParams):
     """The plant of a ``PLANTS`` label, flying commands of a controller made for ``vehicle``."""
     if label == "remus100":
-        return Remus100Plant(vehicle.model_hull, vehicle)
+        return make_plant(vehicle.replace(dynamics="remus100"))
     if label.startswith("lag ") and label.endswith(" s"):
         return Lagged(vehicle, float(label[4:-2]))
     if label == "accel x0.5":

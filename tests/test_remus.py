@@ -279,3 +279,12 @@ def test_train_py_on_the_remus_ships_a_file_that_states_the_model_s_limits(tmp_p
                          metadata_vehicle(ctrl.metadata, "remus100"), path_ratio=False)
     assert batch.metrics["reached"][0] and not batch.metrics["collided"][0]
     assert batch.speed.max() <= measured.max_speed_mps + 0.05
+
+
+def test_the_measured_limits_are_not_changed_by_a_vehicle_built_from_them():
+    """The measurement is cached per hull: a coasting hull's limits without the envelope do not make a later
+    build with the envelope look as if the hull could stop."""
+    coasting = Remus100(reverse=False, rpm_max=2300.0)  # a hull of its own, not measured by another test
+    remus.measured_limits(coasting, VehicleParams(stop_envelope=False))
+    with pytest.raises(ValueError, match=r"vehicle\.hull\.reverse=false"):
+        remus.measured_limits(coasting, VehicleParams())

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from fnn_torch.sim.remus import Remus100Plant
-from fnn_torch.sim.vehicle import VehicleParams, VehicleState, step
+from fnn_torch.sim.vehicle import VehicleParams, VehicleState, command_columns, step, substeps
 
 
 class Kinematic:
@@ -36,22 +36,21 @@ class Lagged(Kinematic):
             raise ValueError(f"Lagged: lag_s must be a finite number > 0, got {lag_s!r}")
         super().__init__(params)
         self.lag_s = float(lag_s)
-        self.n_sub = max(int(np.ceil(params.dt_s / substep_s - 1e-9)), 1)
-        self.sub = params.replace(dt_s=params.dt_s / self.n_sub)
+        self.n_sub, sub_s = substeps(params.dt_s, substep_s)
+        self.sub = params.replace(dt_s=sub_s)
 
     def reset(self, state: VehicleState) -> None:
         self.rate = np.zeros((len(state), 2))  # heading, pitch deg/s
 
     def step(self, state: VehicleState, command, current=None, plane="free", hold_heading=None) -> VehicleState:
-        command = np.asarray(command, dtype=float)
         p = self.params
-        turn = np.where(np.isfinite(command[:, :2]), command[:, :2], 0.0)  # a broken H or P holds the course
+        h_cmd, p_cmd, v_cmd = command_columns(command, len(state))
         limit = np.array([p.max_heading_change_deg, p.max_pitch_change_deg])
-        wanted = np.clip(turn, -limit, limit) / p.dt_s
+        wanted = np.clip(np.column_stack([h_cmd, p_cmd]), -limit, limit) / p.dt_s
         keep = np.exp(-self.sub.dt_s / self.lag_s)
         for _ in range(self.n_sub):
             self.rate = wanted + (self.rate - wanted) * keep
-            sub_command = np.column_stack([self.rate * self.sub.dt_s, command[:, 2]])
+            sub_command = np.column_stack([self.rate * self.sub.dt_s, v_cmd])
             state = step(state, sub_command, self.sub, current=current, plane=plane, hold_heading=hold_heading)
         return state
 

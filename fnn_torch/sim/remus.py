@@ -31,7 +31,7 @@ import numpy as np
 
 from fnn_torch import contract
 from fnn_torch.hull import Remus100
-from fnn_torch.sim.vehicle import VehicleState, plane_codes
+from fnn_torch.sim.vehicle import VehicleState, command_columns, plane_codes, substeps
 from fnn_torch.spec import PLANES, VehicleParams
 
 FLIP = np.array([1.0, -1.0, -1.0])  # simulator (x, y, z up) <-> north, east, down
@@ -114,8 +114,7 @@ class Remus100Plant:
         self.minv = np.linalg.inv(mass_matrix(hull))
         self.surge_mass = hull.mass_kg - hull.x_udot
         self.rpm_per_mps = rpm_per_mps(hull)
-        self.n_sub = max(int(np.ceil(vehicle.dt_s / hull.substep_s - 1e-9)), 1)
-        self.h = vehicle.dt_s / self.n_sub
+        self.n_sub, self.h = substeps(vehicle.dt_s, hull.substep_s)
         self.fin_max = np.deg2rad(hull.fin_max_deg)
         self.max_pitch = np.deg2rad(min(hull.max_pitch_deg, vehicle.max_pitch_deg))
 
@@ -135,11 +134,8 @@ class Remus100Plant:
         """One control period of every vehicle under ``command`` (N, 3) H deg, P deg, V m/s (non-finite H or P
         read as 0, a non-finite V as a stop); ``current`` (N, 3) or (3,) m/s in the simulator's frame."""
         n, v = len(self.pos), self.vehicle
-        command = np.asarray(command, dtype=float)
-        if command.shape != (n, 3):
-            raise ValueError(f"command must have shape ({n}, 3) (H deg, P deg, V m/s), got {command.shape}")
-        h_cmd, p_cmd, v_cmd = (np.where(np.isfinite(c), c, 0.0) for c in command.T)
-        codes = np.asarray(plane) if np.issubdtype(np.asarray(plane).dtype, np.integer) else plane_codes(plane, n)
+        h_cmd, p_cmd, v_cmd = command_columns(command, n)
+        codes = plane_codes(plane, n)
         vertical, horizontal = codes == PLANES.index("vertical"), codes == PLANES.index("horizontal")
         held = -(state.heading if hold_heading is None else np.broadcast_to(np.asarray(hold_heading, float), (n,)))
         change = np.deg2rad(np.column_stack([np.clip(p_cmd, -v.max_pitch_change_deg, v.max_pitch_change_deg),
@@ -313,11 +309,12 @@ def stopping_distance(hull: Remus100, speeds) -> np.ndarray:
 
 def measured_limits(hull: Remus100, base: VehicleParams) -> VehicleParams:
     """``base`` (length, radius, period, envelope) with the limits of the model: top speed at the shaft limit,
-    the heading rate of its tightest turn at that speed (so S_c = V / omega + l equals R(V) + l there), the
+    the heading rate of its tightest turn commanded at that speed (so S_c = V / omega + l equals R(V) + l at
+    the speed that turn settles at), the
     pitch rate of a full pitch-up, its pitch limit, and the deceleration a that bounds every measured stop
     from above (d_stop <= V^2 / 2a). A hull that cannot stop (``reverse=false``: it only coasts) cannot fly
     the stop envelope, which is refused."""
-    limits = _limits(hull)
+    limits = dict(_limits(hull))  # a copy: the cached measurement stays as measured
     if limits["max_accel_mps2"] <= 0:
         if base.stop_envelope:
             raise ValueError("vehicle.hull.reverse=false: this REMUS cannot stop within 120 s, so the stop "

@@ -82,12 +82,29 @@ def wrap_angle(a):
 
 
 def plane_codes(plane, n: int) -> np.ndarray:
-    """Plane of motion per vehicle as integer codes (index into PLANES), from a name or N names."""
+    """Plane of motion per vehicle as integer codes (index into PLANES), from a name, N names or N codes."""
+    if np.issubdtype(np.asarray(plane).dtype, np.integer):
+        return np.asarray(plane)
     names = np.broadcast_to(np.asarray(plane), (n,))
     bad = sorted(set(names.tolist()) - set(PLANES))
     if bad:
         raise ValueError(f"plane must be one of {PLANES}, got {bad[0]!r}")
     return np.array([PLANES.index(p) for p in names], dtype=np.intp)
+
+
+def command_columns(command, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """H, P (deg) and V (m/s) of a command (n, 3), each (n,); a non-finite H or P reads 0 (the course is held)
+    and a non-finite V reads 0 (a broken speed command stops the vehicle). A wrong shape is refused."""
+    command = np.asarray(command, dtype=float)
+    if command.shape != (n, 3):
+        raise ValueError(f"command must have shape ({n}, 3) (H deg, P deg, V m/s), got {command.shape}")
+    return tuple(np.where(np.isfinite(c), c, 0.0) for c in command.T)
+
+
+def substeps(dt_s: float, substep_s: float) -> tuple[int, float]:
+    """How many sub-steps of at most ``substep_s`` fill the control period ``dt_s``, and their length."""
+    n = max(int(np.ceil(dt_s / substep_s - 1e-9)), 1)
+    return n, dt_s / n
 
 
 def step(state: VehicleState, command, params: VehicleParams, current=None, plane="free",
@@ -114,19 +131,13 @@ def step(state: VehicleState, command, params: VehicleParams, current=None, plan
         within the acceleration limit, then pos += V (cos p cos h, cos p sin h, sin p) dt + current dt
         with the *new* heading, pitch and speed (the order of the ONNX controller contract).
     """
-    command = np.asarray(command, dtype=float)
     n = len(state)
-    if command.shape != (n, 3):
-        raise ValueError(f"command must have shape ({n}, 3) (H deg, P deg, V m/s), got {command.shape}")
-    h_cmd, p_cmd, v_cmd = command[:, 0], command[:, 1], command[:, 2]
-    h_cmd = np.where(np.isfinite(h_cmd), h_cmd, 0.0)
-    p_cmd = np.where(np.isfinite(p_cmd), p_cmd, 0.0)
-    v_cmd = np.where(np.isfinite(v_cmd), v_cmd, 0.0)  # a broken speed command stops the vehicle
+    h_cmd, p_cmd, v_cmd = command_columns(command, n)
 
     dh = np.deg2rad(np.clip(h_cmd, -params.max_heading_change_deg, params.max_heading_change_deg))
     dp = np.deg2rad(np.clip(p_cmd, -params.max_pitch_change_deg, params.max_pitch_change_deg))
     max_pitch = np.deg2rad(params.max_pitch_deg)
-    codes = np.asarray(plane) if np.issubdtype(np.asarray(plane).dtype, np.integer) else plane_codes(plane, n)
+    codes = plane_codes(plane, n)
     held = state.heading if hold_heading is None else np.broadcast_to(np.asarray(hold_heading, float), (n,))
     heading = np.where(codes == PLANES.index("vertical"), held, wrap_angle(state.heading + dh))
     pitch = np.where(codes == PLANES.index("horizontal"), 0.0,
