@@ -153,7 +153,8 @@ def test_nonpositive_learning_rate_is_rejected(name, value):
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [({"method": "sgd"}, "method must be one of"), ({"epochs": 0}, "epochs"), ({"batch_size": 0}, "batch_size"),
-     ({"patience": 0}, "patience"), ({"val_fraction": 1.0}, "val_fraction"), ({"ridge": -1.0}, "ridge")],
+     ({"patience": 0}, "patience"), ({"val_fraction": 1.0}, "val_fraction"), ({"ridge": -1.0}, "ridge"),
+     ({"ridge_to": "one"}, "ridge_to")],
 )
 def test_config_validation(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -275,6 +276,44 @@ def test_the_hybrid_step_solves_the_least_squares_problem(ridge, order):
     assert fitted <= best * (1 + 1e-5) + 1e-9  # as good a fit (minimum-norm aside, when A is rank-deficient)
     if ridge > 0:  # a unique minimiser
         assert np.allclose(got, want, rtol=1e-4, atol=1e-5)
+
+
+
+def test_the_ridge_towards_the_start_keeps_unfired_rules_and_solves_the_pulled_problem():
+    """``solve_consequents(prior=w_0)`` is argmin mean (A w - y)^2 + ridge |w - w_0|^2 (numpy: lstsq on the
+    problem stacked with sqrt(ridge) I against sqrt(ridge) w_0); a rule whose firing is 0 on every sample keeps
+    w_0 exactly, where the ridge towards zero takes it to 0; ``fit(ridge_to="start")`` pulls towards the
+    consequents it started from."""
+    from fnn_torch.training.fit import solve_consequents
+
+    torch.manual_seed(3)
+    x = torch.rand(400, 2, dtype=torch.float64) * 0.8 - 1.0  # only the low end of each input: far rules unfired
+    y = (torch.sin(3 * x[:, 0]) + x[:, 1])[:, None]
+    # narrow MFs: the rules at +1 never fire on x < -0.2 (their normalised firing underflows to 0)
+    net = FuzzyNeuralNetwork(n_mfs=(3, 3), ranges=((-1, 1), (-1, 1)), sigmas=((0.05,) * 3,) * 2,
+                             sigma_floor_frac=0.005).double()
+    with torch.no_grad():
+        w0 = torch.linspace(-2.0, 2.0, net.w.numel(), dtype=torch.float64).reshape(net.w.shape)
+        a = net.design_matrix(x).numpy()
+        n, p = a.shape
+        unfired = np.abs(a).max(axis=0) < 1e-300
+        assert unfired.any() and not unfired.all()
+        ridge = 0.01
+        solve_consequents(net, x, y, ridge, prior=w0)
+        pulled = net.w.detach().numpy().reshape(p, 1).copy()
+        solve_consequents(net, x, y, ridge)
+        zeroed = net.w.detach().numpy().reshape(p, 1).copy()
+    stacked = np.vstack([a / math.sqrt(n), math.sqrt(ridge) * np.eye(p)])
+    target = np.vstack([y.numpy() / math.sqrt(n), math.sqrt(ridge) * w0.numpy().reshape(p, 1)])
+    assert np.allclose(pulled, np.linalg.lstsq(stacked, target, rcond=None)[0], rtol=1e-6, atol=1e-9)
+    assert np.array_equal(pulled[unfired], w0.numpy().reshape(p, 1)[unfired])
+    assert np.all(zeroed[unfired] == 0.0)
+    with torch.no_grad():
+        net.w.copy_(w0)
+    fit(net, x, y, x, y, config=FitConfig(method="hybrid", epochs=2, ridge=ridge, ridge_to="start", lr_c=1e-9,
+                                          lr_sigma=1e-9, patience=None))
+    kept = net.w.detach().numpy().reshape(p, 1)
+    assert np.allclose(kept[unfired], w0.numpy().reshape(p, 1)[unfired])
 
 
 def _gd_problem():

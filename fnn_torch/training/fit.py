@@ -5,8 +5,10 @@ printed with a plus sign: ascent, a typo; descent here), c += -eta_c dE/dc (eq. 
 sigma += -eta_sigma dE/dsigma (eq. 12) on the width itself, kept above its floor; "adam" uses the same
 three rates as Adam group learning rates; "hybrid" is Jang's (1993) ANFIS hybrid rule: each epoch the
 consequents w are solved by ridge-regularised least squares given the premises, then backprop (Adam) moves
-c and sigma. "adam" and "hybrid" step the raw width behind the softplus, so their eta_sigma acts on
-sigma scaled by sigmoid(raw)^2. The paper's k counts samples (online updates): ``batch_size=1``.
+c and sigma. The ridge pulls w towards zero or (``ridge_to="start"``) towards the consequents the fit started
+from: a rule the data never fires then keeps its expert's value instead of collapsing to 0. "adam" and
+"hybrid" step the raw width behind the softplus, so their eta_sigma acts on sigma scaled by sigmoid(raw)^2.
+The paper's k counts samples (online updates): ``batch_size=1``.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from fnn_torch import checks
 from fnn_torch.models.layers import inverse_softplus
 
 METHODS = ("gd", "adam", "hybrid")
+RIDGE_TO = ("zero", "start")
 
 
 @dataclass(frozen=True)
@@ -42,11 +45,13 @@ class FitConfig:
     min_delta: float = 0.0  # an improvement must beat the best validation loss by more than this
     seed: int = 0  # validation split and minibatch order
     val_fraction: float = 0.2  # held out when no x_val is given
-    ridge: float = 1e-6  # "hybrid": lambda in min mean (A w - y)^2 + lambda |w|^2; keeps sparse rules solvable
+    ridge: float = 1e-6  # "hybrid": lambda in min mean (A w - y)^2 + lambda |w - w_0|^2; keeps sparse rules solvable
+    ridge_to: str = "zero"  # "hybrid": w_0 = 0, or "start": the consequents the fit started from
     weight_decay: float = 0.0  # L2 on w only; decaying c or sigma towards 0 would have no meaning
 
     def __post_init__(self) -> None:
         checks.one_of(self, "method", METHODS)
+        checks.one_of(self, "ridge_to", RIDGE_TO)
         checks.positive(self, "lr_w", "lr_c", "lr_sigma")
         checks.integer(self, "epochs")
         checks.integer(self, "batch_size", "patience", none=True)
@@ -93,8 +98,10 @@ def _as_tensors(model: nn.Module, x: Any, y: Any, what: str) -> tuple[torch.Tens
 
 
 @torch.no_grad()
-def solve_consequents(model: nn.Module, x: torch.Tensor, y: torch.Tensor, ridge: float) -> None:
-    """Set w to argmin mean (A w - y)^2 + ridge |w|^2 with A = model.design_matrix(x) (Jang 1993, forward pass).
+def solve_consequents(model: nn.Module, x: torch.Tensor, y: torch.Tensor, ridge: float,
+                      prior: torch.Tensor | None = None) -> None:
+    """Set w to argmin mean (A w - y)^2 + ridge |w - w_0|^2 with A = model.design_matrix(x) (Jang 1993, forward
+    pass), w_0 = ``prior`` (shaped like ``model.w``) or 0.
 
     Solved in float64 on the normal equations (P x P, small for any rule base this package builds). A network
     with monotone inputs (``FNNConfig.monotone``) gets the constrained solution instead (projected FISTA,
@@ -103,18 +110,21 @@ def solve_consequents(model: nn.Module, x: torch.Tensor, y: torch.Tensor, ridge:
     a = model.design_matrix(x).double()  # (N, P)
     yd = y.double()  # (N, n_out)
     n, p = a.shape
+    rhs = a.T @ yd / n  # (P, n_out)
+    if prior is not None and ridge > 0:  # the normal equations of the pull towards w_0: + ridge w_0
+        rhs = rhs + ridge * prior.detach().double().reshape(rhs.shape).to(rhs.device)
     mono = getattr(model.config, "monotone", None)
     if mono and any(mono):
         from fnn_torch.models.monotone import monotone_lstsq
 
         gram = (a.T @ a / n + ridge * torch.eye(p, dtype=a.dtype, device=a.device)).cpu().numpy()
         shape = (*model.config.n_mfs, model.n_out)
-        w = monotone_lstsq(gram, (a.T @ yd / n).cpu().numpy(), shape, mono)
+        w = monotone_lstsq(gram, rhs.cpu().numpy(), shape, mono)
         model.set_monotone_w_(w.reshape(shape))
         return
     if ridge > 0:
         gram = a.T @ a / n + ridge * torch.eye(p, dtype=a.dtype, device=a.device)  # (P, P)
-        w = torch.linalg.solve(gram, a.T @ yd / n)  # (P, n_out)
+        w = torch.linalg.solve(gram, rhs)  # (P, n_out)
     else:
         w = torch.linalg.lstsq(a.cpu(), yd.cpu(), driver="gelsd").solution.to(a.device)  # (P, n_out)
     model.w.copy_(w.reshape(model.w.shape).to(model.w.dtype))
@@ -187,6 +197,7 @@ def fit(
     optimizer = _make_optimizer(model, cfg)
     project = _monotone_projection(model)
     batch = x.shape[0] if cfg.batch_size is None else min(cfg.batch_size, x.shape[0])
+    prior = model.w.detach().clone() if cfg.ridge_to == "start" else None
 
     result = FitResult()
     result.initial_val_loss = result.best_val_loss = _val_loss(model, x_val, y_val)
@@ -197,7 +208,7 @@ def fit(
         _check_finite(0, "validation", result.initial_val_loss)
         for epoch in range(1, cfg.epochs + 1):
             t0 = time.perf_counter()
-            train_loss = _epoch(model, optimizer, x, y, batch, cfg, gen, project, epoch)
+            train_loss = _epoch(model, optimizer, x, y, batch, cfg, gen, project, epoch, prior)
             v = _check_finite(epoch, "validation", _val_loss(model, x_val, y_val))
             if v < result.best_val_loss - cfg.min_delta:
                 result.best_val_loss, result.best_epoch, since_best = v, epoch, 0
@@ -282,11 +293,11 @@ def _val_loss(model, x_val, y_val) -> float:
     return value
 
 
-def _epoch(model, optimizer, x, y, batch: int, cfg: FitConfig, gen, project, epoch: int) -> float:
+def _epoch(model, optimizer, x, y, batch: int, cfg: FitConfig, gen, project, epoch: int, prior=None) -> float:
     """One pass over (x, y) in minibatches of ``batch`` (shuffled when smaller than the set); the mean loss."""
     n = x.shape[0]
     if cfg.method == "hybrid":
-        solve_consequents(model, x, y, cfg.ridge)  # monotone nets: already the constrained solution
+        solve_consequents(model, x, y, cfg.ridge, prior)  # monotone nets: already the constrained solution
     order = torch.randperm(n, generator=gen).to(x.device) if batch < n else None
     total = 0.0
     for start in range(0, n, batch):
