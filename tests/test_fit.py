@@ -358,3 +358,43 @@ def test_a_split_that_leaves_no_training_or_no_validation_sample_is_refused():
     x = torch.rand(3, 2)
     with pytest.raises(ValueError, match=r"fit: 3 samples cannot be split with val_fraction=0.1; pass x_val"):
         fit(net(), x, x[:, 0], config=FitConfig(val_fraction=0.1))
+
+
+@pytest.mark.parametrize("ridge_to", ["start", "zero"])
+def test_imitation_keeps_the_experts_turn_where_the_samples_never_reach(ridge_to):
+    """The expert heading network refit (hybrid, the default rates and ridge) on open-water samples with the goal
+    within 10 deg of the nose, labelled with the expert's command plus 1 deg: with ``ridge_to="start"`` it turns
+    as hard as the expert (9.7 deg) when the goal is 90 deg off, which no sample shows; the ridge towards zero
+    leaves the rules of that bearing at 0, so the network barely turns towards a goal abeam (0.1 deg here)."""
+    from pathlib import Path
+
+    import yaml
+
+    from fnn_torch.models.auv import AUVController
+    from fnn_torch.rules import parse_rule_bases
+
+    expert = Path(__file__).resolve().parents[1] / "configs" / "rule_base" / "expert.yaml"
+    model = AUVController(parse_rule_bases(yaml.safe_load(expert.read_text()), ("heading", "pitch", "speed")))
+    net = model.nets["heading"]
+    gen = torch.Generator().manual_seed(0)
+    n = 4000
+    sonar = torch.full((n, 5), model.sonar.range_m)
+    bearing = torch.rand(n, generator=gen) * 20.0 - 10.0
+    target = torch.stack([bearing, torch.zeros(n)], dim=1)
+    speed = torch.rand(n, 1, generator=gen) * model.vehicle.max_speed_mps
+    x = model.features(sonar, target, speed)["heading"]
+    with torch.no_grad():
+        y = net(x) + 1.0
+    abeam = model.features(torch.full((2, 5), 50.0), torch.tensor([[90.0, 0.0], [-90.0, 0.0]]),
+                           torch.full((2, 1), 2.0))["heading"]
+    with torch.no_grad():
+        before = net(abeam)[:, 0]
+    fit(net, x, y, config=FitConfig(method="hybrid", epochs=3, lr_c=0.002, lr_sigma=0.002, batch_size=1024,
+                                    patience=None, ridge=1e-3, ridge_to=ridge_to))
+    with torch.no_grad():
+        after = net(abeam)[:, 0]
+    assert torch.allclose(before, torch.tensor([9.7, -9.7]), atol=0.1)
+    if ridge_to == "start":
+        assert torch.allclose(after, before, atol=0.5)
+    else:
+        assert (after.abs() < 1.0).all()
