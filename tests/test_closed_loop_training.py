@@ -227,6 +227,16 @@ def test_a_tiny_run_improves_its_training_objective_from_the_expert(tmp_path):
     assert result["vehicle_steps"] == sum(r["vehicle_steps"] for r in result["history"])
 
 
+def test_the_kept_estimate_scores_on_validation_what_the_model_it_returns_scores(tiny_run):
+    """Validation flies an estimate as it ships (its parameters rounded through the float32 model): the kept
+    estimate's logged validation score is exactly the returned model's ``validation_score``."""
+    from fnn_torch.training.closed_loop.flights import validation_score
+
+    model, result, _, validation = tiny_run
+    kept = [r for r in result["validation"] if r["generation"] == result["chosen_generation"]][-1]
+    assert validation_score(model, validation, V, S, 2, TINY)["score"] == pytest.approx(kept["val_score"], rel=1e-12)
+
+
 def test_the_trained_speed_network_is_still_monotone(tiny_run):
     model, _, _, _ = tiny_run
     speed = model.nets["speed"]
@@ -267,7 +277,8 @@ def test_the_stage_resumes_from_its_state_to_the_same_result(tiny_run, tmp_path)
 
 def test_the_mean_of_the_last_safe_estimates_is_one_more_candidate(tmp_path):
     """``average_last=2``: after the last generation the mean of the last two safe validated estimates is flown
-    on the validation flights (its score is exactly that flight's), and selection keeps the best safe row."""
+    on the validation flights as it would ship (its score is exactly that flight's), and selection keeps the best
+    safe row."""
     from fnn_torch.sim.scenarios import validation_set
     from fnn_torch.training.closed_loop.flights import validation_flights
 
@@ -283,7 +294,7 @@ def test_the_mean_of_the_last_safe_estimates_is_one_more_candidate(tmp_path):
     assert not any(r["averaged"] for r in rows[:-1])
     mean = np.mean([theta for _, theta in safe[-2:]], axis=0)
     flights, lagged = validation_flights(validation, cfg)
-    scores, _ = fly(pv, mean, flights, V, S, 2, cfg.objective, seed=cfg.seed, lagged=lagged)
+    scores, _ = fly(pv, pv.as_shipped(model, mean), flights, V, S, 2, cfg.objective, seed=cfg.seed, lagged=lagged)
     assert rows[-1]["val_score"] == pytest.approx(float(scores.mean()), abs=1e-12)
     kept = max((r for r in rows if r["val_collisions"] <= r["val_collisions_start"]), key=lambda r: r["val_score"])
     assert (result["chosen_generation"], result["chosen_averaged"]) == (kept["generation"], kept["averaged"])

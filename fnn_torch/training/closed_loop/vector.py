@@ -112,6 +112,14 @@ class ParameterVector:
             if name in self.networks:
                 model.nets[name].w.copy_(torch.as_tensor(wk[0], dtype=model.nets[name].w.dtype)[:, None])
 
+    def as_shipped(self, model: AUVController, theta) -> np.ndarray:
+        """theta (n,) as it would ship: its parameters written into a copy of ``model`` (float32) and read back."""
+        import copy
+
+        work = copy.deepcopy(model)
+        self.load_into(work, theta)
+        return self.encode(work)
+
     def encode(self, model: AUVController) -> np.ndarray:
         """The vector (n,) of a model with the same structure (its deviation from this vector's start)."""
         g = NumpyGraph(CompactController(model.eval()))
