@@ -233,7 +233,8 @@ def test_the_kept_estimate_scores_on_validation_what_the_model_it_returns_scores
     from fnn_torch.training.closed_loop.flights import validation_score
 
     model, result, _, validation = tiny_run
-    kept = [r for r in result["validation"] if r["generation"] == result["chosen_generation"]][-1]
+    kept = [r for r in result["validation"] if r["generation"] == result["chosen_generation"]
+            and r["averaged"] == result["chosen_averaged"]][-1]
     assert validation_score(model, validation, V, S, 2, TINY)["score"] == pytest.approx(kept["val_score"], rel=1e-12)
 
 

@@ -278,7 +278,6 @@ def test_the_hybrid_step_solves_the_least_squares_problem(ridge, order):
         assert np.allclose(got, want, rtol=1e-4, atol=1e-5)
 
 
-
 def test_the_ridge_towards_the_start_keeps_unfired_rules_and_solves_the_pulled_problem():
     """``solve_consequents(prior=w_0)`` is argmin mean (A w - y)^2 + ridge |w - w_0|^2 (numpy: lstsq on the
     problem stacked with sqrt(ridge) I against sqrt(ridge) w_0); a rule whose firing is 0 on every sample keeps
@@ -308,10 +307,15 @@ def test_the_ridge_towards_the_start_keeps_unfired_rules_and_solves_the_pulled_p
     assert np.allclose(pulled, np.linalg.lstsq(stacked, target, rcond=None)[0], rtol=1e-6, atol=1e-9)
     assert np.array_equal(pulled[unfired], w0.numpy().reshape(p, 1)[unfired])
     assert np.all(zeroed[unfired] == 0.0)
+    with torch.no_grad():  # ridge 0: the least-squares solution nearest w_0, which leaves unfired rules at w_0
+        solve_consequents(net, x, y, 0.0, prior=w0)
+        nearest = net.w.detach().numpy().reshape(p, 1).copy()
+    assert np.allclose(nearest[unfired], w0.numpy().reshape(p, 1)[unfired])
     with torch.no_grad():
         net.w.copy_(w0)
-    fit(net, x, y, x, y, config=FitConfig(method="hybrid", epochs=2, ridge=ridge, ridge_to="start", lr_c=1e-9,
-                                          lr_sigma=1e-9, patience=None))
+    r = fit(net, x, y, x, y, config=FitConfig(method="hybrid", epochs=2, ridge=ridge, ridge_to="start", lr_c=1e-9,
+                                              lr_sigma=1e-9, patience=None))
+    assert r.best_epoch >= 1  # a trained state was kept, not the start
     kept = net.w.detach().numpy().reshape(p, 1)
     assert np.allclose(kept[unfired], w0.numpy().reshape(p, 1)[unfired])
 
@@ -389,8 +393,9 @@ def test_imitation_keeps_the_experts_turn_where_the_samples_never_reach(ridge_to
                            torch.full((2, 1), 2.0))["heading"]
     with torch.no_grad():
         before = net(abeam)[:, 0]
-    fit(net, x, y, config=FitConfig(method="hybrid", epochs=3, lr_c=0.002, lr_sigma=0.002, batch_size=1024,
-                                    patience=None, ridge=1e-3, ridge_to=ridge_to))
+    r = fit(net, x, y, config=FitConfig(method="hybrid", epochs=3, lr_c=0.002, lr_sigma=0.002, batch_size=1024,
+                                        patience=None, ridge=1e-3, ridge_to=ridge_to))
+    assert r.best_epoch >= 1
     with torch.no_grad():
         after = net(abeam)[:, 0]
     assert torch.allclose(before, torch.tensor([9.7, -9.7]), atol=0.1)

@@ -45,7 +45,7 @@ class FitConfig:
     min_delta: float = 0.0  # an improvement must beat the best validation loss by more than this
     seed: int = 0  # validation split and minibatch order
     val_fraction: float = 0.2  # held out when no x_val is given
-    ridge: float = 1e-6  # "hybrid": lambda in min mean (A w - y)^2 + lambda |w - w_0|^2; keeps sparse rules solvable
+    ridge: float = 1e-6  # "hybrid": lambda in min mean (A w - y)^2 + lambda |w - w_0|^2 (0: the solution nearest w_0)
     ridge_to: str = "zero"  # "hybrid": w_0 = 0, or "start": the consequents the fit started from
     weight_decay: float = 0.0  # L2 on w only; decaying c or sigma towards 0 would have no meaning
 
@@ -111,8 +111,9 @@ def solve_consequents(model: nn.Module, x: torch.Tensor, y: torch.Tensor, ridge:
     yd = y.double()  # (N, n_out)
     n, p = a.shape
     rhs = a.T @ yd / n  # (P, n_out)
-    if prior is not None and ridge > 0:  # the normal equations of the pull towards w_0: + ridge w_0
-        rhs = rhs + ridge * prior.detach().double().reshape(rhs.shape).to(rhs.device)
+    w0 = None if prior is None else prior.detach().double().reshape(rhs.shape).to(rhs.device)
+    if w0 is not None and ridge > 0:  # the normal equations of the pull towards w_0: + ridge w_0
+        rhs = rhs + ridge * w0
     mono = getattr(model.config, "monotone", None)
     if mono and any(mono):
         from fnn_torch.models.monotone import monotone_lstsq
@@ -125,8 +126,9 @@ def solve_consequents(model: nn.Module, x: torch.Tensor, y: torch.Tensor, ridge:
     if ridge > 0:
         gram = a.T @ a / n + ridge * torch.eye(p, dtype=a.dtype, device=a.device)  # (P, P)
         w = torch.linalg.solve(gram, rhs)  # (P, n_out)
-    else:
-        w = torch.linalg.lstsq(a.cpu(), yd.cpu(), driver="gelsd").solution.to(a.device)  # (P, n_out)
+    else:  # the least-squares solution nearest w_0 (the minimum-norm one for w_0 = 0)
+        base = torch.zeros_like(rhs) if w0 is None else w0
+        w = base + torch.linalg.lstsq(a.cpu(), (yd - a @ base).cpu(), driver="gelsd").solution.to(a.device)
     model.w.copy_(w.reshape(model.w.shape).to(model.w.dtype))
 
 
