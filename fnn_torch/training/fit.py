@@ -114,21 +114,21 @@ def solve_consequents(model: nn.Module, x: torch.Tensor, y: torch.Tensor, ridge:
     w0 = None if prior is None else prior.detach().double().reshape(rhs.shape).to(rhs.device)
     if w0 is not None and ridge > 0:  # the normal equations of the pull towards w_0: + ridge w_0
         rhs = rhs + ridge * w0
+    gram = a.T @ a / n + ridge * torch.eye(p, dtype=a.dtype, device=a.device)  # (P, P)
     mono = getattr(model.config, "monotone", None)
     if mono and any(mono):
         from fnn_torch.models.monotone import monotone_lstsq
 
-        gram = (a.T @ a / n + ridge * torch.eye(p, dtype=a.dtype, device=a.device)).cpu().numpy()
         shape = (*model.config.n_mfs, model.n_out)
-        w = monotone_lstsq(gram, rhs.cpu().numpy(), shape, mono)
+        w = monotone_lstsq(gram.cpu().numpy(), rhs.cpu().numpy(), shape, mono)
         model.set_monotone_w_(w.reshape(shape))
         return
     if ridge > 0:
-        gram = a.T @ a / n + ridge * torch.eye(p, dtype=a.dtype, device=a.device)  # (P, P)
         w = torch.linalg.solve(gram, rhs)  # (P, n_out)
-    else:  # the least-squares solution nearest w_0 (the minimum-norm one for w_0 = 0)
-        base = torch.zeros_like(rhs) if w0 is None else w0
-        w = base + torch.linalg.lstsq(a.cpu(), (yd - a @ base).cpu(), driver="gelsd").solution.to(a.device)
+    elif w0 is None:  # the minimum-norm least-squares solution
+        w = torch.linalg.lstsq(a.cpu(), yd.cpu(), driver="gelsd").solution.to(a.device)  # (P, n_out)
+    else:  # the least-squares solution nearest w_0
+        w = w0 + torch.linalg.lstsq(a.cpu(), (yd - a @ w0).cpu(), driver="gelsd").solution.to(a.device)
     model.w.copy_(w.reshape(model.w.shape).to(model.w.dtype))
 
 

@@ -179,7 +179,7 @@ def _filtered_iteration(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold,
     kept = (keep * s + np.arange(s))[np.isfinite(cand.max(axis=0))]
     sonar_in, target, speed, command, flight = recorder.samples(batch.n_steps, kept)
     plane = np.array([PLANES.index(sc.plane) for sc in scenarios])[flight % s]
-    work = _copy_with(pv, model, theta)
+    work = pv.model_with(model, theta)
     feats = work.features(*(torch.as_tensor(a, dtype=torch.float32) for a in (sonar_in, target, speed)))
     # Adam steps with the job's rates: a small move towards the kept flights (the hybrid rule's exact solve
     # for w would jump to a fit of a few flights)
@@ -195,11 +195,3 @@ def _filtered_iteration(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold,
     state["search"]["theta"] = pv.encode(work)
     state["steps"] += int(batch.n_steps.sum())
     return _row(scores, batch, s, cfg.sigma0)
-
-
-def _copy_with(pv: ParameterVector, model: AUVController, theta) -> AUVController:
-    import copy
-
-    work = copy.deepcopy(model)
-    pv.load_into(work, theta)
-    return work

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import torch
 
@@ -112,13 +114,15 @@ class ParameterVector:
             if name in self.networks:
                 model.nets[name].w.copy_(torch.as_tensor(wk[0], dtype=model.nets[name].w.dtype)[:, None])
 
-    def as_shipped(self, model: AUVController, theta) -> np.ndarray:
-        """theta (n,) as it would ship: its parameters written into a copy of ``model`` (float32) and read back."""
-        import copy
-
+    def model_with(self, model: AUVController, theta) -> AUVController:
+        """A copy of ``model`` holding the parameters of theta (n,); ``model`` itself is left as it is."""
         work = copy.deepcopy(model)
         self.load_into(work, theta)
-        return self.encode(work)
+        return work
+
+    def as_shipped(self, model: AUVController, theta) -> np.ndarray:
+        """theta (n,) as it would ship: its parameters written into a copy of ``model`` (float32) and read back."""
+        return self.encode(self.model_with(model, theta))
 
     def encode(self, model: AUVController) -> np.ndarray:
         """The vector (n,) of a model with the same structure (its deviation from this vector's start)."""
