@@ -18,7 +18,7 @@ from fnn_torch.data import Dataset, TypicalConfig
 from fnn_torch.models.auv import NETWORKS, TorchController
 from fnn_torch.progress import Stepped, bar, max_periods
 from fnn_torch.sim.episode import run_episodes
-from fnn_torch.sim.scenarios import make_scenarios, open_water
+from fnn_torch.sim.scenarios import make_scenarios, open_water, validation_set
 from fnn_torch.sim.vehicle import PLANES
 from fnn_torch.training.checkpoint import build_model, load_checkpoint, model_spec
 from fnn_torch.training.closed_loop import ClosedLoopConfig
@@ -93,7 +93,7 @@ def test_training_beats_the_expert_rules(trained):
     assert result["imitation_loss_ratio"] < RATIO
     # the sweep objective is flight: the shipped controller's closed-loop score on the validation set
     assert result["objective"] == result["validation"]["score"]
-    n = 28 + 8 + 1  # the validation set + 1 held-out world of each of the 9 training kinds, 1 draw
+    n = len(validation_set()) + 9  # the validation set + 1 held-out world of each of the 9 training kinds, 1 draw
     assert result["validation"]["flights"] == n and 0 <= result["validation"]["collisions"] <= n
 
 

@@ -403,6 +403,27 @@ def test_the_validation_set_shares_no_scenario_seed_or_geometry_with_the_suite()
     assert seeds[0] and seeds[1] and not seeds[0] & seeds[1]
 
 
+def test_the_validation_set_has_obstacles_in_every_plane_the_suite_has():
+    """Selection judges each plane the evaluation flies: a validation set without a vertical-plane obstacle
+    let a run ship a pitch network that hit the paper's vertical box (docs/results.md)."""
+    from fnn_torch.sim.scenarios import validation_set
+
+    def planes(group):
+        return {s.plane for s in group if s.env.obstacles or s.env.seabed is not None}
+
+    assert planes(suite()) == {"horizontal", "vertical", "free"}
+    assert planes(validation_set()) == planes(suite())
+    vertical = [s.name for s in validation_set() if s.plane == "vertical"]
+    assert {"block_vertical_230_60_+12", "sphere_vertical_20_-6", "seabed_vertical"} <= set(vertical)
+
+
+def test_block_is_the_paper_box_shortened_and_lowered():
+    from fnn_torch.sim.scenarios import PAPER_BOX, block
+
+    (box,) = block("vertical", 230.0, 60.0, 12.0).env.obstacles
+    assert box.lo == (230.0, PAPER_BOX.lo[1], PAPER_BOX.lo[2]) and box.hi == (290.0, PAPER_BOX.hi[1], 212.0)
+
+
 def test_a_track_must_stay_in_the_plane_of_motion():
     import dataclasses
 

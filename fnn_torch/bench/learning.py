@@ -4,10 +4,11 @@
 
 Each run directory holds ``controller.onnx`` (what shipped) and ``expert.onnx``. Both fly through the ONNX
 path behind the 2-period ``SonarHold`` (and ``TrapEscape`` with ``--escape``), on the same seeds: the
-validation set, the evaluation suite and the edge scenarios (each calm and disturbed), and the whole fault
-sweep with 3 draws per level. Reported per run and as mean and
-spread (min-max) over the runs: collisions, success, mean time to goal on suite flights that both reached,
-and the 5th percentile of the minimum clearance over the suite. Writes ``learning.json`` and ``learning.md``.
+validation set, the evaluation suite and the edge scenarios (each calm once and disturbed ``--draws`` times,
+3 by default, each flight with faults of its own), and the whole fault sweep with 3 draws per level.
+Reported per run and as mean and spread (min-max) over the runs: collisions, success, mean time to goal on
+suite flights that both reached, and the 5th percentile of the minimum clearance over the suite. Writes
+``learning.json`` and ``learning.md``.
 """
 
 from __future__ import annotations
@@ -21,8 +22,8 @@ import numpy as np
 from fnn_torch.io import atomic_write_json, atomic_write_text
 
 
-def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False) -> dict:
-    """Trained against expert for one run directory."""
+def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False, draws: int = 3) -> dict:
+    """Trained against expert for one run directory; each disturbed scenario flies ``draws`` times."""
     from fnn_torch.faults import fault_sweep
     from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
     from fnn_torch.sim.episode import run_episodes
@@ -35,6 +36,7 @@ def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False) -> dict
         ctrls = {k: TrapEscape.wrap(c) for k, c in ctrls.items()}
     out = {"run": str(run_dir), "escape": escape}
     for set_name, scenarios in (("validation", validation_set()), ("suite", suite()), ("edge", edge_set())):
+        scenarios = with_draws(scenarios, draws)
         m = {k: run_episodes(scenarios, c, path_ratio=False, seed=0).metrics for k, c in ctrls.items()}
         both = m["trained"]["reached"] & m["expert"]["reached"]
         for k, mk in m.items():
@@ -54,6 +56,15 @@ def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False) -> dict
                                                              [r for r in rows if r["controller"] == "expert"],
                                                              strict=True))
     return out
+
+
+def with_draws(scenarios, draws: int) -> list:
+    """The calm scenarios once (they fly the same every time) and the disturbed ones ``draws`` times, each
+    copy with sonar faults of its own: with one draw per flight, whether a close pass in the cross current
+    collides is a matter of that draw (and of what else flies in the batch, which shifts the draws)."""
+    if int(draws) != draws or draws < 1:
+        raise ValueError(f"draws must be an integer >= 1, got {draws!r}")
+    return [s for s in scenarios if not s.disturbed] + [s for s in scenarios if s.disturbed] * int(draws)
 
 
 def _spread(values) -> str:
@@ -86,11 +97,12 @@ def main(argv=None) -> dict:
     ap.add_argument("runs", nargs="+", help="train.py run directories (one per seed)")
     ap.add_argument("-o", "--out", default=None, help="where to write learning.json / .md (default: the first run)")
     ap.add_argument("--escape", action="store_true", help="fly behind runtime.TrapEscape too")
+    ap.add_argument("--draws", type=int, default=3, help="flights of each disturbed scenario (default 3)")
     args = ap.parse_args(argv)
     from fnn_torch.bench.sim import machine
 
     t0 = time.perf_counter()
-    results = [compare(r, escape=args.escape) for r in args.runs]
+    results = [compare(r, escape=args.escape, draws=args.draws) for r in args.runs]
     text = table(results)
     out = Path(args.out or args.runs[0])
     atomic_write_json(out / "learning.json", {"machine": machine(), "results": results,

@@ -148,6 +148,14 @@ def paper(plane: str = "horizontal") -> Scenario:
     return Scenario(name=f"paper_{plane}", env=Environment(obstacles=(PAPER_BOX,)), plane=plane)
 
 
+def block(plane: str, x_m: float, length_m: float, top_m: float) -> Scenario:
+    """A box like the paper's (300 m wide, from 35 m below the cruise depth) from ``x_m`` for ``length_m`` along
+    the track, its top ``top_m`` above the cruise depth."""
+    box = Box((x_m, PAPER_BOX.lo[1], PAPER_BOX.lo[2]), (x_m + length_m, PAPER_BOX.hi[1], START[2] + top_m))
+    return Scenario(name=f"block_{plane}_{x_m:g}_{length_m:g}_{top_m:+g}", env=Environment(obstacles=(box,)),
+                    plane=plane)
+
+
 def single_obstacle(offset_m: float = 0.0, radius_m: float = 20.0) -> Scenario:
     """One tall cylinder of radius r centred ``offset_m`` to the left of the track (negative: right)."""
     cyl = Cylinder(x=250.0, y=START[1] + offset_m, radius=radius_m, z_min=120.0, z_max=280.0)
@@ -326,6 +334,9 @@ def validation_set(clutter_seeds: int = 6) -> list[Scenario]:
     out = [single_obstacle(o, 15.0) for o in (-15.0, -5.0, 5.0, 15.0)]
     out += [wall_gap(-25.0, 35.0), corridor(exit_centre_m=-20.0), sphere("horizontal", 20.0, 8.0),
             seabed_ridge("free", 210.0)]
+    # the vertical plane, where the suite has the paper's box, a sphere and a ridge: a shorter, lower box, a
+    # sphere below the track and a lower ridge
+    out += [block("vertical", 230.0, 60.0, 12.0), sphere("vertical", 20.0, -6.0), seabed_ridge("vertical", 210.0)]
     out += [clutter(100 + s) for s in range(clutter_seeds)]
     return out + [s.with_disturbance() for s in out]
 
