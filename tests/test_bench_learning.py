@@ -19,7 +19,7 @@ def test_with_draws_flies_each_disturbed_scenario_once_per_draw():
     assert with_draws(scenarios, 1) == calm + [s for s in scenarios if s.disturbed]
 
 
-@pytest.mark.parametrize("draws", [0, -1, 1.5])
+@pytest.mark.parametrize("draws", [0, -1, 1.5, True, None, "3"])
 def test_with_draws_refuses_a_count_that_is_not_a_positive_integer(draws):
     with pytest.raises(ValueError, match="draws must be an integer >= 1"):
         with_draws(validation_set(), draws)

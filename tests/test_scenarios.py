@@ -404,8 +404,8 @@ def test_the_validation_set_shares_no_scenario_seed_or_geometry_with_the_suite()
 
 
 def test_the_validation_set_has_obstacles_in_every_plane_the_suite_has():
-    """Selection judges each plane the evaluation flies: a validation set without a vertical-plane obstacle
-    let a run ship a pitch network that hit the paper's vertical box (docs/results.md)."""
+    """Selection judges the networks in each plane the evaluation flies them in: every plane with an obstacle
+    or a seabed in the suite has one in the validation set, the vertical plane's three named."""
     from fnn_torch.sim.scenarios import validation_set
 
     def planes(group):
@@ -414,7 +414,7 @@ def test_the_validation_set_has_obstacles_in_every_plane_the_suite_has():
     assert planes(suite()) == {"horizontal", "vertical", "free"}
     assert planes(validation_set()) == planes(suite())
     vertical = [s.name for s in validation_set() if s.plane == "vertical"]
-    assert {"block_vertical_230_60_+12", "sphere_vertical_20_-6", "seabed_vertical"} <= set(vertical)
+    assert {"block_vertical_230_60_+12", "sphere_vertical_20_-6", "seabed_vertical_210"} <= set(vertical)
 
 
 def test_block_is_the_paper_box_shortened_and_lowered():

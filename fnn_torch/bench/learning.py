@@ -7,19 +7,22 @@ path behind the 2-period ``SonarHold`` (and ``TrapEscape`` with ``--escape``), o
 validation set, the evaluation suite and the edge scenarios (each calm once and disturbed ``--draws`` times,
 3 by default, each flight with faults of its own), and the whole fault sweep with 3 draws per level.
 Reported per run and as mean and spread (min-max) over the runs: collisions, success, mean time to goal on
-suite flights that both reached, and the 5th percentile of the minimum clearance over the suite. Writes
-``learning.json`` and ``learning.md``.
+suite flights that both reached, and the 5th percentile of the minimum clearance over the suite (both over
+the flights as flown, so a disturbed scenario counts ``--draws`` times). Writes ``learning.json`` and
+``learning.md``.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from fnn_torch.io import atomic_write_json, atomic_write_text
+from fnn_torch.sim.scenarios import Scenario
 
 
 def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False, draws: int = 3) -> dict:
@@ -34,7 +37,7 @@ def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False, draws: 
              for k, f in (("trained", "controller"), ("expert", "expert"))}
     if escape:
         ctrls = {k: TrapEscape.wrap(c) for k, c in ctrls.items()}
-    out = {"run": str(run_dir), "escape": escape}
+    out = {"run": str(run_dir), "escape": escape, "draws": draws}
     for set_name, scenarios in (("validation", validation_set()), ("suite", suite()), ("edge", edge_set())):
         scenarios = with_draws(scenarios, draws)
         m = {k: run_episodes(scenarios, c, path_ratio=False, seed=0).metrics for k, c in ctrls.items()}
@@ -58,11 +61,12 @@ def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False, draws: 
     return out
 
 
-def with_draws(scenarios, draws: int) -> list:
-    """The calm scenarios once (they fly the same every time) and the disturbed ones ``draws`` times, each
-    copy with sonar faults of its own: with one draw per flight, whether a close pass in the cross current
-    collides is a matter of that draw (and of what else flies in the batch, which shifts the draws)."""
-    if int(draws) != draws or draws < 1:
+def with_draws(scenarios: Sequence[Scenario], draws: int) -> list[Scenario]:
+    """The calm scenarios once (they fly the same every time) and the disturbed ones ``draws`` times; each
+    copy flies with sonar noise, dropouts and spurious echoes drawn for it (a disturbance of current alone
+    flies the same every time). With one draw per flight, whether a close pass in a current collides is a
+    matter of that draw, and of what else flies in the batch, which shifts the draws."""
+    if isinstance(draws, bool) or not isinstance(draws, (int, np.integer)) or draws < 1:
         raise ValueError(f"draws must be an integer >= 1, got {draws!r}")
     return [s for s in scenarios if not s.disturbed] + [s for s in scenarios if s.disturbed] * int(draws)
 

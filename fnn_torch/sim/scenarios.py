@@ -238,7 +238,8 @@ def seabed_ridge(plane: str = "vertical", peak_z_m: float = 215.0) -> Scenario:
     ys = np.arange(0.0, 501.0, 50.0)
     profile = 150.0 + (peak_z_m - 150.0) * np.exp(-(((xs - 250.0) / 40.0) ** 2))  # (nx,)
     heights = np.broadcast_to(profile, (len(ys), len(xs)))
-    return Scenario(name=f"seabed_{plane}", plane=plane,
+    name = f"seabed_{plane}" if peak_z_m == 215.0 else f"seabed_{plane}_{peak_z_m:g}"
+    return Scenario(name=name, plane=plane,
                     env=Environment(seabed=Seabed.heightfield(xs[0], ys[0], 5.0, 50.0, heights)))
 
 
@@ -335,7 +336,7 @@ def validation_set(clutter_seeds: int = 6) -> list[Scenario]:
     out += [wall_gap(-25.0, 35.0), corridor(exit_centre_m=-20.0), sphere("horizontal", 20.0, 8.0),
             seabed_ridge("free", 210.0)]
     # the vertical plane, where the suite has the paper's box, a sphere and a ridge: a shorter, lower box, a
-    # sphere below the track and a lower ridge
+    # smaller sphere centred below the track and a lower ridge
     out += [block("vertical", 230.0, 60.0, 12.0), sphere("vertical", 20.0, -6.0), seabed_ridge("vertical", 210.0)]
     out += [clutter(100 + s) for s in range(clutter_seeds)]
     return out + [s.with_disturbance() for s in out]
