@@ -283,7 +283,7 @@ def test_the_mean_of_the_last_safe_estimates_is_one_more_candidate(tmp_path):
     from fnn_torch.sim.scenarios import validation_set
     from fnn_torch.training.closed_loop.flights import validation_flights
 
-    cfg = dataclasses.replace(TINY, average_last=2)
+    cfg = dataclasses.replace(TINY, average_last=2, generations=4)  # four validations: at least two are safe
     validation = validation_set(clutter_seeds=1)
     model = expert()
     pv = ParameterVector(model, cfg)
