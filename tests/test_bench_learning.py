@@ -23,3 +23,34 @@ def test_with_draws_flies_each_disturbed_scenario_once_per_draw():
 def test_with_draws_refuses_a_count_that_is_not_a_positive_integer(draws):
     with pytest.raises(ValueError, match="draws must be an integer >= 1"):
         with_draws(validation_set(), draws)
+
+
+def _row(controller, fault, level, success):
+    return {"controller": controller, "fault": fault, "level": level, "episodes": 60, "success": success,
+            "collision": 1.0 - success}
+
+
+def test_short_levels_names_each_level_where_the_trained_controller_reached_fewer_goals():
+    from fnn_torch.bench.learning import short_levels
+
+    rows = [_row("trained", "noise_std_m", 1.0, 1.0), _row("trained", "noise_std_m", 2.0, 59 / 60),
+            _row("trained", "dropout_prob", 0.3, 1.0),
+            _row("expert", "noise_std_m", 1.0, 59 / 60), _row("expert", "noise_std_m", 2.0, 1.0),
+            _row("expert", "dropout_prob", 0.3, 1.0)]
+    assert short_levels(rows) == ["noise_std_m 2.0"]
+    assert short_levels([r for r in rows if r["fault"] != "noise_std_m" or r["level"] != 2.0]) == []
+
+
+def test_the_table_lists_the_short_levels_of_each_run():
+    from fnn_torch.bench.learning import table
+
+    sets = {f"{k}_{who}": {"collision": 0, "success": 10, "flights": 10, "mean_time_s": 100.0,
+                           "p5_clearance_m": 2.0} for k in ("validation", "suite", "edge", "faults")
+            for who in ("trained", "expert")}
+    runs = [{"run": "runs/a", **sets, "faults_success_never_lower": True, "faults_short_levels": []},
+            {"run": "runs/b", **sets, "faults_success_never_lower": False,
+             "faults_short_levels": ["noise_std_m 2.0", "combined x"]}]
+    text = table(runs)
+    assert "| fault sweep: success never lower at any level | 1 of 2 runs | |" in text
+    assert text.endswith("Fault levels where the trained controller reached fewer goals: b: noise_std_m 2.0, "
+                         "combined x.")

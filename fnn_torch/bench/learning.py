@@ -8,7 +8,8 @@ validation set, the evaluation suite and the edge scenarios (each calm once and 
 3 by default, each flight with faults of its own), and the whole fault sweep with 3 draws per level.
 Reported per run and as mean and spread (min-max) over the runs: collisions, success, mean time to goal on
 suite flights that both reached, and the 5th percentile of the minimum clearance over the suite (both over
-the flights as flown, so a disturbed scenario counts ``--draws`` times). Writes ``learning.json`` and
+the flights as flown, so a disturbed scenario counts ``--draws`` times), and each run's fault levels where
+the trained controller reached fewer goals than the expert rules. Writes ``learning.json`` and
 ``learning.md``.
 """
 
@@ -54,11 +55,18 @@ def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False, draws: 
                               "success": round(sum(r["success"] * r["episodes"] for r in mine)),
                               "flights": int(sum(r["episodes"] for r in mine)),
                               "worst_level_success": min(r["success"] for r in mine)}
-    out["faults_success_never_lower"] = all(
-        t["success"] >= e["success"] - 1e-9 for t, e in zip([r for r in rows if r["controller"] == "trained"],
-                                                             [r for r in rows if r["controller"] == "expert"],
-                                                             strict=True))
+    out["faults_short_levels"] = short_levels(rows)
+    out["faults_success_never_lower"] = not out["faults_short_levels"]
     return out
+
+
+def short_levels(rows: list[dict]) -> list[str]:
+    """The fault sweep's levels (``"<fault> <level>"``) where the trained controller reached fewer goals than
+    the expert rules, in the sweep's order."""
+    trained = [r for r in rows if r["controller"] == "trained"]
+    expert = [r for r in rows if r["controller"] == "expert"]
+    return [f"{t['fault']} {t['level']}" for t, e in zip(trained, expert, strict=True)
+            if t["success"] < e["success"] - 1e-9]
 
 
 def with_draws(scenarios: Sequence[Scenario], draws: int) -> list[Scenario]:
@@ -93,6 +101,10 @@ def table(results: list[dict]) -> str:
                      f"{_spread([round(r['suite_expert'][what], 1) for r in results])} |")
     lines.append(f"| fault sweep: success never lower at any level | "
                  f"{sum(r['faults_success_never_lower'] for r in results)} of {len(results)} runs | |")
+    short = [f"{Path(r['run']).name}: {', '.join(r['faults_short_levels'])}" for r in results
+             if r.get("faults_short_levels")]
+    if short:
+        lines += ["", "Fault levels where the trained controller reached fewer goals: " + "; ".join(short) + "."]
     return "\n".join(lines)
 
 
