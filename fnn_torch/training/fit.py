@@ -110,25 +110,28 @@ def solve_consequents(model: nn.Module, x: torch.Tensor, y: torch.Tensor, ridge:
     a = model.design_matrix(x).double()  # (N, P)
     yd = y.double()  # (N, n_out)
     n, p = a.shape
+    w0 = None if prior is None else prior.detach().double().reshape(p, yd.shape[1]).to(a.device)
+    signs = getattr(model.config, "monotone", None)
+    mono = bool(signs and any(signs))
+    if not mono and ridge == 0:  # no normal equations: least squares on A itself
+        if w0 is None:  # the minimum-norm solution
+            w = torch.linalg.lstsq(a.cpu(), yd.cpu(), driver="gelsd").solution.to(a.device)  # (P, n_out)
+        else:  # the solution nearest w_0
+            w = w0 + torch.linalg.lstsq(a.cpu(), (yd - a @ w0).cpu(), driver="gelsd").solution.to(a.device)
+        model.w.copy_(w.reshape(model.w.shape).to(model.w.dtype))
+        return
+    gram = a.T @ a / n + ridge * torch.eye(p, dtype=a.dtype, device=a.device)  # (P, P)
     rhs = a.T @ yd / n  # (P, n_out)
-    w0 = None if prior is None else prior.detach().double().reshape(rhs.shape).to(rhs.device)
     if w0 is not None and ridge > 0:  # the normal equations of the pull towards w_0: + ridge w_0
         rhs = rhs + ridge * w0
-    gram = a.T @ a / n + ridge * torch.eye(p, dtype=a.dtype, device=a.device)  # (P, P)
-    mono = getattr(model.config, "monotone", None)
-    if mono and any(mono):
+    if mono:
         from fnn_torch.models.monotone import monotone_lstsq
 
         shape = (*model.config.n_mfs, model.n_out)
-        w = monotone_lstsq(gram.cpu().numpy(), rhs.cpu().numpy(), shape, mono)
+        w = monotone_lstsq(gram.cpu().numpy(), rhs.cpu().numpy(), shape, signs)
         model.set_monotone_w_(w.reshape(shape))
         return
-    if ridge > 0:
-        w = torch.linalg.solve(gram, rhs)  # (P, n_out)
-    elif w0 is None:  # the minimum-norm least-squares solution
-        w = torch.linalg.lstsq(a.cpu(), yd.cpu(), driver="gelsd").solution.to(a.device)  # (P, n_out)
-    else:  # the least-squares solution nearest w_0
-        w = w0 + torch.linalg.lstsq(a.cpu(), (yd - a @ w0).cpu(), driver="gelsd").solution.to(a.device)
+    w = torch.linalg.solve(gram, rhs)  # (P, n_out)
     model.w.copy_(w.reshape(model.w.shape).to(model.w.dtype))
 
 
