@@ -438,6 +438,31 @@ def test_runs_of_rays_per_origin_answer_as_single_rays():
     assert np.isfinite(runs).sum() > g  # enough hits to mean something
 
 
+def test_ray_cast_returns_the_clearance_of_each_origin():
+    """``clearance=True`` gives each run's origin exactly the clearance that ``clearance`` computes, with every
+    kind of solid and seabed, empty environments, origins inside solids, and the single-env path; the ranges
+    are those of the call without it."""
+    rng = np.random.default_rng(11)
+    envs = [random_env(rng, hf=i % 5 == 1, flat=i % 5 == 2) for i in range(30)] + [Environment()]
+    w = World.from_environments(envs)
+    k, g = 6, 5000  # more than one analytic block
+    og = rng.uniform([-25, -25, -18], [25, 25, 10], (g, 3))
+    d = rng.normal(size=(g * k, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    env_g = np.arange(g) % len(envs)
+    env, o = np.repeat(env_g, k), np.repeat(og, k, axis=0)
+    dist, clr = w.ray_cast(env, o, d, 30.0, rays_per_origin=k, clearance=True)
+    assert np.array_equal(dist, w.ray_cast(env, o, d, 30.0, rays_per_origin=k))
+    assert np.array_equal(clr, w.clearance(env_g, og))
+    assert (clr < 0).any() and np.isinf(clr).any() and np.isfinite(clr).sum() > g // 2
+    single = World.single(envs[0])
+    one_dist, one_clr = single.ray_cast(None, o[:6 * 50], d[:6 * 50], 30.0, rays_per_origin=k, clearance=True)
+    assert np.array_equal(one_dist, single.ray_cast(None, o[:6 * 50], d[:6 * 50], 30.0, rays_per_origin=k))
+    assert np.array_equal(one_clr, single.clearance(None, og[:50]))
+    empty = World.single(Environment()).ray_cast(None, o[:6], d[:6], 30.0, rays_per_origin=k, clearance=True)
+    assert np.isinf(empty[1]).all() and empty[1].shape == (1,)
+
+
 def test_rays_per_origin_is_checked():
     w = one(BOX)
     o, d = np.zeros((4, 3)), np.tile([1.0, 0, 0], (4, 1))

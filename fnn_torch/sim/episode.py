@@ -177,14 +177,14 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     plant = plant or make_plant(vehicle)
     plant.reset(state)
     rec = _Recorder(batch.max_steps, batch.n, hasattr(plant, "actuators"))
-    rec.put_state(0, state, world.clearance(batch.env, state.pos), plant)
-    ends = _Ends(batch.n, rec.clearance[0])
+    ranges, altitude, clearance = batch.sense(state)
+    rec.put_state(0, state, clearance, plant)
+    ends = _Ends(batch.n, clearance)
     delayed = _Delay(latency_steps, state.speed)
     if hasattr(controller, "reset"):
         controller.reset(SimContext(scenarios, world, vehicle, sonar, guidance))
     with_altitude = reads_altitude(controller)
     for t in range(batch.max_steps):
-        ranges, altitude = batch.sense(state)
         target = batch.track(state.pos, state.heading, state.pitch)
         if hasattr(controller, "observe"):
             controller.observe(state, t * vehicle.dt_s)
@@ -193,7 +193,7 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
         new = plant.step(state, delayed(command), current=batch.current_at(t), plane=batch.planes,
                          hold_heading=batch.hold_heading)
         new = _frozen(state, new, ~ends.done)  # finished vehicles stay where they ended
-        clearance = world.clearance(batch.env, new.pos)
+        ranges, altitude, clearance = batch.sense(new)  # the next period's readings, and the clearance here
         swept = _swept_clearance(world, batch.env, state.pos, new.pos, rec.clearance[t], clearance, vehicle.radius_m)
         ends.update(rec.pos[t], new.pos, swept, batch)
         state = new
@@ -237,13 +237,14 @@ class _Batch:
         return VehicleState.create(self.start, self.hold_heading, np.deg2rad([s.pitch_deg for s in sc]),
                                    np.clip([s.speed_mps for s in sc], v.min_speed_mps, v.max_speed_mps))
 
-    def sense(self, state: VehicleState) -> tuple[np.ndarray, np.ndarray]:
-        """The five sonars (with each flight's faults) and the altimeter, (N, 5) and (N,) m."""
-        ranges, altitude = read_sonars(self.world, self.env, state.pos, state.heading, state.pitch, self.clean_sonar)
+    def sense(self, state: VehicleState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The five sonars (with each flight's faults), the altimeter and the clearance, (N, 5), (N,), (N,) m."""
+        ranges, altitude, clearance = read_sonars(self.world, self.env, state.pos, state.heading, state.pitch,
+                                                  self.clean_sonar, clearance=True)
         if self.faulty:
             ranges = apply_faults(ranges, self.sonar.range_m, self.rng, self.noise, self.dropout, self.spurious,
                                   self.sonar.spurious_max_m)
-        return ranges, altitude
+        return ranges, altitude, clearance
 
     def current_at(self, t: int) -> np.ndarray | None:
         """Water current (N, 3) m/s during period ``t``; None when no flight has one."""
@@ -453,18 +454,24 @@ def _avoidance_shape(ranges, first, alive, dev_h, dev_p, sonar: SonarConfig) -> 
     """The eq. (1) ``Shape`` code (N,) of the obstacle avoided: the first shape other than NONE that the
     sonars of the avoiding plane saw from the first avoiding command on (the horizontal triple S1, S3, S2
     when that command left the pursuit course more in heading, else the vertical S4, S3, S5); -1 where the
-    episode never avoided, NONE where that plane never had two echoes at once."""
+    episode never avoided, NONE where that plane never had two echoes at once.
+
+    A triple's shape is NONE exactly when fewer than two of its sonars echo, so the period of that first
+    shape is found from the echoes alone and ``plane_shape`` runs once per flight, at that period."""
     n = ranges.shape[1]
     if len(ranges) == 0:
         return np.full(n, -1)
     cols = np.arange(n)
     t0 = np.maximum(first, 0)
-    kw = {"theta_deg": sonar.side_angle_deg, "range_m": sonar.range_m}
-    horizontal = plane_shape(ranges[..., 0], ranges[..., 2], ranges[..., 1], **kw)[0]  # (T, N)
-    vertical = plane_shape(ranges[..., 3], ranges[..., 2], ranges[..., 4], **kw)[0]
-    shapes = np.where((dev_h[t0, cols] >= dev_p[t0, cols])[None, :], horizontal, vertical)
-    seen = (shapes != Shape.NONE) & alive & (np.arange(len(ranges))[:, None] >= t0[None, :])
-    code = np.where(seen.any(axis=0), shapes[seen.argmax(axis=0), cols], Shape.NONE)
+    heading_plane = dev_h[t0, cols] >= dev_p[t0, cols]  # (N,)
+    triples = np.where(heading_plane[:, None], [0, 2, 1], [3, 2, 4])  # (N, 3) sonars
+    echo = (ranges < sonar.range_m).view(np.int8)  # (T, N, 5)
+    centre = echo[..., 2]
+    echoes = np.where(heading_plane, echo[..., 0] + echo[..., 1] + centre, echo[..., 3] + echo[..., 4] + centre)
+    seen = (echoes >= 2) & alive & (np.arange(len(ranges))[:, None] >= t0[None, :])
+    at = ranges[seen.argmax(axis=0)[:, None], cols[:, None], triples]  # (N, 3): the triple at that period
+    code = plane_shape(at[:, 0], at[:, 1], at[:, 2], theta_deg=sonar.side_angle_deg, range_m=sonar.range_m)[0]
+    code = np.where(seen.any(axis=0), code, Shape.NONE)
     return np.where(first >= 0, code, -1)
 
 

@@ -43,13 +43,21 @@ def beam_body_vectors(side_angle_deg: float) -> np.ndarray:
 
 
 def beam_directions(heading, pitch, side_angle_deg: float) -> np.ndarray:
-    """Unit vectors of S1..S5 and the altimeter (body down), (N, 6, 3), in the world frame."""
+    """Unit vectors of S1..S5 and the altimeter (body down), (N, 6, 3), in the world frame.
+
+    Each beam is ``beam_body_vectors`` in the body axes: c forward +- s left (S1, S2), forward (S3),
+    c forward +- s up (S4, S5), with c, s the cosine and sine of the side angle."""
     forward, left, up = body_axes(heading, pitch)
-    axes = np.stack([forward, left, up], axis=1)  # (N, 3, 3): rows are the body axes in the world frame
-    b = beam_body_vectors(side_angle_deg)[None, :, :, None]  # (1, 5, 3, 1)
-    # sum_k b_k axes_k in order k = 0, 1, 2 (numpy's einsum gives the same bits, several times slower)
-    sonars = b[:, :, 0] * axes[:, None, 0] + b[:, :, 1] * axes[:, None, 1] + b[:, :, 2] * axes[:, None, 2]  # (N, 5, 3)
-    return np.concatenate([sonars, -up[:, None, :]], axis=1)
+    c, s = np.cos(np.deg2rad(side_angle_deg)), np.sin(np.deg2rad(side_angle_deg))
+    cf, sl, su = c * forward, s * left, s * up
+    out = np.empty((*forward.shape[:-1], 6, 3))
+    out[..., 0, :] = cf + sl
+    out[..., 1, :] = cf - sl
+    out[..., 2, :] = forward
+    out[..., 3, :] = cf + su
+    out[..., 4, :] = cf - su
+    np.negative(up, out=out[..., 5, :])
+    return out
 
 
 def _cone(axes: np.ndarray, half_angle_deg: float, n_rays: int) -> np.ndarray:
@@ -68,7 +76,8 @@ def _cone(axes: np.ndarray, half_angle_deg: float, n_rays: int) -> np.ndarray:
     return np.concatenate([axes[..., None, :], rim], axis=-2)
 
 
-def read_sonars(world, env, pos, heading, pitch, cfg: SonarConfig, rng: np.random.Generator | None = None):
+def read_sonars(world, env, pos, heading, pitch, cfg: SonarConfig, rng: np.random.Generator | None = None,
+                clearance: bool = False):
     """Readings of the five sonars and the altimeter for N vehicles.
 
     Parameters
@@ -80,11 +89,13 @@ def read_sonars(world, env, pos, heading, pitch, cfg: SonarConfig, rng: np.rando
     heading, pitch : arrays (N,), radians
     cfg : SonarConfig
     rng : numpy Generator, required when ``cfg`` has noise, dropouts or spurious echoes
+    clearance : also return each vehicle's clearance, ``world.clearance(env, pos)`` (the ray cast measures it)
 
     Returns
     -------
     sonar : (N, 5) ranges in metres in [0, D], order S1..S5; no echo reads D
     altitude : (N,) altimeter range in metres in [0, altimeter_range_m]; no echo reads altimeter_range_m
+    clear : (N,) m, with ``clearance=True`` only
     """
     pos = np.asarray(pos, dtype=float)
     n = len(pos)
@@ -92,9 +103,9 @@ def read_sonars(world, env, pos, heading, pitch, cfg: SonarConfig, rng: np.rando
     dirs = _cone(beam_directions(heading, pitch, cfg.side_angle_deg), cfg.cone_half_angle_deg, cfg.cone_rays)
     k = dirs.shape[2]  # (N, 6, K, 3)
     max_range = max(cfg.range_m, cfg.altimeter_range_m)
-    hits = world.ray_cast(
-        np.repeat(env, 6 * k), np.repeat(pos, 6 * k, axis=0), dirs.reshape(-1, 3), max_range, rays_per_origin=6 * k
-    ).reshape(n, 6, k).min(axis=2)  # (N, 6)
+    hits, clear = world.ray_cast(np.repeat(env, 6 * k), np.repeat(pos, 6 * k, axis=0), dirs.reshape(-1, 3),
+                                 max_range, rays_per_origin=6 * k, clearance=True)
+    hits = hits.reshape(n, 6, k).min(axis=2)  # (N, 6)
     sonar = np.minimum(hits[:, :5], cfg.range_m)
     altitude = np.minimum(hits[:, 5], cfg.altimeter_range_m)
     if cfg.noisy:
@@ -102,7 +113,7 @@ def read_sonars(world, env, pos, heading, pitch, cfg: SonarConfig, rng: np.rando
             raise ValueError("read_sonars: a random generator is required when the sonar config has faults")
         sonar = apply_faults(sonar, cfg.range_m, rng, cfg.noise_std_m, cfg.dropout_prob, cfg.spurious_prob,
                              cfg.spurious_max_m)
-    return sonar, altitude
+    return (sonar, altitude, clear) if clearance else (sonar, altitude)
 
 
 def apply_faults(sonar: np.ndarray, range_m: float, rng: np.random.Generator, noise_std_m=0.0,

@@ -373,9 +373,12 @@ class World:
         }
         self._bounds = {k: tuple(np.ascontiguousarray(a.T) for a in v) for k, v in bounds.items()}
         # each kind of solid: its (M, E) fields, its ray-entry kernel and its distance kernel
-        self._solids = {"boxes": (self._box_f, self._ray_boxes, self._box_distance),
-                        "cylinders": (self._cyl_f, self._ray_cylinders, self._cylinder_distance),
-                        "spheres": (self._sph_f, self._ray_spheres, self._sphere_distance)}
+        # and its fields stacked (F, M * E), so that the fields of many (slot, env) pairs are gathered at once
+        self._solids = {kind: (fields, kernel, distance, np.stack([f.ravel() for f in fields]))
+                        for kind, fields, kernel, distance in (
+                            ("boxes", self._box_f, self._ray_boxes, self._box_distance),
+                            ("cylinders", self._cyl_f, self._ray_cylinders, self._cylinder_distance),
+                            ("spheres", self._sph_f, self._ray_spheres, self._sphere_distance))}
 
         self.seabed_z = np.array([e.seabed.z if e.seabed is not None and e.seabed.is_flat else -np.inf
                                   for e in envs])
@@ -473,7 +476,8 @@ class World:
 
     # ---- ray casting ------------------------------------------------------------------------------------
 
-    def ray_cast(self, env, origins, directions, max_range: float, rays_per_origin: int = 1) -> np.ndarray:
+    def ray_cast(self, env, origins, directions, max_range: float, rays_per_origin: int = 1,
+                 clearance: bool = False):
         """Distance along each ray to the first solid surface.
 
         Parameters
@@ -489,12 +493,17 @@ class World:
         rays_per_origin : int
             The rays come in consecutive runs of this many with one origin and one environment (a
             vehicle's sonar beams): the broad phase then tests each run once.
+        clearance : bool
+            Also return the clearance of each run's origin, equal to ``clearance`` there: the broad phase
+            measures the distance from the origin to every solid anyway.
 
         Returns
         -------
         dist : ndarray (R,)
             Hit distance ``0 <= t <= max_range`` (m), ``0`` if the origin is inside or on a solid,
             ``np.inf`` where nothing is hit within ``max_range``.
+        clear : ndarray (R // rays_per_origin,), with ``clearance=True`` only
+            ``self.clearance(env[::rays_per_origin], origins[::rays_per_origin])``.
 
         Boxes, cylinders and spheres are tested only where their bounding sphere lies within
         ``max_range`` of the ray's origin (the others cannot be hit), one (slot, ray) pair at a time.
@@ -515,19 +524,21 @@ class World:
         env = self._env(env, n)
         k = self._runs(rays_per_origin, env, o)
         best = np.full(n, np.inf)  # (R,)
+        og, eg = o[::k], (env if isinstance(env, int) else env[::k])  # (G, 3): each run's origin and env
+        clear = np.full(len(og), np.inf)  # (G,)
         if n == 0:
-            return best
+            return (best, clear) if clearance else best
 
         analytic = self.box_mask.shape[1] or self.cylinder_mask.shape[1] or self.sphere_mask.shape[1]
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             if analytic:
-                og, dg = o[::k], d.reshape(-1, k, 3)  # (G, 3), (G, k, 3)
-                eg = env if isinstance(env, int) else env[::k]
+                dg = d.reshape(-1, k, 3)  # (G, k, 3)
                 per = max(1, 4 * CHUNK // k)  # runs per block: 4 CHUNK rays
                 for s in range(0, len(og), per):
                     sl = slice(s, s + per)
                     e = eg if isinstance(eg, int) else _span(eg[sl])
-                    best[s * k:(s + per) * k] = self._ray_analytic(e, og[sl], dg[sl], max_range).ravel()
+                    hits, clear[sl] = self._ray_analytic(e, og[sl], dg[sl], max_range)
+                    best[s * k:(s + per) * k] = hits.ravel()
             if self._has_flat:
                 np.minimum(best, self._ray_flat(env, o, d), out=best)
             if self._has_hf:
@@ -536,7 +547,12 @@ class World:
                     e = env if isinstance(env, int) else env[sl]
                     np.minimum(best[sl], self._ray_hf(e, o[sl], d[sl], max_range), out=best[sl])
         best[best > max_range] = np.inf
-        return best
+        if not clearance:
+            return best
+        clear[clear > 0.5 * PAD_FAR] = np.inf  # only padding sentinels are that far
+        if self._has_flat or self._has_hf:
+            np.minimum(clear, self._altitude(eg, og), out=clear)
+        return best, clear
 
     @staticmethod
     def _runs(k, env, o) -> int:
@@ -555,26 +571,31 @@ class World:
 
     def _ray_analytic(self, env, og, dg, max_range: float):
         """First hit (G, k) over boxes, cylinders and spheres of runs of k rays with origins ``og`` (G, 3),
-        directions ``dg`` (G, k, 3), in environments ``env`` (int, (G,) or a slice of consecutive envs)."""
+        directions ``dg`` (G, k, 3), in environments ``env`` (int, (G,) or a slice of consecutive envs), and
+        the signed distance (G,) from each origin to the nearest of those solids."""
         best = np.full(dg.shape[:2], np.inf)  # (G, k)
-        for fields, kernel, distance in self._solids.values():
+        nearest = np.full(len(og), np.inf)  # (G,)
+        for fields, kernel, distance, table in self._solids.values():
             if not fields[0].shape[0]:
                 continue
             # the broad phase: only the solids within max_range of the run's origin (their exact distance, a
             # micrometre of slack for rounding) can be hit
-            near = distance(og.T[:, None, :], [self._g(f, env) for f in fields]) <= max_range + 1e-6  # (M, G|1)
+            gap = distance(og.T[:, None, :], [self._g(f, env) for f in fields])  # (M, G)
+            np.minimum(nearest, gap.min(axis=0), out=nearest)
+            near = gap <= max_range + 1e-6
             run, slot = np.nonzero(np.broadcast_to(near, (near.shape[0], len(og))).T)  # sorted by run
             if not run.size:
                 continue
             t = kernel(og[run].T[..., None], np.moveaxis(dg[run], -1, 0),
-                       self._pair_fields(fields, env, run, slot, (-1, 1)))  # (P, k): each pair's k rays
+                       self._pair_fields(table, env, run, slot, (-1, 1)))  # (P, k): each pair's k rays
             _min_into(best, run, t)
-        return best
+        return best, nearest
 
-    def _pair_fields(self, fields, env, rows, slot, shape=(-1,)):
-        """Each (M, E) field at the (slot, env of the ray / point) of every pair, shaped ``shape``."""
+    def _pair_fields(self, table, env, rows, slot, shape=(-1,)):
+        """The stacked (F, M * E) fields of a kind at the (slot, env of the ray / point) of every pair,
+        (F, *shape)."""
         flat = slot * self.n_envs + _pair_env(env, rows)
-        return [np.take(f, flat).reshape(shape) for f in fields]
+        return np.take(table, flat, axis=1).reshape(len(table), *shape)
 
     @staticmethod
     def _slab(o_k, d_k, lo, hi):
@@ -763,7 +784,7 @@ class World:
         at a time."""
         n = pc.shape[1]
         best = np.full(n, np.inf)  # (R,)
-        kinds = [kind for kind, (fields, _, _) in self._solids.items() if fields[0].shape[0]]
+        kinds = [kind for kind, (fields, *_) in self._solids.items() if fields[0].shape[0]]
         gaps = {}
         upper2 = np.full(n, np.inf)  # squared distance to the nearest centre
         for kind in kinds:
@@ -773,11 +794,11 @@ class World:
             np.minimum(upper2, gap2.min(axis=0), out=upper2)
         upper = np.sqrt(upper2) + 1e-6
         for kind in kinds:
-            fields, _, distance = self._solids[kind]
+            _, _, distance, table = self._solids[kind]
             gap2, radius = gaps[kind]
             point, slot = np.nonzero((gap2 <= np.square(upper + radius)).T)  # sorted by point
             if point.size:
-                _min_into(best, point, distance(pc[:, point], self._pair_fields(fields, env, point, slot)))
+                _min_into(best, point, distance(pc[:, point], self._pair_fields(table, env, point, slot)))
         return best
 
     @staticmethod
