@@ -227,15 +227,23 @@ def test_a_tiny_run_improves_its_training_objective_from_the_expert(tmp_path):
     assert result["vehicle_steps"] == sum(r["vehicle_steps"] for r in result["history"])
 
 
-def test_the_kept_estimate_scores_on_validation_what_the_model_it_returns_scores(tiny_run):
-    """Validation flies an estimate as it ships (its parameters rounded through the float32 model): the kept
-    estimate's logged validation score is exactly the returned model's ``validation_score``."""
+def test_every_validated_estimate_scores_what_it_scores_as_shipped(tiny_run):
+    """Validation flies an estimate as it ships (the float32 model holding it, from its own parameters): each
+    validated estimate's logged score and collisions are exactly those of ``validation_score`` of the model
+    that holds it, to the last bit, and so are the kept one's of the returned model."""
     from fnn_torch.training.closed_loop.flights import validation_score
 
-    model, result, _, validation = tiny_run
-    kept = [r for r in result["validation"] if r["generation"] == result["chosen_generation"]
-            and r["averaged"] == result["chosen_averaged"]][-1]
-    assert validation_score(model, validation, V, S, 2, TINY)["score"] == pytest.approx(kept["val_score"], rel=1e-12)
+    model, result, out, validation = tiny_run
+    start = ParameterVector(expert(), TINY)
+    rows = {r["generation"]: r for r in result["validation"] if not r["averaged"]}
+    estimates = [(g, theta) for g, theta, _ in pickle.loads((out / STATE).read_bytes())["validated"] if g > 0]
+    assert len(estimates) == TINY.generations
+    for g, theta in estimates:
+        flown = validation_score(start.model_with(expert(), theta), validation, V, S, 2, TINY)
+        assert (flown["score"], flown["collisions"]) == (rows[g]["val_score"], rows[g]["val_collisions"]), g
+    kept = rows[result["chosen_generation"]]
+    flown = validation_score(model, validation, V, S, 2, TINY)
+    assert (flown["score"], flown["collisions"]) == (kept["val_score"], kept["val_collisions"])
 
 
 def test_the_trained_speed_network_is_still_monotone(tiny_run):
@@ -295,7 +303,8 @@ def test_the_mean_of_the_last_safe_estimates_is_one_more_candidate(tmp_path):
     assert not any(r["averaged"] for r in rows[:-1])
     mean = np.mean([theta for _, theta in safe[-2:]], axis=0)
     flights, lagged = validation_flights(validation, cfg)
-    scores, _ = fly(pv, pv.as_shipped(model, mean), flights, V, S, 2, cfg.objective, seed=cfg.seed, lagged=lagged)
+    shipped = pv.shipped(model, mean)
+    scores, _ = fly(shipped, np.zeros(shipped.n), flights, V, S, 2, cfg.objective, seed=cfg.seed, lagged=lagged)
     assert rows[-1]["val_score"] == pytest.approx(float(scores.mean()), abs=1e-12)
     kept = max((r for r in rows if r["val_collisions"] <= r["val_collisions_start"]), key=lambda r: r["val_score"])
     assert (result["chosen_generation"], result["chosen_averaged"]) == (kept["generation"], kept["averaged"])

@@ -54,11 +54,11 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
 
     def validate(g: int, theta, averaged: bool = False) -> None:
         # the draws are the same for every member (CommonFaults), so the start is flown once, at generation 0;
-        # an estimate flies as it would ship, its parameters rounded through the float32 model (on the REMUS a
-        # float32 rounding alone changed validation outcomes)
-        shipped = theta if g == 0 else pv.as_shipped(model, theta)
-        scores, batch = fly(pv, shipped, val_flights, vehicle, sonar, hold_periods, cfg.objective, seed=cfg.seed,
-                            lagged=val_lagged)
+        # an estimate flies exactly as it would ship: the float32 model holding it, flown from its own
+        # parameters (on the REMUS the last bits of a parameter changed validation outcomes)
+        flown = pv if g == 0 else pv.shipped(model, theta)
+        scores, batch = fly(flown, np.zeros(flown.n), val_flights, vehicle, sonar, hold_periods, cfg.objective,
+                            seed=cfg.seed, lagged=val_lagged)
         hit = int(batch.metrics["collided"].sum())
         closest = float(np.percentile(np.minimum(batch.metrics["min_clearance_m"], sonar.range_m),
                                       cfg.safety_percentile))

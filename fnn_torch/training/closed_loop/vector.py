@@ -24,6 +24,7 @@ class ParameterVector:
     """
 
     def __init__(self, model: AUVController, cfg: ClosedLoopConfig, networks=tuple(NETWORKS)) -> None:
+        self.cfg = cfg
         self.graph = NumpyGraph(CompactController(model.eval()))
         self.c0, self.sigma0 = self.graph.c[0].copy(), 1.0 / self.graph.inv_sigma[0]
         self.w0 = [w[0].copy() for w in self.graph.w]
@@ -120,9 +121,11 @@ class ParameterVector:
         self.load_into(work, theta)
         return work
 
-    def as_shipped(self, model: AUVController, theta) -> np.ndarray:
-        """theta (n,) as it would ship: its parameters written into a copy of ``model`` (float32) and read back."""
-        return self.encode(self.model_with(model, theta))
+    def shipped(self, model: AUVController, theta) -> ParameterVector:
+        """The vector of theta (n,) as it would ship: its parameters written into a copy of ``model`` (float32)
+        and a vector started there, whose zero flies exactly as the shipped controller does
+        (``validation_score`` flies it so)."""
+        return ParameterVector(self.model_with(model, theta), self.cfg, self.networks)
 
     def encode(self, model: AUVController) -> np.ndarray:
         """The vector (n,) of a model with the same structure (its deviation from this vector's start)."""
