@@ -463,6 +463,35 @@ def test_ray_cast_returns_the_clearance_of_each_origin():
     assert np.isinf(empty[1]).all() and empty[1].shape == (1,)
 
 
+def test_a_range_per_ray_answers_as_each_ray_cast_with_its_own_range():
+    """Runs of rays with ranges of their own (five sonars and a longer altimeter): each ray's distance is the
+    one a cast at the longest range gives, cut at the ray's own range (the height field's root search runs
+    over the longest), over every kind of solid and seabed; a bad range is refused."""
+    rng = np.random.default_rng(5)
+    envs = [random_env(rng, hf=i % 5 == 1, flat=i % 5 == 2) for i in range(30)]
+    w = World.from_environments(envs)
+    k, g = 6, 3000
+    ranges = np.array([12.0] * 5 + [30.0])
+    og = rng.uniform([-25, -25, -18], [25, 25, 10], (g, 3))
+    d = rng.normal(size=(g * k, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    env, o = np.repeat(np.arange(g) % len(envs), k), np.repeat(og, k, axis=0)
+    got = w.ray_cast(env, o, d, ranges, rays_per_origin=k).reshape(g, k)
+    short = w.ray_cast(env, o, d, 12.0, rays_per_origin=k).reshape(g, k)
+    long = w.ray_cast(env, o, d, 30.0, rays_per_origin=k).reshape(g, k)
+    assert np.array_equal(got, np.where(long <= ranges, long, np.inf))
+    fin = np.isfinite(short[:, :5])  # and a cast at the short range finds the same echoes, to a micrometre
+    assert np.array_equal(np.isfinite(got[:, :5]), fin)
+    assert np.abs(got[:, :5][fin] - short[:, :5][fin]).max() < 1e-6
+    assert (np.isfinite(long[:, :5]) & ~np.isfinite(short[:, :5])).any()  # the short rays' range mattered
+    assert (np.isfinite(long[:, 5]) & ~np.isfinite(short[:, 5])).any()  # and so did the long ray's
+    for bad, match in ((np.ones(5), r"one range per ray of a run, shape \(6,\)"),
+                       (np.array([1.0] * 5 + [0.0]), "every max_range must be a finite float > 0"),
+                       (np.array([1.0] * 5 + [np.inf]), "every max_range must be a finite float > 0")):
+        with pytest.raises(ValueError, match=match):
+            w.ray_cast(env, o, d, bad, rays_per_origin=k)
+
+
 def test_rays_per_origin_is_checked():
     w = one(BOX)
     o, d = np.zeros((4, 3)), np.tile([1.0, 0, 0], (4, 1))

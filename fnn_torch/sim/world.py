@@ -476,8 +476,7 @@ class World:
 
     # ---- ray casting ------------------------------------------------------------------------------------
 
-    def ray_cast(self, env, origins, directions, max_range: float, rays_per_origin: int = 1,
-                 clearance: bool = False):
+    def ray_cast(self, env, origins, directions, max_range, rays_per_origin: int = 1, clearance: bool = False):
         """Distance along each ray to the first solid surface.
 
         Parameters
@@ -488,8 +487,10 @@ class World:
             Ray origins, m, finite.
         directions : array (R, 3)
             Unit direction vectors (``| |d| - 1 | <= 1e-6``).
-        max_range : float
-            Maximum range, m, > 0.
+        max_range : float, or array (rays_per_origin,)
+            Maximum range, m, > 0: one for every ray, or one for each ray of a run (a vehicle's sonar beams
+            and its longer-ranged altimeter). A solid is tested against a ray only when its exact distance
+            from the run's origin is within that ray's range.
         rays_per_origin : int
             The rays come in consecutive runs of this many with one origin and one environment (a
             vehicle's sonar beams): the broad phase then tests each run once.
@@ -500,8 +501,8 @@ class World:
         Returns
         -------
         dist : ndarray (R,)
-            Hit distance ``0 <= t <= max_range`` (m), ``0`` if the origin is inside or on a solid,
-            ``np.inf`` where nothing is hit within ``max_range``.
+            Hit distance ``0 <= t <= max_range`` (m; the ray's own range), ``0`` if the origin is inside or
+            on a solid, ``np.inf`` where nothing is hit within it.
         clear : ndarray (R // rays_per_origin,), with ``clearance=True`` only
             ``self.clearance(env[::rays_per_origin], origins[::rays_per_origin])``.
 
@@ -517,12 +518,10 @@ class World:
             bad = int(np.argmax(np.abs(norm - 1.0)))
             raise ValueError(f"World: directions must be unit vectors (within {UNIT_TOL:g}), "
                              f"ray {bad} has norm {norm[bad]:.9g}")
-        max_range = float(max_range)
-        if not (max_range > 0 and math.isfinite(max_range)):
-            raise ValueError(f"World: max_range must be a finite float > 0, got {max_range}")
         n = o.shape[0]
         env = self._env(env, n)
         k = self._runs(rays_per_origin, env, o)
+        ranges = self._ranges(max_range, k)  # (k,)
         best = np.full(n, np.inf)  # (R,)
         og, eg = o[::k], (env if isinstance(env, int) else env[::k])  # (G, 3): each run's origin and env
         clear = np.full(len(og), np.inf)  # (G,)
@@ -537,7 +536,7 @@ class World:
                 for s in range(0, len(og), per):
                     sl = slice(s, s + per)
                     e = eg if isinstance(eg, int) else _span(eg[sl])
-                    hits, clear[sl] = self._ray_analytic(e, og[sl], dg[sl], max_range)
+                    hits, clear[sl] = self._ray_analytic(e, og[sl], dg[sl], ranges)
                     best[s * k:(s + per) * k] = hits.ravel()
             if self._has_flat:
                 np.minimum(best, self._ray_flat(env, o, d), out=best)
@@ -545,8 +544,9 @@ class World:
                 for s in range(0, n, HF_CHUNK):
                     sl = slice(s, s + HF_CHUNK)
                     e = env if isinstance(env, int) else env[sl]
-                    np.minimum(best[sl], self._ray_hf(e, o[sl], d[sl], max_range), out=best[sl])
-        best[best > max_range] = np.inf
+                    np.minimum(best[sl], self._ray_hf(e, o[sl], d[sl], float(ranges.max())), out=best[sl])
+        runs = best.reshape(-1, k)  # a view
+        runs[runs > ranges] = np.inf
         if not clearance:
             return best
         clear[clear > 0.5 * PAD_FAR] = np.inf  # only padding sentinels are that far
@@ -569,27 +569,50 @@ class World:
             raise ValueError(f"World: the rays of each run of rays_per_origin={k} must share one origin and env")
         return k
 
-    def _ray_analytic(self, env, og, dg, max_range: float):
+    @staticmethod
+    def _ranges(max_range, k: int) -> np.ndarray:
+        """``max_range`` checked: (k,) finite ranges > 0, one per ray of a run."""
+        r = np.asarray(max_range, dtype=float) if not isinstance(max_range, bool) else np.asarray(np.nan)
+        if r.ndim == 0:
+            if not (r > 0 and math.isfinite(r)):
+                raise ValueError(f"World: max_range must be a finite float > 0, got {max_range}")
+            return np.full(k, float(r))
+        if r.shape != (k,):
+            raise ValueError(f"World: max_range must be a float or one range per ray of a run, shape ({k},); "
+                             f"got shape {r.shape}")
+        if not (np.isfinite(r) & (r > 0)).all():
+            raise ValueError(f"World: every max_range must be a finite float > 0, got {r.tolist()}")
+        return r
+
+    def _ray_analytic(self, env, og, dg, ranges):
         """First hit (G, k) over boxes, cylinders and spheres of runs of k rays with origins ``og`` (G, 3),
-        directions ``dg`` (G, k, 3), in environments ``env`` (int, (G,) or a slice of consecutive envs), and
-        the signed distance (G,) from each origin to the nearest of those solids."""
+        directions ``dg`` (G, k, 3) and ranges ``ranges`` (k,), in environments ``env`` (int, (G,) or a slice of
+        consecutive envs), and the signed distance (G,) from each origin to the nearest of those solids."""
         best = np.full(dg.shape[:2], np.inf)  # (G, k)
         nearest = np.full(len(og), np.inf)  # (G,)
+        short, reach = float(ranges.min()) + 1e-6, float(ranges.max()) + 1e-6
+        longer = np.flatnonzero(ranges > ranges.min())  # the rays that reach beyond the shortest range
         for fields, kernel, distance, table in self._solids.values():
             if not fields[0].shape[0]:
                 continue
-            # the broad phase: only the solids within max_range of the run's origin (their exact distance, a
-            # micrometre of slack for rounding) can be hit
+            # the broad phase: only the solids within a ray's range of the run's origin (their exact distance, a
+            # micrometre of slack for rounding) can be hit by it
             gap = distance(og.T[:, None, :], [self._g(f, env) for f in fields])  # (M, G)
             np.minimum(nearest, gap.min(axis=0), out=nearest)
-            near = gap <= max_range + 1e-6
-            run, slot = np.nonzero(np.broadcast_to(near, (near.shape[0], len(og))).T)  # sorted by run
-            if not run.size:
-                continue
+            self._narrow(best, kernel, table, env, og, dg, gap <= short)
+            if longer.size:  # the solids beyond the shortest range: only the longer rays
+                part = best[:, longer]
+                self._narrow(part, kernel, table, env, og, dg[:, longer], (gap > short) & (gap <= reach))
+                best[:, longer] = part
+        return best, nearest
+
+    def _narrow(self, best, kernel, table, env, og, dg, near) -> None:
+        """best (G, k) lowered to the entries of each run's k rays into the solids of the (M, G) mask ``near``."""
+        run, slot = np.nonzero(near.T)  # sorted by run
+        if run.size:
             t = kernel(og[run].T[..., None], np.moveaxis(dg[run], -1, 0),
                        self._pair_fields(table, env, run, slot, (-1, 1)))  # (P, k): each pair's k rays
             _min_into(best, run, t)
-        return best, nearest
 
     def _pair_fields(self, table, env, rows, slot, shape=(-1,)):
         """The stacked (F, M * E) fields of a kind at the (slot, env of the ray / point) of every pair,
