@@ -128,6 +128,23 @@ def test_batched_readings_match_single_and_respect_env():
     assert sonar[2].tolist() == [50.0] * 5  # facing away from the wall
 
 
+def test_readings_with_the_clearance_are_the_readings_and_world_clearance():
+    """``clearance=True`` adds each vehicle's ``World.clearance`` (one vehicle inside a solid, one over a seabed,
+    one in open water), for a plain and a cone sonar; the readings are those of the call without it."""
+    w = World.from_environments([
+        Environment((Box((40.0, -100.0, -100.0), (45.0, 100.0, 100.0)), Sphere((0.0, 0.0, 0.0), 2.0))),
+        Environment(seabed=Seabed.flat(-30.0)), Environment()])
+    env, pos = np.array([0, 0, 1, 2]), np.array([[10.0, 0, 0], [0.5, 0, 0], [0, 0, 0], [0, 0, 0]])
+    heading, pitch = np.array([0.0, 1.0, 2.0, 3.0]), np.array([0.0, 0.2, -0.3, 0.0])
+    for cfg in (CFG, SonarConfig(cone_half_angle_deg=6.0, cone_rays=7)):
+        sonar, alt, clear = read_sonars(w, env, pos, heading, pitch, cfg, clearance=True)
+        plain = read_sonars(w, env, pos, heading, pitch, cfg)
+        assert np.array_equal(sonar, plain[0]) and np.array_equal(alt, plain[1])
+        assert np.array_equal(clear, w.clearance(env, pos))
+        assert clear[0] == pytest.approx(8.0) and clear[1] < 0 and clear[2] == pytest.approx(30.0)
+        assert np.isinf(clear[3])
+
+
 # ---- cones -------------------------------------------------------------------------------------------------
 
 

@@ -455,6 +455,10 @@ def test_ray_cast_returns_the_clearance_of_each_origin():
     assert np.array_equal(dist, w.ray_cast(env, o, d, 30.0, rays_per_origin=k))
     assert np.array_equal(clr, w.clearance(env_g, og))
     assert (clr < 0).any() and np.isinf(clr).any() and np.isfinite(clr).sum() > g // 2
+    in_order = np.arange(len(envs))  # consecutive environments, one run each: the per-env fields as a slice
+    dist_s, clr_s = w.ray_cast(np.repeat(in_order, k), o[:k * len(envs)], d[:k * len(envs)], 30.0,
+                               rays_per_origin=k, clearance=True)
+    assert np.array_equal(dist_s, dist[:k * len(envs)]) and np.array_equal(clr_s, clr[:len(envs)])
     single = World.single(envs[0])
     one_dist, one_clr = single.ray_cast(None, o[:6 * 50], d[:6 * 50], 30.0, rays_per_origin=k, clearance=True)
     assert np.array_equal(one_dist, single.ray_cast(None, o[:6 * 50], d[:6 * 50], 30.0, rays_per_origin=k))

@@ -103,8 +103,9 @@ def read_sonars(world, env, pos, heading, pitch, cfg: SonarConfig, rng: np.rando
     dirs = _cone(beam_directions(heading, pitch, cfg.side_angle_deg), cfg.cone_half_angle_deg, cfg.cone_rays)
     k = dirs.shape[2]  # (N, 6, K, 3)
     ranges = np.repeat([cfg.range_m] * 5 + [cfg.altimeter_range_m], k)  # each beam's rays, then the altimeter's
-    hits, clear = world.ray_cast(np.repeat(env, 6 * k), np.repeat(pos, 6 * k, axis=0), dirs.reshape(-1, 3),
-                                 ranges, rays_per_origin=6 * k, clearance=True)
+    cast = world.ray_cast(np.repeat(env, 6 * k), np.repeat(pos, 6 * k, axis=0), dirs.reshape(-1, 3), ranges,
+                          rays_per_origin=6 * k, clearance=clearance)
+    hits, clear = cast if clearance else (cast, None)
     hits = hits.reshape(n, 6, k).min(axis=2)  # (N, 6)
     sonar = np.minimum(hits[:, :5], cfg.range_m)
     altitude = np.minimum(hits[:, 5], cfg.altimeter_range_m)

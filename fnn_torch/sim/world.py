@@ -489,8 +489,9 @@ class World:
             Unit direction vectors (``| |d| - 1 | <= 1e-6``).
         max_range : float, or array (rays_per_origin,)
             Maximum range, m, > 0: one for every ray, or one for each ray of a run (a vehicle's sonar beams
-            and its longer-ranged altimeter). A solid is tested against a ray only when its exact distance
-            from the run's origin is within that ray's range.
+            and its longer-ranged altimeter). A solid is tested against every ray of a run when its exact
+            distance from the run's origin is within the shortest of the ranges, and against the longer rays
+            when it is within the longest; each ray's hits beyond its own range read ``inf``.
         rays_per_origin : int
             The rays come in consecutive runs of this many with one origin and one environment (a
             vehicle's sonar beams): the broad phase then tests each run once.
@@ -506,8 +507,8 @@ class World:
         clear : ndarray (R // rays_per_origin,), with ``clearance=True`` only
             ``self.clearance(env[::rays_per_origin], origins[::rays_per_origin])``.
 
-        Boxes, cylinders and spheres are tested only where their bounding sphere lies within
-        ``max_range`` of the ray's origin (the others cannot be hit), one (slot, ray) pair at a time.
+        Boxes, cylinders and spheres are tested only where their exact distance from the ray's origin is
+        within its range (the others cannot be hit), one (slot, run of rays) pair at a time.
         """
         o = self._points(origins, "origins")
         d = self._points(directions, "directions")
