@@ -54,7 +54,9 @@ def disturbance(s: Scenario, noise_std_m=0.0, dropout_prob=0.0, spurious_prob=0.
 def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehicle: VehicleParams | None = None,
                 sonar: SonarConfig | None = None, seed: int = 0, levels: dict | None = None,
                 repeats: int = 1, guidance=None, plants=()) -> list[dict]:
-    """Rows {controller, fault, level, success, collision, timeout, episodes}, one per fault level.
+    """Rows {controller, fault, level, success, collision, timeout, episodes, missed}, one per fault level;
+    ``missed`` names each flight of the row that did not reach its goal and how it ended
+    (``"clutter_3|combined=...: collision"``, a flight flown ``repeats`` times named once per miss).
 
     ``repeats`` flies every scenario that many times per level, each with its own fault draws; ``guidance``
     (a ``track.Guidance``) is how every flight gets its target angles (default: the paper's); ``plants``
@@ -83,27 +85,32 @@ def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehi
         periods = max_periods(base, vehicle.dt_s)
         with bar(periods * (1 + len(latencies) + len(plants)), f"fault sweep {name}", unit="period") as progress:
             ctrl = Stepped(ctrl, progress)
-            runs = [(run_episodes(batch, ctrl, vehicle, sonar, seed=seed, guidance=guidance).metrics, tags)]
+            names = [s.name for s in batch]
+            runs = [(run_episodes(batch, ctrl, vehicle, sonar, seed=seed, guidance=guidance).metrics, tags, names)]
             for lat in levels.get("latency_steps", ()):
                 if lat == 0 and clean is not None:
                     sel = np.array([t == clean for t in tags])
-                    runs.append(({k: v[sel] for k, v in runs[0][0].items()}, [("latency_steps", 0)] * int(sel.sum())))
+                    runs.append(({k: v[sel] for k, v in runs[0][0].items()}, [("latency_steps", 0)] * int(sel.sum()),
+                                 [f"{n.rsplit('|', 1)[0]}|latency_steps=0" for n, keep in zip(names, sel, strict=True)
+                                  if keep]))
                     continue
                 runs.append((run_episodes(base, ctrl, vehicle, sonar, seed=seed, latency_steps=lat,
                                           guidance=guidance).metrics,
-                             [("latency_steps", lat)] * len(base)))
+                             [("latency_steps", lat)] * len(base), [f"{s.name}|latency_steps={lat}" for s in base]))
             for label in plants:
                 flown = run_episodes(base, ctrl, vehicle, sonar, seed=seed, guidance=guidance,
                                      plant=mismatched_plant(label, vehicle))
-                runs.append((flown.metrics, [("plant", label)] * len(base)))
-        for m, tg in runs:
+                runs.append((flown.metrics, [("plant", label)] * len(base), [f"{s.name}|plant={label}" for s in base]))
+        for m, tg, flight in runs:
             tg = np.array([f"{f}\0{lv}" for f, lv in tg])
             for key in dict.fromkeys(tg):
                 sel = tg == key
                 fault, level = key.split("\0")
                 rows.append({"controller": name, "fault": fault, "level": level, "episodes": int(sel.sum()),
                              "success": float(m["reached"][sel].mean()), "collision": float(m["collided"][sel].mean()),
-                             "timeout": float(m["timeout"][sel].mean())})
+                             "timeout": float(m["timeout"][sel].mean()),
+                             "missed": [f"{flight[i]}: {'collision' if m['collided'][i] else 'timeout'}"
+                                        for i in np.flatnonzero(sel & ~m["reached"])]})
     return rows
 
 

@@ -21,6 +21,10 @@ def test_total_dropout_blinds_the_controller_and_none_does_not(tmp_path):
     assert ("combined", "noise 1 m + 10 % dropout + 0.3 m/s") in by and ("latency_steps", "1") in by
     assert by[("latency_steps", "0")]["success"] == by[("dropout_prob", "0.0")]["success"]  # the same clean run
     assert all(r["episodes"] == 1 for r in rows)
+    name = paper("horizontal").name
+    assert by[("dropout_prob", "1.0")]["missed"] == [f"{name}|dropout_prob=1.0: collision"]  # each miss, named
+    assert by[("dropout_prob", "0.0")]["missed"] == [] and by[("latency_steps", "0")]["missed"] == []
+    assert all(len(r["missed"]) == round((1 - r["success"]) * r["episodes"]) for r in rows)
     write_report(rows, tmp_path)
     assert json.loads((tmp_path / "faults.json").read_text()) == rows
     assert "| apf | dropout_prob | 1.0 | 0.00 | 1.00 |" in (tmp_path / "faults.md").read_text()

@@ -27,7 +27,8 @@ from fnn_torch.sim.scenarios import Scenario
 
 
 def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False, draws: int = 3) -> dict:
-    """Trained against expert for one run directory; each disturbed scenario flies ``draws`` times."""
+    """Trained against expert for one run directory; each disturbed scenario flies ``draws`` times. Every
+    count comes with the flights that missed their goal (``missed``: name and how it ended)."""
     from fnn_torch.faults import fault_sweep
     from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
     from fnn_torch.sim.episode import run_episodes
@@ -47,14 +48,18 @@ def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False, draws: 
             out[f"{set_name}_{k}"] = {"success": int(mk["reached"].sum()), "collision": int(mk["collided"].sum()),
                                       "flights": len(scenarios),
                                       "mean_time_s": float(np.mean(mk["time_s"][both])) if both.any() else None,
-                                      "p5_clearance_m": float(np.percentile(mk["min_clearance_m"], 5))}
+                                      "p5_clearance_m": float(np.percentile(mk["min_clearance_m"], 5)),
+                                      "missed": [f"{scenarios[i].name}: "
+                                                 f"{'collision' if mk['collided'][i] else 'timeout'}"
+                                                 for i in np.flatnonzero(~mk["reached"])]}
     rows = fault_sweep(ctrls, repeats=repeats, seed=0)
     for k in ctrls:
         mine = [r for r in rows if r["controller"] == k]
         out[f"faults_{k}"] = {"collision": round(sum(r["collision"] * r["episodes"] for r in mine)),
                               "success": round(sum(r["success"] * r["episodes"] for r in mine)),
                               "flights": int(sum(r["episodes"] for r in mine)),
-                              "worst_level_success": min(r["success"] for r in mine)}
+                              "worst_level_success": min(r["success"] for r in mine),
+                              "missed": [flight for r in mine for flight in r["missed"]]}
     out["faults_short_levels"] = short_levels(rows)
     out["faults_success_never_lower"] = not out["faults_short_levels"]
     return out
