@@ -85,18 +85,17 @@ def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehi
         periods = max_periods(base, vehicle.dt_s)
         with bar(periods * (1 + len(latencies) + len(plants)), f"fault sweep {name}", unit="period") as progress:
             ctrl = Stepped(ctrl, progress)
-            names = [s.name for s in batch]
-            runs = [(run_episodes(batch, ctrl, vehicle, sonar, seed=seed, guidance=guidance).metrics, tags, names)]
+            runs = [(run_episodes(batch, ctrl, vehicle, sonar, seed=seed, guidance=guidance).metrics, tags,
+                     [s.name for s in batch])]
             for lat in levels.get("latency_steps", ()):
-                if lat == 0 and clean is not None:
+                names = [f"{s.name}|latency_steps={lat}" for s in base]
+                if lat == 0 and clean is not None:  # the clean level's flights: base, in order
                     sel = np.array([t == clean for t in tags])
-                    runs.append(({k: v[sel] for k, v in runs[0][0].items()}, [("latency_steps", 0)] * int(sel.sum()),
-                                 [f"{n.rsplit('|', 1)[0]}|latency_steps=0" for n, keep in zip(names, sel, strict=True)
-                                  if keep]))
+                    runs.append(({k: v[sel] for k, v in runs[0][0].items()}, [("latency_steps", 0)] * len(base),
+                                 names))
                     continue
                 runs.append((run_episodes(base, ctrl, vehicle, sonar, seed=seed, latency_steps=lat,
-                                          guidance=guidance).metrics,
-                             [("latency_steps", lat)] * len(base), [f"{s.name}|latency_steps={lat}" for s in base]))
+                                          guidance=guidance).metrics, [("latency_steps", lat)] * len(base), names))
             for label in plants:
                 flown = run_episodes(base, ctrl, vehicle, sonar, seed=seed, guidance=guidance,
                                      plant=mismatched_plant(label, vehicle))
@@ -108,10 +107,15 @@ def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehi
                 fault, level = key.split("\0")
                 rows.append({"controller": name, "fault": fault, "level": level, "episodes": int(sel.sum()),
                              "success": float(m["reached"][sel].mean()), "collision": float(m["collided"][sel].mean()),
-                             "timeout": float(m["timeout"][sel].mean()),
-                             "missed": [f"{flight[i]}: {'collision' if m['collided'][i] else 'timeout'}"
-                                        for i in np.flatnonzero(sel & ~m["reached"])]})
+                             "timeout": float(m["timeout"][sel].mean()), "missed": missed(flight, m, sel)})
     return rows
+
+
+def missed(names, metrics: dict, among=None) -> list[str]:
+    """``"<name>: collision"`` or ``": timeout"`` for each flight (of ``among``, a mask) that did not reach its
+    goal, ``names`` and ``metrics`` (``run_episodes``' reached and collided) in the batch's order."""
+    lost = ~metrics["reached"] if among is None else among & ~metrics["reached"]
+    return [f"{names[i]}: {'collision' if metrics['collided'][i] else 'timeout'}" for i in np.flatnonzero(lost)]
 
 
 def write_report(rows: list[dict], out_dir: str | Path, plots: bool = True) -> Path:

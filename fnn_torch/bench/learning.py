@@ -29,7 +29,7 @@ from fnn_torch.sim.scenarios import Scenario
 def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False, draws: int = 3) -> dict:
     """Trained against expert for one run directory; each disturbed scenario flies ``draws`` times. Every
     count comes with the flights that missed their goal (``missed``: name and how it ended)."""
-    from fnn_torch.faults import fault_sweep
+    from fnn_torch.faults import fault_sweep, missed
     from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
     from fnn_torch.sim.episode import run_episodes
     from fnn_torch.sim.scenarios import edge_set, suite, validation_set
@@ -49,9 +49,7 @@ def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False, draws: 
                                       "flights": len(scenarios),
                                       "mean_time_s": float(np.mean(mk["time_s"][both])) if both.any() else None,
                                       "p5_clearance_m": float(np.percentile(mk["min_clearance_m"], 5)),
-                                      "missed": [f"{scenarios[i].name}: "
-                                                 f"{'collision' if mk['collided'][i] else 'timeout'}"
-                                                 for i in np.flatnonzero(~mk["reached"])]}
+                                      "missed": missed([s.name for s in scenarios], mk)}
     rows = fault_sweep(ctrls, repeats=repeats, seed=0)
     for k in ctrls:
         mine = [r for r in rows if r["controller"] == k]

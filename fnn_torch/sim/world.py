@@ -357,10 +357,10 @@ class World:
         self.cylinders, self.cylinder_mask = (a[row] for a in _pad(cyls, (far, far, 1.0, 0.0, 1.0)))
         self.spheres, self.sphere_mask = (a[row] for a in _pad(sphs, (far, far, far, 1.0)))
         # Kernels work on (M, R) arrays: the long ray axis innermost keeps numpy's inner loops long and
-        # reductions over obstacles cheap, hence per-field contiguous (M, E) copies gathered along axis 1.
-        self._box_f = [np.ascontiguousarray(b[..., k].T) for k in range(6)]
-        self._cyl_f = [np.ascontiguousarray(self.cylinders[..., k].T) for k in range(5)]
-        self._sph_f = [np.ascontiguousarray(self.spheres[..., k].T) for k in range(4)]
+        # reductions over obstacles cheap, hence each kind's fields as one contiguous (F, M, E) table, whose
+        # (M, E) rows are gathered along axis 1 and whose flat (F, M * E) view gathers many pairs at once.
+        tables = {kind: np.ascontiguousarray(a.transpose(2, 1, 0))
+                  for kind, a in (("boxes", b), ("cylinders", self.cylinders), ("spheres", self.spheres))}
         # each slot's bounding sphere, centre x, y, z and radius, each (M, E), for the broad phase of the
         # distance queries; the centre lies inside the solid
         cyl, sph = self.cylinders, self.spheres
@@ -372,13 +372,11 @@ class World:
             "spheres": (sph[..., 0], sph[..., 1], sph[..., 2], sph[..., 3]),
         }
         self._bounds = {k: tuple(np.ascontiguousarray(a.T) for a in v) for k, v in bounds.items()}
-        # each kind of solid: its (M, E) fields, its ray-entry kernel and its distance kernel
-        # and its fields stacked (F, M * E), so that the fields of many (slot, env) pairs are gathered at once
-        self._solids = {kind: (fields, kernel, distance, np.stack([f.ravel() for f in fields]))
-                        for kind, fields, kernel, distance in (
-                            ("boxes", self._box_f, self._ray_boxes, self._box_distance),
-                            ("cylinders", self._cyl_f, self._ray_cylinders, self._cylinder_distance),
-                            ("spheres", self._sph_f, self._ray_spheres, self._sphere_distance))}
+        # each kind of solid: its (M, E) fields, its ray-entry kernel, its distance kernel and its flat table
+        kernels = {"boxes": (self._ray_boxes, self._box_distance),
+                   "cylinders": (self._ray_cylinders, self._cylinder_distance),
+                   "spheres": (self._ray_spheres, self._sphere_distance)}
+        self._solids = {kind: (list(t), *kernels[kind], t.reshape(len(t), -1)) for kind, t in tables.items()}
 
         self.seabed_z = np.array([e.seabed.z if e.seabed is not None and e.seabed.is_flat else -np.inf
                                   for e in envs])
@@ -548,12 +546,7 @@ class World:
                     np.minimum(best[sl], self._ray_hf(e, o[sl], d[sl], float(ranges.max())), out=best[sl])
         runs = best.reshape(-1, k)  # a view
         runs[runs > ranges] = np.inf
-        if not clearance:
-            return best
-        clear[clear > 0.5 * PAD_FAR] = np.inf  # only padding sentinels are that far
-        if self._has_flat or self._has_hf:
-            np.minimum(clear, self._altitude(eg, og), out=clear)
-        return best, clear
+        return (best, self._with_seabed(clear, eg, og)) if clearance else best
 
     @staticmethod
     def _runs(k, env, o) -> int:
@@ -794,10 +787,15 @@ class World:
             for s in range(0, n, CHUNK):
                 sl = slice(s, s + CHUNK)
                 best[sl] = self._clearance_solids(env if isinstance(env, int) else _span(env[sl]), pt[:, sl])
-        best[best > 0.5 * PAD_FAR] = np.inf  # only padding sentinels are that far
+        return self._with_seabed(best, env, p)
+
+    def _with_seabed(self, solids, env, p):
+        """The clearance (R,) of points ``p`` (R, 3): their distance to the solids (padding sentinels read
+        ``inf``), lowered to their altitude above the seabed."""
+        solids[solids > 0.5 * PAD_FAR] = np.inf  # only padding sentinels are that far
         if self._has_flat or self._has_hf:
-            np.minimum(best, self._altitude(env, p), out=best)
-        return best
+            np.minimum(solids, self._altitude(env, p), out=solids)
+        return solids
 
     def _clearance_solids(self, env, pc):
         """Signed distance (R,) to boxes, cylinders and spheres; ``pc`` is (3, R).
