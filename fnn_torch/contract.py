@@ -1,8 +1,9 @@
 """The controller contract's input math, written once for numpy arrays and torch tensors alike.
 
 Every room that turns raw readings into the networks' inputs calls these functions: the torch model
-(``models.auv``), the exported graph (``export.graph``, traced into ONNX), the numpy reference of the
-benchmark, the reference controllers and the guidance of the simulator. Each function takes numpy arrays
+(``models.auv``), the numpy reference of the benchmark and of closed-loop training, the reference
+controllers and the guidance of the simulator. The exported graph (``export.graph``) arranges the same
+rules into a few ONNX nodes, and the tests hold it to these functions on any input. Each function takes numpy arrays
 or torch tensors and answers in kind (array-API style: only names that numpy and torch share), so this
 module imports neither torch nor anything of the package.
 
@@ -98,17 +99,13 @@ def distance_feature(d, s_c, range_m: float):
     return xp.where(d < s_c, d / s_c, 1.0 + (d - s_c) / (range_m - s_c))
 
 
-def _unclipped_wrap(a, half_turn: float):
-    """a - 2 h ceil((a - h) / 2 h): finite angles into (-h, h] up to the last ulp; NaN and +-inf -> NaN."""
-    xp = _xp(a)
-    # the ceil puts a exactly on -half_turn + 2 k half_turn at +half_turn
-    return a - 2.0 * half_turn * xp.ceil((a - half_turn) / (2.0 * half_turn))
-
-
 def wrap(a, half_turn: float):
-    """Angles into (-half_turn, half_turn] (180 for degrees, pi for radians); NaN stays NaN."""
+    """Angles into (-half_turn, half_turn] (180 for degrees, pi for radians); NaN stays NaN.
+
+    a - 2 h ceil((a - h) / 2 h): the ceil puts an angle exactly on -h + 2 k h at +h; the clip catches the
+    last ulp."""
     xp = _xp(a)
-    return xp.clip(_unclipped_wrap(a, half_turn), -half_turn, half_turn)  # the clip catches the last ulp
+    return xp.clip(a - 2.0 * half_turn * xp.ceil((a - half_turn) / (2.0 * half_turn)), -half_turn, half_turn)
 
 
 def wrap_deg(a):
@@ -128,27 +125,6 @@ def features(sonar, target_angle, speed, range_m: float, min_speed_mps: float, m
     d = clean_sonar(sonar, range_m)
     s_c = limit_distance(clean_speed(speed, min_speed_mps, max_speed_mps), max_heading_rate_dps, length_m)
     return distance_feature(d, s_c, range_m), clean_angle(target_angle)
-
-
-def graph_features(sonar, target_angle, speed, range_m: float, min_speed_mps: float, max_speed_mps: float,
-                   max_heading_rate_dps: float, length_m: float):
-    """X = [u - 1, T] (..., 7): ``features`` arranged in the fewest ONNX nodes, for the exported graph.
-
-    The same rules in another order, equal to ``features`` up to float rounding (tested on any input):
-    the clamp of the ranges lets NaN through, the unclipped wrap turns every non-finite angle into NaN,
-    and one Where replaces every NaN of X by its column's clean value (u - 1 = -1, i.e. 0 m, for a range;
-    0 for an angle); one clamp to [-180, 180] then ends the wrap (u - 1 lies in [-1, 1]). The distance
-    feature is written as e / (S_c or D - S_c) with e = d - S_c, which is u - 1; the graph folds the 1
-    into the membership centres. Twenty ONNX nodes, where ``features`` takes twenty-six. onnxruntime's
-    Clip and torch.clamp both propagate NaN, which the tests check through onnxruntime.
-    """
-    xp = _xp(sonar)
-    d = xp.clip(sonar, 0.0, range_m)  # NaN stays NaN
-    s_c = limit_distance(clean_speed(speed, min_speed_mps, max_speed_mps), max_heading_rate_dps, length_m)
-    offset = (d - s_c) / xp.where(d < s_c, s_c, range_m - s_c)  # u - 1
-    x = xp.concat([offset, _unclipped_wrap(target_angle, 180.0)], axis=-1)
-    fill = xp.asarray([-1.0] * 5 + [0.0] * 2, dtype=x.dtype)
-    return xp.clip(xp.where(xp.isnan(x), fill, x), -180.0, 180.0)
 
 
 def stop_speed(forward_m, accel_mps2: float, dt_s: float, margin_m: float):

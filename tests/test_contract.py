@@ -74,28 +74,29 @@ def test_wrap_law(a):
 
 @settings(max_examples=80)
 @given(st.integers(1, 9).flatmap(lambda n: st.tuples(
-    arrays(np.float64, (n, 5), elements=st.one_of(st.floats(-10.0, 70.0), special)),
-    arrays(np.float64, (n, 2), elements=angles), arrays(np.float64, (n, 1), elements=speeds))))
-def test_the_graph_arrangement_is_the_contracts_features(inputs):
-    """``graph_features`` (the exported graph's order of the rules) is [u - 1, T] of ``features`` on any
-    input, non-finite ones included, in numpy and in torch."""
-    limits = (D, 0.0, 4.0, 10.0, 3.0)
-    u, a = contract.features(*inputs, *limits)
-    want = np.concatenate([u - 1.0, a], axis=1)
-    with np.errstate(invalid="ignore"):  # inf - inf inside the unclipped wrap is the point
-        got = contract.graph_features(*inputs, *limits)
-    tgot = contract.graph_features(*(torch.from_numpy(x) for x in inputs), *limits).numpy()
-    for g in (got, tgot):
-        assert np.isfinite(g).all()
-        assert g == pytest.approx(want, abs=1e-9)
+    arrays(np.float32, (n, 5), elements=st.one_of(st.floats(-10.0, 70.0, width=32), special)),
+    arrays(np.float32, (n, 2), elements=angles), arrays(np.float32, (n, 1), elements=speeds))))
+def test_the_graphs_arrangement_of_the_inputs_is_the_contracts_features(inputs):
+    """The exported graph cleans the inputs in its own order (``CompactController.inputs``: one Concat, one
+    Where, one Min, one Max, one Gemm): on any input, non-finite ones included, its features are [u - 1, T]
+    of ``contract.features``, and its ranges are ``contract.clean_sonar``."""
+    graph = CompactController(AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), VehicleParams()))
+    u, a = contract.features(*(x.astype(np.float64) for x in inputs), D, 0.0, 4.0, 10.0, 3.0)
+    with torch.no_grad():
+        f, d, _ = graph.inputs(*(torch.from_numpy(x) for x in inputs))
+    assert np.isfinite(f.numpy()).all()
+    assert f.numpy() == pytest.approx(np.concatenate([u - 1.0, a, np.ones((len(u), 1))], axis=1), abs=2e-5)
+    assert d.numpy() == pytest.approx(contract.clean_sonar(inputs[0].astype(np.float64), D), abs=1e-5)
 
 
-def test_the_graph_arrangement_hand_computed():
-    sonar = np.array([[math.nan, -math.inf, math.inf, 12.0, S_C_TOP]])
-    with np.errstate(invalid="ignore"):
-        x = contract.graph_features(sonar, np.array([[math.inf, -180.0]]), np.array([[math.nan]]), D, 0.0, 4.0,
-                                    10.0, 3.0)
-    assert x[0] == pytest.approx([-1.0, -1.0, 1.0, 12.0 / S_C_TOP - 1.0, 0.0, 0.0, 180.0])
+def test_the_graphs_arrangement_hand_computed():
+    graph = CompactController(AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), VehicleParams()))
+    sonar = torch.tensor([[math.nan, -math.inf, math.inf, 12.0, S_C_TOP]])
+    for target, wrapped in (([math.inf, -180.0], [0.0, 180.0]), ([180.0, 540.0], [180.0, 180.0]),
+                            ([-540.0, 1e12], [180.0, 0.0]), ([725.0, -math.inf], [5.0, 0.0])):
+        with torch.no_grad():
+            f = graph.inputs(sonar, torch.tensor([target]), torch.tensor([[math.nan]]))[0]
+        assert f[0].tolist() == pytest.approx([-1.0, -1.0, 1.0, 12.0 / S_C_TOP - 1.0, 0.0, *wrapped, 1.0], abs=1e-6)
 
 
 def test_a_floor_of_zero_metres_reads_no_altitude_as_below_it():
@@ -105,21 +106,42 @@ def test_a_floor_of_zero_metres_reads_no_altitude_as_below_it():
         assert got[:, 1].tolist() == [-10.0, -10.0, -10.0, 0.0, 0.0]
 
 
-def test_the_padded_rules_never_fire():
-    """The graph pads the three networks to one rule count (heading and pitch 189 of speed's 243): on
-    random inputs the padded rules' softmax weight is exactly 0."""
+def test_each_network_is_normalised_by_its_own_rules_and_the_firing_floor_changes_nothing_inside():
+    """The graph lays the three networks' 189 + 189 + 243 rules side by side and divides each network's
+    weighted sum by its own firing sum; over the whole input space of the expert networks (ranges in [0, D],
+    angles in (-180, 180]) some rule of each fires far above the floor, so the graph's normalised firing
+    strengths are the exact softmax of each network's log firing."""
+    from fnn_torch.export.graph import LOG_FIRING_FLOOR
+
     model = AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), VehicleParams())
     graph = CompactController(model)
-    rng = np.random.default_rng(0)
-    x = torch.from_numpy(np.concatenate([rng.uniform(-1, 1, (500, 5)), rng.uniform(-180, 180, (500, 2))], 1)
-                         .astype(np.float32))
-    z = x @ graph.p - graph.c
-    firing = torch.softmax((z * z) @ graph.neg_incidence, dim=-1)  # (3, N, R)
     rules = [inc.shape[1] for inc in graph.incidence]
-    assert rules == [189, 189, 243]
-    for k, n_rules in enumerate(rules):
-        assert (firing[k, :, n_rules:] == 0).all()
-        assert torch.allclose(firing[k, :, :n_rules].sum(dim=1), torch.ones(500))
+    assert rules == [189, 189, 243] and graph.w.shape == (sum(rules), 6)
+    rng = np.random.default_rng(0)
+    f = torch.from_numpy(np.concatenate([rng.uniform(-1, 1, (2000, 5)), rng.uniform(-180, 180, (2000, 2)),
+                                         np.ones((2000, 1))], 1).astype(np.float32))
+    z = f @ graph.p
+    log_firing = (z * z) @ graph.neg_incidence
+    firing = torch.exp(torch.clamp(log_firing, min=LOG_FIRING_FLOOR))
+    for k, part in enumerate(torch.split(log_firing, rules, dim=1)):
+        assert (part.amax(dim=1) > -60.0).all()  # the floor is far below each network's strongest rule
+        ours = torch.split(firing, rules, dim=1)[k]
+        assert torch.allclose(ours / ours.sum(dim=1, keepdim=True), torch.softmax(part, dim=1), atol=1e-6)
+
+
+def test_far_from_every_rule_a_network_averages_its_consequents_rather_than_divide_zero_by_zero():
+    """A network whose every rule fires below the floor (here: widths shrunk so that no rule reaches an
+    input) answers the mean of its consequents, finite, where an unfloored exp would give 0 / 0."""
+    model = AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), VehicleParams())
+    graph = CompactController(model)
+    with torch.no_grad():
+        graph.p[:7] *= 1e3  # every unit 1000 times narrower: z^2 ~ 1e6 off a centre
+        command = graph(torch.full((1, 5), 37.0), torch.tensor([[33.0, -71.0]]), torch.tensor([[2.0]]))
+    assert torch.isfinite(command).all()
+    means = [float(w.mean()) for w in graph.consequents]
+    assert command[0].tolist() == pytest.approx([min(max(m, lo), hi) for m, lo, hi in
+                                                 zip(means, graph.lo.tolist(), graph.hi.tolist(), strict=True)],
+                                                abs=1e-4)
 
 
 # ---- the three implementations of the graph's math agree ----------------------------------------------------

@@ -215,14 +215,15 @@ def test_contract_2_adds_the_altitude_input_and_states_the_floor(v2_file):
 
 def test_the_graph_keeps_its_node_budget(v2_file, onnx_file, stop_file):
     """Each onnxruntime node costs about half a microsecond per call on this machine: without the stop
-    envelope the contract-2 graph has 32 compute nodes (20 for the inputs, ``contract.graph_features``; 8 for
-    the three networks stacked under one Softmax; 4 for the limits and the altitude floor), contract 1 two
-    fewer (the floor's GreaterOrEqual and Where). The envelope (the default) adds 16: 7 for the nearest echo
-    in the path, 6 for the stopping speed, 3 for the ceiling. One Softmax, no Gather, no Einsum."""
+    envelope the contract-2 graph has 25 compute nodes (13 for the inputs: the wrap's turns, one cleaning of
+    all ten columns and one Gemm, ``CompactController.inputs``; 8 for the three networks side by side; 4
+    for the altitude floor and the limits), contract 1 two fewer (the floor's GreaterOrEqual and Where).
+    The envelope (the default) adds 7: 3 for the nearest echo in the path, 3 for the stopping speed, 1 for
+    the ceiling. No Softmax, no Gather, no Einsum."""
     protos = [onnx.load(f) for f in (v2_file, onnx_file, stop_file)]
-    assert [sum(n.op_type != "Constant" for n in p.graph.node) for p in protos] == [32, 30, 48]
-    ops = [n.op_type for n in protos[0].graph.node]
-    assert ops.count("Softmax") == 1 and "Gather" not in ops and "Einsum" not in ops
+    assert [sum(n.op_type != "Constant" for n in p.graph.node) for p in protos] == [25, 23, 32]
+    ops = [n.op_type for n in protos[2].graph.node]
+    assert ops.count("Gemm") == 1 and not {"Softmax", "Gather", "Einsum"} & set(ops)
 
 
 def test_each_contract_asks_for_exactly_its_inputs(v2_file, ctrl):

@@ -1,21 +1,31 @@
-"""A compact inference graph of the three zero-order networks: the same math in few ONNX nodes.
+"""A compact inference graph of the three zero-order networks: the contract's math in few ONNX nodes.
 
 The training modules keep sigma behind a softplus, inputs behind a clamp, and each network's features
-gathered column by column; at inference all of that is constant. Here the inputs become X = [u - 1, T]
-(N, 7) in the contract's graph arrangement (``contract.graph_features``), and the three networks run as
-one stack: each is padded to the same K membership units and R rules, so that
+gathered column by column; at inference all of that is constant. onnxruntime spends about half a
+microsecond per node on one vehicle, so the graph is arranged to have few nodes:
 
-    z = X @ P - c                (3, N, K)   P (3, 7, K) picks each unit's column and scales it by 1 / sigma
-    log firing = z^2 @ -A        (3, N, R)   A (3, K, R): the rule incidence (layers 2-3, log mu = -z^2)
-    command = softmax(.) @ w     (N, 3)      one Softmax for all three networks (layer 4), then layer 5
+    k = ceil((T - 180) / 360)     (N, 2)    the turns to take off each target angle (NaN or inf if not finite)
+    x = [d, T, V, k], cleaned     (N, 10)   one Concat; one Where puts the contract's value for NaN and -inf,
+                                            one Min and one Max clamp ranges to [0, D] and V to its range
+    y = x @ M + b                 (N, 34)   one Gemm: e = d - S_c(V) and S_c, D - S_c for each range, the
+                                            wrapped angle T - 360 k, a constant 1, and the stop envelope's
+                                            quantities per beam
+    f = e / (S_c or D - S_c)      (N, 8)    [u - 1, T, 1]: the distance feature of eq. 7, the angles, the 1
+    z = f @ P                     (N, K)    (u - c) / sigma of every membership unit of the three networks
+    firing = exp(z^2 @ -A)        (N, R)    every rule of the three networks side by side (layers 2-3)
+    [num, den] = firing @ W       (N, 6)    the consequents and the firing sums of each network (layers 4-5)
+    command = num / den, within its floor and ceiling
 
-A padded rule never fires: it reads a padded unit whose z is 1e15, so its log firing is -1e30 and its
-softmax weight exactly 0. No Gather anywhere. With the altimeter (contract 2) the command's lower bound
-rises to P >= 0 below the altitude floor; with the stop envelope (``vehicle.stop_envelope``) V's upper
-bound falls to ``contract.stop_speed`` of the nearest echo in the path (``contract.nearest_echo``).
+No Softmax and no padding: a network's rules are normalised by their own firing sum. A firing strength is
+floored at ``exp(LOG_FIRING_FLOOR)``: onnxruntime's Exp and MatMul take several times longer on numbers
+below float32's normal range, and a network whose every rule fires below the floor still divides by a
+positive sum. Wherever one rule of a network fires above exp(-60), as everywhere in the expert's and the
+trained networks' input space, the floor moves no output by more than float32 rounding.
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 from torch import nn
@@ -23,17 +33,22 @@ from torch import nn
 from fnn_torch import contract
 from fnn_torch.models.auv import ANGLE_INDEX, NETWORKS, SONAR_INDEX, AUVController
 
-#: z of the padded unit that the padded rules read: z^2 = 1e30, far below any real log firing, finite
-NEVER = 1e15
+#: the smallest log firing strength the graph computes with: exp(-80) = 1.8e-35, far enough above float32's
+#: smallest normal number (1.2e-38) that its products with the consequents stay normal too
+LOG_FIRING_FLOOR = -80.0
+#: the cleaned input x: five ranges, two target angles, the speed, two wrap turns
+X_COLUMNS = 10
+#: the largest wrap turn kept: an angle beyond 360 * 2^24 degrees (and +inf) reads as 0 deg
+MAX_TURNS = float(2**24)
 
 
 class CompactController(nn.Module):
     """Inference-only twin of a zero-order ``AUVController`` (same inputs, same output).
 
-    Besides the stacked buffers of the graph, it keeps the networks' structure unpadded for the numpy
-    reference (``export.reference``): ``select`` (the feature column of each of the K membership units of
-    all three networks, in order), ``units`` (K_k per network), ``unit_scale`` (1 / sigma, float32),
-    ``unit_centre`` (c / sigma, float32), ``incidence`` [(K_k, R_k)] and ``consequents`` [(R_k,)].
+    Besides the buffers of the graph, it keeps the networks' structure for the numpy reference
+    (``export.reference``): ``select`` (the feature column of each of the K membership units of all three
+    networks, in order), ``units`` (K_k per network), ``unit_scale`` (1 / sigma, float32), ``unit_centre``
+    (c / sigma, float32), ``incidence`` [(K_k, R_k)] and ``consequents`` [(R_k,)].
     """
 
     def __init__(self, model: AUVController) -> None:
@@ -66,43 +81,107 @@ class CompactController(nn.Module):
         self.units = [b.shape[0] for b in self.incidence]  # membership units per network (16, 16, 15)
         self.unit_scale = torch.tensor(inv_sigma)  # (K,) 1 / sigma
         self.unit_centre = torch.tensor(centre) * self.unit_scale  # (K,) c / sigma
-        self._stack()
+        self.min_altitude_m = float(v.min_altitude_m)
+        self.stop = v.stop(model.sonar)  # the stop envelope (contract.command_ceiling), or None
         self.register_buffer("lo", model.lo.clone())
         self.register_buffer("hi", model.hi.clone())
         self.register_buffer("lift", model.lift.clone())
-        self.min_altitude_m = float(v.min_altitude_m)
-        self.stop = v.stop(model.sonar)  # the stop envelope (contract.command_ceiling), or None
+        self._inputs()
+        self._networks()
 
-    def _stack(self) -> None:
-        """The graph's buffers: the three networks padded to K units (the most + 1 padded) and R rules."""
-        k_pad = max(self.units) + 1
-        r_pad = max(b.shape[1] for b in self.incidence)
-        p, c = torch.zeros(3, 7, k_pad), torch.zeros(3, 1, k_pad)
-        neg_inc, w = torch.zeros(3, k_pad, r_pad), torch.zeros(3, r_pad, 1)
-        first = 0
+    # ---- the buffers -------------------------------------------------------------------------------------
+
+    def _inputs(self) -> None:
+        """The cleaning of x and the Gemm's matrix and offset: y = [e, S_c, D - S_c (8 each), d, g (5 each)]."""
+        d_m, l_m = self.range_m, self.length_m
+        per_mps = float(contract.limit_distance(1.0, self.heading_rate_dps, 0.0))  # S_c = per_mps V + l
+        self.register_buffer("fill", torch.tensor([0.0] * 5 + [0.0] * 2 + [self.v_max] + [0.0] * 2))
+        turns = 360.0 * MAX_TURNS  # an angle clamped here with its turns clamped to MAX_TURNS wraps to 0
+        self.register_buffer("x_hi", torch.tensor([d_m] * 5 + [turns] * 2 + [self.v_max] + [MAX_TURNS] * 2))
+        self.register_buffer("x_lo", torch.tensor([0.0] * 5 + [-turns] * 2 + [self.v_min] + [-MAX_TURNS] * 2))
+        width = 34 if self.stop is not None else 24
+        mix, offset = torch.zeros(X_COLUMNS, width, dtype=torch.float64), torch.zeros(width, dtype=torch.float64)
+        for i in range(5):  # e = d - S_c, S_c, D - S_c
+            mix[i, i], mix[7, i], offset[i] = 1.0, -per_mps, -l_m
+            mix[7, 8 + i], offset[8 + i] = per_mps, l_m
+            mix[7, 16 + i], offset[16 + i] = -per_mps, d_m - l_m
+        for j in (5, 6):  # the wrapped angle T - 360 k, divided by 1
+            mix[j, j], mix[j + 3, j] = 1.0, -360.0
+            offset[8 + j] = offset[16 + j] = 1.0
+        offset[[7, 15, 23]] = 1.0  # the constant column: 1 / 1, which carries the units' centres
+        reach = torch.full((5,), math.inf)
+        if self.stop is not None:
+            accel, dt, margin, beams, side_deg, width_m = self.stop
+            ahead, reach = _stop_beams(beams, side_deg, width_m)
+            for i in range(5):  # d, and g = 2 a (d cos theta - d0) + (a dt)^2: sqrt(g) - a dt is the stop speed
+                mix[i, 24 + i] = 1.0
+                mix[i, 29 + i] = 2.0 * accel * ahead[i]
+                offset[29 + i] = (accel * dt) ** 2 - 2.0 * accel * margin
+            far = 2.0 * accel * (d_m - margin) + (accel * dt) ** 2  # a beam whose echo is off the path reads D
+            self.register_buffer("g_far", torch.tensor(far, dtype=torch.float32))
+            self.register_buffer("g_min", torch.tensor((accel * dt) ** 2, dtype=torch.float32))
+            self.register_buffer("v_stop", torch.tensor([math.inf, math.inf, -accel * dt]))
+        self.register_buffer("reach", reach.float())
+        self.register_buffer("mix", mix.float())
+        self.register_buffer("offset", offset.float())
+
+    def _networks(self) -> None:
+        """P (8, K): each unit's 1 / sigma at its feature and -(c - 1) / sigma or -c / sigma at the constant 1;
+        -A (K, R): the rules' incidence; W (R, 6): each network's consequents and ones."""
+        k_all, r_all = len(self.select), sum(b.shape[1] for b in self.incidence)
+        p, neg_inc, w = torch.zeros(8, k_all), torch.zeros(k_all, r_all), torch.zeros(r_all, 6)
+        unit = rule = 0
         for k, (inc, wk) in enumerate(zip(self.incidence, self.consequents, strict=True)):
             n_units, n_rules = inc.shape
-            for slot in range(n_units):
-                col, g = self.select[first + slot], self.unit_scale[first + slot]
-                p[k, col, slot] = g
-                # X holds u - 1 for a range: z = (u - c) / sigma = (u - 1) / sigma - (c - 1) / sigma
-                c[k, 0, slot] = self.unit_centre[first + slot] - (g if col < 5 else 0.0)
-            first += n_units
-            neg_inc[k, :n_units, :n_rules] = -inc  # the sign makes log mu = -z^2
-            c[k, 0, -1] = -NEVER  # the padded unit: P's column is 0, so z = NEVER
-            neg_inc[k, -1, n_rules:] = -1.0  # the padded rules read only the padded unit
-            w[k, :n_rules, 0] = wk
+            for slot in range(unit, unit + n_units):
+                col, g = self.select[slot], self.unit_scale[slot]
+                p[col, slot] = g
+                # f holds u - 1 for a range: z = (u - c) / sigma = (u - 1) / sigma - (c - 1) / sigma
+                p[7, slot] = -(self.unit_centre[slot] - (g if col < 5 else 0.0))
+            neg_inc[unit:unit + n_units, rule:rule + n_rules] = -inc  # the sign makes log mu = -z^2
+            w[rule:rule + n_rules, k], w[rule:rule + n_rules, 3 + k] = wk, 1.0
+            unit, rule = unit + n_units, rule + n_rules
         self.register_buffer("p", p)
-        self.register_buffer("c", c)
         self.register_buffer("neg_incidence", neg_inc)
         self.register_buffer("w", w)
 
+    # ---- the graph ---------------------------------------------------------------------------------------
+
+    def inputs(self, sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor):
+        """(f, d, g): the features [u - 1, T, 1] (N, 8) and, with the stop envelope, the clean ranges d and
+        each beam's g (N, 5) (else None, None)."""
+        turns = torch.ceil((target_angle - 180.0) / 360.0)
+        x = torch.cat([sonar, target_angle, speed, turns], dim=1)
+        x = torch.where(x > -math.inf, x, self.fill)  # NaN and -inf
+        x = torch.maximum(torch.minimum(x, self.x_hi), self.x_lo)  # +inf, and the clamps
+        parts = torch.addmm(self.offset, x, self.mix).split([8, 8, 8, 5, 5][: 3 if self.stop is None else 5], dim=1)
+        e, below, above = parts[:3]
+        f = e / torch.where(e < 0.0, below, above)
+        return (f, *parts[3:]) if self.stop is not None else (f, None, None)
+
     def forward(self, sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor,
                 altitude: torch.Tensor | None = None) -> torch.Tensor:
-        x = contract.graph_features(sonar, target_angle, speed, self.range_m, self.v_min, self.v_max,
-                                    self.heading_rate_dps, self.length_m)  # (N, 7)
-        z = x @ self.p - self.c  # (3, N, K)
-        firing = torch.softmax((z * z) @ self.neg_incidence, dim=-1)  # (3, N, R)
-        out = (firing @ self.w).reshape(3, -1).T  # (N, 3); onnxruntime's Einsum and broadcast Mul are slower
-        return contract.limit_command(out, self.lo, self.hi, self.lift, sonar, altitude, self.min_altitude_m,
-                                      self.range_m, self.stop)
+        f, d, g = self.inputs(sonar, target_angle, speed)
+        z = f @ self.p  # (N, K)
+        firing = torch.exp(torch.clamp((z * z) @ self.neg_incidence, min=LOG_FIRING_FLOOR))  # (N, R)
+        num, den = (firing @ self.w).split(3, dim=1)
+        command = num / den
+        floor = self.lo if altitude is None else contract.command_floor(self.lo, self.lift, altitude,
+                                                                        self.min_altitude_m)
+        ceiling = self.hi
+        if g is not None:  # sqrt(g) - a dt of the nearest echo in the path: the stop speed (contract.stop_speed)
+            nearest = torch.where(d <= self.reach, g, self.g_far).amin(dim=1, keepdim=True)
+            ceiling = torch.minimum(torch.sqrt(torch.clamp(nearest, min=self.g_min)) + self.v_stop, self.hi)
+        return torch.minimum(torch.maximum(command, floor), ceiling)
+
+
+def _stop_beams(beams: str, side_deg: float, width_m: float) -> tuple[list[float], torch.Tensor]:
+    """Each beam's cos(theta) and the range within which its echo counts (``contract.nearest_echo``)."""
+    if beams not in contract.STOP_BEAMS:
+        raise ValueError(f"stop_beams must be one of {contract.STOP_BEAMS}, got {beams!r}")
+    if beams == "all":  # every echo at its range
+        return [1.0] * 5, torch.full((5,), math.inf)
+    if beams == "forward":
+        return [1.0] * 5, torch.tensor([-1.0, -1.0, math.inf, -1.0, -1.0])  # the side beams never count
+    c, reach = math.cos(math.radians(side_deg)), width_m / math.sin(math.radians(side_deg))
+    return [c, c, 1.0, c, c], torch.tensor([reach, reach, math.inf, reach, reach])

@@ -3,7 +3,9 @@
 The benchmark's reference for onnxruntime, and the controller that closed-loop training flies: a batch
 of vehicles where vehicle n uses parameter set ``member[n]``, so a whole population of candidate
 controllers flies as one batched simulator run. The input rules are the contract's (``fnn_torch.contract``);
-layers 2-5 are those of the exported graph, with each unit's centre c and width sigma per member.
+layers 2-5 are those of the exported graph, with each unit's centre c and width sigma per member, each
+network normalised by a softmax over its own rules (the graph's firing floor, ``LOG_FIRING_FLOOR``, is
+far below every network's strongest rule, so the two agree to float rounding).
 """
 
 from __future__ import annotations

@@ -94,7 +94,8 @@ class OnnxController:
             self._binding.bind_cpu_input(name, buf)
         self._binding.bind_output(OUTPUT[0], "cpu", 0, np.float32, list(self._one_out.shape),
                                   self._one_out.ctypes.data)
-        self._one_rows = [buf[0] for buf in self._one.values()]  # views the inputs are copied into
+        # the views the inputs are copied into, each with its shape (width,)
+        self._one_rows = [(buf[0], (width,)) for buf, (_, width) in zip(self._one.values(), self.inputs, strict=True)]
 
     @classmethod
     def load(cls, path: str | Path, threads: int = 1) -> OnnxController:
@@ -136,9 +137,9 @@ class OnnxController:
             values = (sonar, target_angle, speed)
         sonar = np.asarray(sonar)
         if sonar.ndim == 1:  # one vehicle: copied into the bound buffers
-            for (name, width), buf, value in zip(self.inputs, self._one_rows, values, strict=True):
-                value = np.asarray(value)
-                if value.shape not in _ONE_SHAPES[width] or value.dtype.kind not in "fiu":
+            for (buf, shape), value, (name, width) in zip(self._one_rows, values, self.inputs, strict=True):
+                if type(value) is not np.ndarray or value.dtype is not _FLOAT32 or value.shape != shape:
+                    value = np.asarray(value)  # anything but a float32 (width,) array: checked, with its name
                     _check_one(name, width, value)
                 buf[:] = value
             self.session.run_with_iobinding(self._binding)
@@ -156,6 +157,7 @@ class OnnxController:
         return self.session.run(self._out, feeds)[0]
 
 
+_FLOAT32 = np.dtype(np.float32)
 #: the shapes one vehicle's input may have: (width,), and () for a single number
 _ONE_SHAPES = {w: ((w,), ()) if w == 1 else ((w,),) for inputs in INPUTS.values() for _, w in inputs}
 
