@@ -215,13 +215,14 @@ def test_contract_2_adds_the_altitude_input_and_states_the_floor(v2_file):
 
 def test_the_graph_keeps_its_node_budget(v2_file, onnx_file, stop_file):
     """Each onnxruntime node costs about half a microsecond per call on this machine: without the stop
-    envelope the contract-2 graph has 25 compute nodes (13 for the inputs: the wrap's turns, one cleaning of
-    all ten columns and one Gemm, ``CompactController.inputs``; 8 for the three networks side by side; 4
-    for the altitude floor and the limits), contract 1 two fewer (the floor's GreaterOrEqual and Where).
+    envelope the contract-2 graph has 26 compute nodes (14 for the inputs: the wrap's turns, one cleaning
+    of all ten columns, one Gemm and the distance feature, ``CompactController.features``; 8 for the three
+    networks side by side; 4 for the altitude floor and the limits), contract 1 two fewer (the floor's
+    GreaterOrEqual and Where).
     The envelope (the default) adds 7: 3 for the nearest echo in the path, 3 for the stopping speed, 1 for
     the ceiling. No Softmax, no Gather, no Einsum."""
     protos = [onnx.load(f) for f in (v2_file, onnx_file, stop_file)]
-    assert [sum(n.op_type != "Constant" for n in p.graph.node) for p in protos] == [25, 23, 32]
+    assert [sum(n.op_type != "Constant" for n in p.graph.node) for p in protos] == [26, 24, 33]
     ops = [n.op_type for n in protos[2].graph.node]
     assert ops.count("Gemm") == 1 and not {"Softmax", "Gather", "Einsum"} & set(ops)
 

@@ -7,10 +7,11 @@ microsecond per node on one vehicle, so the graph is arranged to have few nodes:
     k = ceil((T - 180) / 360)     (N, 2)    the turns to take off each target angle (NaN or inf if not finite)
     x = [d, T, V, k], cleaned     (N, 10)   one Concat; one Where puts the contract's value for NaN and -inf,
                                             one Min and one Max clamp ranges to [0, D] and V to its range
-    y = x @ M + b                 (N, 34)   one Gemm: e = d - S_c(V) and S_c, D - S_c for each range, the
-                                            wrapped angle T - 360 k, a constant 1, and the stop envelope's
-                                            quantities per beam
-    f = e / (S_c or D - S_c)      (N, 8)    [u - 1, T, 1]: the distance feature of eq. 7, the angles, the 1
+    y = x @ M + b                 (N, 24)   one Gemm: e = d - S_c(V) and S_c, D - S_c for each range, the
+                                            wrapped angle T - 360 k and a constant 1 (N, 34 with the stop
+                                            envelope: d and its quantity g per beam too)
+    f = e / (S_c or D - S_c)      (N, 8)    [u - 1, T, 1]: the distance feature of eq. 7, the angles, the 1,
+                                            clipped to +-180 (the wrap's last ulp)
     z = f @ P                     (N, K)    (u - c) / sigma of every membership unit of the three networks
     firing = exp(z^2 @ -A)        (N, R)    every rule of the three networks side by side (layers 2-3)
     [num, den] = firing @ W       (N, 6)    the consequents and the firing sums of each network (layers 4-5)
@@ -34,12 +35,11 @@ from fnn_torch import contract
 from fnn_torch.models.auv import ANGLE_INDEX, NETWORKS, SONAR_INDEX, AUVController
 
 #: the smallest log firing strength the graph computes with: exp(-80) = 1.8e-35, far enough above float32's
-#: smallest normal number (1.2e-38) that its products with the consequents stay normal too
+#: smallest normal number (1.2e-38) that its products with consequents above 1e-3 in size stay normal too
 LOG_FIRING_FLOOR = -80.0
-#: the cleaned input x: five ranges, two target angles, the speed, two wrap turns
-X_COLUMNS = 10
-#: the largest wrap turn kept: an angle beyond 360 * 2^24 degrees (and +inf) reads as 0 deg
-MAX_TURNS = float(2**24)
+#: the clamp of the wrap turns k: +inf clamps to (360 MAX_TURNS, MAX_TURNS), which wraps to exactly 0, and
+#: every finite angle up to 360 MAX_TURNS = 2.4e38 degrees (float32's largest is 3.4e38) wraps as itself
+MAX_TURNS = float(2**119)
 
 
 class CompactController(nn.Module):
@@ -86,12 +86,12 @@ class CompactController(nn.Module):
         self.register_buffer("lo", model.lo.clone())
         self.register_buffer("hi", model.hi.clone())
         self.register_buffer("lift", model.lift.clone())
-        self._inputs()
-        self._networks()
+        self._input_buffers()
+        self._network_buffers()
 
     # ---- the buffers -------------------------------------------------------------------------------------
 
-    def _inputs(self) -> None:
+    def _input_buffers(self) -> None:
         """The cleaning of x and the Gemm's matrix and offset: y = [e, S_c, D - S_c (8 each), d, g (5 each)]."""
         d_m, l_m = self.range_m, self.length_m
         per_mps = float(contract.limit_distance(1.0, self.heading_rate_dps, 0.0))  # S_c = per_mps V + l
@@ -100,7 +100,7 @@ class CompactController(nn.Module):
         self.register_buffer("x_hi", torch.tensor([d_m] * 5 + [turns] * 2 + [self.v_max] + [MAX_TURNS] * 2))
         self.register_buffer("x_lo", torch.tensor([0.0] * 5 + [-turns] * 2 + [self.v_min] + [-MAX_TURNS] * 2))
         width = 34 if self.stop is not None else 24
-        mix, offset = torch.zeros(X_COLUMNS, width, dtype=torch.float64), torch.zeros(width, dtype=torch.float64)
+        mix, offset = torch.zeros(10, width, dtype=torch.float64), torch.zeros(width, dtype=torch.float64)
         for i in range(5):  # e = d - S_c, S_c, D - S_c
             mix[i, i], mix[7, i], offset[i] = 1.0, -per_mps, -l_m
             mix[7, 8 + i], offset[8 + i] = per_mps, l_m
@@ -109,7 +109,6 @@ class CompactController(nn.Module):
             mix[j, j], mix[j + 3, j] = 1.0, -360.0
             offset[8 + j] = offset[16 + j] = 1.0
         offset[[7, 15, 23]] = 1.0  # the constant column: 1 / 1, which carries the units' centres
-        reach = torch.full((5,), math.inf)
         if self.stop is not None:
             accel, dt, margin, beams, side_deg, width_m = self.stop
             ahead, reach = _stop_beams(beams, side_deg, width_m)
@@ -121,11 +120,11 @@ class CompactController(nn.Module):
             self.register_buffer("g_far", torch.tensor(far, dtype=torch.float32))
             self.register_buffer("g_min", torch.tensor((accel * dt) ** 2, dtype=torch.float32))
             self.register_buffer("v_stop", torch.tensor([math.inf, math.inf, -accel * dt]))
-        self.register_buffer("reach", reach.float())
+            self.register_buffer("reach", reach.float())
         self.register_buffer("mix", mix.float())
         self.register_buffer("offset", offset.float())
 
-    def _networks(self) -> None:
+    def _network_buffers(self) -> None:
         """P (8, K): each unit's 1 / sigma at its feature and -(c - 1) / sigma or -c / sigma at the constant 1;
         -A (K, R): the rules' incidence; W (R, 6): each network's consequents and ones."""
         k_all, r_all = len(self.select), sum(b.shape[1] for b in self.incidence)
@@ -147,21 +146,21 @@ class CompactController(nn.Module):
 
     # ---- the graph ---------------------------------------------------------------------------------------
 
-    def inputs(self, sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor):
-        """(f, d, g): the features [u - 1, T, 1] (N, 8) and, with the stop envelope, the clean ranges d and
-        each beam's g (N, 5) (else None, None)."""
+    def features(self, sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor):
+        """(f, d, g): the features [u - 1, T, 1] (N, 8), T wrapped into [-180, 180], and, with the stop
+        envelope, the clean ranges d and each beam's g (N, 5) (else None, None)."""
         turns = torch.ceil((target_angle - 180.0) / 360.0)
         x = torch.cat([sonar, target_angle, speed, turns], dim=1)
         x = torch.where(x > -math.inf, x, self.fill)  # NaN and -inf
         x = torch.maximum(torch.minimum(x, self.x_hi), self.x_lo)  # +inf, and the clamps
         parts = torch.addmm(self.offset, x, self.mix).split([8, 8, 8, 5, 5][: 3 if self.stop is None else 5], dim=1)
         e, below, above = parts[:3]
-        f = e / torch.where(e < 0.0, below, above)
+        f = torch.clamp(e / torch.where(e < 0.0, below, above), -180.0, 180.0)
         return (f, *parts[3:]) if self.stop is not None else (f, None, None)
 
     def forward(self, sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor,
                 altitude: torch.Tensor | None = None) -> torch.Tensor:
-        f, d, g = self.inputs(sonar, target_angle, speed)
+        f, d, g = self.features(sonar, target_angle, speed)
         z = f @ self.p  # (N, K)
         firing = torch.exp(torch.clamp((z * z) @ self.neg_incidence, min=LOG_FIRING_FLOOR))  # (N, R)
         num, den = (firing @ self.w).split(3, dim=1)
