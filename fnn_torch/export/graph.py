@@ -20,8 +20,8 @@ microsecond per node on one vehicle, so the graph is arranged to have few nodes:
 No Softmax and no padding: a network's rules are normalised by their own firing sum. A firing strength is
 floored at ``exp(LOG_FIRING_FLOOR)``: onnxruntime's Exp and MatMul take several times longer on numbers
 below float32's normal range, and a network whose every rule fires below the floor still divides by a
-positive sum. Wherever one rule of a network fires above exp(-60), as everywhere in the expert's and the
-trained networks' input space, the floor moves no output by more than float32 rounding.
+positive sum. Wherever one rule of a network fires above exp(-60) (``tests/test_contract.py`` holds the
+expert to it), the floor moves no output by more than float32 rounding.
 """
 
 from __future__ import annotations
