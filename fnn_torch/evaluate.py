@@ -155,6 +155,9 @@ def main(argv=None) -> None:
     ap.add_argument("--no-plots", action="store_true")
     ap.add_argument("--faults", action="store_true", help="also sweep sonar noise, dropouts, spurious echoes, "
                     "current, latency and plant mismatch (faults.md / faults.png)")
+    ap.add_argument("--noise-echoes-only", action="store_true",
+                    help="sonar noise moves echoes only; a beam without an echo keeps reading the range (default: "
+                    "the noise moves every reading, as training draws it: sonar.noise_without_echo)")
     args = ap.parse_args(argv)
     if args.hold < 0:
         ap.error(f"--hold must be >= 0 control periods, got {args.hold}")
@@ -171,7 +174,8 @@ def main(argv=None) -> None:
         ap.exit(2, f"{ap.prog}: error: {err}\n")
     m = ctrl.metadata
     vehicle = metadata_vehicle(m, args.vehicle)
-    sonar = SonarConfig(range_m=m.sonar_range_m, side_angle_deg=m.sonar_side_angle_deg)
+    sonar = SonarConfig(range_m=m.sonar_range_m, side_angle_deg=m.sonar_side_angle_deg,
+                        noise_without_echo=not args.noise_echoes_only)
     raw = {"controller": ctrl} | ({"expert": expert} if expert else {})
     controllers = {name: HeldController.wrap(c, args.hold) for name, c in raw.items()}
     if args.escape:

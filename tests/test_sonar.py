@@ -214,6 +214,22 @@ def test_noise_clipped_to_zero_and_d():
     assert np.any(out == 0.0) and np.any(out == 50.0)
 
 
+def test_noise_on_echoes_only_leaves_no_echo_at_d_and_draws_the_same():
+    """``noise_without_echo=False``: a beam that reads D (no echo) keeps D under any noise, an echo gets the
+    noise it gets by default, and the other faults fall on the same readings (the same draws)."""
+    base = np.tile([50.0, 12.0, 50.0, 30.0, 49.0], (2000, 1))
+    kw = {"noise_std_m": 2.0, "dropout_prob": 0.1, "spurious_prob": 0.05}
+    every = apply_faults(base, 50.0, np.random.default_rng(7), **kw)
+    echoes = apply_faults(base, 50.0, np.random.default_rng(7), **kw, noise_without_echo=False)
+    no_echo = base == 50.0
+    assert ((every[no_echo] > 20.0) & (every[no_echo] < 50.0)).mean() > 0.4  # the default: D - |noise|
+    open_water = echoes[no_echo]  # only a spurious echo (<= 20 m) takes it below D
+    assert np.all((open_water == 50.0) | (open_water <= 20.0))
+    assert np.array_equal(every[~no_echo], echoes[~no_echo])
+    with pytest.raises(ValueError, match="noise_without_echo must be true or false"):
+        SonarConfig(noise_without_echo="no")
+
+
 def test_spurious_echoes_are_short_and_at_the_right_rate():
     rng = np.random.default_rng(3)
     out = apply_faults(np.full((BIG // 5, 5), 50.0), 50.0, rng, spurious_prob=0.2, spurious_max_m=20.0)

@@ -243,7 +243,7 @@ class _Batch:
                                                   self.clean_sonar, clearance=True)
         if self.faulty:
             ranges = apply_faults(ranges, self.sonar.range_m, self.rng, self.noise, self.dropout, self.spurious,
-                                  self.sonar.spurious_max_m)
+                                  self.sonar.spurious_max_m, self.sonar.noise_without_echo)
         return ranges, altitude, clearance
 
     def current_at(self, t: int) -> np.ndarray | None:

@@ -113,20 +113,24 @@ def read_sonars(world, env, pos, heading, pitch, cfg: SonarConfig, rng: np.rando
         if rng is None:
             raise ValueError("read_sonars: a random generator is required when the sonar config has faults")
         sonar = apply_faults(sonar, cfg.range_m, rng, cfg.noise_std_m, cfg.dropout_prob, cfg.spurious_prob,
-                             cfg.spurious_max_m)
+                             cfg.spurious_max_m, cfg.noise_without_echo)
     return (sonar, altitude, clear) if clearance else (sonar, altitude)
 
 
 def apply_faults(sonar: np.ndarray, range_m: float, rng: np.random.Generator, noise_std_m=0.0,
-                 dropout_prob=0.0, spurious_prob=0.0, spurious_max_m: float = 20.0) -> np.ndarray:
+                 dropout_prob=0.0, spurious_prob=0.0, spurious_max_m: float = 20.0,
+                 noise_without_echo: bool = True) -> np.ndarray:
     """Gaussian noise (clipped to [0, D]), then spurious short echoes, then dropouts (which read D).
 
     ``noise_std_m``, ``dropout_prob`` and ``spurious_prob`` are scalars or (N,) arrays, one per vehicle.
+    ``noise_without_echo=False`` leaves a reading of D (no echo) at D: the noise moves echoes only. The
+    draws are the same either way, so the other faults fall on the same readings.
     """
     n = len(sonar)
     noise, dropout, spurious = (np.broadcast_to(np.asarray(v, dtype=float), (n,))[:, None]
                                 for v in (noise_std_m, dropout_prob, spurious_prob))
-    out = np.clip(sonar + noise * rng.standard_normal(sonar.shape), 0.0, range_m)
+    noisy = sonar + noise * rng.standard_normal(sonar.shape)
+    out = np.clip(noisy if noise_without_echo else np.where(sonar < range_m, noisy, sonar), 0.0, range_m)
     short = rng.random(sonar.shape) < spurious
     out = np.where(short, np.minimum(out, rng.uniform(0.0, spurious_max_m, sonar.shape)), out)
     return np.where(rng.random(sonar.shape) < dropout, range_m, out)

@@ -140,7 +140,8 @@ class CommonFaults(PassesAltitude):
     def __call__(self, sonar, target_angle, speed, *altitude) -> np.ndarray:
         draws = _SharedDraws(np.random.default_rng((self.seed, self.t)), self.members)
         self.t += 1
-        out = apply_faults(sonar, self.sonar.range_m, draws, *self.levels, self.sonar.spurious_max_m)
+        out = apply_faults(sonar, self.sonar.range_m, draws, *self.levels, self.sonar.spurious_max_m,
+                           self.sonar.noise_without_echo)
         return self.controller(out, target_angle, speed, *altitude)
 
 
