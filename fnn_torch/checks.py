@@ -61,6 +61,13 @@ def integer(obj, *names: str, low: int = 1, none: bool = False) -> None:
             _fail(obj, name, ("None or " if none else "") + f"an int >= {low}")
 
 
+def boolean(obj, *names: str) -> None:
+    """Each field True or False."""
+    for name in names:
+        if not isinstance(getattr(obj, name), bool):
+            _fail(obj, name, "true or false")
+
+
 def one_of(obj, name: str, options) -> None:
     """The field one of ``options``."""
     if getattr(obj, name) not in options:

@@ -143,6 +143,20 @@ STOP_BEAMS = ("path", "all", "forward")
 LEGACY_STOP_RULE = {"stop_beams": "forward", "stop_width_m": 0.0}
 
 
+def stop_beams(beams: str, side_angle_deg: float, width_m: float) -> tuple[list[float], list[float]]:
+    """(ahead, within) of the five beams for ``nearest_echo``: cos of each beam's angle off the nose, and the
+    range up to which its echo counts (d sin(theta) <= width_m for ``path``; every echo for ``all``; S3
+    alone for ``forward``)."""
+    if beams not in STOP_BEAMS:
+        raise ValueError(f"stop_beams must be one of {STOP_BEAMS}, got {beams!r}")
+    if beams == "all":
+        return [1.0] * 5, [math.inf] * 5
+    if beams == "forward":
+        return [1.0] * 5, [-math.inf, -math.inf, math.inf, -math.inf, -math.inf]
+    c, reach = math.cos(math.radians(side_angle_deg)), width_m / math.sin(math.radians(side_angle_deg))
+    return [c, c, 1.0, c, c], [reach, reach, math.inf, reach, reach]
+
+
 def nearest_echo(sonar, range_m: float, beams: str = "path", side_angle_deg: float = 30.0, width_m: float = 0.0):
     """The clean distance (N, 1) m ahead that the stop envelope keeps the vehicle short of:
 
@@ -152,17 +166,13 @@ def nearest_echo(sonar, range_m: float, beams: str = "path", side_angle_deg: flo
     ``all``      the nearest echo of the five beams
     ``forward``  the forward beam S3
     """
+    ahead, within = stop_beams(beams, side_angle_deg, width_m)
     if beams == "forward":
         return clean_sonar(sonar[:, 2:3], range_m)
-    if beams not in STOP_BEAMS:
-        raise ValueError(f"stop_beams must be one of {STOP_BEAMS}, got {beams!r}")
     d = clean_sonar(sonar, range_m)
     xp = _xp(d)
     if beams == "path":
-        c, reach = math.cos(math.radians(side_angle_deg)), width_m / math.sin(math.radians(side_angle_deg))
-        ahead = xp.asarray([c, c, 1.0, c, c], dtype=d.dtype)  # cos of each beam's angle off the nose
-        within = xp.asarray([reach, reach, math.inf, reach, reach], dtype=d.dtype)  # d sin(theta) <= width_m
-        d = xp.where(d <= within, d * ahead, range_m)
+        d = xp.where(d <= xp.asarray(within, dtype=d.dtype), d * xp.asarray(ahead, dtype=d.dtype), range_m)
     return d.min(axis=-1, keepdims=True) if xp is np else d.amin(dim=-1, keepdim=True)
 
 

@@ -40,8 +40,7 @@ class SonarConfig:
                 f"SonarConfig.cone_half_angle_deg must be in [0, 90), got {self.cone_half_angle_deg!r}"
             )
         checks.integer(self, "cone_rays")
-        if not isinstance(self.noise_without_echo, bool):
-            raise ValueError(f"SonarConfig.noise_without_echo must be true or false, got {self.noise_without_echo!r}")
+        checks.boolean(self, "noise_without_echo")
 
     @property
     def noisy(self) -> bool:
@@ -98,8 +97,7 @@ class VehicleParams:
             raise ValueError(f"VehicleParams.hull must be a Remus100 or None, got {self.hull!r}")
         if self.dynamics == "remus100":
             self.model_hull.check_period(self.dt_s)
-        if not isinstance(self.stop_envelope, bool):
-            raise ValueError(f"VehicleParams.stop_envelope must be true or false, got {self.stop_envelope!r}")
+        checks.boolean(self, "stop_envelope")
         if not 0 <= self.min_speed_mps <= self.max_speed_mps:
             raise ValueError(
                 f"VehicleParams: need 0 <= min_speed_mps <= max_speed_mps, got {self.min_speed_mps}, "

@@ -111,7 +111,7 @@ class CompactController(nn.Module):
         offset[[7, 15, 23]] = 1.0  # the constant column: 1 / 1, which carries the units' centres
         if self.stop is not None:
             accel, dt, margin, beams, side_deg, width_m = self.stop
-            ahead, reach = _stop_beams(beams, side_deg, width_m)
+            ahead, reach = contract.stop_beams(beams, side_deg, width_m)
             for i in range(5):  # d, and g = 2 a (d cos theta - d0) + (a dt)^2: sqrt(g) - a dt is the stop speed
                 mix[i, 24 + i] = 1.0
                 mix[i, 29 + i] = 2.0 * accel * ahead[i]
@@ -120,7 +120,7 @@ class CompactController(nn.Module):
             self.register_buffer("g_far", torch.tensor(far, dtype=torch.float32))
             self.register_buffer("g_min", torch.tensor((accel * dt) ** 2, dtype=torch.float32))
             self.register_buffer("v_stop", torch.tensor([math.inf, math.inf, -accel * dt]))
-            self.register_buffer("reach", reach.float())
+            self.register_buffer("reach", torch.tensor(reach))
         self.register_buffer("mix", mix.float())
         self.register_buffer("offset", offset.float())
 
@@ -173,14 +173,3 @@ class CompactController(nn.Module):
             ceiling = torch.minimum(torch.sqrt(torch.clamp(nearest, min=self.g_min)) + self.v_stop, self.hi)
         return torch.minimum(torch.maximum(command, floor), ceiling)
 
-
-def _stop_beams(beams: str, side_deg: float, width_m: float) -> tuple[list[float], torch.Tensor]:
-    """Each beam's cos(theta) and the range within which its echo counts (``contract.nearest_echo``)."""
-    if beams not in contract.STOP_BEAMS:
-        raise ValueError(f"stop_beams must be one of {contract.STOP_BEAMS}, got {beams!r}")
-    if beams == "all":  # every echo at its range
-        return [1.0] * 5, torch.full((5,), math.inf)
-    if beams == "forward":
-        return [1.0] * 5, torch.tensor([-1.0, -1.0, math.inf, -1.0, -1.0])  # the side beams never count
-    c, reach = math.cos(math.radians(side_deg)), width_m / math.sin(math.radians(side_deg))
-    return [c, c, 1.0, c, c], torch.tensor([reach, reach, math.inf, reach, reach])

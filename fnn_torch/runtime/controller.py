@@ -94,8 +94,7 @@ class OnnxController:
             self._binding.bind_cpu_input(name, buf)
         self._binding.bind_output(OUTPUT[0], "cpu", 0, np.float32, list(self._one_out.shape),
                                   self._one_out.ctypes.data)
-        # the views the inputs are copied into, each with its shape (width,)
-        self._one_rows = [(buf[0], (width,)) for buf, (_, width) in zip(self._one.values(), self.inputs, strict=True)]
+        self._one_rows = [buf[0] for buf in self._one.values()]  # views (width,) the inputs are copied into
 
     @classmethod
     def load(cls, path: str | Path, threads: int = 1) -> OnnxController:
@@ -137,8 +136,8 @@ class OnnxController:
             values = (sonar, target_angle, speed)
         sonar = np.asarray(sonar)
         if sonar.ndim == 1:  # one vehicle: copied into the bound buffers
-            for (buf, shape), value, (name, width) in zip(self._one_rows, values, self.inputs, strict=True):
-                if type(value) is not np.ndarray or value.dtype is not _FLOAT32 or value.shape != shape:
+            for buf, value, (name, width) in zip(self._one_rows, values, self.inputs, strict=True):
+                if type(value) is not np.ndarray or value.dtype is not _FLOAT32 or value.shape != buf.shape:
                     value = np.asarray(value)  # anything but a float32 (width,) array: checked, with its name
                     _check_one(name, width, value)
                 buf[:] = value
