@@ -78,13 +78,14 @@ def test_wrap_law(a):
     arrays(np.float32, (n, 2), elements=angles), arrays(np.float32, (n, 1), elements=speeds))))
 def test_the_graphs_arrangement_of_the_inputs_is_the_contracts_features(inputs):
     """The exported graph cleans the inputs in its own order (``CompactController.features``: one Concat, one
-    Where, one Min, one Max, one Gemm): on any input, non-finite ones included, its features are [u - 1, T]
-    of ``contract.features``, and its ranges are ``contract.clean_sonar``."""
+    Where, one Min, one Max, one Gemm, one Div, one Clip): on any input, non-finite ones included, its
+    quotients read out as [u - 1, T] of ``contract.features``, and its ranges are ``contract.clean_sonar``."""
     graph = CompactController(AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), VehicleParams()))
     u, a = contract.features(*(x.astype(np.float64) for x in inputs), D, 0.0, 4.0, 10.0, 3.0)
     with torch.no_grad():
-        f, d, _ = graph.features(*(torch.from_numpy(x) for x in inputs))
-    assert np.isfinite(f.numpy()).all()
+        q, d, _ = graph.features(*(torch.from_numpy(x) for x in inputs))
+        f = q @ graph.readout
+    assert np.isfinite(f.numpy()).all() and (q.abs() <= 1.0).all()
     assert f.numpy() == pytest.approx(np.concatenate([u - 1.0, a, np.ones((len(u), 1))], axis=1), abs=2e-5)
     assert d.numpy() == pytest.approx(contract.clean_sonar(inputs[0].astype(np.float64), D), abs=1e-5)
 
@@ -96,7 +97,8 @@ def test_the_graph_wraps_any_angle_into_range_as_the_contract_does(a):
     one float32 rounding of a / 360 from it (both within |a| * 1e-7 deg of each other on the circle)."""
     graph = CompactController(AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), VehicleParams()))
     with torch.no_grad():
-        t = float(graph.features(torch.full((1, 5), 30.0), torch.tensor([[a, -a]]), torch.full((1, 1), 2.0))[0][0, 5])
+        q = graph.features(torch.full((1, 5), 30.0), torch.tensor([[a, -a]]), torch.full((1, 1), 2.0))[0]
+        t = float((q @ graph.readout)[0, 5])
     assert -180.0 <= t <= 180.0
     want = float(contract.wrap_deg(np.array(a, dtype=np.float64)))
     assert abs(math.remainder(t - want, 360.0)) <= 1e-7 * abs(a) + 1e-4
@@ -109,12 +111,12 @@ def test_the_graphs_arrangement_hand_computed():
                             ([-540.0, -179.99998474], [180.0, 180.0]), ([725.0, -math.inf], [5.0, 0.0]),
                             ([-725.0, 3.6e6 + 20.0], [-5.0, 20.0])):
         with torch.no_grad():
-            f = graph.features(sonar, torch.tensor([target]), torch.tensor([[math.nan]]))[0]
+            f = graph.features(sonar, torch.tensor([target]), torch.tensor([[math.nan]]))[0] @ graph.readout
         assert f[0].tolist() == pytest.approx([-1.0, -1.0, 1.0, 12.0 / S_C_TOP - 1.0, 0.0, *wrapped, 1.0], abs=1e-6)
     # the largest finite angles wrap (to float32's precision at 1e38 degrees: anywhere) and stay in range
     huge = torch.tensor([[3.4e38, -3.4e38], [1e12, -2.4e38]])
     with torch.no_grad():
-        f = graph.features(torch.full((2, 5), 30.0), huge, torch.full((2, 1), 2.0))[0]
+        f = graph.features(torch.full((2, 5), 30.0), huge, torch.full((2, 1), 2.0))[0] @ graph.readout
     assert torch.isfinite(f).all() and (f[:, 5:7].abs() <= 180.0).all()
 
 
@@ -155,6 +157,7 @@ def test_far_from_every_rule_a_network_averages_its_consequents_rather_than_divi
     graph = CompactController(model)
     with torch.no_grad():
         graph.p[:7] *= 1e3  # every unit 1000 times narrower: z^2 ~ 1e6 off a centre
+        graph.p_graph.copy_(graph.readout @ graph.p)
         command = graph(torch.full((1, 5), 37.0), torch.tensor([[33.0, -71.0]]), torch.tensor([[2.0]]))
     assert torch.isfinite(command).all()
     means = [float(w.mean()) for w in graph.consequents]

@@ -214,17 +214,16 @@ def test_contract_2_adds_the_altitude_input_and_states_the_floor(v2_file):
 
 
 def test_the_graph_keeps_its_node_budget(v2_file, onnx_file, stop_file):
-    """Each onnxruntime node costs about half a microsecond per call on this machine: without the stop
-    envelope the contract-2 graph has 26 compute nodes (14 for the inputs: the wrap's turns, one cleaning
-    of all ten columns, one Gemm and the distance feature, ``CompactController.features``; 8 for the three
-    networks side by side; 4 for the altitude floor and the limits), contract 1 two fewer (the floor's
-    GreaterOrEqual and Where).
-    The envelope (the default) adds 7: 3 for the nearest echo in the path, 3 for the stopping speed, 1 for
-    the ceiling. No Softmax, no Gather, no Einsum."""
+    """Each onnxruntime node costs about a microsecond per call on one vehicle: without the stop envelope the
+    contract-2 graph has 24 compute nodes (12 for the inputs: the wrap's turns, one cleaning of all ten
+    columns, one Gemm and the clipped quotients, ``CompactController.features``; 8 for the three networks
+    side by side; 4 for the altitude floor and the limits), contract 1 two fewer (the floor's GreaterOrEqual
+    and Where). The envelope (the default) adds 6: 3 for the nearest echo in the path, 2 for the root of the
+    stopping speed, 1 Gemm for the ceiling. No Softmax, no Gather, no Einsum."""
     protos = [onnx.load(f) for f in (v2_file, onnx_file, stop_file)]
-    assert [sum(n.op_type != "Constant" for n in p.graph.node) for p in protos] == [26, 24, 33]
+    assert [sum(n.op_type != "Constant" for n in p.graph.node) for p in protos] == [24, 22, 30]
     ops = [n.op_type for n in protos[2].graph.node]
-    assert ops.count("Gemm") == 1 and not {"Softmax", "Gather", "Einsum"} & set(ops)
+    assert ops.count("Gemm") == 2 and not {"Softmax", "Gather", "Einsum"} & set(ops)
 
 
 def test_each_contract_asks_for_exactly_its_inputs(v2_file, ctrl):

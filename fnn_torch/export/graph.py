@@ -1,20 +1,25 @@
 """A compact inference graph of the three zero-order networks: the contract's math in few ONNX nodes.
 
 The training modules keep sigma behind a softplus, inputs behind a clamp, and each network's features
-gathered column by column; at inference all of that is constant. onnxruntime spends about half a
-microsecond per node on one vehicle, so the graph is arranged to have few nodes:
+gathered column by column; at inference all of that is constant. onnxruntime spends about a microsecond
+per node on one vehicle, so the graph is arranged to have few nodes (30 with the stop envelope):
 
     k = ceil((T - 180) / 360)     (N, 2)    the turns to take off each target angle (NaN or inf if not finite)
     x = [d, T, V, k], cleaned     (N, 10)   one Concat; one Where puts the contract's value for NaN and -inf,
                                             one Min and one Max clamp ranges to [0, D] and V to its range
-    y = x @ M + b                 (N, 24)   one Gemm: e = d - S_c(V) and S_c, D - S_c for each range, the
-                                            wrapped angle T - 360 k and a constant 1 (N, 34 with the stop
-                                            envelope: d and its quantity g per beam too)
-    f = e / (S_c or D - S_c)      (N, 8)    [u - 1, T, 1]: the distance feature of eq. 7, the angles, the 1,
-                                            clipped to +-180 (the wrap's last ulp)
-    z = f @ P                     (N, K)    (u - c) / sigma of every membership unit of the three networks
+    y = x @ M + b                 (N, 26)   one Gemm: 13 numerators and their denominators (N, 36 with the
+                                            stop envelope: d and its quantity g per beam too)
+    q = clip(num / den, -1, 1)    (N, 13)   [d / S_c, (d - D) / (D - S_c), (T - 360 k) / 180, 1]; the clip
+                                            makes the two pieces of eq. 7's distance feature, u - 1 =
+                                            min(d / S_c, 1) + max((d - D) / (D - S_c), -1) (a Less and a Where
+                                            fewer), and keeps the wrapped angle within +-180 deg (its last ulp)
+    z = q @ P                     (N, K)    (u - c) / sigma of every membership unit of the three networks
+                                            (``p`` is P on the contract's [u - 1, T, 1], ``readout`` the map
+                                            from q to those, ``p_graph`` = readout @ p the graph's)
     firing = exp(z^2 @ -A)        (N, R)    every rule of the three networks side by side (layers 2-3)
     [num, den] = firing @ W       (N, 6)    the consequents and the firing sums of each network (layers 4-5)
+    ceiling = [H_max, P_max, r - a dt]  (N, 3)  the stop envelope: one Gemm of the root r = sqrt(g) of the
+                                            nearest echo in the path, r kept within [a dt, V_max + a dt]
     command = num / den, within its floor and ceiling
 
 No Softmax and no padding: a network's rules are normalised by their own firing sum. A firing strength is
@@ -28,6 +33,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -40,6 +46,22 @@ LOG_FIRING_FLOOR = -80.0
 #: the clamp of the wrap turns k: +inf clamps to (360 MAX_TURNS, MAX_TURNS), which wraps to exactly 0, and
 #: every finite angle up to 360 MAX_TURNS = 2.4e38 degrees (float32's largest is 3.4e38) wraps as itself
 MAX_TURNS = float(2**119)
+#: the quotients num / den of the Gemm's output: two per range, one per target angle, and the constant 1
+QUOTIENTS = 13
+
+
+def _top_of_sqrt(v_max: float, a_dt: float) -> float:
+    """The largest float32 g with sqrt(g) - a_dt <= v_max in float32 (as onnxruntime computes it), so that the
+    envelope's ceiling never exceeds the speed limit by a rounding."""
+    g = np.float32((v_max + a_dt) ** 2)
+    top, step = np.float32(v_max), np.float32(a_dt)
+    for _ in range(8):  # a few ulps either way
+        up = np.nextafter(g, np.float32(np.inf))
+        if np.sqrt(up) - step <= top:
+            g = up
+    while np.sqrt(g) - step > top:
+        g = np.nextafter(g, np.float32(0.0))
+    return float(g)
 
 
 class CompactController(nn.Module):
@@ -92,40 +114,43 @@ class CompactController(nn.Module):
     # ---- the buffers -------------------------------------------------------------------------------------
 
     def _input_buffers(self) -> None:
-        """The cleaning of x and the Gemm's matrix and offset: y = [e, S_c, D - S_c (8 each), d, g (5 each)]."""
+        """The cleaning of x, and the Gemm's matrix and offset: y = [num (13), den (13), d (5), g (5)]."""
         d_m, l_m = self.range_m, self.length_m
         per_mps = float(contract.limit_distance(1.0, self.heading_rate_dps, 0.0))  # S_c = per_mps V + l
         self.register_buffer("fill", torch.tensor([0.0] * 5 + [0.0] * 2 + [self.v_max] + [0.0] * 2))
         turns = 360.0 * MAX_TURNS  # an angle clamped here with its turns clamped to MAX_TURNS wraps to 0
         self.register_buffer("x_hi", torch.tensor([d_m] * 5 + [turns] * 2 + [self.v_max] + [MAX_TURNS] * 2))
         self.register_buffer("x_lo", torch.tensor([0.0] * 5 + [-turns] * 2 + [self.v_min] + [-MAX_TURNS] * 2))
-        width = 34 if self.stop is not None else 24
+        width = 2 * QUOTIENTS + (10 if self.stop is not None else 0)
         mix, offset = torch.zeros(10, width, dtype=torch.float64), torch.zeros(width, dtype=torch.float64)
-        for i in range(5):  # e = d - S_c, S_c, D - S_c
-            mix[i, i], mix[7, i], offset[i] = 1.0, -per_mps, -l_m
-            mix[7, 8 + i], offset[8 + i] = per_mps, l_m
-            mix[7, 16 + i], offset[16 + i] = -per_mps, d_m - l_m
-        for j in (5, 6):  # the wrapped angle T - 360 k, divided by 1
-            mix[j, j], mix[j + 3, j] = 1.0, -360.0
-            offset[8 + j] = offset[16 + j] = 1.0
-        offset[[7, 15, 23]] = 1.0  # the constant column: 1 / 1, which carries the units' centres
+        den = QUOTIENTS
+        for i in range(5):  # d / S_c and (d - D) / (D - S_c)
+            mix[i, i], mix[7, den + i], offset[den + i] = 1.0, per_mps, l_m
+            mix[i, 5 + i], offset[5 + i] = 1.0, -d_m
+            mix[7, den + 5 + i], offset[den + 5 + i] = -per_mps, d_m - l_m
+        for j in (5, 6):  # the wrapped angle T - 360 k, over 180
+            mix[j, 5 + j], mix[j + 3, 5 + j], offset[den + 5 + j] = 1.0, -360.0, 180.0
+        offset[[12, den + 12]] = 1.0  # the constant column: 1 / 1, which carries the units' centres
         if self.stop is not None:
             accel, dt, margin, beams, side_deg, width_m = self.stop
             ahead, reach = contract.stop_beams(beams, side_deg, width_m)
             for i in range(5):  # d, and g = 2 a (d cos theta - d0) + (a dt)^2: sqrt(g) - a dt is the stop speed
-                mix[i, 24 + i] = 1.0
-                mix[i, 29 + i] = 2.0 * accel * ahead[i]
-                offset[29 + i] = (accel * dt) ** 2 - 2.0 * accel * margin
+                mix[i, 2 * den + i] = 1.0
+                mix[i, 2 * den + 5 + i] = 2.0 * accel * ahead[i]
+                offset[2 * den + 5 + i] = (accel * dt) ** 2 - 2.0 * accel * margin
             far = 2.0 * accel * (d_m - margin) + (accel * dt) ** 2  # a beam whose echo is off the path reads D
             self.register_buffer("g_far", torch.tensor(far, dtype=torch.float32))
-            self.register_buffer("g_min", torch.tensor((accel * dt) ** 2, dtype=torch.float32))
-            self.register_buffer("v_stop", torch.tensor([math.inf, math.inf, -accel * dt]))
             self.register_buffer("reach", torch.tensor(reach))
+            # sqrt(g) is kept within [a dt, V_max + a dt]: from it one Gemm forms the ceiling [H_max, P_max, V]
+            self.g_min, self.g_max = float((accel * dt) ** 2), _top_of_sqrt(float(self.hi[2]), accel * dt)
+            self.register_buffer("ceiling_of_root", torch.tensor([[0.0, 0.0, 1.0]]))
+            self.register_buffer("ceiling_offset", torch.tensor([float(self.hi[0]), float(self.hi[1]), -accel * dt]))
         self.register_buffer("mix", mix.float())
         self.register_buffer("offset", offset.float())
 
     def _network_buffers(self) -> None:
-        """P (8, K): each unit's 1 / sigma at its feature and -(c - 1) / sigma or -c / sigma at the constant 1;
+        """P (8, K) on the contract's features f = [u - 1, T, 1]: each unit's 1 / sigma at its feature and
+        -(c - 1) / sigma or -c / sigma at the constant 1;
         -A (K, R): the rules' incidence; W (R, 6): each network's consequents and ones."""
         k_all, r_all = len(self.select), sum(b.shape[1] for b in self.incidence)
         p, neg_inc, w = torch.zeros(8, k_all), torch.zeros(k_all, r_all), torch.zeros(r_all, 6)
@@ -141,27 +166,33 @@ class CompactController(nn.Module):
             w[rule:rule + n_rules, k], w[rule:rule + n_rules, 3 + k] = wk, 1.0
             unit, rule = unit + n_units, rule + n_rules
         self.register_buffer("p", p)
+        readout = torch.zeros(QUOTIENTS, 8)  # f = q @ readout: [u - 1, T, 1] from the clipped quotients
+        for i in range(5):
+            readout[i, i] = readout[5 + i, i] = 1.0
+        readout[10, 5] = readout[11, 6] = 180.0
+        readout[12, 7] = 1.0
+        self.register_buffer("readout", readout)
+        self.register_buffer("p_graph", readout @ p)  # (13, K): P on the quotients, as the graph computes z
         self.register_buffer("neg_incidence", neg_inc)
         self.register_buffer("w", w)
 
     # ---- the graph ---------------------------------------------------------------------------------------
 
     def features(self, sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor):
-        """(f, d, g): the features [u - 1, T, 1] (N, 8), T wrapped into [-180, 180], and, with the stop
-        envelope, the clean ranges d and each beam's g (N, 5) (else None, None)."""
+        """(q, d, g): the clipped quotients (N, 13), and with the stop envelope the clean ranges d and each
+        beam's g (N, 5) (else None, None). ``q @ readout`` is the contract's features [u - 1, T, 1]."""
         turns = torch.ceil((target_angle - 180.0) / 360.0)
         x = torch.cat([sonar, target_angle, speed, turns], dim=1)
         x = torch.where(x > -math.inf, x, self.fill)  # NaN and -inf
         x = torch.maximum(torch.minimum(x, self.x_hi), self.x_lo)  # +inf, and the clamps
-        parts = torch.addmm(self.offset, x, self.mix).split([8, 8, 8, 5, 5][: 3 if self.stop is None else 5], dim=1)
-        e, below, above = parts[:3]
-        f = torch.clamp(e / torch.where(e < 0.0, below, above), -180.0, 180.0)
-        return (f, *parts[3:]) if self.stop is not None else (f, None, None)
+        parts = torch.addmm(self.offset, x, self.mix).split([QUOTIENTS] * 2 + [5, 5] * (self.stop is not None), dim=1)
+        q = torch.clamp(parts[0] / parts[1], -1.0, 1.0)
+        return (q, *parts[2:]) if self.stop is not None else (q, None, None)
 
     def forward(self, sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor,
                 altitude: torch.Tensor | None = None) -> torch.Tensor:
-        f, d, g = self.features(sonar, target_angle, speed)
-        z = f @ self.p  # (N, K)
+        q, d, g = self.features(sonar, target_angle, speed)
+        z = q @ self.p_graph  # (N, K)
         firing = torch.exp(torch.clamp((z * z) @ self.neg_incidence, min=LOG_FIRING_FLOOR))  # (N, R)
         num, den = (firing @ self.w).split(3, dim=1)
         command = num / den
@@ -170,6 +201,7 @@ class CompactController(nn.Module):
         ceiling = self.hi
         if g is not None:  # sqrt(g) - a dt of the nearest echo in the path: the stop speed (contract.stop_speed)
             nearest = torch.where(d <= self.reach, g, self.g_far).amin(dim=1, keepdim=True)
-            ceiling = torch.minimum(torch.sqrt(torch.clamp(nearest, min=self.g_min)) + self.v_stop, self.hi)
+            root = torch.sqrt(torch.clamp(nearest, self.g_min, self.g_max))
+            ceiling = torch.addmm(self.ceiling_offset, root, self.ceiling_of_root)
         return torch.minimum(torch.maximum(command, floor), ceiling)
 

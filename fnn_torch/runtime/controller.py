@@ -85,16 +85,19 @@ class OnnxController:
         self.inputs = INPUTS[metadata.contract]
         self.reads_altitude = metadata.contract != CONTRACT_V1
         self._out = [OUTPUT[0]]
-        # single-vehicle fast path: inputs and output bound once to preallocated buffers (IO binding), so a
-        # control loop copies a few small arrays in and allocates nothing per call
-        self._one = {name: np.zeros((1, width), dtype=np.float32) for name, width in self.inputs}
-        self._one_out = np.zeros((1, OUTPUT[1]), dtype=np.float32)
+        # one vehicle: the inputs are bound once (IO binding) to views of one preallocated row, so a control
+        # loop copies its readings in and allocates nothing but the returned command
+        row, start = np.zeros(sum(width for _, width in self.inputs), dtype=np.float32), 0
         self._binding = session.io_binding()
-        for name, buf in self._one.items():
-            self._binding.bind_cpu_input(name, buf)
+        self._one_in = []  # (the row's view the input is copied into, its shape for one vehicle)
+        for name, width in self.inputs:
+            self._binding.bind_cpu_input(name, row[start:start + width].reshape(1, width))
+            self._one_in.append((row[start:start + width], (width,)))
+            start += width
+        self._one_out = np.zeros((1, OUTPUT[1]), dtype=np.float32)
         self._binding.bind_output(OUTPUT[0], "cpu", 0, np.float32, list(self._one_out.shape),
                                   self._one_out.ctypes.data)
-        self._one_rows = [buf[0] for buf in self._one.values()]  # views (width,) the inputs are copied into
+        self._one_command = self._one_out[0]
 
     @classmethod
     def load(cls, path: str | Path, threads: int = 1) -> OnnxController:
@@ -134,15 +137,22 @@ class OnnxController:
                              "input; call it without altitude")
         else:
             values = (sonar, target_angle, speed)
-        sonar = np.asarray(sonar)
-        if sonar.ndim == 1:  # one vehicle: copied into the bound buffers
-            for buf, value, (name, width) in zip(self._one_rows, values, self.inputs, strict=True):
-                if type(value) is not np.ndarray or value.dtype is not _FLOAT32 or value.shape != buf.shape:
-                    value = np.asarray(value)  # anything but a float32 (width,) array: checked, with its name
-                    _check_one(name, width, value)
-                buf[:] = value
+        for (view, shape), value in zip(self._one_in, values, strict=True):  # one vehicle, float32: copied in
+            if type(value) is not np.ndarray or value.dtype is not _FLOAT32 or value.shape != shape:
+                break
+            view[...] = value
+        else:
             self.session.run_with_iobinding(self._binding)
-            return self._one_out[0].copy()
+            return self._one_command.copy()
+        values = tuple(map(np.asarray, values))
+        sonar = values[0]
+        if sonar.ndim == 1:  # one vehicle, as other arrays or numbers: checked, with its name, and copied in
+            for (name, width), value in zip(self.inputs, values, strict=True):
+                _check_one(name, width, value)
+            for (view, _), value in zip(self._one_in, values, strict=True):
+                view[...] = value.reshape(-1)
+            self.session.run_with_iobinding(self._binding)
+            return self._one_command.copy()
         if sonar.ndim != 2:
             raise ValueError(f"sonar must have shape (5,) for one vehicle or (N, 5) for a batch, got {sonar.shape}")
         feeds = {}
