@@ -336,6 +336,33 @@ def test_explain_names_the_moved_mfs_and_changed_rules_linguistically(tmp_path):
     assert exit_info.value.code == 2
 
 
+def test_traps_close_the_track_ahead_in_their_own_stream_and_never_the_suites():
+    """Dead ends and U-traps of random size join the training worlds without changing the others,
+    reproducibly: a ray from the start along the track meets the closed end inside the stated range, rays
+    to either side inside the trap meet its walls, and none is the suite's or the validation set's."""
+    from fnn_torch.sim.scenarios import START, edge_set, suite, validation_set
+    from fnn_torch.sim.world import World
+
+    cfg = dataclasses.replace(TINY, traps_per_generation=3)
+    with_traps, _ = training_flights(cfg, 0)
+    without, _ = training_flights(TINY, 0)
+    assert with_traps[: len(without)] == without
+    traps = with_traps[len(without):]
+    assert [s.name.split(":")[0] for s in traps] == [f"trap {k}" for k in range(3)] and all(s.trap for s in traps)
+    assert [s.env for s in traps] != [s.env for s in training_flights(cfg, 1)[0][len(without):]]
+    world = World.from_environments([s.env for s in traps])
+    n = len(traps)
+    envs = np.arange(n)
+    ahead = world.ray_cast(envs, np.tile(START, (n, 1)), np.tile([1.0, 0.0, 0.0], (n, 1)), 1000.0)
+    assert ((ahead >= 260.0 - 1e-6) & (ahead <= 340.0 + 1e-6)).all()  # the closed end, across the track
+    inside = np.stack([ahead - 10.0, np.full(n, START[1]), np.full(n, START[2])], axis=1)
+    for side in (1.0, -1.0):  # the walls, 10-65 m to either side
+        wall = world.ray_cast(envs, inside, np.tile([0.0, side, 0.0], (n, 1)), 1000.0)
+        assert ((wall >= 10.0) & (wall <= 65.0)).all()
+    known = {s.env for s in suite() + validation_set() + edge_set()}
+    assert not known & {s.env for s in traps}
+
+
 def test_bad_closed_loop_settings_are_refused_naming_the_field():
     from fnn_torch.training.closed_loop import FlightFaults
 

@@ -11,9 +11,10 @@ from fnn_torch.data.typical import TypicalConfig, typical_scenarios
 from fnn_torch.models.auv import AUVController
 from fnn_torch.runtime import HeldController, SonarHold
 from fnn_torch.sim.episode import EpisodeBatch, PassesAltitude, fault_levels, run_episodes
-from fnn_torch.sim.scenarios import Disturbance, Scenario, clutter, corridor, wall_gap
+from fnn_torch.sim.scenarios import START, Disturbance, Scenario, clutter, corridor, wall_gap
 from fnn_torch.sim.sonar import SonarConfig, apply_faults
 from fnn_torch.sim.vehicle import VehicleParams
+from fnn_torch.sim.world import Box, Environment
 from fnn_torch.training.closed_loop.config import ClosedLoopConfig, FlightFaults
 from fnn_torch.training.closed_loop.objective import Objective, flight_scores
 from fnn_torch.training.closed_loop.vector import ParameterVector
@@ -23,9 +24,10 @@ def training_flights(cfg: ClosedLoopConfig, generation: int) -> tuple[list[Scena
     """Fresh worlds for one generation, each with its own fault draw; and which flights lag a period.
 
     ``worlds_per_kind`` typical worlds of every kind (``data.typical``), ``clutter_per_generation`` clutter
-    fields (``scenarios.clutter`` with 6-14 obstacles) and ``passages_per_generation`` passages
-    (``random_passage``), all seeded by (cfg.seed, generation) in streams of their own: the clutter seeds
-    start at 10^6, far from the suite's (0-7) and the validation set's (100-105).
+    fields (``scenarios.clutter`` with 6-14 obstacles), ``passages_per_generation`` passages
+    (``random_passage``) and ``traps_per_generation`` traps (``random_trap``), all seeded by (cfg.seed,
+    generation) in streams of their own: the clutter seeds start at 10^6, far from the suite's (0-7) and the
+    validation set's (100-105).
     """
     seed = 1_000_003 * (cfg.seed + 1) + 7919 * generation
     worlds = typical_scenarios(TypicalConfig(seed=seed, worlds_per_kind=cfg.worlds_per_kind, vehicles_per_world=1,
@@ -38,6 +40,9 @@ def training_flights(cfg: ClosedLoopConfig, generation: int) -> tuple[list[Scena
     passages = np.random.default_rng((cfg.seed, generation, 29))  # its own stream: the other worlds stay as they were
     worlds += [dataclasses.replace(random_passage(passages, k), max_time_s=cfg.episode_time_s + 40.0)
                for k in range(cfg.passages_per_generation)]
+    traps = np.random.default_rng((cfg.seed, generation, 31))  # its own stream too
+    worlds += [dataclasses.replace(random_trap(traps, k), max_time_s=cfg.episode_time_s + 40.0)
+               for k in range(cfg.traps_per_generation)]
     return with_drawn_faults(worlds, cfg.faults, rng)
 
 
@@ -50,6 +55,23 @@ def random_passage(rng, k: int) -> Scenario:
     else:
         world = wall_gap(gap_centre_m=centre, gap_width_m=width)
     return dataclasses.replace(world, name=f"passage {k}: {world.name} {centre:+.0f} m, {width:.0f} m wide")
+
+
+def random_trap(rng, k: int) -> Scenario:
+    """A passage closed at its far end across the track, 40-110 m wide inside and 60-150 m long, its end
+    260-340 m from the start and its centre up to 10 m off the track: the dead end's and the U-trap's kind of
+    world (``scenarios.dead_end``, ``scenarios.u_trap``) at dimensions of its own. The goal lies behind it; in
+    a current, a vehicle that stops inside drifts onto a wall unless it keeps clear of them."""
+    width, length = float(rng.uniform(40.0, 110.0)), float(rng.uniform(60.0, 150.0))
+    end, centre = float(rng.uniform(260.0, 340.0)), float(START[1] + rng.uniform(-10.0, 10.0))
+    z, wall = (120.0, 280.0), 5.0
+    left, right = centre + width / 2.0, centre - width / 2.0
+    world = Scenario(name=f"trap {k}: {width:.0f} m wide, {length:.0f} m long", trap=True, env=Environment(obstacles=(
+        Box((end - length, right - wall, z[0]), (end + wall, right, z[1])),  # right wall
+        Box((end - length, left, z[0]), (end + wall, left + wall, z[1])),  # left wall
+        Box((end, right - wall, z[0]), (end + wall, left + wall, z[1])),  # the closed end
+    )))
+    return world
 
 
 def with_drawn_faults(scenarios, faults: FlightFaults, rng) -> tuple[list[Scenario], np.ndarray]:
