@@ -120,6 +120,23 @@ def test_the_graphs_arrangement_hand_computed():
     assert torch.isfinite(f).all() and (f[:, 5:7].abs() <= 180.0).all()
 
 
+@pytest.mark.parametrize("accel, dt", [(1.1816481526743587, 1.1379720069352277), (1.0, 1.97796996632223),
+                                       (2.9650944525474903, 1.0), (0.5, 1.0), (0.37, 1.3)])
+def test_the_envelopes_speed_stays_within_zero_and_the_limit_in_float32(accel, dt, tmp_path):
+    """The exported ceiling is r - a dt with r = sqrt(g) clipped to bounds chosen in float32: on an echo at
+    0 m (and a NaN) the speed onnxruntime computes is 0, never a rounding below it, and in open water the
+    limit, never above it. With g_min = (a dt)^2 the first three pairs gave -1.2e-7 m/s or so. (torch's CPU
+    sqrt is not correctly rounded, onnxruntime's is: the bounds hold for the file, which is what flies.)"""
+    vehicle = VehicleParams(max_accel_mps2=accel, dt_s=dt)
+    model = AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), vehicle)
+    with torch.no_grad():
+        model.nets["speed"].w.mul_(2.0)  # every speed rule asks for more than the limit: the ceiling binds
+    ctrl = OnnxController.load(export_controller(model, tmp_path / "c.onnx")["path"])
+    sonar = np.array([[0.0] * 5, [D] * 5, [np.nan] * 5], dtype=np.float32)
+    v = ctrl.step(sonar, np.zeros((3, 2)), np.full((3, 1), 4.0), np.full((3, 1), 30.0))[:, 2]
+    assert v[0] == 0.0 and v[2] == 0.0 and v[1] == np.float32(vehicle.max_speed_mps)
+
+
 def test_a_floor_of_zero_metres_reads_no_altitude_as_below_it():
     """At min_altitude_m = 0 the floor is off for every reading but a negative one (NaN reads as 0 m)."""
     lo, lift = [-10.0, -10.0, 0.0], [0.0, 10.0, 0.0]

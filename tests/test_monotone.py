@@ -101,19 +101,25 @@ def fitted(request):
     cfg = FitConfig(method=method, epochs=25, batch_size=256, lr_w=0.05, lr_c=0.01, lr_sigma=0.01)
     fit(net, x, y, config=cfg)
     r_free = fit(free, x, y, config=cfg)
-    return net, r_free, sign
+    return net, free, r_free, sign
 
 
 def test_a_monotone_fit_keeps_the_law_where_the_data_breaks_it(fitted):
-    net, r_free, sign = fitted
+    net, free, r_free, sign = fitted
     assert net.monotone_violation() == 0.0
     grid = torch.linspace(0.0, 1.0, 201)
     for x1 in (0.0, 0.3, 0.9):
         with torch.no_grad():
             out = net(torch.stack([grid, torch.full_like(grid, x1)], dim=1))[:, 0]
         assert float(torch.diff(out * sign).min()) >= -1e-5
-    # the unconstrained net follows the data, which rises and falls in x0 (so the law is not trivially true)
-    assert r_free.best_val_loss < 0.1
+    # the unconstrained net follows the data, which rises and falls in x0 (so the law is not trivially true):
+    # along x0 it climbs by more than 0.5 to its peak and falls by more than 0.5 after it (plain gradient
+    # descent gets there slowest: a validation loss of 0.10 after 25 epochs, against < 0.001 for the others)
+    with torch.no_grad():
+        out = free(torch.stack([grid, torch.full_like(grid, 0.3)], dim=1))[:, 0]
+    peak = int(out.argmax())
+    assert float(out[peak] - out[:peak + 1].min()) > 0.5 and float(out[peak] - out[peak:].min()) > 0.5
+    assert r_free.best_val_loss < 0.2
 
 
 def test_the_mf_order_check_is_the_same_for_a_falling_input():

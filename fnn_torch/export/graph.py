@@ -44,24 +44,33 @@ from fnn_torch.models.auv import ANGLE_INDEX, NETWORKS, SONAR_INDEX, AUVControll
 #: smallest normal number (1.2e-38) that its products with consequents above 1e-3 in size stay normal too
 LOG_FIRING_FLOOR = -80.0
 #: the clamp of the wrap turns k: +inf clamps to (360 MAX_TURNS, MAX_TURNS), which wraps to exactly 0, and
-#: every finite angle up to 360 MAX_TURNS = 2.4e38 degrees (float32's largest is 3.4e38) wraps as itself
+#: every finite angle up to 360 MAX_TURNS = 2.4e38 degrees (float32's largest is 3.4e38) wraps, exactly up to
+#: about 1.3e8 degrees (where 360 k stops being exact in float32) and within a few ulps of the angle beyond
 MAX_TURNS = float(2**119)
 #: the quotients num / den of the Gemm's output: two per range, one per target angle, and the constant 1
 QUOTIENTS = 13
 
 
-def _top_of_sqrt(v_max: float, a_dt: float) -> float:
-    """The largest float32 g with sqrt(g) - a_dt <= v_max in float32 (as onnxruntime computes it), so that the
-    envelope's ceiling never exceeds the speed limit by a rounding."""
-    g = np.float32((v_max + a_dt) ** 2)
-    top, step = np.float32(v_max), np.float32(a_dt)
-    for _ in range(8):  # a few ulps either way
-        up = np.nextafter(g, np.float32(np.inf))
-        if np.sqrt(up) - step <= top:
-            g = up
-    while np.sqrt(g) - step > top:
-        g = np.nextafter(g, np.float32(0.0))
-    return float(g)
+def _root_bounds(v_max: float, a_dt: float) -> tuple[float, float]:
+    """(g_min, g_max): the float32 bounds of g whose roots r = sqrt(g) give a stop speed r - a_dt within
+    [0, v_max] in float32 (as onnxruntime computes it), as close to the exact bounds as float32 allows, so
+    that the envelope's speed is never a rounding below 0 or above the speed limit."""
+    f32, step, top = np.float32, np.float32(a_dt), np.float32(v_max)
+
+    def speed(g):
+        return np.sqrt(g) - step
+
+    lo, hi = f32(a_dt ** 2), f32((v_max + a_dt) ** 2)
+    for _ in range(8):  # a few ulps towards the exact bound, while the speed stays within the limit
+        if speed(np.nextafter(lo, f32(0.0))) >= 0.0:
+            lo = np.nextafter(lo, f32(0.0))
+        if speed(np.nextafter(hi, f32(np.inf))) <= top:
+            hi = np.nextafter(hi, f32(np.inf))
+    while speed(lo) < 0.0:
+        lo = np.nextafter(lo, f32(np.inf))
+    while speed(hi) > top:
+        hi = np.nextafter(hi, f32(0.0))
+    return float(lo), float(hi)
 
 
 class CompactController(nn.Module):
@@ -141,8 +150,8 @@ class CompactController(nn.Module):
             far = 2.0 * accel * (d_m - margin) + (accel * dt) ** 2  # a beam whose echo is off the path reads D
             self.register_buffer("g_far", torch.tensor(far, dtype=torch.float32))
             self.register_buffer("reach", torch.tensor(reach))
-            # sqrt(g) is kept within [a dt, V_max + a dt]: from it one Gemm forms the ceiling [H_max, P_max, V]
-            self.g_min, self.g_max = float((accel * dt) ** 2), _top_of_sqrt(float(self.hi[2]), accel * dt)
+            # sqrt(g) is kept within [a dt, V_max + a dt] (to float32): one Gemm forms the ceiling [H_max, P_max, V]
+            self.g_min, self.g_max = _root_bounds(float(self.hi[2]), accel * dt)
             self.register_buffer("ceiling_of_root", torch.tensor([[0.0, 0.0, 1.0]]))
             self.register_buffer("ceiling_offset", torch.tensor([float(self.hi[0]), float(self.hi[1]), -accel * dt]))
         self.register_buffer("mix", mix.float())
