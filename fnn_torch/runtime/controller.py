@@ -89,10 +89,10 @@ class OnnxController:
         # loop copies its readings in and allocates nothing but the returned command
         row, start = np.zeros(sum(width for _, width in self.inputs), dtype=np.float32), 0
         self._binding = session.io_binding()
-        self._one_in = []  # (the row's view the input is copied into, its shape for one vehicle)
+        self._one_in = []  # the row's view (width,) each input is copied into
         for name, width in self.inputs:
             self._binding.bind_cpu_input(name, row[start:start + width].reshape(1, width))
-            self._one_in.append((row[start:start + width], (width,)))
+            self._one_in.append(row[start:start + width])
             start += width
         self._one_out = np.zeros((1, OUTPUT[1]), dtype=np.float32)
         self._binding.bind_output(OUTPUT[0], "cpu", 0, np.float32, list(self._one_out.shape),
@@ -137,22 +137,20 @@ class OnnxController:
                              "input; call it without altitude")
         else:
             values = (sonar, target_angle, speed)
-        for (view, shape), value in zip(self._one_in, values, strict=True):  # one vehicle, float32: copied in
-            if type(value) is not np.ndarray or value.dtype is not _FLOAT32 or value.shape != shape:
+        for view, value in zip(self._one_in, values, strict=True):  # one vehicle, float32: copied in
+            if type(value) is not np.ndarray or value.dtype is not _FLOAT32 or value.shape != view.shape:
                 break
             view[...] = value
         else:
-            self.session.run_with_iobinding(self._binding)
-            return self._one_command.copy()
+            return self._run_one()
         values = tuple(map(np.asarray, values))
         sonar = values[0]
         if sonar.ndim == 1:  # one vehicle, as other arrays or numbers: checked, with its name, and copied in
             for (name, width), value in zip(self.inputs, values, strict=True):
                 _check_one(name, width, value)
-            for (view, _), value in zip(self._one_in, values, strict=True):
+            for view, value in zip(self._one_in, values, strict=True):
                 view[...] = value.reshape(-1)
-            self.session.run_with_iobinding(self._binding)
-            return self._one_command.copy()
+            return self._run_one()
         if sonar.ndim != 2:
             raise ValueError(f"sonar must have shape (5,) for one vehicle or (N, 5) for a batch, got {sonar.shape}")
         feeds = {}
@@ -164,6 +162,11 @@ class OnnxController:
             _check_dtype(name, value)
             feeds[name] = np.ascontiguousarray(value, dtype=np.float32)
         return self.session.run(self._out, feeds)[0]
+
+    def _run_one(self) -> np.ndarray:
+        """Run the graph on the bound row; a copy of the command, so the caller's array outlives the next call."""
+        self.session.run_with_iobinding(self._binding)
+        return self._one_command.copy()
 
 
 _FLOAT32 = np.dtype(np.float32)

@@ -66,12 +66,11 @@ def random_trap(rng, k: int) -> Scenario:
     end, centre = float(rng.uniform(260.0, 340.0)), float(START[1] + rng.uniform(-10.0, 10.0))
     z, wall = (120.0, 280.0), 5.0
     left, right = centre + width / 2.0, centre - width / 2.0
-    world = Scenario(name=f"trap {k}: {width:.0f} m wide, {length:.0f} m long", trap=True, env=Environment(obstacles=(
+    return Scenario(name=f"trap {k}: {width:.0f} m wide, {length:.0f} m long", trap=True, env=Environment(obstacles=(
         Box((end - length, right - wall, z[0]), (end + wall, right, z[1])),  # right wall
         Box((end - length, left, z[0]), (end + wall, left + wall, z[1])),  # left wall
         Box((end, right - wall, z[0]), (end + wall, left + wall, z[1])),  # the closed end
     )))
-    return world
 
 
 def with_drawn_faults(scenarios, faults: FlightFaults, rng) -> tuple[list[Scenario], np.ndarray]:
