@@ -79,15 +79,19 @@ def test_wrap_law(a):
 def test_the_graphs_arrangement_of_the_inputs_is_the_contracts_features(inputs):
     """The exported graph cleans the inputs in its own order (``CompactController.features``: one Concat, one
     Where, one Min, one Max, one Gemm, one Div, one Clip): on any input, non-finite ones included, its
-    quotients read out as [u - 1, T] of ``contract.features``, and its ranges are ``contract.clean_sonar``."""
+    quotients read out as [u - 1, T] of ``contract.features``, and a beam lies off the stop path exactly where its
+    clean range (``contract.clean_sonar``) exceeds the reach."""
     graph = CompactController(AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), VehicleParams()))
     u, a = contract.features(*(x.astype(np.float64) for x in inputs), D, 0.0, 4.0, 10.0, 3.0)
     with torch.no_grad():
-        q, d, _ = graph.features(*(torch.from_numpy(x) for x in inputs))
+        q, beyond, _ = graph.features(*(torch.from_numpy(x) for x in inputs))
         f = q @ graph.readout
     assert np.isfinite(f.numpy()).all() and (q.abs() <= 1.0).all()
     assert f.numpy() == pytest.approx(np.concatenate([u - 1.0, a, np.ones((len(u), 1))], axis=1), abs=2e-5)
-    assert d.numpy() == pytest.approx(contract.clean_sonar(inputs[0].astype(np.float64), D), abs=1e-5)
+    d = contract.clean_sonar(inputs[0].astype(np.float32), D)  # off the path exactly where d exceeds the reach
+    reach = np.float32(contract.stop_beams("path", 30.0, 2.0)[1])
+    assert np.array_equal(beyond.numpy() > 0.0, d > reach)
+    assert (beyond.numpy()[d > reach] > 1e20).all()  # far above every g (<= 20.25 here)
 
 
 @settings(max_examples=300)

@@ -221,7 +221,7 @@ def test_the_graph_keeps_its_node_budget(v2_file, onnx_file, stop_file):
     and Where). The envelope (the default) adds 6: 3 for the nearest echo in the path, 2 for the root of the
     stopping speed, 1 Gemm for the ceiling. No Softmax, no Gather, no Einsum."""
     protos = [onnx.load(f) for f in (v2_file, onnx_file, stop_file)]
-    assert [sum(n.op_type != "Constant" for n in p.graph.node) for p in protos] == [24, 22, 30]
+    assert [sum(n.op_type != "Constant" for n in p.graph.node) for p in protos] == [24, 22, 29]
     ops = [n.op_type for n in protos[2].graph.node]
     assert ops.count("Gemm") == 2 and not {"Softmax", "Gather", "Einsum"} & set(ops)
 
@@ -297,8 +297,8 @@ def stop_file(tmp_path_factory) -> Path:
 def test_the_stop_envelope_is_in_the_exported_graph(stop_file, case):
     """A file trained with the stop envelope states its margin and its beams, and onnxruntime's V never
     exceeds ``contract.stop_speed`` of the nearest echo in the path (``contract.nearest_echo``) on random
-    inputs (NaN, +-inf and ranges past D among them): V is the rules' own speed capped there, and H and P
-    are the rules' own."""
+    inputs (NaN, +-inf, ranges past D and side echoes at the path's edge and one float32 step beyond it
+    among them): V is the rules' own speed capped there, and H and P are the rules' own."""
     from fnn_torch import contract
 
     n, seed = case
@@ -307,6 +307,8 @@ def test_the_stop_envelope_is_in_the_exported_graph(stop_file, case):
     rng = np.random.default_rng(seed)
     sonar = rng.uniform(-5.0, 70.0, (n, 5)).astype(np.float32)
     sonar[rng.random((n, 5)) < 0.1] = rng.choice([np.nan, np.inf, -np.inf])
+    reach = np.float32(contract.stop_beams("path", 30.0, 2.0)[1][0])  # a side echo 2 m off the line, and beyond
+    sonar[rng.random((n, 5)) < 0.1] = rng.choice([reach, np.nextafter(reach, np.float32(np.inf))])
     target = rng.uniform(-200, 200, (n, 2)).astype(np.float32)
     speed = rng.uniform(0, 4, (n, 1)).astype(np.float32)
     altitude = np.full((n, 1), 40.0, np.float32)

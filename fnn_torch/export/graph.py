@@ -2,13 +2,14 @@
 
 The training modules keep sigma behind a softplus, inputs behind a clamp, and each network's features
 gathered column by column; at inference all of that is constant. onnxruntime spends about a microsecond
-per node on one vehicle, so the graph is arranged to have few nodes (30 with the stop envelope):
+per node on one vehicle, so the graph is arranged to have few nodes (29 with the stop envelope):
 
     k = ceil((T - 180) / 360)     (N, 2)    the turns to take off each target angle (NaN or inf if not finite)
     x = [d, T, V, k], cleaned     (N, 10)   one Concat; one Where puts the contract's value for NaN and -inf,
                                             one Min and one Max clamp ranges to [0, D] and V to its range
     y = x @ M + b                 (N, 26)   one Gemm: 13 numerators and their denominators (N, 36 with the
-                                            stop envelope: d and its quantity g per beam too)
+                                            stop envelope: per beam 2^100 (d - reach), above 0 where the
+                                            echo lies off the path, and g = 2 a (d cos theta - d0) + (a dt)^2)
     q = clip(num / den, -1, 1)    (N, 13)   [d / S_c, (d - D) / (D - S_c), (T - 360 k) / 180, 1]; the clip
                                             makes the two pieces of eq. 7's distance feature, u - 1 =
                                             min(d / S_c, 1) + max((d - D) / (D - S_c), -1) (a Less and a Where
@@ -18,8 +19,10 @@ per node on one vehicle, so the graph is arranged to have few nodes (30 with the
                                             from q to those, ``p_graph`` = readout @ p the graph's)
     firing = exp(z^2 @ -A)        (N, R)    every rule of the three networks side by side (layers 2-3)
     [num, den] = firing @ W       (N, 6)    the consequents and the firing sums of each network (layers 4-5)
-    ceiling = [H_max, P_max, r - a dt]  (N, 3)  the stop envelope: one Gemm of the root r = sqrt(g) of the
-                                            nearest echo in the path, r kept within [a dt, V_max + a dt]
+    ceiling = [H_max, P_max, r - a dt]  (N, 3)  the stop envelope: the nearest echo in the path is the
+                                            least max(g, 2^100 (d - reach)) of the beams (a beam off the path
+                                            reads far above any g: one Max, no comparison and no Where); one
+                                            Gemm of its root r = sqrt(g), r kept within [a dt, V_max + a dt]
     command = num / den, within its floor and ceiling
 
 No Softmax and no padding: a network's rules are normalised by their own firing sum. A firing strength is
@@ -49,6 +52,13 @@ LOG_FIRING_FLOOR = -80.0
 MAX_TURNS = float(2**119)
 #: the quotients num / den of the Gemm's output: two per range, one per target angle, and the constant 1
 QUOTIENTS = 13
+#: the stop envelope's scale of how far an echo lies beyond the path, 2^100 (d - reach): exact in float32, and
+#: above every g in the graph (g <= (V_max + a dt)^2) for any d one float32 step beyond a reach of 1e-18 m or more
+#: (``stop_width_m=0`` makes the side beams' reach 0: a range below 2^-100 g, under 1e-28 m, counts as 0 m does)
+BEYOND_SCALE = 2.0 ** 100
+#: the value of a beam that never counts (every echo of S1, S2, S4, S5 with ``stop_beams=forward``), and the
+#: negative of the one that always does (S3): far above any g and any 2^100 (d - reach) with d <= D
+FAR = 2.0 ** 120
 
 
 def _root_bounds(v_max: float, a_dt: float) -> tuple[float, float]:
@@ -143,13 +153,13 @@ class CompactController(nn.Module):
         if self.stop is not None:
             accel, dt, margin, beams, side_deg, width_m = self.stop
             ahead, reach = contract.stop_beams(beams, side_deg, width_m)
-            for i in range(5):  # d, and g = 2 a (d cos theta - d0) + (a dt)^2: sqrt(g) - a dt is the stop speed
-                mix[i, 2 * den + i] = 1.0
+            for i in range(5):  # beyond = 2^100 (d - reach) > 0 off the path; g = 2 a (d cos theta - d0) + (a dt)^2
+                if math.isfinite(reach[i]):
+                    mix[i, 2 * den + i], offset[2 * den + i] = BEYOND_SCALE, -BEYOND_SCALE * reach[i]
+                else:  # S3 always counts (max(g, -FAR) = g); a beam that never counts reads FAR
+                    offset[2 * den + i] = -FAR if reach[i] > 0 else FAR
                 mix[i, 2 * den + 5 + i] = 2.0 * accel * ahead[i]
                 offset[2 * den + 5 + i] = (accel * dt) ** 2 - 2.0 * accel * margin
-            far = 2.0 * accel * (d_m - margin) + (accel * dt) ** 2  # a beam whose echo is off the path reads D
-            self.register_buffer("g_far", torch.tensor(far, dtype=torch.float32))
-            self.register_buffer("reach", torch.tensor(reach))
             # sqrt(g) is kept within [a dt, V_max + a dt] (to float32): one Gemm forms the ceiling [H_max, P_max, V]
             self.g_min, self.g_max = _root_bounds(float(self.hi[2]), accel * dt)
             self.register_buffer("ceiling_of_root", torch.tensor([[0.0, 0.0, 1.0]]))
@@ -188,8 +198,9 @@ class CompactController(nn.Module):
     # ---- the graph ---------------------------------------------------------------------------------------
 
     def features(self, sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor):
-        """(q, d, g): the clipped quotients (N, 13), and with the stop envelope the clean ranges d and each
-        beam's g (N, 5) (else None, None). ``q @ readout`` is the contract's features [u - 1, T, 1]."""
+        """(q, beyond, g): the clipped quotients (N, 13), and with the stop envelope each beam's 2^100 (d - reach)
+        of its clean range d and its g (N, 5) (else None, None). ``q @ readout`` is the contract's features
+        [u - 1, T, 1]."""
         turns = torch.ceil((target_angle - 180.0) / 360.0)
         x = torch.cat([sonar, target_angle, speed, turns], dim=1)
         x = torch.where(x > -math.inf, x, self.fill)  # NaN and -inf
@@ -200,7 +211,7 @@ class CompactController(nn.Module):
 
     def forward(self, sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor,
                 altitude: torch.Tensor | None = None) -> torch.Tensor:
-        q, d, g = self.features(sonar, target_angle, speed)
+        q, beyond, g = self.features(sonar, target_angle, speed)
         z = q @ self.p_graph  # (N, K)
         firing = torch.exp(torch.clamp((z * z) @ self.neg_incidence, min=LOG_FIRING_FLOOR))  # (N, R)
         num, den = (firing @ self.w).split(3, dim=1)
@@ -209,7 +220,7 @@ class CompactController(nn.Module):
                                                                         self.min_altitude_m)
         ceiling = self.hi
         if g is not None:  # sqrt(g) - a dt of the nearest echo in the path: the stop speed (contract.stop_speed)
-            nearest = torch.where(d <= self.reach, g, self.g_far).amin(dim=1, keepdim=True)
+            nearest = torch.maximum(g, beyond).amin(dim=1, keepdim=True)
             root = torch.sqrt(torch.clamp(nearest, self.g_min, self.g_max))
             ceiling = torch.addmm(self.ceiling_offset, root, self.ceiling_of_root)
         return torch.minimum(torch.maximum(command, floor), ceiling)
