@@ -409,3 +409,28 @@ def test_a_track_that_passes_the_goal_early_is_flown_to_its_end():
     assert b.outcome(0) == "goal"
     assert b.metrics["path_length_m"][0] > 540.0 + 50.0 + 90.0  # not the 490 m straight to the goal
     assert np.isnan(b.metrics["path_ratio"][0])  # the start-to-goal planner knows no waypoints
+
+
+def test_flights_run_numpys_blas_on_one_thread_and_give_the_callers_setting_back():
+    """During ``run_episodes`` the controller's matrix products run on ``BLAS_THREADS`` BLAS thread; the
+    caller's own limit holds again afterwards (a library must not change its caller's process)."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from fnn_torch.sim.episode import BLAS_THREADS
+
+    def blas_threads():
+        return sorted({p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"})
+
+    if not blas_threads():
+        pytest.skip("numpy's BLAS is not one that threadpoolctl controls")
+    seen = []
+
+    def pursue(sonar, target_angle, speed):
+        seen.append(blas_threads())
+        return np.column_stack([np.zeros((len(sonar), 2)), np.full(len(sonar), 4.0)])
+
+    with threadpool_limits(limits=2, user_api="blas"):
+        outside = blas_threads()
+        run_episodes([mini("open")], pursue, path_ratio=False)
+        assert blas_threads() == outside
+    assert seen and all(s == [BLAS_THREADS] for s in seen) and outside == [2]

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from fnn_torch.sim import planner
 from fnn_torch.sim.plant import make_plant
@@ -131,11 +132,18 @@ class EpisodeBatch:
         return "\n".join(rows)
 
 
+#: a flight's matrix products are small (a few hundred vehicles by a few hundred rules): one BLAS thread runs
+#: them without waking and waiting for others, which on a 2-core machine also contend with torch's threads
+BLAS_THREADS = 1
+
+
+@threadpool_limits.wrap(limits=BLAS_THREADS, user_api="blas")
 def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehicleParams | None = None,
                  sonar: SonarConfig | None = None, seed: int = 0, max_time_s: float | None = None,
                  latency_steps: int = 0, world: World | None = None, path_ratio: bool = True,
                  guidance: Guidance | None = None, plant=None) -> EpisodeBatch:
-    """Fly ``controller`` once in each scenario, all vehicles stepped together.
+    """Fly ``controller`` once in each scenario, all vehicles stepped together (numpy's BLAS on
+    ``BLAS_THREADS`` thread meanwhile, as threadpoolctl sets it; the caller's setting is restored after).
 
     Parameters
     ----------
