@@ -155,9 +155,9 @@ def main(argv=None) -> None:
     ap.add_argument("--no-plots", action="store_true")
     ap.add_argument("--faults", action="store_true", help="also sweep sonar noise, dropouts, spurious echoes, "
                     "current, latency and plant mismatch (faults.md / faults.png)")
-    ap.add_argument("--noise-echoes-only", action="store_true",
-                    help="sonar noise moves echoes only; a beam without an echo keeps reading the range (default: "
-                    "the noise moves every reading, as training draws it: sonar.noise_without_echo)")
+    ap.add_argument("--noise-every-reading", action="store_true",
+                    help="sonar noise moves every reading, a beam without an echo too, as training draws it "
+                    "(default: echoes only; a beam without a return reads the range: sonar.noise_without_echo)")
     args = ap.parse_args(argv)
     if args.hold < 0:
         ap.error(f"--hold must be >= 0 control periods, got {args.hold}")
@@ -175,7 +175,7 @@ def main(argv=None) -> None:
     m = ctrl.metadata
     vehicle = metadata_vehicle(m, args.vehicle)
     sonar = SonarConfig(range_m=m.sonar_range_m, side_angle_deg=m.sonar_side_angle_deg,
-                        noise_without_echo=not args.noise_echoes_only)
+                        noise_without_echo=args.noise_every_reading)
     raw = {"controller": ctrl} | ({"expert": expert} if expert else {})
     controllers = {name: HeldController.wrap(c, args.hold) for name, c in raw.items()}
     if args.escape:

@@ -23,7 +23,7 @@ class SonarConfig:
     cone_half_angle_deg: float = 0.0  # > 0 samples each beam as a cone and reports the nearest echo
     cone_rays: int = 1  # rays per beam: the axis plus (cone_rays - 1) on the cone's rim
     noise_std_m: float = 0.0  # Gaussian range noise
-    noise_without_echo: bool = True  # the noise also moves a beam that has no echo (D + noise, clipped to D)
+    noise_without_echo: bool = False  # True: the noise also moves a beam without an echo (D + noise, clipped)
     dropout_prob: float = 0.0  # chance that a reading is lost (reads D)
     spurious_prob: float = 0.0  # chance of a spurious short echo
     spurious_max_m: float = 20.0  # spurious echoes are uniform in [0, spurious_max_m]

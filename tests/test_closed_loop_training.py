@@ -289,7 +289,7 @@ def test_the_mean_of_the_last_safe_estimates_is_one_more_candidate(tmp_path):
     on the validation flights as it would ship (its score is exactly that flight's), and selection keeps the best
     safe row."""
     from fnn_torch.sim.scenarios import validation_set
-    from fnn_torch.training.closed_loop.flights import validation_flights
+    from fnn_torch.training.closed_loop.flights import training_sonar, validation_flights
 
     cfg = dataclasses.replace(TINY, average_last=2, generations=4)  # four validations: at least two are safe
     validation = validation_set(clutter_seeds=1)
@@ -304,7 +304,8 @@ def test_the_mean_of_the_last_safe_estimates_is_one_more_candidate(tmp_path):
     mean = np.mean([theta for _, theta in safe[-2:]], axis=0)
     flights, lagged = validation_flights(validation, cfg)
     shipped = pv.shipped(model, mean)
-    scores, _ = fly(shipped, np.zeros(shipped.n), flights, V, S, 2, cfg.objective, seed=cfg.seed, lagged=lagged)
+    scores, _ = fly(shipped, np.zeros(shipped.n), flights, V, training_sonar(S, cfg.faults), 2, cfg.objective,
+                    seed=cfg.seed, lagged=lagged)
     assert rows[-1]["val_score"] == pytest.approx(float(scores.mean()), abs=1e-12)
     kept = max((r for r in rows if r["val_collisions"] <= r["val_collisions_start"]), key=lambda r: r["val_score"])
     assert (result["chosen_generation"], result["chosen_averaged"]) == (kept["generation"], kept["averaged"])

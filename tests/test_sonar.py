@@ -215,14 +215,16 @@ def test_noise_clipped_to_zero_and_d():
 
 
 def test_noise_on_echoes_only_leaves_no_echo_at_d_and_draws_the_same():
-    """``noise_without_echo=False``: a beam that reads D (no echo) keeps D under any noise, an echo gets the
-    noise it gets by default, and the other faults fall on the same readings (the same draws)."""
+    """By default a beam that reads D (no echo) keeps D under any noise; ``noise_without_echo=True`` moves it
+    too, an echo gets the same noise either way, and the other faults fall on the same readings (the same
+    draws)."""
     base = np.tile([50.0, 12.0, 50.0, 30.0, 49.0], (2000, 1))
     kw = {"noise_std_m": 2.0, "dropout_prob": 0.1, "spurious_prob": 0.05}
-    every = apply_faults(base, 50.0, np.random.default_rng(7), **kw)
-    echoes = apply_faults(base, 50.0, np.random.default_rng(7), **kw, noise_without_echo=False)
+    every = apply_faults(base, 50.0, np.random.default_rng(7), **kw, noise_without_echo=True)
+    echoes = apply_faults(base, 50.0, np.random.default_rng(7), **kw)
+    assert not SonarConfig().noise_without_echo
     no_echo = base == 50.0
-    assert ((every[no_echo] > 20.0) & (every[no_echo] < 50.0)).mean() > 0.4  # the default: D - |noise|
+    assert ((every[no_echo] > 20.0) & (every[no_echo] < 50.0)).mean() > 0.4  # D - |noise|
     open_water = echoes[no_echo]  # only a spurious echo (<= 20 m) takes it below D
     assert np.all((open_water == 50.0) | (open_water <= 20.0))
     assert np.array_equal(every[~no_echo], echoes[~no_echo])

@@ -39,3 +39,4 @@ faults:                # each kind present with probability prob, its level unif
   spurious_max: 0.05
   current_max_mps: 0.5
   latency_prob: 0.25
+  noise_without_echo: true  # the noise moves beams without an echo too (the simulator's sonar: echoes only)

@@ -5,9 +5,9 @@ side_angle_deg: 30.0
 cone_half_angle_deg: 0.0
 cone_rays: 1
 noise_std_m: 0.0
-# true: the noise also moves a beam without an echo (open water reads D + noise, clipped to D);
-# false: the noise moves echoes only, as a sonar that reports no return as no return
-noise_without_echo: true
+# false: the noise moves echoes only; a beam without a return reads D, as a sonar reports no return.
+# true: it moves every reading, so open water reads D + noise, clipped to D (phantom echoes inside the range)
+noise_without_echo: false
 dropout_prob: 0.0
 spurious_prob: 0.0
 spurious_max_m: 20.0

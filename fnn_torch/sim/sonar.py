@@ -119,12 +119,13 @@ def read_sonars(world, env, pos, heading, pitch, cfg: SonarConfig, rng: np.rando
 
 def apply_faults(sonar: np.ndarray, range_m: float, rng: np.random.Generator, noise_std_m=0.0,
                  dropout_prob=0.0, spurious_prob=0.0, spurious_max_m: float = 20.0,
-                 noise_without_echo: bool = True) -> np.ndarray:
+                 noise_without_echo: bool = False) -> np.ndarray:
     """Gaussian noise (clipped to [0, D]), then spurious short echoes, then dropouts (which read D).
 
     ``noise_std_m``, ``dropout_prob`` and ``spurious_prob`` are scalars or (N,) arrays, one per vehicle.
-    ``noise_without_echo=False`` leaves a reading of D (no echo) at D: the noise moves echoes only. The
-    draws are the same either way, so the other faults fall on the same readings.
+    The noise moves echoes only: a reading of D (no echo) stays D. ``noise_without_echo=True`` moves it too
+    (D + noise, clipped to D: a phantom echo just inside the range). The draws are the same either way, so
+    the other faults fall on the same readings.
     """
     n = len(sonar)
     noise, dropout, spurious = (np.broadcast_to(np.asarray(v, dtype=float), (n,))[:, None]

@@ -21,10 +21,14 @@ class FlightFaults:
     spurious_max: float = 0.05
     current_max_mps: float = 0.5  # across the track (head-on in the vertical plane)
     latency_prob: float = 0.25  # one control period of latency
+    # the noise also moves the beams without an echo (phantom echoes just inside the range): a harder draw
+    # than the simulator's sonar, whose noise moves echoes only (sonar.noise_without_echo)
+    noise_without_echo: bool = True
 
     def __post_init__(self) -> None:
         checks.non_negative(self, "noise_max_m", "current_max_mps")
         checks.probability(self, "prob", "dropout_max", "spurious_max", "latency_prob")
+        checks.boolean(self, "noise_without_echo")
 
 
 @dataclass(frozen=True)

@@ -73,6 +73,11 @@ def random_trap(rng, k: int) -> Scenario:
     )))
 
 
+def training_sonar(sonar: SonarConfig, faults: FlightFaults) -> SonarConfig:
+    """``sonar`` with the noise rule that training's flights draw their faults by (``faults.noise_without_echo``)."""
+    return dataclasses.replace(sonar, noise_without_echo=faults.noise_without_echo)
+
+
 def with_drawn_faults(scenarios, faults: FlightFaults, rng) -> tuple[list[Scenario], np.ndarray]:
     """Each scenario with its own draw of ``faults`` (replacing its disturbance), and which ones lag a period."""
     f, out = faults, []
@@ -229,8 +234,10 @@ def _current_only(scenarios) -> list[Scenario]:
 def validation_score(model: AUVController, scenarios: list[Scenario], vehicle: VehicleParams, sonar: SonarConfig,
                      hold_periods: int, cfg: ClosedLoopConfig) -> dict:
     """The model flown as it ships (the compact graph behind the hold) on ``validation_flights``, as the stage
-    judges its estimates: the mean ``Objective`` and the outcome counts."""
+    judges its estimates (with the training's noise rule, ``training_sonar``): the mean ``Objective`` and the
+    outcome counts."""
     flights, lagged = validation_flights(scenarios, cfg)
+    sonar = training_sonar(sonar, cfg.faults)
     if model.net_config.order == 0:
         pv = ParameterVector(model, cfg)
         ctrl = pv.controller(np.zeros((1, pv.n)))

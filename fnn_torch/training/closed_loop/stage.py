@@ -16,7 +16,7 @@ from fnn_torch.sim.scenarios import Scenario
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
 from fnn_torch.training.closed_loop.config import ClosedLoopConfig
-from fnn_torch.training.closed_loop.flights import Recorder, fly, training_flights, validation_flights
+from fnn_torch.training.closed_loop.flights import Recorder, fly, training_flights, training_sonar, validation_flights
 from fnn_torch.training.closed_loop.vector import ParameterVector
 
 STATE = "closed_loop.pkl"
@@ -36,6 +36,7 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
     ``cfg.average_last`` > 1 the mean of the last that many such estimates (under the last generation's number).
     ``fit_config`` (a ``FitConfig``) sets the refit of the filtered method; only ``networks`` are trained.
     """
+    sonar = training_sonar(sonar, cfg.faults)  # the faults drawn as training draws them
     pv = ParameterVector(model, cfg, networks)
     if cfg.pursuit:
         pv.open_water(sonar.range_m, vehicle.max_speed_mps)
