@@ -525,3 +525,28 @@ def test_clearance_is_the_nearest_obstacle_of_all():
         brute = np.min([World.single(Environment((ob,))).clearance(0, p[s]) for ob in sub.obstacles], axis=0)
         assert np.array_equal(got[s], brute)
     assert (got < 0).sum() > 10  # points inside solids among them
+
+
+@pytest.mark.parametrize("steps", [1, 3, 4, 20])
+def test_the_heightfield_bisection_ends_where_one_step_at_a_time_ends(steps):
+    """``_bisect`` evaluates the terrain at every midpoint a few steps could visit, all at once: its brackets
+    are bit for bit those of the step-by-step bisection, on a bumpy terrain with several crossings."""
+    from fnn_torch.sim.world import _bisect
+
+    rng = np.random.default_rng(steps)
+    a = rng.uniform(1.0, 3.0, 300)
+
+    def f(rows, t):  # the ray's height above a bumpy terrain: positive at lo, not at hi
+        return np.sin(a[rows] * t) + 0.3 * np.cos(7.0 * t) - 0.2
+
+    lo, hi = np.zeros(300), np.full(300, 2.5)
+    rows = np.flatnonzero((f(np.arange(300), lo) > 0) & (f(np.arange(300), hi) <= 0))
+    lo, hi = lo[rows], hi[rows]
+    want_lo, want_hi = lo.copy(), hi.copy()
+    for _ in range(steps):
+        mid = 0.5 * (want_lo + want_hi)
+        below = f(rows, mid) <= 0
+        want_lo, want_hi = np.where(below, want_lo, mid), np.where(below, mid, want_hi)
+    got_lo, got_hi = _bisect(f, rows, lo, hi, steps)
+    assert rows.size > 50 and np.array_equal(got_lo, want_lo) and np.array_equal(got_hi, want_hi)
+    assert (f(rows, got_lo) > 0).all() and (f(rows, got_hi) <= 0).all()

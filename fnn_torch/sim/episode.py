@@ -235,8 +235,12 @@ class _Batch:
         self.noise, self.dropout, self.spurious = fault_levels(scenarios, sonar)
         self.faulty = bool(np.any(self.noise > 0) or np.any(self.dropout > 0) or np.any(self.spurious > 0))
         self.clean_sonar = dataclasses.replace(sonar, noise_std_m=0.0, dropout_prob=0.0, spurious_prob=0.0)
-        self.currents = [(i, s.disturbance) for i, s in enumerate(scenarios)
-                         if any(s.disturbance.current_mps) or s.disturbance.current_swing_mps]
+        currents = [(i, s.disturbance) for i, s in enumerate(scenarios)
+                    if any(s.disturbance.current_mps) or s.disturbance.current_swing_mps]
+        self.swinging = [(i, d) for i, d in currents if d.current_swing_mps]  # current_at(t) changes with t
+        steady = [(i, d) for i, d in currents if not d.current_swing_mps]
+        self.steady = np.array([i for i, _ in steady], dtype=np.intp)
+        self.steady_current = np.array([d.current_at(0.0) for _, d in steady]).reshape(-1, 3)
         self.hold_heading = np.deg2rad([s.heading_deg for s in scenarios])  # a vertical-plane flight keeps it
         self.track = guidance.track([s.track for s in scenarios])
 
@@ -256,10 +260,11 @@ class _Batch:
 
     def current_at(self, t: int) -> np.ndarray | None:
         """Water current (N, 3) m/s during period ``t``; None when no flight has one."""
-        if not self.currents:
+        if not self.swinging and not self.steady.size:
             return None
         current = np.zeros((self.n, 3))
-        for i, d in self.currents:
+        current[self.steady] = self.steady_current
+        for i, d in self.swinging:
             current[i] = d.current_at(t * self.vehicle.dt_s)
         return current
 

@@ -26,6 +26,9 @@ UNIT_TOL = 1e-6
 #: Bisection steps refining a heightfield hit inside its bracket of half a cell: the error is below
 #: half a cell / 2^21 (1.2e-6 m for 5 m cells) on any terrain.
 HF_BISECTION_STEPS = 20
+#: Bisection steps per evaluation of the terrain: the 2^4 - 1 midpoints that four steps could visit are
+#: evaluated at once, each computed as the step-by-step bisection computes it, so the result is the same
+HF_BISECTION_LEVELS = 4
 #: Samples per call when marching a ray over a heightfield (in steps of half a cell).
 HF_MARCH_CHUNK = 8
 
@@ -200,6 +203,33 @@ class Seabed:
         ny = self._h.shape[0]
         new_y0 = 2 * float(y0) - self.y0 - (ny - 1) * self.dy
         return Seabed.heightfield(self.x0, new_y0, self.dx, self.dy, self._h[::-1])
+
+
+def _bisect(f, rows, lo, hi, steps: int = HF_BISECTION_STEPS, levels: int = HF_BISECTION_LEVELS):
+    """``steps`` bisection steps of the brackets [lo, hi] (A,) of the rays ``rows``, where f(rows, t) <= 0 at
+    hi and > 0 at lo: (lo, hi) after them, exactly as one step at a time computes them.
+
+    Each call of f takes every midpoint that ``levels`` steps could visit (a tree of 2^levels - 1 per ray,
+    each node the midpoint 0.5 (a + b) of its interval, as the step-by-step bisection forms it); the walk
+    down the tree then follows the signs."""
+    take = np.arange(len(rows))
+    while steps > 0:
+        depth = min(levels, steps)
+        node_lo, node_hi, mids = [lo], [hi], []
+        for k in range(2 ** depth - 1):  # node k's children: 2k + 1 = (lo, mid), 2k + 2 = (mid, hi)
+            mid = 0.5 * (node_lo[k] + node_hi[k])
+            mids.append(mid)
+            node_lo += [node_lo[k], mid]
+            node_hi += [mid, node_hi[k]]
+        mids = np.stack(mids, axis=1)  # (A, nodes)
+        below = (f(np.repeat(rows, mids.shape[1]), mids.reshape(-1)) <= 0).reshape(mids.shape)
+        node = np.zeros(len(rows), dtype=np.intp)
+        for _ in range(depth):
+            mid, down = mids[take, node], below[take, node]
+            lo, hi = np.where(down, lo, mid), np.where(down, mid, hi)
+            node = 2 * node + np.where(down, 1, 2)
+        steps -= depth
+    return lo, hi
 
 
 def _bilinear(flat, base, stride, nx, ny, x0, y0, dx, dy, x, y) -> np.ndarray:
@@ -748,12 +778,8 @@ class World:
             rows, t_prev = rows[go], ts[go, -1]
         rows = np.concatenate(row_l)
         if rows.size:
-            lo, hi = np.concatenate(lo_l), np.concatenate(hi_l)
-            for _ in range(HF_BISECTION_STEPS):  # regula falsi stalls on the kinks of clamped bilinear terrain
-                mid = 0.5 * (lo + hi)
-                below = f(rows, mid) <= 0
-                lo, hi = np.where(below, lo, mid), np.where(below, mid, hi)
-            out[cand[rows]] = 0.5 * (lo + hi)
+            lo, hi = _bisect(f, rows, np.concatenate(lo_l), np.concatenate(hi_l))  # regula falsi stalls on
+            out[cand[rows]] = 0.5 * (lo + hi)  # the kinks of clamped bilinear terrain
         return out
 
     # ---- distance queries -------------------------------------------------------------------------------
