@@ -246,6 +246,20 @@ def test_every_validated_estimate_scores_what_it_scores_as_shipped(tiny_run):
     assert (flown["score"], flown["collisions"]) == (kept["val_score"], kept["val_collisions"])
 
 
+def test_models_flown_side_by_side_score_what_each_scores_alone(tiny_run):
+    """``validation_scores`` flies several models as the members of one batch: each one's score and counts
+    are exactly its ``validation_score``, whatever flies beside it."""
+    from fnn_torch.training.closed_loop.flights import validation_score, validation_scores
+
+    _, _, _, validation = tiny_run
+    start = ParameterVector(expert(), TINY)
+    other = start.model_with(expert(), np.random.default_rng(3).normal(0.0, 1.0, start.n))
+    alone = [validation_score(m, validation, V, S, 2, TINY) for m in (other, expert())]
+    assert alone[0]["score"] != alone[1]["score"]  # two different controllers
+    assert validation_scores([other, expert()], validation, V, S, 2, TINY) == alone
+    assert validation_scores([expert(), other], validation, V, S, 2, TINY) == alone[::-1]
+
+
 def test_the_trained_speed_network_is_still_monotone(tiny_run):
     model, _, _, _ = tiny_run
     speed = model.nets["speed"]

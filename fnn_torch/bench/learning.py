@@ -26,23 +26,27 @@ from fnn_torch.io import atomic_write_json, atomic_write_text
 from fnn_torch.sim.scenarios import Scenario
 
 
-def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False, draws: int = 3) -> dict:
+def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False, draws: int = 3,
+            noise_every_reading: bool = False) -> dict:
     """Trained against expert for one run directory; each disturbed scenario flies ``draws`` times. Every
-    count comes with the flights that missed their goal (``missed``: name and how it ended)."""
+    count comes with the flights that missed their goal (``missed``: name and how it ended).
+    ``noise_every_reading`` flies the sonar noise on beams without an echo too (as training draws it)."""
     from fnn_torch.faults import fault_sweep, missed
     from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
     from fnn_torch.sim.episode import run_episodes
     from fnn_torch.sim.scenarios import edge_set, suite, validation_set
+    from fnn_torch.sim.sonar import SonarConfig
 
     run_dir = Path(run_dir)
     ctrls = {k: HeldController.wrap(OnnxController.load(run_dir / f"{f}.onnx"))
              for k, f in (("trained", "controller"), ("expert", "expert"))}
     if escape:
         ctrls = {k: TrapEscape.wrap(c) for k, c in ctrls.items()}
-    out = {"run": str(run_dir), "escape": escape, "draws": draws}
+    sonar = SonarConfig(noise_without_echo=noise_every_reading)
+    out = {"run": str(run_dir), "escape": escape, "draws": draws, "noise_every_reading": noise_every_reading}
     for set_name, scenarios in (("validation", validation_set()), ("suite", suite()), ("edge", edge_set())):
         scenarios = with_draws(scenarios, draws)
-        m = {k: run_episodes(scenarios, c, path_ratio=False, seed=0).metrics for k, c in ctrls.items()}
+        m = {k: run_episodes(scenarios, c, sonar=sonar, path_ratio=False, seed=0).metrics for k, c in ctrls.items()}
         both = m["trained"]["reached"] & m["expert"]["reached"]
         for k, mk in m.items():
             out[f"{set_name}_{k}"] = {"success": int(mk["reached"].sum()), "collision": int(mk["collided"].sum()),
@@ -50,7 +54,7 @@ def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False, draws: 
                                       "mean_time_s": float(np.mean(mk["time_s"][both])) if both.any() else None,
                                       "p5_clearance_m": float(np.percentile(mk["min_clearance_m"], 5)),
                                       "missed": missed([s.name for s in scenarios], mk)}
-    rows = fault_sweep(ctrls, repeats=repeats, seed=0)
+    rows = fault_sweep(ctrls, sonar=sonar, repeats=repeats, seed=0)
     for k in ctrls:
         mine = [r for r in rows if r["controller"] == k]
         out[f"faults_{k}"] = {"collision": round(sum(r["collision"] * r["episodes"] for r in mine)),
@@ -117,11 +121,14 @@ def main(argv=None) -> dict:
     ap.add_argument("-o", "--out", default=None, help="where to write learning.json / .md (default: the first run)")
     ap.add_argument("--escape", action="store_true", help="fly behind runtime.TrapEscape too")
     ap.add_argument("--draws", type=int, default=3, help="flights of each disturbed scenario (default 3)")
+    ap.add_argument("--noise-every-reading", action="store_true",
+                    help="sonar noise on beams without an echo too, as training draws it (default: echoes only)")
     args = ap.parse_args(argv)
     from fnn_torch.bench.sim import machine
 
     t0 = time.perf_counter()
-    results = [compare(r, escape=args.escape, draws=args.draws) for r in args.runs]
+    results = [compare(r, escape=args.escape, draws=args.draws, noise_every_reading=args.noise_every_reading)
+               for r in args.runs]
     text = table(results)
     out = Path(args.out or args.runs[0])
     atomic_write_json(out / "learning.json", {"machine": machine(), "results": results,

@@ -29,7 +29,7 @@ from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import PLANES, VehicleParams
 from fnn_torch.track import Guidance
 from fnn_torch.training.checkpoint import build_model, model_spec, save_checkpoint
-from fnn_torch.training.closed_loop import ClosedLoopConfig, validation_score
+from fnn_torch.training.closed_loop import ClosedLoopConfig, validation_scores
 from fnn_torch.training.fit import FitConfig, fit
 
 #: which samples teach each network: its channel must be the one that flies in that plane
@@ -292,8 +292,8 @@ def run(job: TrainJob, out_dir: str | Path, log=print, resume: bool = False) -> 
     fit_summary = r.write_training(ds, data_dir, selection)
     exported, evaluation = r.export_and_evaluate(overwrite=resume)
     # the sweeper's objective: the shipped controller's closed-loop score on the validation set (maximise)
-    flown, rules = (validation_score(m, job.validation, job.vehicle, job.sonar, job.sonar_hold, job.closed_loop)
-                    for m in (model, expert))
+    flown, rules = validation_scores([model, expert], job.validation, job.vehicle, job.sonar, job.sonar_hold,
+                                     job.closed_loop)
     log(f"closed-loop validation score of the shipped controller: {flown['score']:+.3f}, {flown['collisions']} "
         f"collisions in {flown['flights']} flights (expert rules: {rules['score']:+.3f}, {rules['collisions']})")
     imitation = float(np.mean([fit_summary[n]["val_loss"] / fit_summary[n]["expert_val_loss"] for n in job.networks]))
@@ -330,14 +330,19 @@ def select(model: AUVController, candidates: list, job: TrainJob, log=print) -> 
     scenarios = job.validation
     flights = bar(len(candidates) + len(job.networks), "selection", unit="controller")
 
-    def score(state) -> float:
-        model.load_state_dict(state)
-        flights.update(1)
-        return validation_score(model, scenarios, job.vehicle, job.sonar, job.sonar_hold, job.closed_loop)["score"]
+    def scores_of(states) -> list[float]:  # flown side by side
+        models = [copy.deepcopy(model) for _ in states]
+        for m, state in zip(models, states, strict=True):
+            m.load_state_dict(state)
+        flights.update(len(states))
+        return [r["score"] for r in validation_scores(models, scenarios, job.vehicle, job.sonar, job.sonar_hold,
+                                                      job.closed_loop)]
 
-    scores = {}
-    for name, state in candidates:
-        scores[name] = score(state)
+    def score(state) -> float:
+        return scores_of([state])[0]
+
+    scores = dict(zip([name for name, _ in candidates], scores_of([state for _, state in candidates]), strict=True))
+    for name in scores:
         log(f"closed-loop validation, {name}: score {scores[name]:+.3f}")
     order = [c[0] for c in candidates]
     best = max(scores, key=lambda k: (scores[k], -order.index(k)))

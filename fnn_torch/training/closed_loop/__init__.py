@@ -25,6 +25,7 @@ from fnn_torch.training.closed_loop.flights import (
     training_flights,
     validation_flights,
     validation_score,
+    validation_scores,
     with_drawn_faults,
 )
 from fnn_torch.training.closed_loop.objective import Objective, flight_scores
@@ -33,4 +34,4 @@ from fnn_torch.training.closed_loop.vector import ParameterVector
 
 __all__ = ["METHODS", "STATE", "ClosedLoopConfig", "CommonFaults", "FlightFaults", "Lagged", "Objective",
            "ParameterVector", "flight_scores", "fly", "fly_controller", "train_closed_loop", "training_flights",
-           "validation_flights", "validation_score", "with_drawn_faults"]
+           "validation_flights", "validation_score", "validation_scores", "with_drawn_faults"]

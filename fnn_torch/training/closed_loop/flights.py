@@ -236,19 +236,48 @@ def validation_score(model: AUVController, scenarios: list[Scenario], vehicle: V
     """The model flown as it ships (the compact graph behind the hold) on ``validation_flights``, as the stage
     judges its estimates (with the training's noise rule, ``training_sonar``): the mean ``Objective`` and the
     outcome counts."""
+    return validation_scores([model], scenarios, vehicle, sonar, hold_periods, cfg)[0]
+
+
+def validation_scores(models: list[AUVController], scenarios: list[Scenario], vehicle: VehicleParams,
+                      sonar: SonarConfig, hold_periods: int, cfg: ClosedLoopConfig) -> list[dict]:
+    """``validation_score`` of each model, the zero-order ones flown side by side as the members of one batch
+    (the same fault draws for each, so each scores as it would alone)."""
     flights, lagged = validation_flights(scenarios, cfg)
     sonar = training_sonar(sonar, cfg.faults)
-    if model.net_config.order == 0:
-        pv = ParameterVector(model, cfg)
-        ctrl = pv.controller(np.zeros((1, pv.n)))
-    else:
-        from fnn_torch.models.auv import TorchController
+    graphs = [ParameterVector(m, cfg) for m in models if m.net_config.order == 0]
+    if len(graphs) == len(models) and all(_same_structure(graphs[0].graph, pv.graph) for pv in graphs):
+        params = [pv.decode(np.zeros((1, pv.n))) for pv in graphs]
+        ctrl = graphs[0].graph
+        ctrl.set_params(np.concatenate([c for c, _, _ in params]), np.concatenate([s for _, s, _ in params]),
+                        [np.concatenate([w[k] for _, _, w in params]) for k in range(len(params[0][2]))])
+        ctrl.member = np.repeat(np.arange(len(models)), len(flights))
+        return _member_scores(ctrl, len(models), flights, vehicle, sonar, hold_periods, cfg, lagged)
+    from fnn_torch.models.auv import TorchController
 
-        ctrl = TorchController(model)
-    scores, batch = fly_controller(ctrl, 1, flights, vehicle, sonar, hold_periods, cfg.objective, cfg.seed, lagged)
-    m = batch.metrics
-    return {"score": float(scores.mean()), "success": float(m["reached"].mean()),
-            "collisions": int(m["collided"].sum()), "timeouts": int(m["timeout"].sum()), "flights": len(flights)}
+    out = []
+    for m in models:  # one at a time: a first-order model flies as the torch module, or the structures differ
+        if m.net_config.order == 0:
+            pv = ParameterVector(m, cfg)
+            ctrl = pv.controller(np.zeros((1, pv.n)))
+        else:
+            ctrl = TorchController(m)
+        out += _member_scores(ctrl, 1, flights, vehicle, sonar, hold_periods, cfg, lagged)
+    return out
+
+
+def _same_structure(a, b) -> bool:
+    return (np.array_equal(a.select, b.select) and a.units == b.units
+            and all(np.array_equal(x, y) for x, y in zip(a.neg_incidence, b.neg_incidence, strict=True)))
+
+
+def _member_scores(ctrl, members: int, flights, vehicle, sonar, hold_periods, cfg, lagged) -> list[dict]:
+    scores, batch = fly_controller(ctrl, members, flights, vehicle, sonar, hold_periods, cfg.objective, cfg.seed,
+                                   lagged)
+    m = {k: v.reshape(members, -1) for k, v in batch.metrics.items() if k in ("reached", "collided", "timeout")}
+    return [{"score": float(scores[p].mean()), "success": float(m["reached"][p].mean()),
+             "collisions": int(m["collided"][p].sum()), "timeouts": int(m["timeout"][p].sum()),
+             "flights": len(flights)} for p in range(members)]
 
 
 class Recorder:
