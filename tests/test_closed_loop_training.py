@@ -258,6 +258,7 @@ def test_models_flown_side_by_side_score_what_each_scores_alone(tiny_run):
     assert alone[0]["score"] != alone[1]["score"]  # two different controllers
     assert validation_scores([other, expert()], validation, V, S, 2, TINY) == alone
     assert validation_scores([expert(), other], validation, V, S, 2, TINY) == alone[::-1]
+    assert validation_scores([], validation, V, S, 2, TINY) == []
 
 
 def test_the_trained_speed_network_is_still_monotone(tiny_run):

@@ -94,6 +94,30 @@ def test_the_graphs_arrangement_of_the_inputs_is_the_contracts_features(inputs):
     assert (beyond.numpy()[d > reach] > 1e20).all()  # far above every g (<= 20.25 here)
 
 
+@pytest.mark.parametrize("beams, width", [("path", 2.0), ("path", 0.5), ("all", 2.0), ("forward", 0.0)])
+def test_the_graphs_nearest_echo_is_the_contracts_for_every_rule_of_the_beams(beams, width):
+    """The graph's least max(g, 2^100 (d - reach)) over the beams is g of ``contract.nearest_echo`` (within the
+    root's clip), for each ``stop_beams`` rule, on readings that include NaN, +-inf and echoes at the path's
+    edge and one float32 step either side of it."""
+    vehicle = VehicleParams(stop_beams=beams, stop_width_m=width)
+    graph = CompactController(AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), vehicle))
+    rng = np.random.default_rng(5)
+    sonar = rng.uniform(-5.0, 60.0, (4000, 5)).astype(np.float32)
+    reach = np.float32(width / math.sin(math.radians(30.0)))
+    edge = np.array([reach, np.nextafter(reach, np.float32(0)), np.nextafter(reach, np.float32(99))])
+    at_edge = rng.random(sonar.shape) < 0.3
+    sonar[at_edge] = rng.choice(edge, size=int(at_edge.sum()))
+    sonar[rng.random(sonar.shape) < 0.05] = np.nan
+    sonar[rng.random(sonar.shape) < 0.05] = np.inf
+    with torch.no_grad():
+        _, beyond, g = graph.features(torch.from_numpy(sonar), torch.zeros(4000, 2), torch.full((4000, 1), 2.0))
+        got = torch.clamp(torch.maximum(g, beyond).amin(dim=1), graph.g_min, graph.g_max).numpy()
+    accel, dt, margin = vehicle.max_accel_mps2, vehicle.dt_s, vehicle.stop_margin_m
+    near = contract.nearest_echo(sonar.astype(np.float64), D, beams, 30.0, width)[:, 0]
+    want = np.clip(2.0 * accel * (near - margin) + (accel * dt) ** 2, graph.g_min, graph.g_max)
+    assert got == pytest.approx(want, abs=1e-4)
+
+
 @settings(max_examples=300)
 @given(st.floats(-1e8, 1e8, width=32))
 def test_the_graph_wraps_any_angle_into_range_as_the_contract_does(a):

@@ -218,8 +218,8 @@ def test_the_graph_keeps_its_node_budget(v2_file, onnx_file, stop_file):
     contract-2 graph has 24 compute nodes (12 for the inputs: the wrap's turns, one cleaning of all ten
     columns, one Gemm and the clipped quotients, ``CompactController.features``; 8 for the three networks
     side by side; 4 for the altitude floor and the limits), contract 1 two fewer (the floor's GreaterOrEqual
-    and Where). The envelope (the default) adds 6: 3 for the nearest echo in the path, 2 for the root of the
-    stopping speed, 1 Gemm for the ceiling. No Softmax, no Gather, no Einsum."""
+    and Where). The envelope (the default) adds 5: 2 for the nearest echo in the path (a Max and a
+    ReduceMin), 2 for the root of the stopping speed, 1 Gemm for the ceiling. No Softmax, no Gather, no Einsum."""
     protos = [onnx.load(f) for f in (v2_file, onnx_file, stop_file)]
     assert [sum(n.op_type != "Constant" for n in p.graph.node) for p in protos] == [24, 22, 29]
     ops = [n.op_type for n in protos[2].graph.node]

@@ -133,7 +133,8 @@ class CompactController(nn.Module):
     # ---- the buffers -------------------------------------------------------------------------------------
 
     def _input_buffers(self) -> None:
-        """The cleaning of x, and the Gemm's matrix and offset: y = [num (13), den (13), d (5), g (5)]."""
+        """The cleaning of x, and the Gemm's matrix and offset: y = [num (13), den (13)] and with the stop
+        envelope [2^100 (d - reach) (5), g (5)] too."""
         d_m, l_m = self.range_m, self.length_m
         per_mps = float(contract.limit_distance(1.0, self.heading_rate_dps, 0.0))  # S_c = per_mps V + l
         self.register_buffer("fill", torch.tensor([0.0] * 5 + [0.0] * 2 + [self.v_max] + [0.0] * 2))

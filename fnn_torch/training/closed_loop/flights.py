@@ -243,6 +243,8 @@ def validation_scores(models: list[AUVController], scenarios: list[Scenario], ve
                       sonar: SonarConfig, hold_periods: int, cfg: ClosedLoopConfig) -> list[dict]:
     """``validation_score`` of each model, the zero-order ones flown side by side as the members of one batch
     (the same fault draws for each, so each scores as it would alone)."""
+    if not models:
+        return []
     flights, lagged = validation_flights(scenarios, cfg)
     sonar = training_sonar(sonar, cfg.faults)
     graphs = [ParameterVector(m, cfg) for m in models if m.net_config.order == 0]
@@ -267,8 +269,11 @@ def validation_scores(models: list[AUVController], scenarios: list[Scenario], ve
 
 
 def _same_structure(a, b) -> bool:
+    """Whether numpy graphs ``a`` and ``b`` differ in their parameters only (rules, limits and envelope alike)."""
     return (np.array_equal(a.select, b.select) and a.units == b.units
-            and all(np.array_equal(x, y) for x, y in zip(a.neg_incidence, b.neg_incidence, strict=True)))
+            and all(np.array_equal(x, y) for x, y in zip(a.neg_incidence, b.neg_incidence, strict=True))
+            and all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("lo", "hi", "lift"))
+            and (a.min_altitude_m, a.stop, a.limits) == (b.min_altitude_m, b.stop, b.limits))
 
 
 def _member_scores(ctrl, members: int, flights, vehicle, sonar, hold_periods, cfg, lagged) -> list[dict]:
