@@ -247,10 +247,10 @@ def validation_scores(models: list[AUVController], scenarios: list[Scenario], ve
         return []
     flights, lagged = validation_flights(scenarios, cfg)
     sonar = training_sonar(sonar, cfg.faults)
-    graphs = [ParameterVector(m, cfg) for m in models if m.net_config.order == 0]
-    if len(graphs) == len(models) and all(_same_structure(graphs[0].graph, pv.graph) for pv in graphs):
-        params = [pv.decode(np.zeros((1, pv.n))) for pv in graphs]
-        ctrl = graphs[0].graph
+    pvs = [ParameterVector(m, cfg) if m.net_config.order == 0 else None for m in models]
+    if None not in pvs and all(_same_structure(pvs[0].graph, pv.graph) for pv in pvs):
+        params = [pv.decode(np.zeros((1, pv.n))) for pv in pvs]
+        ctrl = pvs[0].graph
         ctrl.set_params(np.concatenate([c for c, _, _ in params]), np.concatenate([s for _, s, _ in params]),
                         [np.concatenate([w[k] for _, _, w in params]) for k in range(len(params[0][2]))])
         ctrl.member = np.repeat(np.arange(len(models)), len(flights))
@@ -258,12 +258,8 @@ def validation_scores(models: list[AUVController], scenarios: list[Scenario], ve
     from fnn_torch.models.auv import TorchController
 
     out = []
-    for m in models:  # one at a time: a first-order model flies as the torch module, or the structures differ
-        if m.net_config.order == 0:
-            pv = ParameterVector(m, cfg)
-            ctrl = pv.controller(np.zeros((1, pv.n)))
-        else:
-            ctrl = TorchController(m)
+    for m, pv in zip(models, pvs, strict=True):  # one at a time: a first-order model flies as the torch module
+        ctrl = TorchController(m) if pv is None else pv.controller(np.zeros((1, pv.n)))
         out += _member_scores(ctrl, 1, flights, vehicle, sonar, hold_periods, cfg, lagged)
     return out
 
