@@ -198,6 +198,30 @@ def test_recorded_clearance_of_frozen_vehicle_matches_its_position():
     assert b.clearance[:, 0] == pytest.approx(expected)
 
 
+
+def test_a_finished_vehicle_is_not_cast_again_and_each_flight_is_as_if_flown_alone(monkeypatch):
+    import fnn_torch.sim.episode as episode
+
+    sensed, real = [], episode.read_sonars
+
+    def counting(world, env, pos, *args, **kw):
+        sensed.append(len(pos))
+        return real(world, env, pos, *args, **kw)
+
+    monkeypatch.setattr(episode, "read_sonars", counting)
+    scenarios = [mini("wall", Box((60.0, 200.0, 150.0), (61.0, 300.0, 250.0))),
+                 mini("near", goal=(40.0, 250.0, 200.0)), mini("free")]
+    b = run_episodes(scenarios, StraightToGoal())
+    n = b.n_steps
+    assert len(set(n)) == 3  # they end one after another
+    assert sensed == [3] + [int((n > t).sum()) for t in range(n.max())]  # the start, then each period's movers
+    monkeypatch.setattr(episode, "read_sonars", real)
+    for i, s in enumerate(scenarios):
+        alone = run_episodes([s], StraightToGoal())
+        assert alone.n_steps[0] == n[i]
+        for got, want in ((b.pos, alone.pos), (b.sonar, alone.sonar), (b.clearance, alone.clearance)):
+            assert np.array_equal(got[: len(want), i], want[:, 0])
+
 # ---- errors ------------------------------------------------------------------------------------------------
 
 

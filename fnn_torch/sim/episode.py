@@ -201,8 +201,10 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
         new = plant.step(state, delayed(command), current=batch.current_at(t), plane=batch.planes,
                          hold_heading=batch.hold_heading)
         new = _frozen(state, new, ~ends.done)  # finished vehicles stay where they ended
-        ranges, altitude, clearance = batch.sense(new)  # the next period's readings, and the clearance here
-        swept = _swept_clearance(world, batch.env, state.pos, new.pos, rec.clearance[t], clearance, vehicle.radius_m)
+        ranges, altitude, clearance = batch.sense(new, still=ends.done)  # the next period's readings, and the
+        # clearance here (a finished vehicle's pose has not moved: its clean readings are reused)
+        swept = _swept_clearance(world, batch.env, state.pos, new.pos, rec.clearance[t], clearance, vehicle.radius_m,
+                                 ~ends.done)
         ends.update(rec.pos[t], new.pos, swept, batch)
         state = new
         rec.put_state(t + 1, state, clearance, plant)
@@ -249,10 +251,23 @@ class _Batch:
         return VehicleState.create(self.start, self.hold_heading, np.deg2rad([s.pitch_deg for s in sc]),
                                    np.clip([s.speed_mps for s in sc], v.min_speed_mps, v.max_speed_mps))
 
-    def sense(self, state: VehicleState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The five sonars (with each flight's faults), the altimeter and the clearance, (N, 5), (N,), (N,) m."""
-        ranges, altitude, clearance = read_sonars(self.world, self.env, state.pos, state.heading, state.pitch,
-                                                  self.clean_sonar, clearance=True)
+    def sense(self, state: VehicleState, still: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The five sonars (with each flight's faults), the altimeter and the clearance, (N, 5), (N,), (N,) m.
+
+        ``still`` (N,) marks the vehicles whose pose is the one of the last call: a pose reads the same, so
+        their clean readings are the last ones, and only the others are cast (the fault draws stay whole).
+        """
+        if still is None or not still.any():
+            self.clean = read_sonars(self.world, self.env, state.pos, state.heading, state.pitch, self.clean_sonar,
+                                     clearance=True)
+        else:
+            moved = np.flatnonzero(~still)
+            if moved.size:
+                cast = read_sonars(self.world, self.env[moved], state.pos[moved], state.heading[moved],
+                                   state.pitch[moved], self.clean_sonar, clearance=True)
+                for whole, part in zip(self.clean, cast, strict=True):
+                    whole[moved] = part
+        ranges, altitude, clearance = (a.copy() for a in self.clean)  # the caller's to change
         if self.faulty:
             ranges = apply_faults(ranges, self.sonar.range_m, self.rng, self.noise, self.dropout, self.spurious,
                                   self.sonar.spurious_max_m, self.sonar.noise_without_echo)
@@ -345,16 +360,17 @@ def _check_starts(scenarios, world, env, start, goal, vehicle) -> None:
                          f"({-inside[i]:.2f} m deep); no flight can reach it")
 
 
-def _swept_clearance(world, env, a, b, clear_a, clear_b, radius) -> np.ndarray:
+def _swept_clearance(world, env, a, b, clear_a, clear_b, radius, moving=True) -> np.ndarray:
     """Smallest clearance along each move a -> b (so neither a thin wall nor a thin post can be jumped).
 
     Clearance is 1-Lipschitz, so along a segment of length L it stays >= (clear_a + clear_b - L) / 2: only
     the moves where that bound drops below ``radius`` are sampled, every radius / 2, which finds the
-    minimum to within radius / 4.
+    minimum to within radius / 4; and only those of the ``moving`` vehicles (elsewhere it is the lower of
+    the two ends' clearances).
     """
     length = np.linalg.norm(b - a, axis=1)
     out = np.minimum(clear_a, clear_b)
-    idx = np.flatnonzero((clear_a + clear_b - length) / 2 < radius)
+    idx = np.flatnonzero(moving & ((clear_a + clear_b - length) / 2 < radius))
     if idx.size:
         k = max(int(np.ceil(length[idx].max() / (0.5 * radius))), 1)
         s = np.arange(1, k) / k  # (k-1,) interior points
