@@ -30,22 +30,29 @@ def reference_controllers(vehicle: VehicleParams, sonar: SonarConfig) -> dict:
 
 def evaluate_controllers(controllers: dict, scenarios: list[Scenario], out_dir: str | Path,
                          vehicle: VehicleParams | None = None, sonar: SonarConfig | None = None, seed: int = 0,
-                         plots: bool = True, baselines: bool = True, guidance: Guidance | None = None) -> dict:
+                         plots: bool = True, baselines: bool = True, guidance: Guidance | None = None,
+                         background=None) -> dict:
     """Fly every controller (plus the baselines) in every scenario; write metrics.json, table.md, figures.
 
     ``guidance`` turns each scenario's track into target angles (default: the paper's, ``Guidance()``).
+    ``background`` (a ``fnn_torch.background.Background``) flies the baselines and draws half the trajectory
+    figures meanwhile; the flights and figures are the same.
 
     Returns ``{controller: summary}`` (success, collision and timeout rates, ...).
     """
     vehicle, sonar = vehicle or VehicleParams(), sonar or SonarConfig()
     out_dir = Path(out_dir)
-    everyone = dict(controllers)
-    if baselines:
-        everyone |= reference_controllers(vehicle, sonar)
+    baseline = reference_controllers(vehicle, sonar) if baselines else {}
+    elsewhere = background is not None and background.enabled
+    later = {name: background.submit(fly, scenarios, ctrl, vehicle, sonar, seed, guidance)
+             for name, ctrl in baseline.items()} if elsewhere else {}
     runs = {}
-    for name, ctrl in everyone.items():
+    for name, ctrl in (controllers | baseline).items():
+        if name in later:
+            continue
         with bar(max_periods(scenarios, vehicle.dt_s), f"evaluate {name}", unit="period") as progress:
-            runs[name] = run_episodes(scenarios, Stepped(ctrl, progress), vehicle, sonar, seed=seed, guidance=guidance)
+            runs[name] = fly(scenarios, Stepped(ctrl, progress), vehicle, sonar, seed, guidance)
+    runs = {name: runs[name] if name in runs else later[name].result() for name in controllers | baseline}
     metrics = {name: {"summary": b.summary(),
                       "episodes": {s.name: {k: v[i] for k, v in b.metrics.items()}
                                    for i, s in enumerate(b.scenarios)}}
@@ -54,18 +61,27 @@ def evaluate_controllers(controllers: dict, scenarios: list[Scenario], out_dir: 
     atomic_write_text(out_dir / "table.md", "# Closed-loop evaluation\n\n" + suite_table(runs) + "\n\n" + "\n\n".join(
         f"## {name}\n\n{b.table()}" for name, b in runs.items()) + "\n")
     if plots:
-        paper_figures(runs, out_dir, controllers)
+        paper_figures(runs, out_dir, controllers, background)
     return {name: m["summary"] for name, m in metrics.items()}
 
 
-def paper_figures(runs: dict, out_dir: Path, controllers: dict) -> None:
-    """Trajectories (Fig. 7), V/P and V/H against time (Figs. 8-11), 3-D, and control surfaces."""
+def fly(scenarios, controller, vehicle, sonar, seed, guidance) -> EpisodeBatch:
+    """One controller through the scenarios (``run_episodes``); a module-level function, for a ``Background``."""
+    return run_episodes(scenarios, controller, vehicle, sonar, seed=seed, guidance=guidance)
+
+
+def paper_figures(runs: dict, out_dir: Path, controllers: dict, background=None) -> None:
+    """Trajectories (Fig. 7), V/P and V/H against time (Figs. 8-11), 3-D, and control surfaces; with an
+    enabled ``background``, every second trajectory figure is drawn there meanwhile."""
     from fnn_torch.viz.paper import plot_3d, plot_control_surfaces, plot_time_series
-    from fnn_torch.viz.trajectories import plot_trajectories
 
     scenarios = next(iter(runs.values())).scenarios
-    for i, s in enumerate(scenarios[:MAX_FIGURES]):
-        plot_trajectories(runs, i, out_dir / f"trajectory_{i:02d}_{s.name}.png")
+    shown = list(enumerate(s.name for s in scenarios[:MAX_FIGURES]))
+    there = None
+    if background is not None and background.enabled and len(shown) > 1:
+        there = background.submit(trajectory_figures, runs, shown[1::2], out_dir)
+        shown = shown[::2]
+    trajectory_figures(runs, shown, out_dir)
     names = [s.name for s in scenarios]
     shown = {k: v for k, v in runs.items() if k != "straight"}
     if "paper_vertical" in names:
@@ -78,6 +94,16 @@ def paper_figures(runs: dict, out_dir: Path, controllers: dict) -> None:
         plot_3d(shown, names.index("paper_free"), out_dir / "trajectory_3d_paper_free.png")
     for name, ctrl in controllers.items():  # the stateless map: a SonarHold would carry echoes across panels
         plot_control_surfaces(getattr(ctrl, "unwrapped", ctrl), out_dir / f"control_surfaces_{name}.png")
+    if there is not None:
+        there.result()
+
+
+def trajectory_figures(runs: dict, shown: list[tuple[int, str]], out_dir: Path) -> None:
+    """Fig. 7 for each (index, name) of ``shown``: ``trajectory_<index>_<name>.png``."""
+    from fnn_torch.viz.trajectories import plot_trajectories
+
+    for i, name in shown:
+        plot_trajectories(runs, i, out_dir / f"trajectory_{i:02d}_{name}.png")
 
 
 def vehicle_figures(controller, vehicle: VehicleParams, sonar: SonarConfig, out_dir: Path,

@@ -299,6 +299,57 @@ def test_the_stage_resumes_from_its_state_to_the_same_result(tiny_run, tmp_path)
         assert torch.equal(a, b), name
 
 
+def _untimed(rows):
+    return [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
+
+
+def test_validation_flown_in_a_background_process_gives_the_same_stage(tiny_run, tmp_path):
+    from fnn_torch.background import Background
+
+    model, result, _, validation = tiny_run
+    flown = expert()
+    with Background() as background:
+        again = train_closed_loop(flown, TINY, V, S, 2, validation, tmp_path, log=lambda *_: None,
+                                  background=background)
+    assert _untimed(again["history"]) == _untimed(result["history"]) and again["validation"] == result["validation"]
+    for (name, a), b in zip(model.state_dict().items(), flown.state_dict().values(), strict=True):
+        assert torch.equal(a, b), name
+
+
+class _Stopped(Exception):
+    pass
+
+
+class _NeverFlies:
+    """A background that takes every validation and stops the run when one is waited for."""
+
+    enabled = True
+
+    def submit(self, fn, *args):
+        class Pending:
+            def done(self):
+                return False
+
+            def result(self):
+                raise _Stopped
+
+        return Pending()
+
+
+def test_a_stage_stopped_with_validations_pending_flies_them_on_resume(tiny_run, tmp_path):
+    model, result, _, validation = tiny_run
+    with pytest.raises(_Stopped):
+        train_closed_loop(expert(), TINY, V, S, 2, validation, tmp_path, log=lambda *_: None, background=_NeverFlies())
+    state = pickle.loads((tmp_path / STATE).read_bytes())
+    assert state["generation"] == TINY.generations and not state["validation"]
+    assert [g for g, _, _ in state["pending"]] == list(range(TINY.generations + 1))  # val_every=1: all waiting
+    resumed = expert()
+    again = train_closed_loop(resumed, TINY, V, S, 2, validation, tmp_path, log=lambda *_: None)
+    assert again["validation"] == result["validation"] and not pickle.loads((tmp_path / STATE).read_bytes())["pending"]
+    for (name, a), b in zip(model.state_dict().items(), resumed.state_dict().values(), strict=True):
+        assert torch.equal(a, b), name
+
+
 def test_the_mean_of_the_last_safe_estimates_is_one_more_candidate(tmp_path):
     """``average_last=2``: after the last generation the mean of the last two safe validated estimates is flown
     on the validation flights as it would ship (its score is exactly that flight's), and selection keeps the best

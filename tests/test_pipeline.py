@@ -325,7 +325,10 @@ def test_select_keeps_the_candidate_that_flies_better(bad_first):
 def test_select_swaps_in_one_better_network_alone():
     """The start turns too weakly (heading consequents x 0.6: it collides); the last round has the right
     heading network but a speed network that never moves (x 0), so as a whole it flies worse than the start.
-    ``select`` keeps the start, then swaps in the round's heading network alone (the one being trained)."""
+    ``select`` keeps the start, then swaps in the round's heading network alone (the one being trained).
+    With a background process, the candidates fly there while the swaps into the start fly here; once the
+    heading swap is kept, the pitch and speed swaps are flown again onto it: the same choice and scores."""
+    from fnn_torch.background import Background
     from fnn_torch.training.pipeline import select
 
     job = _selection_job()
@@ -335,10 +338,23 @@ def test_select_swaps_in_one_better_network_alone():
     start["nets.heading.consequent.w"] = start["nets.heading.consequent.w"] * 0.6
     last = {k: v.clone() for k, v in good.items()}
     last["nets.speed.consequent.w"] = last["nets.speed.consequent.w"] * 0.0
-    chosen = select(model, [("expert", start), ("round 0", last)], job, log=lambda *_: None)
+    lines = []
+    chosen = select(model, [("expert", start), ("round 0", last)], job, log=lines.append)
     assert chosen["scores"]["expert"] > chosen["scores"]["round 0"]
     assert chosen["networks"] == {"heading": "round 0", "pitch": "expert", "speed": "expert"}
     assert chosen["score"] > chosen["scores"]["expert"]
     state = model.state_dict()
     assert torch.equal(state["nets.heading.consequent.w"], good["nets.heading.consequent.w"])
     assert torch.equal(state["nets.speed.consequent.w"], good["nets.speed.consequent.w"])
+    # every network tried: the heading swap is kept, then the pitch and speed swaps are flown onto it
+    job = dataclasses.replace(job, networks=("heading", "pitch", "speed"))
+    runs = []
+    for elsewhere in (False, True):
+        flown, lines = build_model(model_spec(job.vehicle, job.sonar, job.net, job.rule_base)), []
+        with Background(elsewhere) as background:
+            runs.append((select(flown, [("expert", start), ("round 0", last)], job, log=lines.append,
+                                background=background), lines, flown.state_dict()))
+    (here, lines, state), (there, lines_there, state_there) = runs
+    assert here == there and lines == lines_there and len(lines) == 6  # two candidates, three swaps, the choice
+    assert here["networks"]["heading"] == "round 0"
+    assert all(torch.equal(a, b) for a, b in zip(state.values(), state_there.values(), strict=True))

@@ -18,6 +18,7 @@ val_worlds_per_kind: 4 # held-out worlds of every training kind (and clutter) ad
 safety_percentile: 0   # > 0: keep only estimates no closer to obstacles than the start at this percentile of flights
 average_last: 0        # > 1: the mean of the last this many safe validated estimates is a candidate too
 refit_epochs: 5        # used by method=filtered only
+background: true       # fly the validation flights in a second process, beside the generations (same results)
 scale_c_distance: 0.1  # u units (1 = S_c): one step moves a distance MF centre by 0.1
 scale_c_angle_deg: 5.0
 scale_log_sigma: 0.15

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from fnn_torch.background import Background
 from fnn_torch.data.store import Dataset, load_or_generate
 from fnn_torch.data.typical import TypicalConfig, balance, generate, label_rollouts, mirrored, typical_scenarios
 from fnn_torch.io import atomic_write_bytes, atomic_write_json, atomic_write_text
@@ -29,7 +30,7 @@ from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import PLANES, VehicleParams
 from fnn_torch.track import Guidance
 from fnn_torch.training.checkpoint import build_model, model_spec, save_checkpoint
-from fnn_torch.training.closed_loop import ClosedLoopConfig, validation_scores
+from fnn_torch.training.closed_loop import ClosedLoopConfig, submit_validation
 from fnn_torch.training.fit import FitConfig, fit
 
 #: which samples teach each network: its channel must be the one that flies in that plane
@@ -109,6 +110,7 @@ class _Run:
     spec: dict
     model: AUVController
     expert: AUVController
+    background: Background  # a second core for flights that can fly meanwhile
     rows: list = field(default_factory=list)
     rounds: list = field(default_factory=list)
     candidates: list = field(default_factory=list)
@@ -198,12 +200,12 @@ class _Run:
     def choose(self) -> dict:
         """Selection in closed loop among the candidates, then the closed-loop stage; the model ends as shipped."""
         job = self.job
-        selection = (select(self.model, self.candidates, job, self.log) if job.select_closed_loop
+        selection = (select(self.model, self.candidates, job, self.log, self.background) if job.select_closed_loop
                      else {"networks": dict.fromkeys(NETWORKS, self.candidates[-1][0])})
         if job.closed_loop.method != "none":  # keep what imitation and selection chose, then train on flights
             save_checkpoint(self.out / "imitation.pt", self.model, self.spec,
                             {"kind": "imitation", "selection": dict(selection)})
-            closed = _closed_loop_stage(self.model, job, self.out, self.log)
+            closed = _closed_loop_stage(self.model, job, self.out, self.log, self.background)
             selection["closed_loop"] = {k: closed[k] for k in ("method", "chosen_generation", "chosen_averaged",
                                                                "vehicle_steps", "seconds")}
             if closed["chosen_generation"] > 0:
@@ -257,7 +259,8 @@ class _Run:
 
                 onnx = {kind: TrapEscape.wrap(c) for kind, c in onnx.items()}
             evaluation = evaluate_controllers(onnx, list(job.eval_scenarios), out / "eval", job.vehicle, job.sonar,
-                                              seed=job.seed, plots=job.plots, guidance=job.guidance)
+                                              seed=job.seed, plots=job.plots, guidance=job.guidance,
+                                              background=self.background)
         return exported, evaluation
 
 
@@ -281,19 +284,23 @@ def run(job: TrainJob, out_dir: str | Path, log=print, resume: bool = False) -> 
                  "sonar": dataclasses.asdict(job.sonar)}
     ds, data_dir = load_or_generate(data_spec, lambda: generate(job.data, job.vehicle, job.sonar), job.data_root, log)
 
-    r = _Run(job, out, log, spec, model, expert, candidates=[("expert", copy.deepcopy(model.state_dict()))])
-    if state:
-        r.rows, r.rounds, r.candidates = state["rows"], state["rounds"], state["candidates"]
-        model.load_state_dict(state["state_dict"])
-        log(f"resuming {out}: {sum(len(x) for x in r.rounds)} network(s) of {len(r.rounds)} round(s) already "
-            "trained")
-    ds = r.imitate(ds)
-    selection = r.choose()
-    fit_summary = r.write_training(ds, data_dir, selection)
-    exported, evaluation = r.export_and_evaluate(overwrite=resume)
-    # the sweeper's objective: the shipped controller's closed-loop score on the validation set (maximise)
-    flown, rules = validation_scores([model, expert], job.validation, job.vehicle, job.sonar, job.sonar_hold,
-                                     job.closed_loop)
+    with Background(enabled=job.closed_loop.background) as background:
+        r = _Run(job, out, log, spec, model, expert, background,
+                 candidates=[("expert", copy.deepcopy(model.state_dict()))])
+        if state:
+            r.rows, r.rounds, r.candidates = state["rows"], state["rounds"], state["candidates"]
+            model.load_state_dict(state["state_dict"])
+            log(f"resuming {out}: {sum(len(x) for x in r.rounds)} network(s) of {len(r.rounds)} round(s) already "
+                "trained")
+        ds = r.imitate(ds)
+        selection = r.choose()
+        # the sweeper's objective: the shipped controller's closed-loop score on the validation set (maximise),
+        # flown meanwhile
+        final = submit_validation([model, expert], job.validation, job.vehicle, job.sonar, job.sonar_hold,
+                                  job.closed_loop, background)
+        fit_summary = r.write_training(ds, data_dir, selection)
+        exported, evaluation = r.export_and_evaluate(overwrite=resume)
+        flown, rules = final.result()
     log(f"closed-loop validation score of the shipped controller: {flown['score']:+.3f}, {flown['collisions']} "
         f"collisions in {flown['flights']} flights (expert rules: {rules['score']:+.3f}, {rules['collisions']})")
     imitation = float(np.mean([fit_summary[n]["val_loss"] / fit_summary[n]["expert_val_loss"] for n in job.networks]))
@@ -319,40 +326,51 @@ def _open_run_dir(out: Path, resume: bool) -> dict | None:
     return state
 
 
-def select(model: AUVController, candidates: list, job: TrainJob, log=print) -> dict:
+def select(model: AUVController, candidates: list, job: TrainJob, log=print, background=None) -> dict:
     """Load into ``model`` the state that flies best (the closed-loop objective) on ``job.validation``.
 
     Imitation loss is not closed-loop skill: a network can fit the teacher better and fly worse. Each
     candidate (the expert rules, then each training round) is flown whole; then, starting from the best,
     each trained network of the last round is swapped in alone and kept if it flies better. Ties keep the
     earlier, simpler choice. The validation scenarios are not in the evaluation suite.
+
+    With ``background`` (an enabled ``fnn_torch.background.Background``) the candidates fly there while this
+    process flies the first swaps into every earlier candidate, the ones the search will try unless a swap
+    is kept first; the scores are those of flying each alone, so the choice is the same.
     """
     scenarios = job.validation
     flights = bar(len(candidates) + len(job.networks), "selection", unit="controller")
+    last_name, last = candidates[-1]
 
-    def scores_of(states) -> list[float]:  # flown side by side
+    def submit(states, where=None):  # flown side by side
         models = [copy.deepcopy(model) for _ in states]
         for m, state in zip(models, states, strict=True):
             m.load_state_dict(state)
         flights.update(len(states))
-        return [r["score"] for r in validation_scores(models, scenarios, job.vehicle, job.sonar, job.sonar_hold,
-                                                      job.closed_loop)]
+        return submit_validation(models, scenarios, job.vehicle, job.sonar, job.sonar_hold, job.closed_loop, where)
 
-    def score(state) -> float:
-        return scores_of([state])[0]
+    def swapped(state, net):
+        return {k: (last[k] if k.startswith(f"nets.{net}.") else v) for k, v in state.items()}
 
-    scores = dict(zip([name for name, _ in candidates], scores_of([state for _, state in candidates]), strict=True))
+    whole = submit([state for _, state in candidates], background)
+    guesses = {}  # (candidate, network) -> the score of that swap, flown while the candidates were
+    if background is not None and background.enabled:
+        tried = [(name, net) for name, state in candidates[:-1] for net in job.networks]
+        flown = submit([swapped(dict(candidates)[name], net) for name, net in tried]).result() if tried else []
+        guesses = {k: r["score"] for k, r in zip(tried, flown, strict=True)}
+    scores = dict(zip([name for name, _ in candidates], [r["score"] for r in whole.result()], strict=True))
     for name in scores:
         log(f"closed-loop validation, {name}: score {scores[name]:+.3f}")
     order = [c[0] for c in candidates]
     best = max(scores, key=lambda k: (scores[k], -order.index(k)))
     state, best_score, parts = copy.deepcopy(dict(candidates)[best]), scores[best], {n: best for n in NETWORKS}
-    last_name, last = candidates[-1]
     for net in job.networks:
         if parts[net] == last_name:
             continue
-        trial = {k: (last[k] if k.startswith(f"nets.{net}.") else v) for k, v in state.items()}
-        s = score(trial)
+        trial = swapped(state, net)
+        s = guesses.get((best, net)) if last_name not in parts.values() else None  # nothing kept yet: as guessed
+        if s is None:
+            s = submit([trial]).result()[0]["score"]
         log(f"closed-loop validation, {parts[net]} with the {net} network of {last_name}: {s:+.3f}")
         if s > best_score:
             state, best_score, parts[net] = trial, s, last_name
@@ -362,7 +380,7 @@ def select(model: AUVController, candidates: list, job: TrainJob, log=print) -> 
     return {"networks": parts, "score": best_score, "scores": scores, "scenarios": [s.name for s in scenarios]}
 
 
-def _closed_loop_stage(model: AUVController, job: TrainJob, out: Path, log) -> dict:
+def _closed_loop_stage(model: AUVController, job: TrainJob, out: Path, log, background) -> dict:
     """Train the selected networks on flights (``closed_loop``); writes closed_loop.csv and its figure."""
     from fnn_torch.training.closed_loop import train_closed_loop
 
@@ -378,7 +396,8 @@ def _closed_loop_stage(model: AUVController, job: TrainJob, out: Path, log) -> d
 
     with generations:
         closed = train_closed_loop(model, job.closed_loop, job.vehicle, job.sonar, job.sonar_hold, job.validation,
-                                   out, log=log, progress=progress, fit_config=job.optim, networks=job.networks)
+                                   out, log=log, progress=progress, fit_config=job.optim, networks=job.networks,
+                                   background=background)
     closed["seconds"] = time.perf_counter() - t0
     _write_rows(out / "closed_loop.csv", closed["history"])
     _write_rows(out / "closed_loop_validation.csv", closed["validation"])

@@ -22,6 +22,7 @@ from fnn_torch.training.closed_loop.flights import (
     Lagged,
     fly,
     fly_controller,
+    submit_validation,
     training_flights,
     validation_flights,
     validation_score,
@@ -32,6 +33,23 @@ from fnn_torch.training.closed_loop.objective import Objective, flight_scores
 from fnn_torch.training.closed_loop.stage import STATE, train_closed_loop
 from fnn_torch.training.closed_loop.vector import ParameterVector
 
-__all__ = ["METHODS", "STATE", "ClosedLoopConfig", "CommonFaults", "FlightFaults", "Lagged", "Objective",
-           "ParameterVector", "flight_scores", "fly", "fly_controller", "train_closed_loop", "training_flights",
-           "validation_flights", "validation_score", "validation_scores", "with_drawn_faults"]
+__all__ = [
+    "METHODS",
+    "STATE",
+    "ClosedLoopConfig",
+    "CommonFaults",
+    "FlightFaults",
+    "Lagged",
+    "Objective",
+    "ParameterVector",
+    "flight_scores",
+    "fly",
+    "fly_controller",
+    "submit_validation",
+    "train_closed_loop",
+    "training_flights",
+    "validation_flights",
+    "validation_score",
+    "validation_scores",
+    "with_drawn_faults",
+]

@@ -57,6 +57,7 @@ class ClosedLoopConfig:
     safety_percentile: float = 0.0
     average_last: int = 0  # > 1: the mean of the last this many safe validated estimates is a candidate too
     refit_epochs: int = 5  # filtered: epochs of fit per iteration
+    background: bool = True  # fly the validation flights in a second process, beside the generations
     scale_c_distance: float = 0.1  # u units (1 = S_c)
     scale_c_angle_deg: float = 5.0
     scale_log_sigma: float = 0.15
@@ -76,5 +77,6 @@ class ClosedLoopConfig:
         checks.positive(self, "sigma0", "episode_time_s", "scale_c_distance", "scale_c_angle_deg", "scale_log_sigma",
                         "scale_w_deg", "scale_w_mps")
         checks.non_negative(self, "anchor", "pursuit")
+        checks.boolean(self, "background")
         if not 0 <= self.safety_percentile < 100:
             raise ValueError(f"ClosedLoopConfig.safety_percentile must be in [0, 100), got {self.safety_percentile!r}")

@@ -4,6 +4,7 @@ whole populations of candidate controllers flown as one batched run with shared 
 from __future__ import annotations
 
 import dataclasses
+from concurrent.futures import Future
 
 import numpy as np
 
@@ -243,25 +244,46 @@ def validation_scores(models: list[AUVController], scenarios: list[Scenario], ve
                       sonar: SonarConfig, hold_periods: int, cfg: ClosedLoopConfig) -> list[dict]:
     """``validation_score`` of each model, the zero-order ones flown side by side as the members of one batch
     (the same fault draws for each, so each scores as it would alone)."""
-    if not models:
-        return []
+    return submit_validation(models, scenarios, vehicle, sonar, hold_periods, cfg).result()
+
+
+def submit_validation(models: list[AUVController], scenarios: list[Scenario], vehicle: VehicleParams,
+                      sonar: SonarConfig, hold_periods: int, cfg: ClosedLoopConfig, background=None) -> Future:
+    """``validation_scores`` as a Future: flown by ``background`` (a ``fnn_torch.background.Background``) while
+    the caller goes on, when the models fly side by side; else here, now."""
     flights, lagged = validation_flights(scenarios, cfg)
     sonar = training_sonar(sonar, cfg.faults)
-    pvs = [ParameterVector(m, cfg) if m.net_config.order == 0 else None for m in models]
-    if None not in pvs and all(_same_structure(pvs[0].graph, pv.graph) for pv in pvs):
-        params = [pv.decode(np.zeros((1, pv.n))) for pv in pvs]
-        ctrl = pvs[0].graph
-        ctrl.set_params(np.concatenate([c for c, _, _ in params]), np.concatenate([s for _, s, _ in params]),
-                        [np.concatenate([w[k] for _, _, w in params]) for k in range(len(params[0][2]))])
-        ctrl.member = np.repeat(np.arange(len(models)), len(flights))
-        return _member_scores(ctrl, len(models), flights, vehicle, sonar, hold_periods, cfg, lagged)
+    pvs = [None if m.net_config.order else ParameterVector(m, cfg) for m in models]
+    graph = side_by_side(pvs)
+    if graph is not None:
+        graph.member = np.repeat(np.arange(len(models)), len(flights))
+        job = (graph, len(models), flights, lagged, vehicle, sonar, hold_periods, cfg.objective, cfg.seed)
+        return background.submit(fly_summaries, *job) if background is not None else _done(fly_summaries(*job))
     from fnn_torch.models.auv import TorchController
 
     out = []
     for m, pv in zip(models, pvs, strict=True):  # one at a time: a first-order model flies as the torch module
         ctrl = TorchController(m) if pv is None else pv.controller(np.zeros((1, pv.n)))
-        out += _member_scores(ctrl, 1, flights, vehicle, sonar, hold_periods, cfg, lagged)
-    return out
+        out += fly_summaries(ctrl, 1, flights, lagged, vehicle, sonar, hold_periods, cfg.objective, cfg.seed)
+    return _done(out)
+
+
+def side_by_side(pvs: list[ParameterVector | None]):
+    """One numpy graph holding the start of every vector as a member, or None when they cannot share one: no
+    vectors, a first-order model (None) among them, or graphs that differ in more than their parameters."""
+    if not pvs or None in pvs or not all(_same_structure(pvs[0].graph, pv.graph) for pv in pvs):
+        return None
+    params = [pv.decode(np.zeros((1, pv.n))) for pv in pvs]
+    graph = pvs[0].graph
+    graph.set_params(np.concatenate([c for c, _, _ in params]), np.concatenate([s for _, s, _ in params]),
+                     [np.concatenate([w[k] for _, _, w in params]) for k in range(len(params[0][2]))])
+    return graph
+
+
+def _done(result) -> Future:
+    f = Future()
+    f.set_result(result)
+    return f
 
 
 def _same_structure(a, b) -> bool:
@@ -272,10 +294,22 @@ def _same_structure(a, b) -> bool:
             and (a.min_altitude_m, a.stop, a.limits) == (b.min_altitude_m, b.stop, b.limits))
 
 
-def _member_scores(ctrl, members: int, flights, vehicle, sonar, hold_periods, cfg, lagged) -> list[dict]:
-    scores, batch = fly_controller(ctrl, members, flights, vehicle, sonar, hold_periods, cfg.objective, cfg.seed,
-                                   lagged)
-    m = {k: v.reshape(members, -1) for k, v in batch.metrics.items() if k in ("reached", "collided", "timeout")}
+#: what selection reads of each validation flight
+OUTCOMES = ("reached", "collided", "timeout", "min_clearance_m")
+
+
+def fly_outcomes(graph, members: int, flights, lagged, vehicle, sonar, hold_periods, objective, seed
+                 ) -> tuple[np.ndarray, dict]:
+    """``fly_controller`` of ``members`` parameter sets of one controller (member-major), reduced to what
+    selection reads: scores (members, S) and each of ``OUTCOMES`` (members, S). A module-level function, so
+    a ``Background`` can run it."""
+    scores, batch = fly_controller(graph, members, flights, vehicle, sonar, hold_periods, objective, seed, lagged)
+    return scores, {k: batch.metrics[k].reshape(members, -1) for k in OUTCOMES}
+
+
+def fly_summaries(graph, members: int, flights, lagged, vehicle, sonar, hold_periods, objective, seed) -> list[dict]:
+    """``fly_outcomes`` summed up per member: the mean score and the outcome counts."""
+    scores, m = fly_outcomes(graph, members, flights, lagged, vehicle, sonar, hold_periods, objective, seed)
     return [{"score": float(scores[p].mean()), "success": float(m["reached"][p].mean()),
              "collisions": int(m["collided"][p].sum()), "timeouts": int(m["timeout"][p].sum()),
              "flights": len(flights)} for p in range(members)]

@@ -10,13 +10,21 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from fnn_torch.background import Background
 from fnn_torch.io import atomic_write_bytes
 from fnn_torch.models.auv import NETWORKS, AUVController
 from fnn_torch.sim.scenarios import Scenario
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
 from fnn_torch.training.closed_loop.config import ClosedLoopConfig
-from fnn_torch.training.closed_loop.flights import Recorder, fly, training_flights, training_sonar, validation_flights
+from fnn_torch.training.closed_loop.flights import (
+    Recorder,
+    fly,
+    fly_outcomes,
+    training_flights,
+    training_sonar,
+    validation_flights,
+)
 from fnn_torch.training.closed_loop.vector import ParameterVector
 
 STATE = "closed_loop.pkl"
@@ -24,7 +32,7 @@ STATE = "closed_loop.pkl"
 
 def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: VehicleParams, sonar: SonarConfig,
                       hold_periods: int, validation: list[Scenario], out: Path, log=print, progress=None,
-                      fit_config=None, networks=tuple(NETWORKS)) -> dict:
+                      fit_config=None, networks=tuple(NETWORKS), background: Background | None = None) -> dict:
     """Run the stage from the parameters in ``model`` and load the result into it; returns its history.
 
     After every generation the stage's state goes to ``out/closed_loop.pkl`` (atomically), and a call with
@@ -35,6 +43,8 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
     to obstacles at that percentile of the flights); the start itself (generation 0) included, and with
     ``cfg.average_last`` > 1 the mean of the last that many such estimates (under the last generation's number).
     ``fit_config`` (a ``FitConfig``) sets the refit of the filtered method; only ``networks`` are trained.
+    ``background`` flies the validation flights while the generations go on (None: here, in turn with them);
+    the results are recorded in generation order either way, so they are the same.
     """
     sonar = training_sonar(sonar, cfg.faults)  # the faults drawn as training draws them
     pv = ParameterVector(model, cfg, networks)
@@ -52,39 +62,52 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
     start = np.zeros(pv.n)
 
     val_flights, val_lagged = validation_flights(validation, cfg)
+    pending = []  # (generation, theta, averaged, Future): asked for in generation order, recorded in it
 
     def validate(g: int, theta, averaged: bool = False) -> None:
         # the draws are the same for every member (CommonFaults), so the start is flown once, at generation 0;
         # an estimate flies exactly as it would ship: the float32 model holding it, flown from its own
         # parameters (on the REMUS the last bits of a parameter changed validation outcomes)
         flown = pv if g == 0 else pv.shipped(model, theta)
-        scores, batch = fly(flown, np.zeros(flown.n), val_flights, vehicle, sonar, hold_periods, cfg.objective,
-                            seed=cfg.seed, lagged=val_lagged)
-        hit = int(batch.metrics["collided"].sum())
-        closest = float(np.percentile(np.minimum(batch.metrics["min_clearance_m"], sonar.range_m),
-                                      cfg.safety_percentile))
+        graph = flown.controller(np.zeros((1, flown.n)))
+        pending.append((g, np.array(theta, dtype=float), averaged, flier.submit(
+            fly_outcomes, graph, 1, val_flights, val_lagged, vehicle, sonar, hold_periods, cfg.objective, cfg.seed)))
+
+    def collect(wait: bool) -> None:
+        while pending and (wait or pending[0][3].done()):
+            g, theta, averaged, flown = pending.pop(0)
+            scores, outcomes = flown.result()
+            record(g, theta, averaged, scores[0], {k: v[0] for k, v in outcomes.items()})
+        state["pending"] = [(g, theta, averaged) for g, theta, averaged, _ in pending]  # asked for again on resume
+
+    def record(g: int, theta, averaged: bool, scores, outcomes) -> None:
+        hit = int(outcomes["collided"].sum())
+        closest = float(np.percentile(np.minimum(outcomes["min_clearance_m"], sonar.range_m), cfg.safety_percentile))
         if g == 0:
             state["val_start"] = (float(scores.mean()), hit, closest)
         start_score, start_hit, start_closest = state["val_start"]
         row = {"generation": g, "averaged": averaged, "val_score": float(scores.mean()), "val_start": start_score,
-               "val_success": float(batch.metrics["reached"].mean()), "val_collisions": hit,
+               "val_success": float(outcomes["reached"].mean()), "val_collisions": hit,
                "val_collisions_start": start_hit, "val_closest_m": closest, "val_closest_start_m": start_closest}
         state["validation"].append(row)
         # safety first: an estimate is kept only if it collides no more often than the start did and (with
         # safety_percentile) comes no closer at that percentile of its flights
         safe = hit <= start_hit and (cfg.safety_percentile == 0 or closest >= start_closest)
         if safe and row["val_score"] > state["best"][0]:
-            state["best"] = (row["val_score"], np.array(theta, dtype=float), g)
+            state["best"] = (row["val_score"], theta, g)
             state["best_averaged"] = averaged
         if not averaged:
-            state.setdefault("validated", []).append((g, np.array(theta, dtype=float), safe))
+            state.setdefault("validated", []).append((g, theta, safe))
         log(f"closed loop, {'the mean of the last validated estimates' if averaged else f'generation {g}'}: "
             f"validation score {row['val_score']:+.3f} (start {start_score:+.3f}), "
             f"success {row['val_success']:.2f}, collisions {hit} (start {start_hit}) in {len(val_flights)} flights"
             + (f", closest approach p{cfg.safety_percentile:g} {closest:.1f} m (start {start_closest:.1f} m)"
                if cfg.safety_percentile else ""))
 
-    if not state["validation"]:
+    flier = background or Background(enabled=False)  # the caller's: it closes it
+    for g, theta, averaged in state.get("pending", []):  # asked for before a stop, not yet recorded
+        validate(g, theta, averaged)
+    if not state["validation"] and not pending:
         validate(0, start)
     t0 = time.perf_counter()
     step = _cmaes_generation if cfg.method == "cmaes" else _filtered_iteration
@@ -96,13 +119,17 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
         state["generation"] = g + 1
         if (g + 1) % cfg.val_every == 0 or g + 1 == cfg.generations:
             validate(g + 1, state["search"]["theta"])
+        collect(wait=False)
         if progress is not None:
             progress(row, cfg.generations)
         atomic_write_bytes(path, pickle.dumps(state))
+    collect(wait=True)
+    atomic_write_bytes(path, pickle.dumps(state))  # every validation recorded
     if cfg.average_last > 1:  # the mean of the last safe validated estimates, a candidate of its own
         last = [theta for g, theta, safe in state.get("validated", []) if g > 0 and safe][-cfg.average_last:]
         if len(last) > 1:
             validate(cfg.generations, np.mean(last, axis=0), averaged=True)
+            collect(wait=True)
     best_score, best, chosen = state["best"]
     if chosen > 0:  # the start itself stays exactly as it was
         pv.load_into(model, best)

@@ -1,0 +1,59 @@
+"""A second core for work that can run beside this process's: one child process, fed jobs in order.
+
+The jobs are deterministic (seeded flights, figures), so where one runs changes nothing but the wall time;
+the caller collects the results in the order it asked for them. The child is spawned, not forked, so it
+shares no state with this process (torch's threads included), and it exits when this process does, even if
+this one is killed. With ``enabled=False`` each job runs here, when it is submitted.
+"""
+
+from __future__ import annotations
+
+import copy
+import multiprocessing
+import os
+import threading
+import time
+from concurrent.futures import Future, ProcessPoolExecutor
+
+
+class Background:
+    """``submit(fn, *args)`` -> Future: ``fn`` (a module-level function) runs in the child, or here."""
+
+    def __init__(self, enabled: bool = True) -> None:
+        self._pool = None
+        if enabled:
+            self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
+                                             initializer=_watch, initargs=(os.getpid(),))
+
+    @property
+    def enabled(self) -> bool:
+        return self._pool is not None
+
+    def submit(self, fn, *args) -> Future:
+        """Run ``fn(*args)``. The arguments are copied now, so the caller may change them after."""
+        if self._pool is not None:
+            return self._pool.submit(fn, *copy.deepcopy(args))  # the child gets them pickled, later
+        done = Future()
+        done.set_result(fn(*args))
+        return done
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def __enter__(self) -> Background:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _watch(parent: int) -> None:
+    threading.Thread(target=_exit_with, args=(parent,), daemon=True).start()
+
+
+def _exit_with(parent: int) -> None:
+    while os.getppid() == parent:  # a killed parent leaves the child to another process: it is not needed then
+        time.sleep(0.5)
+    os._exit(0)
