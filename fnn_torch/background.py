@@ -3,7 +3,8 @@
 The jobs are deterministic (seeded flights, figures), so where one runs changes nothing but the wall time;
 the caller collects the results in the order it asked for them. The child is spawned, not forked, so it
 shares no state with this process (torch's threads included), and it exits when this process does, even if
-this one is killed. With ``enabled=False`` each job runs here, when it is submitted.
+this one is killed. With ``enabled=False``, or inside a worker of another pool (a sweep launcher's, whose
+cores are the sweep's), each job runs here, when it is submitted.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ class Background:
 
     def __init__(self, enabled: bool = True) -> None:
         self._pool = None
-        if enabled:
+        if enabled and not _in_a_pool():
             self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
                                              initializer=_watch, initargs=(os.getpid(),))
 
@@ -47,6 +48,13 @@ class Background:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _in_a_pool() -> bool:
+    """Whether this process is a worker of another pool: started by multiprocessing, or under a start method
+    of a library's own (joblib's loky) that a spawned child could not set up."""
+    method = multiprocessing.get_start_method(allow_none=True)
+    return multiprocessing.parent_process() is not None or method not in (None, "fork", "spawn", "forkserver")
 
 
 def _watch(parent: int) -> None:

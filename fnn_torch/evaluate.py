@@ -151,6 +151,7 @@ def main(argv=None) -> None:
     """``python -m fnn_torch.evaluate <controller.onnx> [--expert expert.onnx] [--scenario suite] [--out DIR]``."""
     import argparse
 
+    from fnn_torch.background import Background
     from fnn_torch.io import new_run_dir
     from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
     from fnn_torch.sim.scenarios import make_scenarios
@@ -179,6 +180,9 @@ def main(argv=None) -> None:
                     help="what flies the commands: kinematic (the rate-limited point, default) or remus100 (a 6-DOF "
                     "REMUS 100 with autopilots); the controller keeps the limits of its metadata")
     ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--one-process", action="store_true",
+                    help="fly everything in this process (default: the baselines, every second trajectory figure "
+                    "and every second controller of the fault sweep in a second one; the same results)")
     ap.add_argument("--faults", action="store_true", help="also sweep sonar noise, dropouts, spurious echoes, "
                     "current, latency and plant mismatch (faults.md / faults.png)")
     ap.add_argument("--noise-every-reading", action="store_true",
@@ -208,20 +212,21 @@ def main(argv=None) -> None:
         controllers = {name: TrapEscape.wrap(c) for name, c in controllers.items()}
     scenarios = make_scenarios(args.scenario)  # a bad name fails here, before any folder is made
     out = new_run_dir(args.out)
-    summary = evaluate_controllers(controllers, scenarios, out, vehicle, sonar, seed=args.seed,
-                                   plots=not args.no_plots, guidance=guidance)
-    for name, s in summary.items():
-        print(f"{name:>9}: {outcome_text(s)}")
-    if args.vehicle != "kinematic" and not args.no_plots:
-        vehicle_figures(controllers["controller"], vehicle, sonar, out, guidance)
-    if args.faults:
-        from fnn_torch.faults import PLANTS, fault_sweep, write_report
-        unheld = {"controller, no hold": ctrl} if args.hold else {}
-        references = {k: c for k, c in reference_controllers(vehicle, sonar).items() if k != "straight"}
-        rows = fault_sweep(controllers | unheld | references, vehicle=vehicle,
-                           sonar=sonar, seed=args.seed, repeats=args.repeats, guidance=guidance,
-                           plants=PLANTS if args.vehicle == "kinematic" else ())
-        print(f"fault sweep: {write_report(rows, out, plots=not args.no_plots)}")
+    with Background(enabled=not args.one_process) as background:
+        summary = evaluate_controllers(controllers, scenarios, out, vehicle, sonar, seed=args.seed,
+                                       plots=not args.no_plots, guidance=guidance, background=background)
+        for name, s in summary.items():
+            print(f"{name:>9}: {outcome_text(s)}")
+        if args.vehicle != "kinematic" and not args.no_plots:
+            vehicle_figures(controllers["controller"], vehicle, sonar, out, guidance)
+        if args.faults:
+            from fnn_torch.faults import PLANTS, fault_sweep, write_report
+            unheld = {"controller, no hold": ctrl} if args.hold else {}
+            references = {k: c for k, c in reference_controllers(vehicle, sonar).items() if k != "straight"}
+            rows = fault_sweep(controllers | unheld | references, vehicle=vehicle,
+                               sonar=sonar, seed=args.seed, repeats=args.repeats, guidance=guidance,
+                               plants=PLANTS if args.vehicle == "kinematic" else (), background=background)
+            print(f"fault sweep: {write_report(rows, out, plots=not args.no_plots)}")
     print(f"wrote {out}")
 
 

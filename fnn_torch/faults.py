@@ -53,7 +53,7 @@ def disturbance(s: Scenario, noise_std_m=0.0, dropout_prob=0.0, spurious_prob=0.
 
 def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehicle: VehicleParams | None = None,
                 sonar: SonarConfig | None = None, seed: int = 0, levels: dict | None = None,
-                repeats: int = 1, guidance=None, plants=()) -> list[dict]:
+                repeats: int = 1, guidance=None, plants=(), background=None) -> list[dict]:
     """Rows {controller, fault, level, success, collision, timeout, episodes, missed}, one per fault level;
     ``missed`` names each flight of the row that did not reach its goal and how it ended
     (``"clutter_3|combined=...: collision"``, a flight flown ``repeats`` times named once per miss).
@@ -61,6 +61,8 @@ def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehi
     ``repeats`` flies every scenario that many times per level, each with its own fault draws; ``guidance``
     (a ``track.Guidance``) is how every flight gets its target angles (default: the paper's); ``plants``
     (labels of ``PLANTS``) adds one row of fault "plant" per mismatched plant, flown fault-free.
+    ``background`` (a ``fnn_torch.background.Background``) sweeps every second controller meanwhile (an ONNX
+    controller travels as its file's bytes); the rows are the same.
     """
     if int(repeats) != repeats or repeats < 1:
         raise ValueError(f"fault_sweep: repeats must be an integer >= 1, got {repeats!r}")
@@ -77,37 +79,49 @@ def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehi
             tags.append((fault, level))
     # a fault-free level of the sweep is the same flight as latency 0 (no draw touches it): not flown twice
     clean = next(((f, lv) for f, lv in settings if f != "combined" and not lv), None)
-    rows = []
     latencies = [lat for lat in levels.get("latency_steps", ()) if lat or clean is None]
     for label in plants:
         mismatched_plant(label, vehicle)  # an unknown label fails before any flight
-    for name, ctrl in controllers.items():
-        periods = max_periods(base, vehicle.dt_s)
-        with bar(periods * (1 + len(latencies) + len(plants)), f"fault sweep {name}", unit="period") as progress:
-            ctrl = Stepped(ctrl, progress)
-            runs = [(run_episodes(batch, ctrl, vehicle, sonar, seed=seed, guidance=guidance).metrics, tags,
-                     [s.name for s in batch])]
-            for lat in levels.get("latency_steps", ()):
-                names = [f"{s.name}|latency_steps={lat}" for s in base]
-                if lat == 0 and clean is not None:  # the clean level's flights: base, in order
-                    sel = np.array([t == clean for t in tags])
-                    runs.append(({k: v[sel] for k, v in runs[0][0].items()}, [("latency_steps", 0)] * len(base),
-                                 names))
-                    continue
-                runs.append((run_episodes(base, ctrl, vehicle, sonar, seed=seed, latency_steps=lat,
-                                          guidance=guidance).metrics, [("latency_steps", lat)] * len(base), names))
-            for label in plants:
-                flown = run_episodes(base, ctrl, vehicle, sonar, seed=seed, guidance=guidance,
-                                     plant=mismatched_plant(label, vehicle))
-                runs.append((flown.metrics, [("plant", label)] * len(base), [f"{s.name}|plant={label}" for s in base]))
-        for m, tg, flight in runs:
-            tg = np.array([f"{f}\0{lv}" for f, lv in tg])
-            for key in dict.fromkeys(tg):
-                sel = tg == key
-                fault, level = key.split("\0")
-                rows.append({"controller": name, "fault": fault, "level": level, "episodes": int(sel.sum()),
-                             "success": float(m["reached"][sel].mean()), "collision": float(m["collided"][sel].mean()),
-                             "timeout": float(m["timeout"][sel].mean()), "missed": missed(flight, m, sel)})
+    jobs = (batch, tags, base, clean, latencies, levels, plants, vehicle, sonar, seed, guidance)
+    elsewhere = background is not None and background.enabled
+    names = list(controllers)
+    there = {name: background.submit(sweep_one, name, controllers[name], *jobs, False)
+             for name in names[1::2]} if elsewhere else {}  # every second controller, meanwhile
+    here = {name: sweep_one(name, controllers[name], *jobs) for name in names if name not in there}
+    return [row for name in names for row in (here[name] if name in here else there[name].result())]
+
+
+def sweep_one(name, ctrl, batch, tags, base, clean, latencies, levels, plants, vehicle, sonar, seed, guidance,
+              progress_bar: bool = True) -> list[dict]:
+    """``fault_sweep``'s rows of one controller (a module-level function, so a ``Background`` can run it)."""
+    periods = max_periods(base, vehicle.dt_s)
+    with bar(periods * (1 + len(latencies) + len(plants)), f"fault sweep {name}", unit="period",
+             draw=progress_bar) as progress:
+        ctrl = Stepped(ctrl, progress)
+        runs = [(run_episodes(batch, ctrl, vehicle, sonar, seed=seed, guidance=guidance).metrics, tags,
+                 [s.name for s in batch])]
+        for lat in levels.get("latency_steps", ()):
+            names = [f"{s.name}|latency_steps={lat}" for s in base]
+            if lat == 0 and clean is not None:  # the clean level's flights: base, in order
+                sel = np.array([t == clean for t in tags])
+                runs.append(({k: v[sel] for k, v in runs[0][0].items()}, [("latency_steps", 0)] * len(base),
+                             names))
+                continue
+            runs.append((run_episodes(base, ctrl, vehicle, sonar, seed=seed, latency_steps=lat,
+                                      guidance=guidance).metrics, [("latency_steps", lat)] * len(base), names))
+        for label in plants:
+            flown = run_episodes(base, ctrl, vehicle, sonar, seed=seed, guidance=guidance,
+                                 plant=mismatched_plant(label, vehicle))
+            runs.append((flown.metrics, [("plant", label)] * len(base), [f"{s.name}|plant={label}" for s in base]))
+    rows = []
+    for m, tg, flight in runs:
+        tg = np.array([f"{f}\0{lv}" for f, lv in tg])
+        for key in dict.fromkeys(tg):
+            sel = tg == key
+            fault, level = key.split("\0")
+            rows.append({"controller": name, "fault": fault, "level": level, "episodes": int(sel.sum()),
+                         "success": float(m["reached"][sel].mean()), "collision": float(m["collided"][sel].mean()),
+                         "timeout": float(m["timeout"][sel].mean()), "missed": missed(flight, m, sel)})
     return rows
 
 

@@ -32,8 +32,11 @@ class _NoBar:
         self.close()
 
 
-def bar(total: int | None = None, desc: str = "", unit: str = "it"):
-    """A tqdm bar on a terminal; disabled elsewhere. Use as a context manager, or ``close()`` it."""
+def bar(total: int | None = None, desc: str = "", unit: str = "it", draw: bool = True):
+    """A tqdm bar on a terminal; disabled elsewhere, or with ``draw=False`` (a process beside the one
+    drawing). Use as a context manager, or ``close()`` it."""
+    if not draw:
+        return _NoBar()
     try:
         from tqdm import tqdm
     except ImportError:

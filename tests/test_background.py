@@ -48,3 +48,17 @@ def test_the_child_exits_when_its_parent_is_killed():
     while _alive(child) and time.time() < deadline:
         time.sleep(0.1)
     assert not _alive(child)
+
+
+def _enabled_in_a_worker() -> bool:
+    with Background() as background:
+        return background.enabled
+
+
+def test_inside_a_worker_of_another_pool_jobs_run_here():
+    """A sweep launcher's worker (here a multiprocessing pool's) has its cores spoken for: no child of its own."""
+    import multiprocessing
+
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        assert pool.apply(_enabled_in_a_worker) is False
+    assert _enabled_in_a_worker() is True

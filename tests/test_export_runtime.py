@@ -151,6 +151,23 @@ def test_bad_files(tmp_path, onnx_file):
         OnnxController.load(tmp_path / "other.onnx")
 
 
+def test_a_pickled_controller_loads_its_file_again_and_commands_the_same(ctrl, v2_file):
+    import pickle
+
+    from fnn_torch.contract import CONTRACT_V1
+
+    rng = np.random.default_rng(0)
+    for c in (ctrl, OnnxController.load(v2_file)):
+        copy = pickle.loads(pickle.dumps(c))
+        assert copy.metadata == c.metadata and copy.path == c.path
+        args = [rng.uniform(0, 50, (9, 5)), rng.uniform(-180, 180, (9, 2)), rng.uniform(0, 4, (9, 1))]
+        if c.metadata.contract != CONTRACT_V1:
+            args.append(rng.uniform(0, 100, (9, 1)))
+        assert np.array_equal(copy(*args), c(*args))
+    with pytest.raises(TypeError, match=r"OnnxController\.load"):
+        pickle.dumps(OnnxController(ctrl.session, ctrl.metadata))
+
+
 def test_export_never_overwrites(tmp_path):
     path = tmp_path / "controller.onnx"
     path.write_bytes(b"user's file")

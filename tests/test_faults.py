@@ -6,6 +6,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from fnn_torch.faults import fault_sweep, write_report
 from fnn_torch.sim.controllers import PotentialField
@@ -29,6 +30,28 @@ def test_total_dropout_blinds_the_controller_and_none_does_not(tmp_path):
     assert json.loads((tmp_path / "faults.json").read_text()) == rows
     assert "| apf | dropout_prob | 1.0 | 0.00 | 1.00 |" in (tmp_path / "faults.md").read_text()
     assert (tmp_path / "faults.png").stat().st_size > 1000
+
+
+def test_a_sweep_with_a_second_process_gives_the_same_rows(tmp_path):
+    """Every second controller sweeps in the background process (an ONNX one travels as its file's bytes)."""
+    from fnn_torch.background import Background
+    from fnn_torch.export.onnx import export_controller
+    from fnn_torch.models.auv import AUVController
+    from fnn_torch.rules import parse_rule_bases
+    from fnn_torch.runtime import HeldController, OnnxController
+    from fnn_torch.sim.controllers import StraightToGoal
+
+    rules = yaml.safe_load((Path(__file__).parents[1] / "configs/rule_base/expert.yaml").read_text())
+    export_controller(AUVController(parse_rule_bases(rules, ("heading", "pitch", "speed"))), tmp_path / "expert.onnx",
+                      run="test")
+    controllers = {"expert": HeldController.wrap(OnnxController.load(tmp_path / "expert.onnx")),
+                   "apf": PotentialField(), "straight": StraightToGoal()}
+    args = ([paper("horizontal"), paper("vertical")],)
+    kw = {"levels": {"noise_std_m": (0.0, 2.0), "current_mps": (0.5,), "latency_steps": (0, 2)}}
+    alone = fault_sweep(controllers, *args, **kw)
+    with Background() as background:
+        assert fault_sweep(controllers, *args, **kw, background=background) == alone
+    assert [r["controller"] for r in alone][:: len(alone) // 3] == ["expert", "apf", "straight"]
 
 
 def test_scaling_bench_rule_grids_span_81_to_3125_rules():

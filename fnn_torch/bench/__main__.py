@@ -10,6 +10,7 @@ import argparse
 import resource
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -84,10 +85,12 @@ def bench_training(max_epochs: int = 40) -> dict:
 
 
 def bench_main_job() -> dict:
-    """Wall time and peak memory of ``python train.py`` with its defaults (data already cached or not)."""
-    t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "train.py"], capture_output=True, text=True)
-    wall = time.perf_counter() - t0
+    """Wall time and peak memory of ``python train.py`` with its defaults, cold: its data generated into a
+    fresh ``data.root`` (removed after)."""
+    with tempfile.TemporaryDirectory(prefix="fnn_torch-bench-data-") as data_root:
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, "train.py", f"data.root={data_root}"], capture_output=True, text=True)
+        wall = time.perf_counter() - t0
     peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     return {"returncode": proc.returncode, "wall_s": wall, "peak_rss_mb": peak_kb / 1024}
 

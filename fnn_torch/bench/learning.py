@@ -22,18 +22,19 @@ from pathlib import Path
 
 import numpy as np
 
+from fnn_torch.background import Background
 from fnn_torch.io import atomic_write_json, atomic_write_text
 from fnn_torch.sim.scenarios import Scenario
 
 
 def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False, draws: int = 3,
-            noise_every_reading: bool = False) -> dict:
+            noise_every_reading: bool = False, background=None) -> dict:
     """Trained against expert for one run directory; each disturbed scenario flies ``draws`` times. Every
-    count comes with the flights that missed their goal (``missed``: name and how it ended).
+    count comes with the flights that missed their goal (``missed``: name and how it ended). ``background``
+    (a ``fnn_torch.background.Background``) flies the expert's meanwhile.
     ``noise_every_reading`` flies the sonar noise on beams without an echo too (as training draws it)."""
     from fnn_torch.faults import fault_sweep, missed
     from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
-    from fnn_torch.sim.episode import run_episodes
     from fnn_torch.sim.scenarios import edge_set, suite, validation_set
     from fnn_torch.sim.sonar import SonarConfig
 
@@ -46,7 +47,9 @@ def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False, draws: 
     out = {"run": str(run_dir), "escape": escape, "draws": draws, "noise_every_reading": noise_every_reading}
     for set_name, scenarios in (("validation", validation_set()), ("suite", suite()), ("edge", edge_set())):
         scenarios = with_draws(scenarios, draws)
-        m = {k: run_episodes(scenarios, c, sonar=sonar, path_ratio=False, seed=0).metrics for k, c in ctrls.items()}
+        there = background.submit(_metrics, scenarios, ctrls["expert"], sonar) if background else None
+        m = {"trained": _metrics(scenarios, ctrls["trained"], sonar)}
+        m["expert"] = there.result() if there else _metrics(scenarios, ctrls["expert"], sonar)
         both = m["trained"]["reached"] & m["expert"]["reached"]
         for k, mk in m.items():
             out[f"{set_name}_{k}"] = {"success": int(mk["reached"].sum()), "collision": int(mk["collided"].sum()),
@@ -54,7 +57,7 @@ def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False, draws: 
                                       "mean_time_s": float(np.mean(mk["time_s"][both])) if both.any() else None,
                                       "p5_clearance_m": float(np.percentile(mk["min_clearance_m"], 5)),
                                       "missed": missed([s.name for s in scenarios], mk)}
-    rows = fault_sweep(ctrls, sonar=sonar, repeats=repeats, seed=0)
+    rows = fault_sweep(ctrls, sonar=sonar, repeats=repeats, seed=0, background=background)
     for k in ctrls:
         mine = [r for r in rows if r["controller"] == k]
         out[f"faults_{k}"] = {"collision": round(sum(r["collision"] * r["episodes"] for r in mine)),
@@ -65,6 +68,12 @@ def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False, draws: 
     out["faults_short_levels"] = short_levels(rows)
     out["faults_success_never_lower"] = not out["faults_short_levels"]
     return out
+
+
+def _metrics(scenarios, controller, sonar) -> dict:
+    from fnn_torch.sim.episode import run_episodes
+
+    return run_episodes(scenarios, controller, sonar=sonar, path_ratio=False, seed=0).metrics
 
 
 def short_levels(rows: list[dict]) -> list[str]:
@@ -127,8 +136,9 @@ def main(argv=None) -> dict:
     from fnn_torch.bench.sim import machine
 
     t0 = time.perf_counter()
-    results = [compare(r, escape=args.escape, draws=args.draws, noise_every_reading=args.noise_every_reading)
-               for r in args.runs]
+    with Background() as background:  # the expert's flights on the second core
+        results = [compare(r, escape=args.escape, draws=args.draws, noise_every_reading=args.noise_every_reading,
+                           background=background) for r in args.runs]
     text = table(results)
     out = Path(args.out or args.runs[0])
     atomic_write_json(out / "learning.json", {"machine": machine(), "results": results,

@@ -80,8 +80,10 @@ class OnnxController:
     V m/s. ``reads_altitude`` says whether the file takes the altitude.
     """
 
-    def __init__(self, session, metadata: ControllerMetadata, path: str = "") -> None:
+    def __init__(self, session, metadata: ControllerMetadata, path: str = "", model: bytes | None = None,
+                 threads: int = 1) -> None:
         self.session, self.metadata, self.path = session, metadata, path
+        self._model, self._threads = model, threads  # what a pickled copy loads (another process's)
         self.inputs = INPUTS[metadata.contract]
         self.reads_altitude = metadata.contract != CONTRACT_V1
         self._out = [OUTPUT[0]]
@@ -102,16 +104,21 @@ class OnnxController:
     @classmethod
     def load(cls, path: str | Path, threads: int = 1) -> OnnxController:
         """Open and validate ``path``; ``threads`` = onnxruntime intra-op threads (1 suits a control loop)."""
-        import onnxruntime as ort
 
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"controller file not found: {path}")
+        return cls._from_bytes(path.read_bytes(), str(path), threads)
+
+    @classmethod
+    def _from_bytes(cls, model: bytes, path: str, threads: int) -> OnnxController:
+        import onnxruntime as ort
+
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
         opts.inter_op_num_threads = 1
         try:
-            session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+            session = ort.InferenceSession(model, opts, providers=["CPUExecutionProvider"])
         except Exception as err:  # onnxruntime raises its own exception types for unreadable files
             raise ContractError(f"{path} is not a readable ONNX model ({type(err).__name__}: "
                                 f"{str(err).splitlines()[0][:200]})") from None
@@ -119,7 +126,14 @@ class OnnxController:
         if props.get("contract") not in CONTRACTS:
             raise ContractError(f"{path}: contract is {props.get('contract')!r}, expected one of {list(CONTRACTS)}")
         _check_io(session, path, INPUTS[props["contract"]])
-        return cls(session, ControllerMetadata.from_props(props, path), str(path))
+        return cls(session, ControllerMetadata.from_props(props, path), path, model, threads)
+
+    def __reduce__(self):
+        """A pickled controller is its file's bytes, loaded again where it is unpickled (a session is not
+        picklable); a controller built around a session of one's own cannot travel."""
+        if self._model is None:
+            raise TypeError("an OnnxController not made by OnnxController.load cannot be pickled")
+        return OnnxController._from_bytes, (self._model, self.path, self._threads)
 
     def __call__(self, sonar, target_angle, speed, altitude=None) -> np.ndarray:
         return self.step(sonar, target_angle, speed, altitude)
