@@ -35,19 +35,26 @@ class Background:
         if self._pool is not None:
             return self._pool.submit(fn, *copy.deepcopy(args))  # the child gets them pickled, later
         done = Future()
-        done.set_result(fn(*args))
+        try:
+            done.set_result(fn(*args))
+        except Exception as err:  # as from the child: raised by result()
+            done.set_exception(err)
         return done
 
-    def close(self) -> None:
+    def close(self, abandon: bool = False) -> None:
+        """Wait for the jobs asked for; with ``abandon`` (an error on this side) stop the child at once."""
         if self._pool is not None:
+            if abandon:
+                for process in list(getattr(self._pool, "_processes", {}).values()):
+                    process.terminate()
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
     def __enter__(self) -> Background:
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, kind, *exc) -> None:
+        self.close(abandon=kind is not None)
 
 
 def _in_a_pool() -> bool:

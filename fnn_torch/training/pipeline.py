@@ -335,12 +335,17 @@ def select(model: AUVController, candidates: list, job: TrainJob, log=print, bac
     earlier, simpler choice. The validation scenarios are not in the evaluation suite.
 
     With ``background`` (an enabled ``fnn_torch.background.Background``) the candidates fly there while this
-    process flies the first swaps into every earlier candidate, the ones the search will try unless a swap
-    is kept first; the scores are those of flying each alone, so the choice is the same.
+    process flies the first swaps into every earlier candidate (zero-order networks, at most two earlier
+    candidates), the ones the search will try unless a swap is kept first; each is flown alone, as the
+    search would fly it, so the scores and the choice are the same.
     """
     scenarios = job.validation
-    flights = bar(len(candidates) + len(job.networks), "selection", unit="controller")
     last_name, last = candidates[-1]
+    # the guesses are worth flying while the candidates fly in the child: zero-order networks (side by side
+    # there) and few of them
+    tried = [(name, net) for name, _ in candidates[:-1] for net in job.networks] if (
+        background is not None and background.enabled and model.net_config.order == 0 and len(candidates) <= 3) else []
+    flights = bar(len(candidates) + len(tried) + len(job.networks), "selection", unit="controller")
 
     def submit(states, where=None):  # flown side by side
         models = [copy.deepcopy(model) for _ in states]
@@ -354,10 +359,8 @@ def select(model: AUVController, candidates: list, job: TrainJob, log=print, bac
 
     whole = submit([state for _, state in candidates], background)
     guesses = {}  # (candidate, network) -> the score of that swap, flown while the candidates were
-    if background is not None and background.enabled:
-        tried = [(name, net) for name, state in candidates[:-1] for net in job.networks]
-        flown = submit([swapped(dict(candidates)[name], net) for name, net in tried]).result() if tried else []
-        guesses = {k: r["score"] for k, r in zip(tried, flown, strict=True)}
+    for name, net in tried:  # each alone, as the search flies it: a vehicle's last bits can depend on its row
+        guesses[name, net] = submit([swapped(dict(candidates)[name], net)]).result()[0]["score"]
     scores = dict(zip([name for name, _ in candidates], [r["score"] for r in whole.result()], strict=True))
     for name in scores:
         log(f"closed-loop validation, {name}: score {scores[name]:+.3f}")
