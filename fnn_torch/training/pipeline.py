@@ -359,8 +359,13 @@ def select(model: AUVController, candidates: list, job: TrainJob, log=print, bac
 
     whole = submit([state for _, state in candidates], background)
     guesses = {}  # (candidate, network) -> the score of that swap, flown while the candidates were
-    for name, net in tried:  # each alone, as the search flies it: a vehicle's last bits can depend on its row
-        guesses[name, net] = submit([swapped(dict(candidates)[name], net)]).result()[0]["score"]
+    # each alone, as the search flies it (a vehicle's last bits can depend on its row in a batch); the last one
+    # in the child too, after the candidates
+    later = {k: submit([swapped(dict(candidates)[k[0]], k[1])], background) for k in tried[-1:] if len(tried) > 1}
+    for name, net in tried:
+        if (name, net) not in later:
+            guesses[name, net] = submit([swapped(dict(candidates)[name], net)]).result()[0]["score"]
+    guesses |= {k: flown.result()[0]["score"] for k, flown in later.items()}
     scores = dict(zip([name for name, _ in candidates], [r["score"] for r in whole.result()], strict=True))
     for name in scores:
         log(f"closed-loop validation, {name}: score {scores[name]:+.3f}")
