@@ -34,12 +34,7 @@ class Background:
         """Run ``fn(*args)``. The arguments are copied now, so the caller may change them after."""
         if self._pool is not None:
             return self._pool.submit(fn, *copy.deepcopy(args))  # the child gets them pickled, later
-        done = Future()
-        try:
-            done.set_result(fn(*args))
-        except Exception as err:  # as from the child: raised by result()
-            done.set_exception(err)
-        return done
+        return run_here(fn, *args)
 
     def close(self, abandon: bool = False) -> None:
         """Wait for the jobs asked for; with ``abandon`` (an error on this side) stop the child at once."""
@@ -55,6 +50,21 @@ class Background:
 
     def __exit__(self, kind, *exc) -> None:
         self.close(abandon=kind is not None)
+
+
+def run_here(fn, *args) -> Future:
+    """``fn(*args)`` run now, as a done Future: its result, or its error raised by ``result()`` as a child's is."""
+    done = Future()
+    try:
+        done.set_result(fn(*args))
+    except Exception as err:
+        done.set_exception(err)
+    return done
+
+
+def offloads(background: Background | None) -> bool:
+    """Whether ``background`` (or None) runs its jobs in a child, beside this process."""
+    return background is not None and background.enabled
 
 
 def _in_a_pool() -> bool:

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fnn_torch.background import offloads
 from fnn_torch.io import atomic_write_json, atomic_write_text
 from fnn_torch.progress import Stepped, bar, max_periods
 from fnn_torch.sim.controllers import PotentialField, StraightToGoal, Teacher
@@ -43,9 +44,8 @@ def evaluate_controllers(controllers: dict, scenarios: list[Scenario], out_dir: 
     vehicle, sonar = vehicle or VehicleParams(), sonar or SonarConfig()
     out_dir = Path(out_dir)
     baseline = reference_controllers(vehicle, sonar) if baselines else {}
-    elsewhere = background is not None and background.enabled
     later = {name: background.submit(fly, scenarios, ctrl, vehicle, sonar, seed, guidance)
-             for name, ctrl in baseline.items()} if elsewhere else {}
+             for name, ctrl in baseline.items()} if offloads(background) else {}
     runs = {}
     for name, ctrl in (controllers | baseline).items():
         if name in later:
@@ -76,12 +76,12 @@ def paper_figures(runs: dict, out_dir: Path, controllers: dict, background=None)
     from fnn_torch.viz.paper import plot_3d, plot_control_surfaces, plot_time_series
 
     scenarios = next(iter(runs.values())).scenarios
-    shown = list(enumerate(s.name for s in scenarios[:MAX_FIGURES]))
+    figures = list(enumerate(s.name for s in scenarios[:MAX_FIGURES]))
     there = None
-    if background is not None and background.enabled and len(shown) > 1:
-        there = background.submit(trajectory_figures, runs, shown[1::2], out_dir)
-        shown = shown[::2]
-    trajectory_figures(runs, shown, out_dir)
+    if offloads(background) and len(figures) > 1:
+        there = background.submit(trajectory_figures, runs, figures[1::2], out_dir)
+        figures = figures[::2]
+    trajectory_figures(runs, figures, out_dir)
     names = [s.name for s in scenarios]
     shown = {k: v for k, v in runs.items() if k != "straight"}
     if "paper_vertical" in names:

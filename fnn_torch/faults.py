@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fnn_torch.background import offloads
 from fnn_torch.io import atomic_write_json, atomic_write_text
 from fnn_torch.progress import Stepped, bar, max_periods
 from fnn_torch.sim.episode import run_episodes
@@ -83,10 +84,9 @@ def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehi
     for label in plants:
         mismatched_plant(label, vehicle)  # an unknown label fails before any flight
     jobs = (batch, tags, base, clean, latencies, levels, plants, vehicle, sonar, seed, guidance)
-    elsewhere = background is not None and background.enabled
     names = list(controllers)
     there = {name: background.submit(sweep_one, name, controllers[name], *jobs, False)
-             for name in names[1::2]} if elsewhere else {}  # every second controller, meanwhile
+             for name in names[1::2]} if offloads(background) else {}  # every second controller, meanwhile
     here = {name: sweep_one(name, controllers[name], *jobs) for name in names if name not in there}
     return [row for name in names for row in (here[name] if name in here else there[name].result())]
 

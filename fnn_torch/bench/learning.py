@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fnn_torch.background import Background
+from fnn_torch.background import Background, offloads
 from fnn_torch.io import atomic_write_json, atomic_write_text
 from fnn_torch.sim.scenarios import Scenario
 
@@ -47,7 +47,7 @@ def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False, draws: 
     out = {"run": str(run_dir), "escape": escape, "draws": draws, "noise_every_reading": noise_every_reading}
     for set_name, scenarios in (("validation", validation_set()), ("suite", suite()), ("edge", edge_set())):
         scenarios = with_draws(scenarios, draws)
-        there = background.submit(_metrics, scenarios, ctrls["expert"], sonar) if background else None
+        there = background.submit(_metrics, scenarios, ctrls["expert"], sonar) if offloads(background) else None
         m = {"trained": _metrics(scenarios, ctrls["trained"], sonar)}
         m["expert"] = there.result() if there else _metrics(scenarios, ctrls["expert"], sonar)
         both = m["trained"]["reached"] & m["expert"]["reached"]

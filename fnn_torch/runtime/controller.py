@@ -104,7 +104,6 @@ class OnnxController:
     @classmethod
     def load(cls, path: str | Path, threads: int = 1) -> OnnxController:
         """Open and validate ``path``; ``threads`` = onnxruntime intra-op threads (1 suits a control loop)."""
-
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"controller file not found: {path}")

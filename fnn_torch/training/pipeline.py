@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from fnn_torch.background import Background
+from fnn_torch.background import Background, offloads
 from fnn_torch.data.store import Dataset, load_or_generate
 from fnn_torch.data.typical import TypicalConfig, balance, generate, label_rollouts, mirrored, typical_scenarios
 from fnn_torch.io import atomic_write_bytes, atomic_write_json, atomic_write_text
@@ -344,7 +344,7 @@ def select(model: AUVController, candidates: list, job: TrainJob, log=print, bac
     # the guesses are worth flying while the candidates fly in the child: zero-order networks (side by side
     # there) and few of them
     tried = [(name, net) for name, _ in candidates[:-1] for net in job.networks] if (
-        background is not None and background.enabled and model.net_config.order == 0 and len(candidates) <= 3) else []
+        offloads(background) and model.net_config.order == 0 and len(candidates) <= 3) else []
     flights = bar(len(candidates) + len(tried) + len(job.networks), "selection", unit="controller")
 
     def submit(states, where=None):  # flown side by side
@@ -358,14 +358,11 @@ def select(model: AUVController, candidates: list, job: TrainJob, log=print, bac
         return {k: (last[k] if k.startswith(f"nets.{net}.") else v) for k, v in state.items()}
 
     whole = submit([state for _, state in candidates], background)
-    guesses = {}  # (candidate, network) -> the score of that swap, flown while the candidates were
-    # each alone, as the search flies it (a vehicle's last bits can depend on its row in a batch); the last one
-    # in the child too, after the candidates
-    later = {k: submit([swapped(dict(candidates)[k[0]], k[1])], background) for k in tried[-1:] if len(tried) > 1}
-    for name, net in tried:
-        if (name, net) not in later:
-            guesses[name, net] = submit([swapped(dict(candidates)[name], net)]).result()[0]["score"]
-    guesses |= {k: flown.result()[0]["score"] for k, flown in later.items()}
+    # (candidate, network) -> that swap's flight, each alone as the search flies it (a vehicle's last bits can
+    # depend on its row in a batch): the last one asked for first, in the child after the candidates
+    there = tried[-1:] if len(tried) > 1 else []
+    guesses = {k: submit([swapped(dict(candidates)[k[0]], k[1])], background if k in there else None)
+               for k in there + [k for k in tried if k not in there]}
     scores = dict(zip([name for name, _ in candidates], [r["score"] for r in whole.result()], strict=True))
     for name in scores:
         log(f"closed-loop validation, {name}: score {scores[name]:+.3f}")
@@ -376,9 +373,8 @@ def select(model: AUVController, candidates: list, job: TrainJob, log=print, bac
         if parts[net] == last_name:
             continue
         trial = swapped(state, net)
-        s = guesses.get((best, net)) if last_name not in parts.values() else None  # nothing kept yet: as guessed
-        if s is None:
-            s = submit([trial]).result()[0]["score"]
+        guessed = (best, net) in guesses and last_name not in parts.values()  # nothing kept yet: as guessed
+        s = (guesses[best, net] if guessed else submit([trial])).result()[0]["score"]
         log(f"closed-loop validation, {parts[net]} with the {net} network of {last_name}: {s:+.3f}")
         if s > best_score:
             state, best_score, parts[net] = trial, s, last_name

@@ -8,6 +8,7 @@ from concurrent.futures import Future
 
 import numpy as np
 
+from fnn_torch.background import run_here
 from fnn_torch.data.typical import TypicalConfig, typical_scenarios
 from fnn_torch.models.auv import AUVController
 from fnn_torch.runtime import HeldController, SonarHold
@@ -258,14 +259,19 @@ def submit_validation(models: list[AUVController], scenarios: list[Scenario], ve
     if graph is not None:
         graph.member = np.repeat(np.arange(len(models)), len(flights))
         job = (graph, len(models), flights, lagged, vehicle, sonar, hold_periods, cfg.objective, cfg.seed)
-        return background.submit(fly_summaries, *job) if background is not None else _done(fly_summaries(*job))
+        return (background.submit if background is not None else run_here)(fly_summaries, *job)
+    return run_here(_one_at_a_time, models, pvs, flights, lagged, vehicle, sonar, hold_periods, cfg)
+
+
+def _one_at_a_time(models, pvs, flights, lagged, vehicle, sonar, hold_periods, cfg) -> list[dict]:
+    """``fly_summaries`` of each model alone: a first-order model flies as the torch module."""
     from fnn_torch.models.auv import TorchController
 
     out = []
-    for m, pv in zip(models, pvs, strict=True):  # one at a time: a first-order model flies as the torch module
+    for m, pv in zip(models, pvs, strict=True):
         ctrl = TorchController(m) if pv is None else pv.controller(np.zeros((1, pv.n)))
         out += fly_summaries(ctrl, 1, flights, lagged, vehicle, sonar, hold_periods, cfg.objective, cfg.seed)
-    return _done(out)
+    return out
 
 
 def side_by_side(pvs: list[ParameterVector | None]):
@@ -278,12 +284,6 @@ def side_by_side(pvs: list[ParameterVector | None]):
     graph.set_params(np.concatenate([c for c, _, _ in params]), np.concatenate([s for _, s, _ in params]),
                      [np.concatenate([w[k] for _, _, w in params]) for k in range(len(params[0][2]))])
     return graph
-
-
-def _done(result) -> Future:
-    f = Future()
-    f.set_result(result)
-    return f
 
 
 def _same_structure(a, b) -> bool:
