@@ -122,6 +122,13 @@ def test_single_and_batch_agree(ctrl):
     for i in range(5):
         assert ctrl.step(s[i], t[i], v[i]) == pytest.approx(batch[i], abs=1e-6)
     assert ctrl.step(s[0], t[0], float(v[0, 0])) == pytest.approx(batch[0], abs=1e-6)  # a scalar speed
+    # float32 rows take the unchecked path; a row whose last input is not float32 is copied in again, whole
+    f32 = [a.astype(np.float32) for a in (s, t, v)]
+    first = ctrl.step(f32[0][0], f32[1][0], f32[2][0])
+    assert first == pytest.approx(batch[0], abs=1e-6)
+    assert ctrl.step(f32[0][1], f32[1][1], v[1]) == pytest.approx(batch[1], abs=1e-6)
+    assert ctrl.step(f32[0][2], f32[1][2], f32[2][2]) == pytest.approx(batch[2], abs=1e-6)
+    assert first == pytest.approx(batch[0], abs=1e-6)  # a returned command is the caller's, not the buffer
 
 
 @pytest.mark.parametrize(("args", "match"), [

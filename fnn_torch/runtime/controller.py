@@ -100,6 +100,10 @@ class OnnxController:
         self._binding.bind_output(OUTPUT[0], "cpu", 0, np.float32, list(self._one_out.shape),
                                   self._one_out.ctypes.data)
         self._one_command = self._one_out[0]
+        import onnxruntime as ort  # imported already: the session is its
+
+        self._run_options = ort.RunOptions()
+        self._run_bound = _bound_runner(session, self._binding, self._run_options)
 
     @classmethod
     def load(cls, path: str | Path, threads: int = 1) -> OnnxController:
@@ -140,22 +144,25 @@ class OnnxController:
     def step(self, sonar, target_angle, speed, altitude=None) -> np.ndarray:
         """Command(s) for one vehicle (1-D inputs -> (3,)) or a batch ((N, 5), (N, 2), (N, 1) [, (N, 1)] ->
         (N, 3)). ``altitude`` is required by a contract-2 file and refused by a contract-1 file."""
-        if self.reads_altitude:
-            if altitude is None:
-                raise ValueError(f"{self.path or 'this controller'} is a {self.metadata.contract} file: pass the "
-                                 "altimeter's range as altitude (NaN if invalid; it then never pitches down)")
-            values = (sonar, target_angle, speed, altitude)
-        elif altitude is not None:
-            raise ValueError(f"{self.path or 'this controller'} is a {CONTRACT_V1} file, which has no altitude "
-                             "input; call it without altitude")
-        else:
-            values = (sonar, target_angle, speed)
-        for view, value in zip(self._one_in, values, strict=True):  # one vehicle, float32: copied in
+        values = (sonar, target_angle, speed) if altitude is None else (sonar, target_angle, speed, altitude)
+        if len(values) != len(self._one_in):
+            raise self._altitude_error()
+        for view, value in zip(self._one_in, values, strict=True):  # one vehicle, float32 arrays: copied in
             if type(value) is not np.ndarray or value.dtype is not _FLOAT32 or value.shape != view.shape:
-                break
+                return self._step_checked(values)
             view[...] = value
-        else:
-            return self._run_one()
+        self._run_bound()
+        return self._one_command.copy()
+
+    def _altitude_error(self) -> ValueError:
+        if self.reads_altitude:
+            return ValueError(f"{self.path or 'this controller'} is a {self.metadata.contract} file: pass the "
+                              "altimeter's range as altitude (NaN if invalid; it then never pitches down)")
+        return ValueError(f"{self.path or 'this controller'} is a {CONTRACT_V1} file, which has no altitude "
+                          "input; call it without altitude")
+
+    def _step_checked(self, values: tuple) -> np.ndarray:
+        """``step`` for anything but one vehicle's float32 arrays: each input checked, with its name."""
         values = tuple(map(np.asarray, values))
         sonar = values[0]
         if sonar.ndim == 1:  # one vehicle, as other arrays or numbers: checked, with its name, and copied in
@@ -174,15 +181,27 @@ class OnnxController:
                                  f"got {value.shape}")
             _check_dtype(name, value)
             feeds[name] = np.ascontiguousarray(value, dtype=np.float32)
-        return self.session.run(self._out, feeds)[0]
+        return self.session.run(self._out, feeds, self._run_options)[0]
 
     def _run_one(self) -> np.ndarray:
         """Run the graph on the bound row; a copy of the command, so the caller's array outlives the next call."""
-        self.session.run_with_iobinding(self._binding)
+        self._run_bound()
         return self._one_command.copy()
 
 
 _FLOAT32 = np.dtype(np.float32)
+
+
+def _bound_runner(session, binding, options):
+    """A call that runs ``session`` on ``binding`` with the run ``options`` made once (without them onnxruntime
+    makes a default set on every call, about 2.5 us of a 25 us one). The public ``run_with_iobinding`` also
+    checks, in Python, for a WebGPU graph capture, which a CPU session never makes: where onnxruntime exposes
+    the compiled session and binding it wraps (``_sess``, ``_iobinding``), the call goes to them directly."""
+    compiled, bound = getattr(session, "_sess", None), getattr(binding, "_iobinding", None)
+    run = getattr(compiled, "run_with_iobinding", None)
+    if run is None or bound is None:
+        return lambda: session.run_with_iobinding(binding, options)
+    return lambda: run(bound, options)
 #: the shapes one vehicle's input may have: (width,), and () for a single number
 _ONE_SHAPES = {w: ((w,), ()) if w == 1 else ((w,),) for inputs in INPUTS.values() for _, w in inputs}
 
