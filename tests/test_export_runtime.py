@@ -131,6 +131,27 @@ def test_single_and_batch_agree(ctrl):
     assert first == pytest.approx(batch[0], abs=1e-6)  # a returned command is the caller's, not the buffer
 
 
+def test_a_session_without_its_compiled_core_runs_through_the_public_method(ctrl):
+    """The single-vehicle path calls onnxruntime's compiled session where it is exposed (``_sess``) and
+    the public ``run_with_iobinding`` where it is not: both command the same."""
+
+    class Public:  # the session's public interface only
+        def __init__(self, session):
+            self._session, self.calls = session, 0
+
+        def io_binding(self):
+            return self._session.io_binding()
+
+        def run_with_iobinding(self, binding, options=None):
+            self.calls += 1
+            return self._session.run_with_iobinding(binding, options)
+
+    public = Public(ctrl.session)
+    plain = OnnxController(public, ctrl.metadata, ctrl.path)
+    one = (np.full(5, 20.0, np.float32), np.array([30.0, -5.0], np.float32), np.array([2.0], np.float32))
+    assert np.array_equal(plain.step(*one), ctrl.step(*one)) and public.calls == 1
+
+
 @pytest.mark.parametrize(("args", "match"), [
     ((np.zeros(4), np.zeros(2), np.zeros(1)), r"sonar must have shape \(5,\)"),
     ((np.zeros((3, 5)), np.zeros((3, 1)), np.zeros((3, 1))), r"target_angle must have shape \(3, 2\)"),
