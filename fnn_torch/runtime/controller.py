@@ -100,7 +100,7 @@ class OnnxController:
         self._binding.bind_output(OUTPUT[0], "cpu", 0, np.float32, list(self._one_out.shape),
                                   self._one_out.ctypes.data)
         self._one_command = self._one_out[0]
-        import onnxruntime as ort  # imported already: the session is its
+        import onnxruntime as ort  # loaded with the session; imported here, as in load, to keep the module light
 
         self._run_options = ort.RunOptions()
         self._run_bound = _bound_runner(session, self._binding, self._run_options)
@@ -192,6 +192,10 @@ class OnnxController:
 _FLOAT32 = np.dtype(np.float32)
 
 
+#: the shapes one vehicle's input may have: (width,), and () for a single number
+_ONE_SHAPES = {w: ((w,), ()) if w == 1 else ((w,),) for inputs in INPUTS.values() for _, w in inputs}
+
+
 def _bound_runner(session, binding, options):
     """A call that runs ``session`` on ``binding`` with the run ``options`` made once (without them onnxruntime
     makes a default set on every call, about 2.5 us of a 25 us one). The public ``run_with_iobinding`` also
@@ -202,8 +206,6 @@ def _bound_runner(session, binding, options):
     if run is None or bound is None:
         return lambda: session.run_with_iobinding(binding, options)
     return lambda: run(bound, options)
-#: the shapes one vehicle's input may have: (width,), and () for a single number
-_ONE_SHAPES = {w: ((w,), ()) if w == 1 else ((w,),) for inputs in INPUTS.values() for _, w in inputs}
 
 
 def _check_one(name: str, width: int, value: np.ndarray) -> None:
