@@ -57,8 +57,14 @@ def default_run(request, tmp_path_factory) -> Path:
     test session on the same source reuses it; a clean clone (CI) trains it once, about 1.5 minutes here.
     The job is composed from ``configs/`` as train.py composes it, with torch's default threads."""
     cache = getattr(request.config, "cache", None)  # absent with -p no:cacheprovider
-    base = cache.mkdir("default_run") if cache is not None else tmp_path_factory.mktemp("default_run")
-    with FileLock(base / "train.lock"):  # pytest-xdist's workers share the cache: one trains, the others wait
+    if cache is not None:
+        base = cache.mkdir("default_run")
+    else:  # the session's temporary root, which pytest-xdist's workers share (each has a folder of its own in it)
+        root = tmp_path_factory.getbasetemp()
+        base = (root.parent if os.environ.get("PYTEST_XDIST_WORKER") else root) / "default_run"
+        base.mkdir(exist_ok=True)
+    # the workers share the run: one trains, the others wait (an hour at most: a hung trainer fails them all)
+    with FileLock(base / "train.lock", timeout=3600):
         return _train_default_run(base, tmp_path_factory)
 
 
@@ -84,6 +90,9 @@ def _train_default_run(base: Path, tmp_path_factory) -> Path:
     for stale in base.iterdir():  # runs of older sources
         if stale.is_dir() and stale.name != "data":
             shutil.rmtree(stale, ignore_errors=True)
-    shutil.move(str(work), str(done))
+    partial = base / f".{done.name}.partial"  # beside done, so that the last step is one atomic rename
+    shutil.rmtree(partial, ignore_errors=True)
+    shutil.move(str(work), str(partial))
+    os.replace(partial, done)
     return done
 

@@ -150,6 +150,9 @@ def test_a_session_without_its_compiled_core_runs_through_the_public_method(ctrl
     plain = OnnxController(public, ctrl.metadata, ctrl.path)
     one = (np.full(5, 20.0, np.float32), np.array([30.0, -5.0], np.float32), np.array([2.0], np.float32))
     assert np.array_equal(plain.step(*one), ctrl.step(*one)) and public.calls == 1
+    direct = OnnxController.load(ctrl.path)  # a real session: the compiled core, never the public method
+    direct.session.run_with_iobinding = lambda *_: pytest.fail("the public method was called")
+    assert np.array_equal(direct.step(*one), ctrl.step(*one))
 
 
 @pytest.mark.parametrize(("args", "match"), [

@@ -78,6 +78,9 @@ class OnnxController:
     an obstacle at 0 m), target angles T_H, T_V in degrees, speed in m/s, and for a contract-2 file the
     altimeter's range in metres (NaN = invalid, taken as 0 m: no nose-down); the command is H deg, P deg,
     V m/s. ``reads_altitude`` says whether the file takes the altitude.
+
+    One controller per thread: a call copies its vehicle's readings into buffers that the controller keeps
+    bound to onnxruntime, so two threads stepping one controller at once can mix their readings.
     """
 
     def __init__(self, session, metadata: ControllerMetadata, path: str = "", model: bytes | None = None,
@@ -200,10 +203,12 @@ def _bound_runner(session, binding, options):
     """A call that runs ``session`` on ``binding`` with the run ``options`` made once (without them onnxruntime
     makes a default set on every call, about 2.5 us of a 25 us one). The public ``run_with_iobinding`` also
     checks, in Python, for a WebGPU graph capture, which a CPU session never makes: where onnxruntime exposes
-    the compiled session and binding it wraps (``_sess``, ``_iobinding``), the call goes to them directly."""
+    the compiled session and binding it wraps (``_sess``, ``_iobinding``) and the session captures no graph,
+    the call goes to them directly."""
     compiled, bound = getattr(session, "_sess", None), getattr(binding, "_iobinding", None)
     run = getattr(compiled, "run_with_iobinding", None)
-    if run is None or bound is None:
+    capturing = getattr(compiled, "is_webgpu_graph_capture_enabled", None)
+    if run is None or bound is None or (capturing is not None and capturing()):
         return lambda: session.run_with_iobinding(binding, options)
     return lambda: run(bound, options)
 
