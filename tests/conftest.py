@@ -1,7 +1,6 @@
 """Shared test settings: hypothesis reproducible and without an on-disk example database or deadlines (no
 timing asserts), torch on one thread (tiny ops: on a busy 2-core machine, thread hand-offs cost more
-than the work), and the default run (``default_run``), whose shipped controller the closed-loop claims fly:
-pytest-xdist's workers (``addopts`` in pyproject.toml) share it, one training it while the others wait.
+than the work), and the default run (``default_run``), whose shipped controller the closed-loop claims fly.
 
 Hypothesis runs derandomised by default (profile ``ci``: the same examples on every run and machine, so a
 failure replays). ``HYPOTHESIS_PROFILE=explore`` draws fresh examples; a failure then prints the seed to
@@ -15,7 +14,6 @@ from pathlib import Path
 
 import pytest
 import torch
-from filelock import FileLock
 from hypothesis import settings
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,24 +54,13 @@ def default_run(request, tmp_path_factory) -> Path:
     Made once per version of the source (``source_key``) and kept in pytest's cache directory, so a second
     test session on the same source reuses it; a clean clone (CI) trains it once, about 1.5 minutes here.
     The job is composed from ``configs/`` as train.py composes it, with torch's default threads."""
-    cache = getattr(request.config, "cache", None)  # absent with -p no:cacheprovider
-    if cache is not None:
-        base = cache.mkdir("default_run")
-    else:  # the session's temporary root, which pytest-xdist's workers share (each has a folder of its own in it)
-        root = tmp_path_factory.getbasetemp()
-        base = (root.parent if os.environ.get("PYTEST_XDIST_WORKER") else root) / "default_run"
-        base.mkdir(exist_ok=True)
-    # the workers share the run: one trains, the others wait (an hour at most: a hung trainer fails them all)
-    with FileLock(base / "train.lock", timeout=3600):
-        return _train_default_run(base, tmp_path_factory)
-
-
-def _train_default_run(base: Path, tmp_path_factory) -> Path:
     from hydra import compose, initialize_config_dir
 
     from fnn_torch.config import build_job, register
     from fnn_torch.training.pipeline import run
 
+    cache = getattr(request.config, "cache", None)  # absent with -p no:cacheprovider
+    base = cache.mkdir("default_run") if cache is not None else tmp_path_factory.mktemp("default_run")
     done = base / source_key()
     if (done / "result.json").is_file():
         return done
@@ -95,4 +82,3 @@ def _train_default_run(base: Path, tmp_path_factory) -> Path:
     shutil.move(str(work), str(partial))
     os.replace(partial, done)
     return done
-
