@@ -77,8 +77,7 @@ def default_run(request, tmp_path_factory) -> Path:
     for stale in base.iterdir():  # runs of older sources
         if stale.is_dir() and stale.name != "data":
             shutil.rmtree(stale, ignore_errors=True)
-    partial = base / f".{done.name}.partial"  # beside done, so that the last step is one atomic rename
-    shutil.rmtree(partial, ignore_errors=True)
+    partial = base / f".{done.name}.partial"  # beside done (a leftover went with the stale runs): one atomic rename
     shutil.move(str(work), str(partial))
     os.replace(partial, done)
     return done

@@ -154,8 +154,7 @@ class OnnxController:
             if type(value) is not np.ndarray or value.dtype is not _FLOAT32 or value.shape != view.shape:
                 return self._step_checked(values)
             view[...] = value
-        self._run_bound()
-        return self._one_command.copy()
+        return self._run_one()
 
     def _altitude_error(self) -> ValueError:
         if self.reads_altitude:
