@@ -22,6 +22,6 @@ networks: [heading, pitch, speed]
 evaluate: true
 select_closed_loop: true
 sonar_hold: 2  # periods a lost echo is held when the networks fly (fnn_torch.runtime.SonarHold); 0 = off
-trap_escape: false  # true: the evaluation flies the controllers behind fnn_torch.runtime.TrapEscape
+trap_escape: true  # the evaluation flies the controllers behind fnn_torch.runtime.TrapEscape (false: without)
 plots: true
 resume: null

@@ -65,7 +65,7 @@ class TrainSchema:
     evaluate: bool = True  # fly the result through ``scenario`` after training
     select_closed_loop: bool = True  # keep the round (expert included) that flies best on the validation set
     sonar_hold: int = 2  # periods a lost echo is held (runtime.SonarHold) when flying the networks; 0 = off
-    trap_escape: bool = False  # the evaluation flies the controllers behind runtime.TrapEscape
+    trap_escape: bool = True  # the evaluation flies the controllers behind runtime.TrapEscape
     plots: bool = True  # write figures (needs matplotlib)
     resume: str | None = None  # a run directory interrupted before it finished: continue it with its own config
     vehicle: VehicleSchema = field(default_factory=VehicleSchema)  # type: ignore[valid-type]

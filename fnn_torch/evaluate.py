@@ -173,9 +173,9 @@ def main(argv=None) -> None:
                     "(line of sight along each scenario's track)")
     ap.add_argument("--lookahead", type=float, default=Guidance.lookahead_m, metavar="M",
                     help=f"with --guidance los: the lookahead distance in metres (default {Guidance.lookahead_m:g})")
-    ap.add_argument("--escape", action="store_true",
-                    help="fly behind runtime.TrapEscape: a vehicle stopped in front of an obstacle turns until its "
-                    "way is open")
+    ap.add_argument("--escape", action=argparse.BooleanOptionalAction, default=True,
+                    help="fly behind runtime.TrapEscape, as python train.py flies it (default): a vehicle hemmed in "
+                    "or stopped in front of an obstacle follows its wall out; --no-escape flies without it")
     ap.add_argument("--vehicle", choices=DYNAMICS, default="kinematic",
                     help="what flies the commands: kinematic (the rate-limited point, default) or remus100 (a 6-DOF "
                     "REMUS 100 with autopilots); the controller keeps the limits of its metadata")

@@ -1,18 +1,22 @@
-"""Tests for fnn_torch.runtime.TrapEscape: the state machine by hand, and an escape from the dead end."""
+"""Tests for fnn_torch.runtime.TrapEscape: the state machine by hand, its limits on random readings, and
+escapes from the dead end and the U-trap in closed loop."""
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 import yaml
 
-from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
+from fnn_torch import contract
+from fnn_torch.runtime import HeldController, OnnxController, SonarHold, TrapEscape
 
 D = 50.0
+STOP = {"max_speed_mps": 4.0, "accel_mps2": 0.5, "margin_m": 3.0}  # the kinematic vehicle's envelope
 
 
 class Parked:
-    """A controller that never moves and records the target angles it was given."""
+    """A controller that commands nothing (H = P = V = 0) and records the target angles it was given."""
 
     def __init__(self) -> None:
         self.seen = []
@@ -22,71 +26,139 @@ class Parked:
         return np.zeros((len(sonar), 3))
 
 
-def test_a_stopped_vehicle_turns_to_the_open_side_then_leaves_without_turning_back():
-    inner = Parked()
-    esc = TrapEscape(inner, max_heading_change_deg=10.0, range_m=D, period_s=1.0, stuck_periods=3, leave_m=5.0)
-    blocked = np.array([[10.0, 20.0, 5.0, D, D]])  # an echo ahead; the right side (S2) reads farther
-    target, still = np.array([[30.0, 0.0]]), np.array([[0.0]])
-    for _ in range(2):
-        assert esc(blocked, target, still).tolist() == [[0.0, 0.0, 0.0]]  # the networks' own, until stuck
-    assert esc(blocked, target, still).tolist() == [[-10.0, 0.0, 0.0]]  # third stuck period: turn right
-    assert esc(blocked, target, still).tolist() == [[-10.0, 0.0, 0.0]]
-    assert inner.seen[-1][0, 0] == 30.0  # turning: the networks still see the goal
-    opened = np.array([[10.0, 20.0, D, D, D]])
-    assert esc(opened, target, still).tolist() == [[0.0, 0.0, 0.0]]  # S3 reads no echo: leave
-    esc(opened, target, np.array([[2.0]]))
-    assert inner.seen[-1][0].tolist() == [0.0, 0.0]  # leaving: T_H = 0, T_V as it was
-    esc(opened, target, np.array([[3.0]]))  # 2 m + 3 m travelled: the 5 m are flown
-    esc(opened, target, still)
-    assert inner.seen[-1][0, 0] == 30.0 and esc.mode.tolist() == [0]
-    for _ in range(3):
-        esc(blocked, target, still)
-    assert esc.mode.tolist() == [1] and esc.escapes.tolist() == [1]
-    esc(opened, target, still)
-    assert esc.left_m.tolist() == [10.0]  # the second escape of the flight leaves twice as far
+def escape(**settings) -> TrapEscape:
+    return TrapEscape(Parked(), 10.0, D, 1.0, **STOP, **settings)
+
+
+def reading(s1=D, s2=D, s3=D) -> np.ndarray:
+    return np.array([[s1, s2, s3, D, D]])
+
+
+STILL, AHEAD = np.zeros((1, 1)), np.zeros((1, 2))  # at rest; the goal straight ahead
+
+
+def test_hemmed_in_and_slow_it_follows_the_wall_with_the_farther_side_open():
+    esc = escape()
+    hemmed = reading(20.0, 15.0, 18.0)  # S1, S2, S3 all within 25 m; S1 (left) reads farther
+    assert esc(hemmed, AHEAD, STILL).tolist() == [[0.0, 0.0, 0.0]]  # one period: the networks' own
+    # the second: it follows, turning left (away from the wall on its right) at the full rate, since the echo
+    # ahead (S3, 18 m) is within front_m; V = min(stop speed at 18 m = sqrt(0.25 + 15) - 0.5 = 3.41, 1 m/s)
+    assert esc(hemmed, AHEAD, STILL).tolist() == [[10.0, 0.0, 1.0]]
+    assert esc.mode.tolist() == [1] and esc.side.tolist() == [1.0] and esc.turned.tolist() == [10.0]
+    # the wall on the right (S2) at 30 m, the way ahead open: steer towards it, 0.5 deg/m x (20 - 30) m, at 2 m/s
+    assert esc(reading(s2=30.0), AHEAD, STILL).tolist() == [[-5.0, 0.0, 2.0]]
+    assert esc(reading(s2=20.0), AHEAD, STILL).tolist() == [[0.0, 0.0, 2.0]]  # on the line: straight on
+    assert esc(reading(s2=12.0), AHEAD, STILL).tolist() == [[4.0, 0.0, 2.0]]  # too close: away from it
+    assert esc.turned.tolist() == [9.0]  # 10 - 5 + 0 + 4
+    # the wall's end (S2 reads no echo): round it towards the wall at half the rate, until the count is back
+    assert esc(reading(), AHEAD, STILL).tolist() == [[-5.0, 0.0, 2.0]]  # 9 -> 4
+    assert esc(reading(), AHEAD, STILL).tolist() == [[-5.0, 0.0, 2.0]]  # 4 -> -1: turned back past the goal's way
+    assert esc(reading(), AHEAD, STILL).tolist() == [[0.0, 0.0, 0.0]] and esc.mode.tolist() == [0]  # cruise
     esc.reset()
-    assert esc(blocked, target, still).tolist() == [[0.0, 0.0, 0.0]]
+    assert esc.mode is None
 
 
-def test_stuck_again_while_leaving_it_turns_again_and_a_side_echo_in_the_path_counts():
-    inner = Parked()
-    esc = TrapEscape(inner, 10.0, D, 1.0, stuck_periods=2, leave_m=50.0, beams="path", width_m=2.0)
-    side = np.array([[3.0, 20.0, D, D, D]])  # S1's echo 1.5 m off the line of travel: in the way
-    still, target = np.zeros((1, 1)), np.array([[30.0, 0.0]])
-    esc(side, target, still)
-    assert esc(side, target, still)[0].tolist() == [-10.0, 0.0, 0.0]  # stuck: it turns right, away from S1
-    esc(np.full((1, 5), D), target, still)
-    assert esc.mode.tolist() == [2]  # leaving, 50 m to go
+def test_a_vehicle_that_turned_to_one_side_before_it_was_hemmed_in_follows_the_other_way():
+    """T_H = -40: the goal lies 40 deg to the right, so the vehicle has turned left into what closed in; it
+    follows with the wall on its left (S1) and turns right. Its count starts at the 40 deg it turned left, so
+    it is not turned away from the goal to its following side: it leaves as soon as the way ahead is clear."""
+    esc = escape(hemmed_periods=1)
+    assert esc(reading(25.0 - 1e-9, 5.0, 18.0), np.array([[-40.0, 0.0]]), STILL).tolist() == [[-10.0, 0.0, 1.0]]
+    assert esc.side.tolist() == [-1.0] and esc.turned.tolist() == [30.0]
+    assert esc(reading(20.0, s3=30.0), AHEAD, STILL)[0].tolist() == [0.0, 0.0, 2.0]  # S1 is the wall, on the line
+    assert esc(reading(30.0, s3=30.0), AHEAD, STILL)[0].tolist() == [5.0, 0.0, 2.0]  # towards it: left
+    assert esc.mode.tolist() == [1]
+    assert esc(reading(30.0), AHEAD, STILL).tolist() == [[0.0, 0.0, 0.0]] and esc.mode.tolist() == [0]
+
+
+def test_it_leaves_when_it_has_lost_the_wall_for_lost_periods():
+    esc = escape(hemmed_periods=1, lost_periods=3)
+    for _ in range(3):  # hemmed, the echo ahead within front_m: 30 deg to the left
+        esc(reading(20.0, 15.0, 18.0), AHEAD, STILL)
+    assert esc.turned.tolist() == [30.0]
+    esc(reading(), AHEAD, STILL)  # nothing in sight: towards the lost wall, 25 deg turned away
+    esc(reading(), AHEAD, STILL)  # 20 deg
+    assert esc.mode.tolist() == [1]
+    esc(reading(), AHEAD, STILL)  # a third period without the wall: past it, or it was a phantom
+    assert esc.mode.tolist() == [0] and esc.turned.tolist() == [20.0]
+
+
+def test_stopped_with_an_echo_in_the_way_it_follows_too():
+    esc = escape(stuck_periods=3)
+    ahead_only = reading(s3=10.0)  # S1 and S2 open: not hemmed, but the networks do not move
     for _ in range(2):
-        esc(side, target, still)
-    assert esc.mode.tolist() == [1] and esc.escapes.tolist() == [1]  # stopped again while leaving: turns again
+        assert esc(ahead_only, AHEAD, STILL).tolist() == [[0.0, 0.0, 0.0]]
+    assert esc(ahead_only, AHEAD, STILL)[0, 0] == 10.0 and esc.mode.tolist() == [1]
 
 
-def test_reset_without_the_simulator_resets_the_hold_inside():
-    from fnn_torch.runtime import SonarHold
+def test_a_vehicle_whose_commands_turned_it_a_full_circle_follows_on_the_way_it_circles():
+    class Circling(Parked):
+        def __call__(self, sonar, target_angle, speed):
+            super().__call__(sonar, target_angle, speed)
+            return np.tile([-9.0, 0.0, 3.0], (len(sonar), 1))  # right at 9 deg a period, at 3 m/s
 
+    esc = TrapEscape(Circling(), 10.0, D, 1.0, **STOP)
+    for _ in range(39):  # 351 deg
+        assert esc(reading(s1=30.0), AHEAD, np.array([[3.0]])).tolist() == [[-9.0, 0.0, 3.0]]
+    esc(reading(s1=30.0), AHEAD, np.array([[3.0]]))  # 360 deg: it follows the wall on its left, S1
+    assert esc.mode.tolist() == [1] and esc.side.tolist() == [-1.0] and esc.circling.tolist() == [0.0]
+    assert esc(reading(s1=30.0, s3=30.0), AHEAD, np.array([[3.0]]))[0].tolist() == [5.0, 0.0, 2.0]
+
+
+def test_a_moving_vehicle_or_open_water_never_starts_it():
+    esc = escape(hemmed_periods=1, stuck_periods=1)
+    for _ in range(5):
+        assert esc(reading(20.0, 15.0, 18.0), AHEAD, np.array([[3.0]]))[0, 0] == 0.0  # faster than slow_mps
+        assert esc(reading(), AHEAD, STILL)[0, 0] == 0.0
+    assert esc.mode.tolist() == [0]
+
+
+def test_a_flight_held_in_its_vertical_plane_never_starts_it():
+    esc = escape(hemmed_periods=1)
+    esc.reset(SimpleNamespace(scenarios=[SimpleNamespace(plane="vertical"), SimpleNamespace(plane="free")]))
+    hemmed = np.repeat(reading(20.0, 15.0, 18.0), 2, axis=0)
+    command = esc(hemmed, np.zeros((2, 2)), np.zeros((2, 1)))
+    assert esc.mode.tolist() == [0, 1] and command[:, 0].tolist() == [0.0, 10.0]
+
+
+def test_every_command_keeps_the_limits_and_the_stop_envelope():
+    """Random readings (NaN, inf, negative and beyond D included), speeds and target angles: while it follows,
+    |H| <= the largest heading change and 0 <= V <= min(top speed, the stop envelope's speed)."""
+    rng = np.random.default_rng(0)
+    n = 4000
+    esc = escape(hemmed_periods=1, stuck_periods=1)
+    seen = 0
+    for _ in range(6):
+        sonar = rng.uniform(-5.0, 70.0, (n, 5))
+        sonar[rng.random((n, 5)) < 0.05] = np.nan
+        sonar[rng.random((n, 5)) < 0.05] = np.inf
+        speed, target = rng.uniform(0.0, 3.0, (n, 1)), rng.uniform(-200.0, 200.0, (n, 2))
+        command = esc(sonar, target, speed)
+        following = esc.mode == 1
+        seen += following.sum()
+        cap = contract.stop_speed(contract.nearest_echo(sonar, D, "path", 30.0, 2.0), 0.5, 1.0, 3.0)[:, 0]
+        assert np.all(np.abs(command[following, 0]) <= 10.0)
+        assert np.all((command[following, 2] >= 0.0) & (command[following, 2] <= np.minimum(4.0, cap[following])))
+    assert seen > n  # the law was tried on many following vehicles
+
+
+@pytest.mark.parametrize(("kw", "match"), [
+    ({"hemmed_periods": 0}, "hemmed_periods"), ({"lost_periods": 1.5}, "lost_periods"),
+    ({"follow_mps": float("nan")}, "follow_mps"), ({"hemmed_m": -1.0}, "hemmed_m"),
+    ({"margin_m": -1.0}, "margin_m"), ({"leave_m": 50.0}, "unknown settings"), ({"beams": "left"}, "beams")])
+def test_bad_settings_are_refused(kw, match):
+    base = {"max_speed_mps": 4.0, "accel_mps2": 0.5, "margin_m": 3.0}
+    with pytest.raises(ValueError, match=match):
+        TrapEscape(Parked(), 10.0, D, 1.0, **(base | kw))
+
+
+def test_reset_without_the_simulator_resets_a_hold_inside():
     held = HeldController(Parked(), SonarHold(D, 1.0))
-    esc = TrapEscape(held, 10.0, D, 1.0)
-    esc(np.array([[10.0, D, D, D, D]]), np.zeros((1, 2)), np.zeros((1, 1)))
+    esc = TrapEscape(held, 10.0, D, 1.0, **STOP)
+    esc(reading(s1=10.0), AHEAD, STILL)
     assert np.isfinite(held.hold._last).any()
     esc.reset()
     assert held.hold._last is None
-
-
-def test_a_moving_vehicle_or_open_water_never_triggers_it():
-    inner = Parked()
-    esc = TrapEscape(inner, 10.0, D, 1.0, stuck_periods=1)
-    open_water = np.full((1, 5), D)
-    for _ in range(5):
-        assert esc(open_water, np.zeros((1, 2)), np.zeros((1, 1)))[0, 0] == 0.0
-        assert esc(np.array([[D, D, 5.0, D, D]]), np.zeros((1, 2)), np.array([[1.0]]))[0, 0] == 0.0
-
-
-@pytest.mark.parametrize(("kw", "match"), [({"leave_m": 0.0}, "leave_m"), ({"stuck_periods": 0}, "stuck_periods"),
-                                           ({"stuck_speed_mps": float("nan")}, "stuck_speed_mps")])
-def test_bad_settings_are_refused(kw, match):
-    with pytest.raises(ValueError, match=match):
-        TrapEscape(Parked(), 10.0, D, 1.0, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -103,16 +175,58 @@ def enveloped(tmp_path_factory) -> Path:
     return path
 
 
-def test_the_expert_with_the_envelope_waits_in_the_dead_end_and_escapes_it_with_trap_escape(enveloped):
+def test_wrap_reads_the_file_and_goes_behind_the_hold(enveloped):
+    held = HeldController.wrap(OnnxController.load(enveloped))
+    wrapped = TrapEscape.wrap(held)
+    assert isinstance(wrapped, HeldController) and wrapped.hold is held.hold
+    esc = wrapped.controller
+    assert isinstance(esc, TrapEscape) and esc.controller is held.controller
+    m = held.metadata
+    assert (esc.max_turn, esc.range_m, esc.period_s, esc.max_speed, esc.accel, esc.margin) == (
+        m.max_heading_change_deg, m.sonar_range_m, m.control_period_s, m.max_speed_mps, m.max_accel_mps2,
+        m.stop_margin_m)
+    assert esc.way == (m.stop_beams, m.sonar_side_angle_deg, m.stop_width_m)
+    # behind the hold, a lost echo is still an echo for the escape: hemmed in (the envelope holds V below
+    # 1.8 m/s), one dropout, still hemmed
+    sonar, at_rest = np.array([[12.0, 9.0, 8.0, D, D]], dtype=np.float32), np.zeros((1, 1), np.float32)
+    altitude, target = np.full((1, 1), np.inf, np.float32), np.zeros((1, 2), np.float32)
+    wrapped(sonar, target, at_rest, altitude)
+    dropped = sonar.copy()
+    dropped[0, 1] = D
+    wrapped(dropped, target, at_rest, altitude)
+    assert esc.mode.tolist() == [1]
+    one = wrapped.step(dropped[0], target[0], at_rest[0], altitude[0])  # one vehicle's arrays, as HeldController
+    assert one.shape == (3,) and esc.mode.tolist() == [1]
+    wrapped.reset()  # a program's reset between missions, without the simulator: the hold and the escape
+    assert esc.mode is None and wrapped.hold._last is None
+
+
+def test_the_expert_with_the_envelope_waits_in_the_dead_end_and_escapes_it_behind_trap_escape(enveloped):
     """The expert rules behind the stop envelope stop at the dead end's closed end and wait there until the
-    time runs out; behind ``TrapEscape`` they turn, leave the passage and reach the goal, without a collision."""
+    time runs out; behind ``TrapEscape`` they follow a wall out of the passage and reach the goal."""
     from fnn_torch.sim.episode import run_episodes
     from fnn_torch.sim.scenarios import dead_end
 
     held = HeldController.wrap(OnnxController.load(enveloped))
     waits = run_episodes([dead_end()], held, path_ratio=False)
     assert waits.outcome(0) == "timeout, stalled"
-    escapes = run_episodes([dead_end()], TrapEscape.wrap(HeldController.wrap(OnnxController.load(enveloped))),
-                           path_ratio=False)
-    assert escapes.outcome(0).startswith("goal")  # after a stall: it waited before it turned
+    escapes = run_episodes([dead_end()], TrapEscape.wrap(held), path_ratio=False)
+    assert escapes.outcome(0) == "goal"
     assert escapes.metrics["min_clearance_m"][0] > 2.0
+
+
+@pytest.mark.slow
+def test_the_shipped_controller_escapes_both_traps_in_a_cross_current(default_run):
+    """The disturbed dead end and U-trap, five draws each: behind the hold alone the shipped controller stops
+    in a corner and the 0.3 m/s cross current carries it onto a wall in some of them; behind ``TrapEscape``
+    it follows a wall out, and none collides."""
+    from fnn_torch.sim.episode import run_episodes
+    from fnn_torch.sim.scenarios import dead_end, u_trap
+
+    flights = [s.with_disturbance() for s in (dead_end(), u_trap())] * 5
+    held = HeldController.wrap(OnnxController.load(default_run / "controller.onnx"))
+    alone = run_episodes(flights, held, path_ratio=False).metrics
+    escaping = run_episodes(flights, TrapEscape.wrap(held), path_ratio=False).metrics
+    assert alone["collided"].any()
+    assert not escaping["collided"].any()
+    assert escaping["reached"].sum() > alone["reached"].sum()

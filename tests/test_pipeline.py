@@ -137,10 +137,11 @@ def test_reported_flights_are_the_checkpoints(trained, base_job):
 
     The job flies the ONNX export; it agrees with the reloaded checkpoint to float precision on every sample
     (closed loops amplify 1e-6 differences near obstacles, so torch flights are not compared metric by metric),
-    and flying the same graph again, behind the job's SonarHold, reproduces the reported metrics exactly.
+    and flying the same graph again, behind the job's SonarHold and TrapEscape, reproduces the reported metrics
+    exactly.
     """
     from fnn_torch.runtime import OnnxController
-    from fnn_torch.training.pipeline import held
+    from fnn_torch.training.pipeline import evaluated
 
     result, out = trained
     ds = dataset_of(out)
@@ -151,8 +152,8 @@ def test_reported_flights_are_the_checkpoints(trained, base_job):
         altitude = np.random.default_rng(0).uniform(0.0, 10.0, (len(ds.speed), 1))
         torch_cmd = TorchController(model)(ds.sonar, ds.target_angle, ds.speed, altitude)
         assert onnx(ds.sonar, ds.target_angle, ds.speed, altitude) == pytest.approx(torch_cmd, abs=1e-4), kind
-        summary = run_episodes(list(base_job.eval_scenarios), held(base_job, onnx), base_job.vehicle, base_job.sonar,
-                               seed=base_job.seed).summary()
+        summary = run_episodes(list(base_job.eval_scenarios), evaluated(base_job, onnx), base_job.vehicle,
+                               base_job.sonar, seed=base_job.seed).summary()
         want = result["eval"][kind]
         assert summary.keys() == want.keys()
         for k, v in summary.items():

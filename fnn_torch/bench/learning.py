@@ -3,7 +3,7 @@
     python -m fnn_torch.bench.learning runs/<seed 0 run> runs/<seed 1 run> ... [-o out_dir]
 
 Each run directory holds ``controller.onnx`` (what shipped) and ``expert.onnx``. Both fly through the ONNX
-path behind the 2-period ``SonarHold`` (and ``TrapEscape`` with ``--escape``), on the same seeds: the
+path behind the 2-period ``SonarHold`` and ``TrapEscape`` (``--no-escape``: the hold alone), on the same seeds: the
 validation set, the evaluation suite and the edge scenarios (each calm once and disturbed ``--draws`` times,
 3 by default, each flight with faults of its own), and the whole fault sweep with 3 draws per level.
 Reported per run and as mean and spread (min-max) over the runs: collisions, success, mean time to goal on
@@ -27,7 +27,7 @@ from fnn_torch.io import atomic_write_json, atomic_write_text
 from fnn_torch.sim.scenarios import Scenario
 
 
-def compare(run_dir: str | Path, repeats: int = 3, escape: bool = False, draws: int = 3,
+def compare(run_dir: str | Path, repeats: int = 3, escape: bool = True, draws: int = 3,
             noise_every_reading: bool = False, background=None) -> dict:
     """Trained against expert for one run directory; each disturbed scenario flies ``draws`` times. Every
     count comes with the flights that missed their goal (``missed``: name and how it ended). ``background``
@@ -128,7 +128,8 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", help="train.py run directories (one per seed)")
     ap.add_argument("-o", "--out", default=None, help="where to write learning.json / .md (default: the first run)")
-    ap.add_argument("--escape", action="store_true", help="fly behind runtime.TrapEscape too")
+    ap.add_argument("--escape", action=argparse.BooleanOptionalAction, default=True,
+                    help="fly behind runtime.TrapEscape, as python train.py flies it (default; --no-escape: without)")
     ap.add_argument("--draws", type=int, default=3, help="flights of each disturbed scenario (default 3)")
     ap.add_argument("--noise-every-reading", action="store_true",
                     help="sonar noise on beams without an echo too, as training draws it (default: echoes only)")

@@ -1,23 +1,46 @@
-"""``TrapEscape``: a vehicle that has stopped in front of an obstacle turns until its way is open. Numpy only.
+"""``TrapEscape``: a vehicle hemmed in by an obstacle follows its wall out (the Pledge algorithm). Numpy only.
 
-A reactive controller that meets a dead end, or the bottom of a U, stops there (the stop envelope will not
-let it close, and its networks see no better way), and waits until the mission times out. ``TrapEscape``
-wraps such a controller with a small state machine per vehicle:
+A reactive controller that meets a dead end, or the bottom of a U, slows there and stops (the stop envelope
+will not let it close), and its networks see no better way: it waits until the mission times out. In a
+cross current it does worse: stopped, it cannot hold its place, and the current carries it onto a wall it
+does not see. ``TrapEscape`` wraps such a controller with a small state machine per vehicle:
 
-``cruise``  the controller's own command. After ``stuck_periods`` periods in a row with the commanded and
-            the measured speed at most ``stuck_speed_mps`` while an echo is in the way, it turns. "In the
-            way" is the stop envelope's own reading (``contract.nearest_echo`` with the file's
-            ``stop_beams`` and ``stop_width_m``; S3 alone for a file without the envelope) below D.
-``turn``    H = the largest heading change, towards the side whose side beam (S1 left, S2 right) read the
-            farther echo when it stopped, and V = 0, until nothing is in the way.
-``leave``   the controller flies on, but with T_H = 0: it keeps avoiding what its sonars see, without turning
-            back to the goal, for ``leave_m`` metres of travel, doubled at each escape of the same flight
-            (50, 100, 200 m, ...), so that a trap deeper than the first try is left too. Then ``cruise``.
-            A vehicle that gets stuck again while leaving turns again.
+``cruise``  the controller's own command. It starts to ``follow`` when, for ``hemmed_periods`` periods in a row,
+            the three forward beams S1, S2 and S3 all read an echo within ``hemmed_m`` while the commanded and
+            the measured speed are at most ``slow_mps`` (the vehicle is slowing in front of something that
+            closes ahead and on both sides); when, for ``stuck_periods`` periods in a row, both speeds are at
+            most ``stuck_mps`` with an echo in the way (the stop envelope's own reading: ``contract.nearest_echo``
+            with the file's ``stop_beams`` and ``stop_width_m``); or when its commands have turned it a full
+            circle, net, since the mission began or it last followed a wall (its networks circle inside a trap).
+``follow``  it keeps the obstacle on one side and follows its wall, counting its turns (Pledge's algorithm,
+            as in Abelson and diSessa, *Turtle Geometry*, 1980):
 
-Every command it gives is within the contract's limits: V = 0 while turning, and the controller's own
-command (its graph's limits and stop envelope included) otherwise. A vehicle that cannot turn (a flight held
-in the vertical plane) stays in ``turn``. State per vehicle: call ``reset()`` between episodes.
+            - the side: a circling vehicle follows on the way it circles (turning right, the wall on its left);
+              a vehicle that has already turned more than ``tried_deg`` away from the goal (|T_H|) has tried that
+              side and found it closing, so it follows the wall the other way; otherwise it turns towards the
+              side beam (S1 left, S2 right) that reads the farther echo;
+            - H: the full rate away from the wall while an echo in the way is within ``front_m``; half the rate
+              towards the wall while its side beam reads no echo (rounding the wall's end); otherwise the wall
+              beam's range is steered to ``2 * follow_m`` (an echo at 30 degrees off the nose lies r sin 30 =
+              r / 2 abeam), ``gain`` degrees per metre;
+            - V: at most ``follow_mps``, ``turn_mps`` while turning away, and within the stop envelope
+              (``contract.stop_speed`` of the echo in the way, with the file's margin and deceleration): the
+              vehicle keeps steerage and outruns a current instead of waiting in it;
+            - P: the controller's own, with the file's altitude floor.
+
+            The count is how far the vehicle is turned from the goal's direction, to the left: it starts at
+            -T_H and adds every H, unwrapped, so a full circle counts 360 deg and a spiral does not fool it. The
+            vehicle goes back to ``cruise`` when nothing is in the way and it is not turned away from the goal
+            towards the side it follows (count <= 0 following to the left, >= 0 to the right: it has turned back
+            at least as far as it turned away), or when neither the wall's beam nor the way ahead has had an
+            echo for ``lost_periods`` periods (the wall is behind it, or it was a phantom).
+
+Every command it gives is within the contract's limits: 0 <= V <= the file's top speed and within its stop
+envelope, |H| at most the file's largest heading change. The escape decides on the readings it is given:
+``TrapEscape.wrap(held)`` of a ``HeldController`` places it behind the hold, so that a lost echo is not an open
+way for it either. A flight that the simulator holds in its vertical plane (``Scenario.plane == "vertical"``,
+told by ``reset(ctx)``) cannot turn, and never starts to follow. State per vehicle: call ``reset()`` between
+episodes.
 """
 
 from __future__ import annotations
@@ -27,39 +50,61 @@ import numpy as np
 from fnn_torch import contract
 from fnn_torch.runtime.hold import HeldController
 
-CRUISE, TURN, LEAVE = 0, 1, 2
+CRUISE, FOLLOW = 0, 1
+
+#: the settings and their defaults (``TrapEscape(..., **settings)``); each must be a positive number
+SETTINGS = {"hemmed_m": 25.0, "slow_mps": 2.5, "stuck_mps": 0.25, "follow_m": 10.0, "front_m": 20.0,
+            "gain": 0.5, "follow_mps": 2.0, "turn_mps": 1.0, "tried_deg": 10.0}
+#: the counts of periods and their defaults; each must be an integer >= 1
+PERIODS = {"hemmed_periods": 2, "stuck_periods": 5, "lost_periods": 5}
 
 
 class TrapEscape:
     """``command = escape(sonar, target_angle, speed[, altitude])``, the wrapped controller's signature."""
 
+    resets_alone = True  # ``reset()`` needs no simulator context
+
     def __init__(self, controller, max_heading_change_deg: float, range_m: float, period_s: float,
-                 stuck_periods: int = 5, stuck_speed_mps: float = 0.25, leave_m: float = 50.0,
-                 beams: str = "forward", side_angle_deg: float = 30.0, width_m: float = 0.0) -> None:
-        for name, value in (("max_heading_change_deg", max_heading_change_deg), ("range_m", range_m),
-                            ("period_s", period_s), ("stuck_speed_mps", stuck_speed_mps), ("leave_m", leave_m),
-                            ("side_angle_deg", side_angle_deg)):
-            if not (np.isfinite(value) and value > 0):
+                 max_speed_mps: float, accel_mps2: float, margin_m: float, beams: str = "path",
+                 side_angle_deg: float = 30.0, width_m: float = 2.0, **settings) -> None:
+        unknown = sorted(set(settings) - set(SETTINGS) - set(PERIODS))
+        if unknown:
+            raise ValueError(f"TrapEscape: unknown settings {unknown}; known: {sorted(SETTINGS | PERIODS)}")
+        values = SETTINGS | PERIODS | settings
+        limits = {"max_heading_change_deg": max_heading_change_deg, "range_m": range_m, "period_s": period_s,
+                  "max_speed_mps": max_speed_mps, "accel_mps2": accel_mps2, "side_angle_deg": side_angle_deg}
+        for name, value in (limits | {k: values[k] for k in SETTINGS}).items():
+            if isinstance(value, bool) or not (np.isfinite(value) and value > 0):
                 raise ValueError(f"TrapEscape: {name} must be a positive number, got {value!r}")
-        if int(stuck_periods) != stuck_periods or stuck_periods < 1:
-            raise ValueError(f"TrapEscape: stuck_periods must be an integer >= 1, got {stuck_periods!r}")
+        for name in PERIODS:
+            if isinstance(values[name], bool) or int(values[name]) != values[name] or values[name] < 1:
+                raise ValueError(f"TrapEscape: {name} must be an integer >= 1, got {values[name]!r}")
         if beams not in contract.STOP_BEAMS or not (np.isfinite(width_m) and width_m >= 0):
             raise ValueError(f"TrapEscape: beams must be one of {contract.STOP_BEAMS} and width_m >= 0, got "
                              f"{beams!r}, {width_m!r}")
+        if not (np.isfinite(margin_m) and margin_m >= 0):
+            raise ValueError(f"TrapEscape: margin_m must be a number >= 0, got {margin_m!r}")
         self.controller = controller
         self.max_turn, self.range_m, self.period_s = float(max_heading_change_deg), float(range_m), float(period_s)
-        self.stuck_periods, self.stuck_speed = int(stuck_periods), float(stuck_speed_mps)
-        self.leave_m = float(leave_m)
+        self.max_speed, self.accel, self.margin = float(max_speed_mps), float(accel_mps2), float(margin_m)
         self.way = (beams, float(side_angle_deg), float(width_m))
+        self.settings = {k: (int(v) if k in PERIODS else float(v)) for k, v in values.items()}
+        self.can_turn = None
         self.reset()
 
     @classmethod
-    def wrap(cls, controller, **kw) -> TrapEscape:
-        """An escape matched to an ``OnnxController``'s (or a held one's) metadata, its stop envelope included."""
+    def wrap(cls, controller, **settings):
+        """An escape matched to an ``OnnxController``'s metadata (its limits and stop envelope; a file without
+        the envelope gets its rule with the vehicle's length as the margin). Given a ``HeldController``, the
+        escape goes behind its hold: the result is the same hold around the escape around the wrapped one."""
+        if isinstance(controller, HeldController):
+            return HeldController(cls.wrap(controller.controller, **settings), controller.hold)
         m = controller.metadata
-        way = {"beams": m.stop_beams or "forward", "side_angle_deg": m.sonar_side_angle_deg,
-               "width_m": m.stop_width_m or 0.0}
-        return cls(controller, m.max_heading_change_deg, m.sonar_range_m, m.control_period_s, **(way | kw))
+        margin = m.stop_margin_m if m.stop_margin_m is not None else m.vehicle_length_m
+        way = {"beams": m.stop_beams or "path", "side_angle_deg": m.sonar_side_angle_deg,
+               "width_m": m.stop_width_m if m.stop_width_m is not None else 2.0}
+        return cls(controller, m.max_heading_change_deg, m.sonar_range_m, m.control_period_s, m.max_speed_mps,
+                   m.max_accel_mps2, margin, **way, **settings)
 
     @property
     def reads_altitude(self) -> bool:
@@ -67,61 +112,95 @@ class TrapEscape:
 
     def reset(self, ctx=None) -> None:
         """Every vehicle back to ``cruise``, and the wrapped controller reset: with the simulator's ``ctx`` when
-        given, else a wrapped hold or escape (whose ``reset`` needs none)."""
-        self.mode = self.side = self.stuck = self.escapes = self.left_m = None
+        given (which also says which flights are held in their vertical plane), else a wrapped hold or escape
+        (``resets_alone``)."""
+        self.mode = self.side = self.turned = self.hemmed = self.stuck = self.lost = self.circling = None
+        if ctx is not None:
+            self.can_turn = np.array([s.plane != "vertical" for s in ctx.scenarios])
         inner = getattr(self.controller, "reset", None)
         if inner is not None and ctx is not None:
             inner(ctx)
-        elif isinstance(self.controller, (TrapEscape, HeldController)):
+        elif getattr(self.controller, "resets_alone", False):
             inner()
 
     def _state(self, n: int) -> None:
         if self.mode is None or len(self.mode) != n:
             self.mode = np.full(n, CRUISE)
-            self.side = np.ones(n)
-            self.stuck = np.zeros(n, dtype=int)
-            self.escapes = np.zeros(n, dtype=int)
-            self.left_m = np.zeros(n)
+            self.side, self.turned = np.ones(n), np.zeros(n)
+            self.hemmed, self.stuck, self.lost = (np.zeros(n, dtype=int) for _ in range(3))
+            self.circling = np.zeros(n)  # the net turn in cruise since the mission's start or the last escape
+        if self.can_turn is not None and len(self.can_turn) != n:
+            self.can_turn = None  # told about another batch: every vehicle can turn
 
     def __call__(self, sonar, target_angle, speed, *altitude) -> np.ndarray:
+        """Commands (N, 3) for N vehicles, or (3,) for one vehicle's sonar (5,) (then each input is one
+        vehicle's: target_angle (2,), speed (1,) or a number, altitude (1,))."""
         raw = np.asarray(sonar)
+        if raw.shape == (5,):
+            one = [np.reshape(np.asarray(x), (1, -1)) for x in (target_angle, speed, *altitude)]
+            return self(raw[None], *one)[0]
         if raw.ndim != 2 or raw.shape[1] != 5:
-            raise ValueError(f"TrapEscape: sonar must have shape (N, 5), got {raw.shape}")
+            raise ValueError(f"TrapEscape: sonar must have shape (N, 5) or (5,), got {raw.shape}")
+        self._state(len(raw))
+        command = np.array(self.controller(raw, target_angle, speed, *altitude), dtype=float)
         v = np.asarray(speed, dtype=float).reshape(-1)
         v = np.where(np.isfinite(v), np.abs(v), 0.0)
-        self._state(len(raw))
-        sonar = raw.astype(float)
-        blocked = contract.nearest_echo(sonar, self.range_m, *self.way)[:, 0] < self.range_m  # NaN: 0 m
-        self._leave(v)
-        self._stop_turning(blocked)
-        target = np.array(target_angle)  # a copy: T_H is replaced while leaving
-        target[self.mode == LEAVE, 0] = 0.0
-        command = np.array(self.controller(raw, target, speed, *altitude), dtype=float)
-        self._start_turning(command, v, blocked, sonar)
-        turning = self.mode == TURN
-        command[turning, 0] = self.side[turning] * self.max_turn
-        command[turning, 2] = 0.0
+        d = contract.clean_sonar(raw.astype(float), self.range_m)  # NaN: 0 m, no echo: D
+        ahead = contract.nearest_echo(raw.astype(float), self.range_m, *self.way)[:, 0]
+        t_h = contract.wrap_deg(np.nan_to_num(np.asarray(target_angle, dtype=float)[:, 0], posinf=0.0, neginf=0.0))
+        self._stop_following(d, ahead)
+        self._start_following(command, v, d, ahead, t_h)
+        following = self.mode == FOLLOW
+        if following.any():
+            h, speed_cap = self._follow(d, ahead)
+            command[following, 0] = h[following]
+            command[following, 2] = speed_cap[following]
+            self.turned = np.where(following, self.turned + h, self.turned)
         return command
 
-    def _leave(self, v) -> None:
-        leaving = self.mode == LEAVE
-        self.left_m = np.where(leaving, self.left_m - v * self.period_s, self.left_m)
-        self.mode = np.where(leaving & (self.left_m <= 0.0), CRUISE, self.mode)
+    def _wall(self, d) -> np.ndarray:
+        return np.where(self.side > 0, d[:, 1], d[:, 0])  # following with the wall on the right reads S2
 
-    def _stop_turning(self, blocked) -> None:
-        opened = (self.mode == TURN) & ~blocked
-        self.left_m = np.where(opened, self.leave_m * 2.0 ** self.escapes, self.left_m)
-        self.escapes = self.escapes + opened
-        self.mode = np.where(opened, LEAVE, self.mode)
+    def _stop_following(self, d, ahead) -> None:
+        following = self.mode == FOLLOW
+        clear = ahead >= self.range_m
+        self.lost = np.where(following & clear & (self._wall(d) >= self.range_m), self.lost + 1, 0)
+        back = (self.side * self.turned <= 0.0) & clear
+        self.mode = np.where(following & (back | (self.lost >= self.settings["lost_periods"])), CRUISE, self.mode)
 
-    def _start_turning(self, command, v, blocked, sonar) -> None:
-        slow = (command[:, 2] <= self.stuck_speed) & (v <= self.stuck_speed)
-        self.stuck = np.where((self.mode != TURN) & slow & blocked, self.stuck + 1, 0)
-        start = self.stuck >= self.stuck_periods
-        left, right = np.nan_to_num(sonar[:, 0], nan=0.0), np.nan_to_num(sonar[:, 1], nan=0.0)
-        self.side = np.where(start, np.where(left >= right, 1.0, -1.0), self.side)
-        self.mode = np.where(start, TURN, self.mode)
+    def _start_following(self, command, v, d, ahead, t_h) -> None:
+        s = self.settings
+        cruising = self.mode == CRUISE
+        slow = (command[:, 2] <= s["slow_mps"]) & (v <= s["slow_mps"])
+        closed = (d[:, :3] < s["hemmed_m"]).all(axis=1)
+        stopped = (command[:, 2] <= s["stuck_mps"]) & (v <= s["stuck_mps"]) & (ahead < self.range_m)
+        self.hemmed = np.where(cruising & slow & closed, self.hemmed + 1, 0)
+        self.stuck = np.where(cruising & stopped, self.stuck + 1, 0)
+        self.circling = self.circling + np.where(cruising, np.nan_to_num(command[:, 0]), 0.0)
+        circled = np.abs(self.circling) >= 360.0
+        start = (self.hemmed >= s["hemmed_periods"]) | (self.stuck >= s["stuck_periods"]) | circled
+        if self.can_turn is not None:
+            start &= self.can_turn
+        farther = np.where(d[:, 0] >= d[:, 1], 1.0, -1.0)  # +1: turn left, the wall on the right
+        side = np.where(np.abs(t_h) > s["tried_deg"], np.sign(t_h), farther)  # T_H < 0: it turned left
+        side = np.where(circled, np.sign(self.circling), side)  # circling: on the way it circles
+        self.side = np.where(start, side, self.side)
+        self.turned = np.where(start, -t_h, self.turned)
+        self.mode = np.where(start, FOLLOW, self.mode)
+        self.hemmed = np.where(start, 0, self.hemmed)
         self.stuck = np.where(start, 0, self.stuck)
+        self.circling = np.where(start, 0.0, self.circling)
+
+    def _follow(self, d, ahead) -> tuple[np.ndarray, np.ndarray]:
+        s = self.settings
+        wall = self._wall(d)
+        h = np.clip(self.side * s["gain"] * (2.0 * s["follow_m"] - wall), -self.max_turn, self.max_turn)
+        h = np.where(wall >= self.range_m, -0.5 * self.side * self.max_turn, h)
+        blocked = ahead < s["front_m"]
+        h = np.where(blocked, self.side * self.max_turn, h)
+        cap = contract.stop_speed(ahead[:, None], self.accel, self.period_s, self.margin)[:, 0]
+        cap = np.minimum(cap, np.where(blocked, s["turn_mps"], s["follow_mps"]))
+        return h, np.clip(cap, 0.0, self.max_speed)
 
     def __getattr__(self, name):  # metadata, path, session: those of the wrapped controller
         try:
@@ -129,4 +208,3 @@ class TrapEscape:
         except KeyError:
             raise AttributeError(name) from None
         return getattr(inner, name)
-

@@ -119,8 +119,11 @@ class HeldController:
     """A controller whose sonar readings pass through a ``SonarHold`` first (same call signature).
 
     ``reset(ctx=None)`` clears the hold; given the simulator's ``ctx`` (it calls ``reset(ctx)`` before each
-    batch of episodes) it also resets the wrapped controller, if that has a ``reset``.
+    batch of episodes) it also resets the wrapped controller, if that has a ``reset``, and without one a wrapped
+    runtime stage (``resets_alone``, e.g. a ``TrapEscape``).
     """
+
+    resets_alone = True  # ``reset()`` needs no simulator context (a wrapping stage may call it)
 
     def __init__(self, controller, hold: SonarHold) -> None:
         self.controller, self.hold = controller, hold
@@ -139,6 +142,8 @@ class HeldController:
         inner = getattr(self.controller, "reset", None)
         if inner is not None and ctx is not None:
             inner(ctx)
+        elif getattr(self.controller, "resets_alone", False):  # a runtime stage inside (e.g. TrapEscape)
+            inner()
 
     def __call__(self, sonar, target_angle, speed, *altitude) -> np.ndarray:
         return self.step(sonar, target_angle, speed, *altitude)

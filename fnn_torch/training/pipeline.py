@@ -54,7 +54,7 @@ class TrainJob:
     networks: tuple[str, ...] = ("heading", "pitch", "speed")  # which networks to train (others stay expert)
     eval_scenarios: tuple[Scenario, ...] = ()  # closed-loop evaluation after training (empty: skip)
     guidance: Guidance = field(default_factory=Guidance)  # how the evaluation's flights get their target angles
-    trap_escape: bool = False  # the evaluation flies the controllers behind runtime.TrapEscape
+    trap_escape: bool = True  # the evaluation flies the controllers behind runtime.TrapEscape
     val_fraction: float = 0.2  # of the rollouts (whole rollouts, so neighbouring samples never straddle)
     seed: int = 0
     plots: bool = True
@@ -252,12 +252,8 @@ class _Run:
         if job.eval_scenarios:  # through the ONNX path, as another program would fly it
             from fnn_torch.evaluate import evaluate_controllers
 
-            onnx = {kind: held(job, OnnxController.load(out / f"{name}.onnx"))
+            onnx = {kind: evaluated(job, OnnxController.load(out / f"{name}.onnx"))
                     for kind, name in (("trained", "controller"), ("expert", "expert"))}
-            if job.trap_escape:
-                from fnn_torch.runtime import TrapEscape
-
-                onnx = {kind: TrapEscape.wrap(c) for kind, c in onnx.items()}
             evaluation = evaluate_controllers(onnx, list(job.eval_scenarios), out / "eval", job.vehicle, job.sonar,
                                               seed=job.seed, plots=job.plots, guidance=job.guidance,
                                               background=self.background)
@@ -437,6 +433,16 @@ def held(job: TrainJob, controller):
     from fnn_torch.runtime import HeldController, SonarHold
 
     return HeldController(controller, SonarHold(job.sonar.range_m, job.vehicle.dt_s, job.sonar_hold))
+
+
+def evaluated(job: TrainJob, controller):
+    """``controller`` as the evaluation flies it: behind the job's ``SonarHold`` and, with ``trap_escape``, a
+    ``TrapEscape`` behind the hold."""
+    if not job.trap_escape:
+        return held(job, controller)
+    from fnn_torch.runtime import TrapEscape
+
+    return TrapEscape.wrap(held(job, controller))
 
 
 PROGRESS = "progress.pt"
