@@ -52,5 +52,11 @@ def test_the_table_lists_the_short_levels_of_each_run():
              "faults_short_levels": ["noise_std_m 2.0", "combined x"]}]
     text = table(runs)
     assert "| fault sweep: success never lower at any level | 1 of 2 runs | |" in text
+    assert "with the escape" not in text  # flown without it: no cost row
+    for r, change in zip(runs, (0.01, 0.03), strict=True):
+        r["suite_trained"] = r["suite_trained"] | {"escape_time_change": change}
+        r["suite_expert"] = r["suite_expert"] | {"escape_time_change": 0.0}
+    assert ("| suite: time to goal with the escape against the hold alone, on flights both reach, % | 2.0 (1-3) | "
+            "0.0 (0-0) |") in table(runs)
     assert text.endswith("Fault levels where the trained controller reached fewer goals: b: noise_std_m 2.0, "
                          "combined x.")

@@ -3,14 +3,15 @@
     python -m fnn_torch.bench.learning runs/<seed 0 run> runs/<seed 1 run> ... [-o out_dir]
 
 Each run directory holds ``controller.onnx`` (what shipped) and ``expert.onnx``. Both fly through the ONNX
-path behind the 2-period ``SonarHold`` and ``TrapEscape`` (``--no-escape``: the hold alone), on the same seeds: the
-validation set, the evaluation suite and the edge scenarios (each calm once and disturbed ``--draws`` times,
-3 by default, each flight with faults of its own), and the whole fault sweep with 3 draws per level.
-Reported per run and as mean and spread (min-max) over the runs: collisions, success, mean time to goal on
-suite flights that both reached, and the 5th percentile of the minimum clearance over the suite (both over
-the flights as flown, so a disturbed scenario counts ``--draws`` times), and each run's fault levels where
-the trained controller reached fewer goals than the expert rules. Writes ``learning.json`` and
-``learning.md``.
+path behind the 2-period ``SonarHold`` and ``TrapEscape`` (``--no-escape``: the hold alone), on the same
+seeds: the validation set, the evaluation suite and the edge scenarios (each calm once and disturbed
+``--draws`` times, 3 by default, each flight with faults of its own), and the whole fault sweep with 3 draws
+per level. Reported per run and as mean and spread (min-max) over the runs: collisions, success, mean time
+to goal on suite flights that both reached, and the 5th percentile of the minimum clearance over the suite
+(both over the flights as flown, so a disturbed scenario counts ``--draws`` times), each run's fault levels
+where the trained controller reached fewer goals than the expert rules, and what the escape costs in time:
+each controller's suite flown again behind the hold alone, the change of its mean time to goal on the
+flights that both reach. Writes ``learning.json`` and ``learning.md``.
 """
 
 from __future__ import annotations
@@ -39,10 +40,9 @@ def compare(run_dir: str | Path, repeats: int = 3, escape: bool = True, draws: i
     from fnn_torch.sim.sonar import SonarConfig
 
     run_dir = Path(run_dir)
-    ctrls = {k: HeldController.wrap(OnnxController.load(run_dir / f"{f}.onnx"))
-             for k, f in (("trained", "controller"), ("expert", "expert"))}
-    if escape:
-        ctrls = {k: TrapEscape.wrap(c) for k, c in ctrls.items()}
+    held = {k: HeldController.wrap(OnnxController.load(run_dir / f"{f}.onnx"))
+            for k, f in (("trained", "controller"), ("expert", "expert"))}
+    ctrls = {k: TrapEscape.wrap(c) for k, c in held.items()} if escape else held
     sonar = SonarConfig(noise_without_echo=noise_every_reading)
     out = {"run": str(run_dir), "escape": escape, "draws": draws, "noise_every_reading": noise_every_reading}
     for set_name, scenarios in (("validation", validation_set()), ("suite", suite()), ("edge", edge_set())):
@@ -57,6 +57,12 @@ def compare(run_dir: str | Path, repeats: int = 3, escape: bool = True, draws: i
                                       "mean_time_s": float(np.mean(mk["time_s"][both])) if both.any() else None,
                                       "p5_clearance_m": float(np.percentile(mk["min_clearance_m"], 5)),
                                       "missed": missed([s.name for s in scenarios], mk)}
+            if escape and set_name == "suite":  # what the escape costs in time: the same flights, the hold alone
+                alone = _metrics(scenarios, held[k], sonar)
+                common = mk["reached"] & alone["reached"]
+                out[f"{set_name}_{k}"]["escape_time_change"] = (
+                    float(np.mean(mk["time_s"][common]) / np.mean(alone["time_s"][common]) - 1.0) if common.any()
+                    else None)
     rows = fault_sweep(ctrls, sonar=sonar, repeats=repeats, seed=0, background=background)
     for k in ctrls:
         mine = [r for r in rows if r["controller"] == k]
@@ -115,6 +121,11 @@ def table(results: list[dict]) -> str:
                         ("p5_clearance_m", "suite: 5th pct clearance, m")):
         lines.append(f"| {label} | {_spread([round(r['suite_trained'][what], 1) for r in results])} | "
                      f"{_spread([round(r['suite_expert'][what], 1) for r in results])} |")
+    if all(r["suite_trained"].get("escape_time_change") is not None for r in results):
+        cost = {k: _spread([round(100 * r[f"suite_{k}"]["escape_time_change"], 1) for r in results])
+                for k in ("trained", "expert")}
+        lines.append(f"| suite: time to goal with the escape against the hold alone, on flights both reach, % | "
+                     f"{cost['trained']} | {cost['expert']} |")
     lines.append(f"| fault sweep: success never lower at any level | "
                  f"{sum(r['faults_success_never_lower'] for r in results)} of {len(results)} runs | |")
     short = [f"{Path(r['run']).name}: {', '.join(r['faults_short_levels'])}" for r in results
