@@ -230,3 +230,18 @@ def test_the_shipped_controller_escapes_both_traps_in_a_cross_current(default_ru
     assert alone["collided"].any()
     assert not escaping["collided"].any()
     assert escaping["reached"].sum() > alone["reached"].sum()
+
+
+@pytest.mark.slow
+def test_the_shipped_controller_escapes_traps_it_was_not_tuned_on(default_run):
+    """``trap_set()``: 16 U-traps and dead ends of other sizes and offsets than the edge set's (on which the
+    escape's settings were chosen), calm and in currents of 0.2, -0.3 and 0.4 m/s across the track: behind
+    the escape none collides and at least 56 of the 64 reach the goal; behind the hold alone some collide."""
+    from fnn_torch.sim.episode import run_episodes
+    from fnn_torch.sim.scenarios import trap_set
+
+    held = HeldController.wrap(OnnxController.load(default_run / "controller.onnx"))
+    alone = run_episodes(trap_set(), held, path_ratio=False).metrics
+    escaping = run_episodes(trap_set(), TrapEscape.wrap(held), path_ratio=False).metrics
+    assert alone["collided"].any()
+    assert not escaping["collided"].any() and escaping["reached"].sum() >= 56

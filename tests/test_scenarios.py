@@ -17,6 +17,7 @@ from fnn_torch.sim.scenarios import (
     Scenario,
     clutter,
     corridor,
+    dead_end,
     edge_set,
     make_scenarios,
     open_water,
@@ -26,7 +27,9 @@ from fnn_torch.sim.scenarios import (
     sphere,
     suite,
     tall_face,
+    trap_set,
     u_trap,
+    validation_set,
     wall,
     wall_gap,
 )
@@ -270,6 +273,42 @@ def test_edge_set_names_and_twins():
     assert [s.name for s in EDGE if s.trap] == ["dead_end", "u_trap", "dead_end+disturbed", "u_trap+disturbed"]
     assert make_scenarios("edge") == EDGE
     assert not {n for n in names} & {s.name for s in SUITE} - {"u_trap", "u_trap+disturbed"}
+
+
+TRAPS = trap_set()
+
+
+def test_the_held_out_traps_are_no_other_set_s_and_fly_calm_and_in_three_currents():
+    names = [s.name for s in TRAPS]
+    assert len(TRAPS) == 64 and len(set(names)) == 64 and all(s.trap for s in TRAPS)
+    assert not set(names) & {s.name for s in [*SUITE, *EDGE, *validation_set()]}
+    calm = [s for s in TRAPS if not s.disturbed]
+    assert len(calm) == 16
+    currents = sorted(s.disturbance.current_mps[1] for s in TRAPS if s.disturbed)
+    assert currents == sorted([0.2, -0.3, 0.4] * 16)
+    assert {s.disturbance.noise_std_m for s in TRAPS if s.disturbed} == {STANDARD_DISTURBANCE.noise_std_m}
+    assert make_scenarios("traps") == TRAPS
+
+
+@pytest.mark.parametrize("s", [s for s in TRAPS if not s.disturbed], ids=lambda s: s.name)
+def test_each_held_out_trap_is_open_towards_the_start_and_closed_on_the_track(s):
+    w = World.single(s.env)
+    (end,) = [b for b in s.env.obstacles if b.lo[0] == 300.0]  # what closes it, across the track
+    inside = 290.0, (end.lo[1] + end.hi[1]) / 2
+    assert w.clearance(0, np.array([[*inside, 200.0]]))[0] > 8.0  # inside, 10 m in front of the closed end
+    assert w.clearance(0, np.array([[START[0], inside[1], 200.0]]))[0] > 100.0  # the way in is open
+    assert track_clearance(s).min() < 0
+
+
+def test_the_trap_builders_keep_the_edge_set_s_geometry_by_default():
+    assert u_trap().name == "u_trap" and dead_end().name == "dead_end"
+    assert [(b.lo, b.hi) for b in dead_end().env.obstacles] == [
+        ((150.0, 220.0, 120.0), (310.0, 225.0, 280.0)), ((150.0, 275.0, 120.0), (310.0, 280.0, 280.0)),
+        ((300.0, 220.0, 120.0), (310.0, 280.0, 280.0))]
+    assert [(b.lo, b.hi) for b in u_trap().env.obstacles] == [
+        ((300.0, 190.0, 120.0), (310.0, 310.0, 280.0)), ((220.0, 190.0, 120.0), (310.0, 200.0, 280.0)),
+        ((220.0, 300.0, 120.0), (310.0, 310.0, 280.0))]
+    assert u_trap(70.0, 60.0, -12.0).name == "u_trap_70x60-12"
 
 
 @pytest.mark.parametrize("s", edge_set(disturbed=False), ids=lambda s: s.name)

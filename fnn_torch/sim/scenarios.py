@@ -203,12 +203,18 @@ def corridor(n_steps: int = 6, exit_centre_m: float = 25.0, exit_width_m: float 
     return Scenario(name="corridor", env=Environment(obstacles=tuple(boxes)))
 
 
-def u_trap() -> Scenario:
-    """A U open towards the start with the goal behind it: a local minimum for potential fields."""
-    return Scenario(name="u_trap", trap=True, env=Environment(obstacles=(
-        Box((300.0, 190.0, 120.0), (310.0, 310.0, 280.0)),  # the bottom of the U, across the track
-        Box((220.0, 190.0, 120.0), (310.0, 200.0, 280.0)),  # right arm
-        Box((220.0, 300.0, 120.0), (310.0, 310.0, 280.0)),  # left arm
+def u_trap(width_m: float = 100.0, depth_m: float = 80.0, offset_m: float = 0.0) -> Scenario:
+    """A U open towards the start with the goal behind it: a local minimum for potential fields. Its inside is
+    ``width_m`` across and ``depth_m`` from the arms' ends to the bottom (at x = 300 m), centred ``offset_m``
+    to the left of the track; the walls are 10 m thick."""
+    lo, hi = START[1] + offset_m - width_m / 2, START[1] + offset_m + width_m / 2
+    mouth = 300.0 - depth_m
+    name = "u_trap" if (width_m, depth_m, offset_m) == (100.0, 80.0, 0.0) else \
+        f"u_trap_{width_m:g}x{depth_m:g}{offset_m:+g}"
+    return Scenario(name=name, trap=True, env=Environment(obstacles=(
+        Box((300.0, lo - 10.0, 120.0), (310.0, hi + 10.0, 280.0)),  # the bottom of the U, across the track
+        Box((mouth, lo - 10.0, 120.0), (310.0, lo, 280.0)),  # right arm
+        Box((mouth, hi, 120.0), (310.0, hi + 10.0, 280.0)),  # left arm
     )))
 
 
@@ -276,12 +282,17 @@ def double_horizontal() -> Scenario:
     return Scenario(name="double_horizontal", env=Environment(obstacles=tuple(posts)))
 
 
-def dead_end() -> Scenario:
-    """A 50 m wide, 150 m long passage open towards the start and closed at its end, the goal behind it."""
-    return Scenario(name="dead_end", trap=True, env=Environment(obstacles=(
-        Box((150.0, START[1] - 30.0, 120.0), (310.0, START[1] - 25.0, 280.0)),  # right wall
-        Box((150.0, START[1] + 25.0, 120.0), (310.0, START[1] + 30.0, 280.0)),  # left wall
-        Box((300.0, START[1] - 30.0, 120.0), (310.0, START[1] + 30.0, 280.0)),  # the closed end
+def dead_end(width_m: float = 50.0, length_m: float = 150.0, offset_m: float = 0.0) -> Scenario:
+    """A passage ``width_m`` wide and ``length_m`` long (50 m and 150 m), open towards the start and closed at
+    its end (at x = 300 m), centred ``offset_m`` to the left of the track, the goal behind it; 5 m walls."""
+    lo, hi = START[1] + offset_m - width_m / 2, START[1] + offset_m + width_m / 2
+    mouth = 300.0 - length_m
+    name = "dead_end" if (width_m, length_m, offset_m) == (50.0, 150.0, 0.0) else \
+        f"dead_end_{width_m:g}x{length_m:g}{offset_m:+g}"
+    return Scenario(name=name, trap=True, env=Environment(obstacles=(
+        Box((mouth, lo - 5.0, 120.0), (310.0, lo, 280.0)),  # right wall
+        Box((mouth, hi, 120.0), (310.0, hi + 5.0, 280.0)),  # left wall
+        Box((300.0, lo - 5.0, 120.0), (310.0, hi + 5.0, 280.0)),  # the closed end
     )))
 
 
@@ -311,6 +322,26 @@ def edge_set(disturbed: bool = True) -> list[Scenario]:
     and the U-trap, each calm and, with ``disturbed``, with the standard disturbance."""
     base = [tall_face(), wide_box(), double_vertical(), double_horizontal(), dead_end(), u_trap()]
     return base + ([s.with_disturbance() for s in base] if disturbed else [])
+
+
+#: the currents across the track of the held-out traps (m/s, + = to the left), besides calm water
+TRAP_CURRENTS = (0.2, -0.3, 0.4)
+
+
+def trap_set() -> list[Scenario]:
+    """Traps that no other set holds, to try a trap escape on what it was not tuned on: U-traps 70 and 130 m
+    across and 60 and 110 m deep, dead ends 36 and 64 m wide and 100 and 200 m long, each 12 m (U) or 8 m
+    (dead end) to either side of the track; each calm, and with the standard sonar faults and a current
+    across the track of each of ``TRAP_CURRENTS`` (64 flights)."""
+    base = [u_trap(w, d, o) for w in (70.0, 130.0) for d in (60.0, 110.0) for o in (-12.0, 12.0)]
+    base += [dead_end(w, n, o) for w in (36.0, 64.0) for n in (100.0, 200.0) for o in (-8.0, 8.0)]
+    out = []
+    for s in base:
+        out.append(s)
+        for c in TRAP_CURRENTS:
+            out.append(s.with_disturbance(replace(STANDARD_DISTURBANCE, current_mps=(0.0, c, 0.0)),
+                                          suffix=f"+current{c:+g}"))
+    return out
 
 
 def open_water(plane: str = "horizontal") -> Scenario:
@@ -349,7 +380,9 @@ _BUILDERS: dict[str, Callable[..., list[Scenario]]] = {
     "wall": lambda: [wall()],
     "wall_gap": lambda gap_centre_m=20.0, gap_width_m=30.0: [wall_gap(gap_centre_m, gap_width_m)],
     "corridor": lambda **kw: [corridor(**kw)],
-    "u_trap": lambda: [u_trap()],
+    "u_trap": lambda width_m=100.0, depth_m=80.0, offset_m=0.0: [u_trap(width_m, depth_m, offset_m)],
+    "dead_end": lambda width_m=50.0, length_m=150.0, offset_m=0.0: [dead_end(width_m, length_m, offset_m)],
+    "traps": trap_set,
     "clutter": lambda seeds=(0,), n_obstacles=10: [clutter(s, n_obstacles) for s in seeds],
     "seabed": lambda plane="vertical", peak_z_m=215.0: [seabed_ridge(plane, peak_z_m)],
     "open": lambda plane="horizontal": [open_water(plane)],
@@ -378,6 +411,8 @@ SCENARIOS: dict[str, tuple[str, dict, Disturbance | None]] = {
     "wall_gap": ("wall_gap", {}, None),
     "corridor": ("corridor", {}, None),
     "u_trap": ("u_trap", {}, None),
+    "dead_end": ("dead_end", {}, None),
+    "traps": ("traps", {}, None),
     "clutter": ("clutter", {"seeds": tuple(range(8))}, None),
     "seabed": ("seabed", {}, None),
     "open": ("open", {}, None),
