@@ -71,6 +71,24 @@ def test_a_vehicle_that_turned_to_one_side_before_it_was_hemmed_in_follows_the_o
     assert esc(reading(30.0), AHEAD, STILL).tolist() == [[0.0, 0.0, 0.0]] and esc.mode.tolist() == [0]
 
 
+def test_it_leaves_as_soon_as_its_count_is_back_at_zero_with_the_way_clear():
+    esc = escape(hemmed_periods=1)
+    esc(reading(20.0, 15.0, 18.0), AHEAD, STILL)  # left at the full rate: 10 deg
+    assert esc(reading(s2=40.0, s3=30.0), AHEAD, STILL)[0, 0] == -10.0  # towards the far wall: back to 0
+    assert esc.turned.tolist() == [0.0] and esc.mode.tolist() == [1]
+    assert esc(reading(s2=40.0), AHEAD, STILL).tolist() == [[0.0, 0.0, 0.0]]  # count 0, nothing in the way
+    assert esc.mode.tolist() == [0]
+
+
+def test_an_invalid_speed_is_never_slow_and_an_invalid_goal_bearing_reads_straight_ahead():
+    esc = escape(hemmed_periods=1, stuck_periods=1)
+    for bad in (np.nan, np.inf):
+        esc(reading(20.0, 15.0, 18.0), AHEAD, np.array([[bad]]))
+        assert esc.mode.tolist() == [0]
+    esc(reading(20.0, 15.0, 18.0), np.array([[np.inf, 0.0]]), STILL)  # T_H read as 0: the farther side, left
+    assert esc.mode.tolist() == [1] and esc.side.tolist() == [1.0] and esc.turned.tolist() == [10.0]
+
+
 def test_it_leaves_when_it_has_lost_the_wall_for_lost_periods():
     esc = escape(hemmed_periods=1, lost_periods=3)
     for _ in range(3):  # hemmed, the echo ahead within front_m: 30 deg to the left
@@ -145,7 +163,9 @@ def test_every_command_keeps_the_limits_and_the_stop_envelope():
 @pytest.mark.parametrize(("kw", "match"), [
     ({"hemmed_periods": 0}, "hemmed_periods"), ({"lost_periods": 1.5}, "lost_periods"),
     ({"follow_mps": float("nan")}, "follow_mps"), ({"hemmed_m": -1.0}, "hemmed_m"),
-    ({"margin_m": -1.0}, "margin_m"), ({"leave_m": 50.0}, "unknown settings"), ({"beams": "left"}, "beams")])
+    ({"margin_m": -1.0}, "margin_m"), ({"leave_m": 50.0}, "unknown settings"), ({"beams": "left"}, "beams"),
+    ({"hemmed_m": 60.0}, "hemmed_m must not exceed the sonar range"), ({"front_m": 51.0}, "front_m"),
+    ({"side_angle_deg": 90.0}, "side_angle_deg")])
 def test_bad_settings_are_refused(kw, match):
     base = {"max_speed_mps": 4.0, "accel_mps2": 0.5, "margin_m": 3.0}
     with pytest.raises(ValueError, match=match):
@@ -178,9 +198,11 @@ def enveloped(tmp_path_factory) -> Path:
 def test_wrap_reads_the_file_and_goes_behind_the_hold(enveloped):
     held = HeldController.wrap(OnnxController.load(enveloped))
     wrapped = TrapEscape.wrap(held)
-    assert isinstance(wrapped, HeldController) and wrapped.hold is held.hold
+    assert isinstance(wrapped, HeldController) and wrapped.hold is not held.hold  # its own hold: no shared state
+    assert vars(wrapped.hold) == vars(held.hold)  # of the same settings
     esc = wrapped.controller
     assert isinstance(esc, TrapEscape) and esc.controller is held.controller
+    assert wrapped.unwrapped is held.controller  # the stateless map, for control-surface plots
     m = held.metadata
     assert (esc.max_turn, esc.range_m, esc.period_s, esc.max_speed, esc.accel, esc.margin) == (
         m.max_heading_change_deg, m.sonar_range_m, m.control_period_s, m.max_speed_mps, m.max_accel_mps2,
@@ -195,10 +217,34 @@ def test_wrap_reads_the_file_and_goes_behind_the_hold(enveloped):
     dropped[0, 1] = D
     wrapped(dropped, target, at_rest, altitude)
     assert esc.mode.tolist() == [1]
-    one = wrapped.step(dropped[0], target[0], at_rest[0], altitude[0])  # one vehicle's arrays, as HeldController
-    assert one.shape == (3,) and esc.mode.tolist() == [1]
     wrapped.reset()  # a program's reset between missions, without the simulator: the hold and the escape
     assert esc.mode is None and wrapped.hold._last is None
+    # one vehicle's arrays (as HeldController.step takes them) fly as a batch of one
+    batch = [wrapped(x[None], target, at_rest, altitude) for x in (sonar[0], dropped[0])]
+    wrapped.reset()
+    single = [wrapped.step(x, target[0], at_rest[0], altitude[0]) for x in (sonar[0], dropped[0])]
+    assert [c.shape for c in single] == [(3,), (3,)]
+    assert np.array_equal(np.stack(single), np.concatenate(batch)) and esc.mode.tolist() == [1]
+
+
+def test_the_simulator_tells_it_which_flights_cannot_turn(enveloped):
+    """Behind ``HeldController.reset(ctx)``, as the simulator calls it: the tall face, held in its vertical plane,
+    stops hemmed in at the face and never follows; the U-trap in the same batch follows its walls out."""
+    from fnn_torch.sim.episode import run_episodes
+    from fnn_torch.sim.scenarios import tall_face, u_trap
+
+    class Spy(TrapEscape):
+        followed = None
+
+        def _follow(self, d, ahead):
+            now = self.mode == 1
+            Spy.followed = now if Spy.followed is None else Spy.followed | now
+            return super()._follow(d, ahead)
+
+    flights = run_episodes([tall_face(), u_trap()], Spy.wrap(HeldController.wrap(OnnxController.load(enveloped))),
+                           path_ratio=False)
+    assert Spy.followed.tolist() == [False, True]
+    assert flights.outcome(0).startswith("timeout") and flights.outcome(1).startswith("goal")
 
 
 def test_the_expert_with_the_envelope_waits_in_the_dead_end_and_escapes_it_behind_trap_escape(enveloped):

@@ -12,6 +12,7 @@ does not see. ``TrapEscape`` wraps such a controller with a small state machine 
             most ``stuck_mps`` with an echo in the way (the stop envelope's own reading: ``contract.nearest_echo``
             with the file's ``stop_beams`` and ``stop_width_m``); or when its commands have turned it a full
             circle, net, since the mission began or it last followed a wall (its networks circle inside a trap).
+            An invalid measured speed (NaN, inf) is never slow, as the contract reads it as the top speed.
 ``follow``  it keeps the obstacle on one side and follows its wall, counting its turns (Pledge's algorithm,
             as in Abelson and diSessa, *Turtle Geometry*, 1980):
 
@@ -21,8 +22,8 @@ does not see. ``TrapEscape`` wraps such a controller with a small state machine 
               side beam (S1 left, S2 right) that reads the farther echo;
             - H: the full rate away from the wall while an echo in the way is within ``front_m``; half the rate
               towards the wall while its side beam reads no echo (rounding the wall's end); otherwise the wall
-              beam's range is steered to ``2 * follow_m`` (an echo at 30 degrees off the nose lies r sin 30 =
-              r / 2 abeam), ``gain`` degrees per metre;
+              beam's range is steered to ``follow_m / sin(side angle)`` (an echo at range r on a beam 30 degrees
+              off the nose lies r sin 30 = r / 2 abeam: 20 m for 10 m), ``gain`` degrees per metre;
             - V: at most ``follow_mps``, ``turn_mps`` while turning away, and within the stop envelope
               (``contract.stop_speed`` of the echo in the way, with the file's margin and deceleration): the
               vehicle keeps steerage and outruns a current instead of waiting in it;
@@ -45,10 +46,12 @@ episodes.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from fnn_torch import contract
-from fnn_torch.runtime.hold import HeldController
+from fnn_torch.runtime.hold import HeldController, SonarHold
 
 CRUISE, FOLLOW = 0, 1
 
@@ -84,21 +87,32 @@ class TrapEscape:
                              f"{beams!r}, {width_m!r}")
         if not (np.isfinite(margin_m) and margin_m >= 0):
             raise ValueError(f"TrapEscape: margin_m must be a number >= 0, got {margin_m!r}")
+        for name in ("hemmed_m", "front_m"):  # an echo beyond the sonar's range is never read
+            if values[name] > range_m:
+                raise ValueError(f"TrapEscape: {name} must not exceed the sonar range {range_m!r} m, got "
+                                 f"{values[name]!r}")
+        if not side_angle_deg < 90.0:
+            raise ValueError(f"TrapEscape: side_angle_deg must be below 90, got {side_angle_deg!r}")
         self.controller = controller
         self.max_turn, self.range_m, self.period_s = float(max_heading_change_deg), float(range_m), float(period_s)
         self.max_speed, self.accel, self.margin = float(max_speed_mps), float(accel_mps2), float(margin_m)
         self.way = (beams, float(side_angle_deg), float(width_m))
         self.settings = {k: (int(v) if k in PERIODS else float(v)) for k, v in values.items()}
-        self.can_turn = None
+        self.planes_can_turn = None  # per flight, from the simulator's ctx: False where held in its vertical plane
+        # the side beam's range with the wall follow_m abeam (rounded: 1 / sin 30 deg is 2 only to 1e-16)
+        self.abeam_range = round(self.settings["follow_m"] / math.sin(math.radians(side_angle_deg)), 9)
         self.reset()
 
     @classmethod
     def wrap(cls, controller, **settings):
         """An escape matched to an ``OnnxController``'s metadata (its limits and stop envelope; a file without
         the envelope gets its rule with the vehicle's length as the margin). Given a ``HeldController``, the
-        escape goes behind its hold: the result is the same hold around the escape around the wrapped one."""
+        escape goes behind its hold: the result is a hold of the same settings (a new one: the two never share a
+        state) around the escape around the wrapped controller."""
         if isinstance(controller, HeldController):
-            return HeldController(cls.wrap(controller.controller, **settings), controller.hold)
+            h = controller.hold
+            hold = SonarHold(h.range_m, h.period_s, h.hold_periods, h.confirm)
+            return HeldController(cls.wrap(controller.controller, **settings), hold)
         m = controller.metadata
         margin = m.stop_margin_m if m.stop_margin_m is not None else m.vehicle_length_m
         way = {"beams": m.stop_beams or "path", "side_angle_deg": m.sonar_side_angle_deg,
@@ -110,13 +124,17 @@ class TrapEscape:
     def reads_altitude(self) -> bool:
         return bool(getattr(self.controller, "reads_altitude", False))
 
+    @property
+    def unwrapped(self):
+        """The stateless controller inside (e.g. the ``OnnxController``), for plots of its control surfaces."""
+        return getattr(self.controller, "unwrapped", self.controller)
+
     def reset(self, ctx=None) -> None:
         """Every vehicle back to ``cruise``, and the wrapped controller reset: with the simulator's ``ctx`` when
         given (which also says which flights are held in their vertical plane), else a wrapped hold or escape
         (``resets_alone``)."""
         self.mode = self.side = self.turned = self.hemmed = self.stuck = self.lost = self.circling = None
-        if ctx is not None:
-            self.can_turn = np.array([s.plane != "vertical" for s in ctx.scenarios])
+        self.planes_can_turn = None if ctx is None else np.array([s.plane != "vertical" for s in ctx.scenarios])
         inner = getattr(self.controller, "reset", None)
         if inner is not None and ctx is not None:
             inner(ctx)
@@ -129,8 +147,6 @@ class TrapEscape:
             self.side, self.turned = np.ones(n), np.zeros(n)
             self.hemmed, self.stuck, self.lost = (np.zeros(n, dtype=int) for _ in range(3))
             self.circling = np.zeros(n)  # the net turn in cruise since the mission's start or the last escape
-        if self.can_turn is not None and len(self.can_turn) != n:
-            self.can_turn = None  # told about another batch: every vehicle can turn
 
     def __call__(self, sonar, target_angle, speed, *altitude) -> np.ndarray:
         """Commands (N, 3) for N vehicles, or (3,) for one vehicle's sonar (5,) (then each input is one
@@ -144,7 +160,7 @@ class TrapEscape:
         self._state(len(raw))
         command = np.array(self.controller(raw, target_angle, speed, *altitude), dtype=float)
         v = np.asarray(speed, dtype=float).reshape(-1)
-        v = np.where(np.isfinite(v), np.abs(v), 0.0)
+        v = np.where(np.isfinite(v), np.abs(v), np.inf)  # as the contract reads it: an invalid speed is not slow
         d = contract.clean_sonar(raw.astype(float), self.range_m)  # NaN: 0 m, no echo: D
         ahead = contract.nearest_echo(raw.astype(float), self.range_m, *self.way)[:, 0]
         t_h = contract.wrap_deg(np.nan_to_num(np.asarray(target_angle, dtype=float)[:, 0], posinf=0.0, neginf=0.0))
@@ -179,8 +195,8 @@ class TrapEscape:
         self.circling = self.circling + np.where(cruising, np.nan_to_num(command[:, 0]), 0.0)
         circled = np.abs(self.circling) >= 360.0
         start = (self.hemmed >= s["hemmed_periods"]) | (self.stuck >= s["stuck_periods"]) | circled
-        if self.can_turn is not None:
-            start &= self.can_turn
+        if self.planes_can_turn is not None and len(self.planes_can_turn) == len(start):
+            start &= self.planes_can_turn  # (a batch of another size than the ctx told: every vehicle can turn)
         farther = np.where(d[:, 0] >= d[:, 1], 1.0, -1.0)  # +1: turn left, the wall on the right
         side = np.where(np.abs(t_h) > s["tried_deg"], np.sign(t_h), farther)  # T_H < 0: it turned left
         side = np.where(circled, np.sign(self.circling), side)  # circling: on the way it circles
@@ -194,7 +210,7 @@ class TrapEscape:
     def _follow(self, d, ahead) -> tuple[np.ndarray, np.ndarray]:
         s = self.settings
         wall = self._wall(d)
-        h = np.clip(self.side * s["gain"] * (2.0 * s["follow_m"] - wall), -self.max_turn, self.max_turn)
+        h = np.clip(self.side * s["gain"] * (self.abeam_range - wall), -self.max_turn, self.max_turn)
         h = np.where(wall >= self.range_m, -0.5 * self.side * self.max_turn, h)
         blocked = ahead < s["front_m"]
         h = np.where(blocked, self.side * self.max_turn, h)

@@ -134,8 +134,8 @@ class HeldController:
 
     @property
     def unwrapped(self):
-        """The stateless controller behind the hold."""
-        return self.controller
+        """The stateless controller behind the hold (behind an escape inside it too)."""
+        return getattr(self.controller, "unwrapped", self.controller)
 
     def reset(self, ctx=None) -> None:
         self.hold.reset()
