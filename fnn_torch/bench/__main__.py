@@ -136,6 +136,9 @@ def table(r: dict) -> str:
             f"{lat['one_node_onnx_us']:.1f} us | {lat['ratio_step_to_one_node']:.2f} | <= 3 |",
             f"| the same behind SonarHold (2 periods), batch 1 | {lat['held_step_us']:.1f} us | OnnxController.step | "
             f"{lat['held_step_us'] / lat['onnx_controller_step_us']:.2f} | |",
+            *([f"| the same behind SonarHold and TrapEscape (as train.py flies it), batch 1 | "
+               f"{lat['escape_step_us']:.1f} us | OnnxController.step | "
+               f"{lat['escape_step_us'] / lat['onnx_controller_step_us']:.2f} | |"] if "escape_step_us" in lat else []),
             f"| torch eager, batch 1 | {lat.get('torch_eager_us', float('nan')):.1f} us | OnnxController.step | "
             f"{lat.get('torch_eager_us', float('nan')) / lat['onnx_controller_step_us']:.1f}x slower | |"]
     for n, row in tput.items():

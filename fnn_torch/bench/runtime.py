@@ -66,7 +66,7 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
     from fnn_torch.bench.sim import machine
     from fnn_torch.export.graph import CompactController
     from fnn_torch.export.reference import NumpyGraph
-    from fnn_torch.runtime import HeldController, OnnxController
+    from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
     from fnn_torch.training.checkpoint import build_model, model_spec
 
     tmp = Path(tempfile.mkdtemp(prefix="fnn_bench_"))
@@ -94,11 +94,13 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
     one = (np.full(5, 30.0, np.float32), np.zeros(2, np.float32), np.array([3.0], np.float32),
            np.array([40.0], np.float32))[: len(ctrl.inputs)]  # the altitude only for a contract-2 file
     feeds1 = {name: a[None] for (name, _), a in zip(ctrl.inputs, one, strict=True)}
-    held = HeldController.wrap(ctrl)  # as python train.py flies it: behind the 2-period SonarHold
+    held = HeldController.wrap(ctrl)  # behind the 2-period SonarHold
+    escaping = TrapEscape.wrap(held)  # as python train.py's evaluation flies it: the hold and the escape
     lat = {f"{k}_us": 1e6 * t for k, t in best_interleaved({
         "onnx_controller_step": lambda: ctrl.step(*one),
         "one_node_onnx": lambda: floor.run(["command"], feeds1),
         "held_step": lambda: held.step(*one),
+        "escape_step": lambda: escaping.step(*one),
     }, 1000).items()}
     if model is not None:
         torch.set_num_threads(1)
@@ -137,6 +139,9 @@ def main(argv=None) -> dict:
     print(f"latency, batch 1: OnnxController.step {lat['onnx_controller_step_us']:.1f} us, one-node ONNX "
           f"{lat['one_node_onnx_us']:.1f} us (ratio {lat['ratio_step_to_one_node']:.2f}, target <= 3)"
           + (f", torch eager {lat['torch_eager_us']:.1f} us" if "torch_eager_us" in lat else ""))
+    print(f"behind SonarHold {lat['held_step_us']:.1f} us, behind SonarHold and TrapEscape "
+          f"{lat['escape_step_us']:.1f} us ({lat['escape_step_us'] / lat['onnx_controller_step_us']:.2f}x "
+          f"OnnxController.step)")
     for n, row in r["throughput"].items():
         extra = f", numpy {row['numpy_per_s']:,.0f}/s (ORT/numpy {row['ratio']:.2f})" if "numpy_per_s" in row else ""
         print(f"batch {n:>5}: ORT {row['ort_per_s']:,.0f} decisions/s{extra}")

@@ -150,20 +150,22 @@ class TrapEscape:
 
     def __call__(self, sonar, target_angle, speed, *altitude) -> np.ndarray:
         """Commands (N, 3) for N vehicles, or (3,) for one vehicle's sonar (5,) (then each input is one
-        vehicle's: target_angle (2,), speed (1,) or a number, altitude (1,))."""
+        vehicle's: target_angle (2,), speed (1,) or a number, altitude (1,)); the wrapped controller is called
+        with the inputs as given."""
         raw = np.asarray(sonar)
-        if raw.shape == (5,):
-            one = [np.reshape(np.asarray(x), (1, -1)) for x in (target_angle, speed, *altitude)]
-            return self(raw[None], *one)[0]
-        if raw.ndim != 2 or raw.shape[1] != 5:
+        one = raw.shape == (5,)
+        if not one and (raw.ndim != 2 or raw.shape[1] != 5):
             raise ValueError(f"TrapEscape: sonar must have shape (N, 5) or (5,), got {raw.shape}")
+        command = np.array(self.controller(sonar, target_angle, speed, *altitude), dtype=float)
+        raw = raw.reshape(-1, 5).astype(float)
+        command = command.reshape(len(raw), 3)
         self._state(len(raw))
-        command = np.array(self.controller(raw, target_angle, speed, *altitude), dtype=float)
-        v = np.asarray(speed, dtype=float).reshape(-1)
-        v = np.where(np.isfinite(v), np.abs(v), np.inf)  # as the contract reads it: an invalid speed is not slow
-        d = contract.clean_sonar(raw.astype(float), self.range_m)  # NaN: 0 m, no echo: D
-        ahead = contract.nearest_echo(raw.astype(float), self.range_m, *self.way)[:, 0]
-        t_h = contract.wrap_deg(np.nan_to_num(np.asarray(target_angle, dtype=float)[:, 0], posinf=0.0, neginf=0.0))
+        v = np.abs(np.asarray(speed, dtype=float).reshape(-1))
+        v = np.where(np.isfinite(v), v, np.inf)  # as the contract reads it: an invalid speed is not slow
+        d = contract.clean_sonar(raw, self.range_m)  # NaN: 0 m, no echo: D
+        ahead = contract.nearest_echo(raw, self.range_m, *self.way)[:, 0]
+        t_h = np.asarray(target_angle, dtype=float).reshape(-1, 2)[:, 0]
+        t_h = contract.wrap_deg(np.where(np.isfinite(t_h), t_h, 0.0))
         self._stop_following(d, ahead)
         self._start_following(command, v, d, ahead, t_h)
         following = self.mode == FOLLOW
@@ -172,13 +174,16 @@ class TrapEscape:
             command[following, 0] = h[following]
             command[following, 2] = speed_cap[following]
             self.turned = np.where(following, self.turned + h, self.turned)
-        return command
+        return command[0] if one else command
 
     def _wall(self, d) -> np.ndarray:
         return np.where(self.side > 0, d[:, 1], d[:, 0])  # following with the wall on the right reads S2
 
     def _stop_following(self, d, ahead) -> None:
         following = self.mode == FOLLOW
+        if not following.any():  # every vehicle cruising (most periods): nothing to stop
+            self.lost[:] = 0
+            return
         clear = ahead >= self.range_m
         self.lost = np.where(following & clear & (self._wall(d) >= self.range_m), self.lost + 1, 0)
         back = (self.side * self.turned <= 0.0) & clear
@@ -192,11 +197,14 @@ class TrapEscape:
         stopped = (command[:, 2] <= s["stuck_mps"]) & (v <= s["stuck_mps"]) & (ahead < self.range_m)
         self.hemmed = np.where(cruising & slow & closed, self.hemmed + 1, 0)
         self.stuck = np.where(cruising & stopped, self.stuck + 1, 0)
-        self.circling = self.circling + np.where(cruising, np.nan_to_num(command[:, 0]), 0.0)
+        h = command[:, 0]
+        self.circling = self.circling + np.where(cruising & np.isfinite(h), h, 0.0)
         circled = np.abs(self.circling) >= 360.0
         start = (self.hemmed >= s["hemmed_periods"]) | (self.stuck >= s["stuck_periods"]) | circled
         if self.planes_can_turn is not None and len(self.planes_can_turn) == len(start):
             start &= self.planes_can_turn  # (a batch of another size than the ctx told: every vehicle can turn)
+        if not start.any():  # most periods: no vehicle starts
+            return
         farther = np.where(d[:, 0] >= d[:, 1], 1.0, -1.0)  # +1: turn left, the wall on the right
         side = np.where(np.abs(t_h) > s["tried_deg"], np.sign(t_h), farther)  # T_H < 0: it turned left
         side = np.where(circled, np.sign(self.circling), side)  # circling: on the way it circles
@@ -210,13 +218,13 @@ class TrapEscape:
     def _follow(self, d, ahead) -> tuple[np.ndarray, np.ndarray]:
         s = self.settings
         wall = self._wall(d)
-        h = np.clip(self.side * s["gain"] * (self.abeam_range - wall), -self.max_turn, self.max_turn)
+        h = np.minimum(np.maximum(self.side * s["gain"] * (self.abeam_range - wall), -self.max_turn), self.max_turn)
         h = np.where(wall >= self.range_m, -0.5 * self.side * self.max_turn, h)
         blocked = ahead < s["front_m"]
         h = np.where(blocked, self.side * self.max_turn, h)
         cap = contract.stop_speed(ahead[:, None], self.accel, self.period_s, self.margin)[:, 0]
         cap = np.minimum(cap, np.where(blocked, s["turn_mps"], s["follow_mps"]))
-        return h, np.clip(cap, 0.0, self.max_speed)
+        return h, np.minimum(np.maximum(cap, 0.0), self.max_speed)
 
     def __getattr__(self, name):  # metadata, path, session: those of the wrapped controller
         try:
