@@ -51,7 +51,7 @@ import math
 import numpy as np
 
 from fnn_torch import contract
-from fnn_torch.runtime.hold import HeldController, SonarHold
+from fnn_torch.runtime.hold import HeldController, SonarHold, reset_wrapped
 
 CRUISE, FOLLOW = 0, 1
 
@@ -98,7 +98,6 @@ class TrapEscape:
         self.max_speed, self.accel, self.margin = float(max_speed_mps), float(accel_mps2), float(margin_m)
         self.way = (beams, float(side_angle_deg), float(width_m))
         self.settings = {k: (int(v) if k in PERIODS else float(v)) for k, v in values.items()}
-        self.planes_can_turn = None  # per flight, from the simulator's ctx: False where held in its vertical plane
         # the side beam's range with the wall follow_m abeam (rounded: 1 / sin 30 deg is 2 only to 1e-16)
         self.abeam_range = round(self.settings["follow_m"] / math.sin(math.radians(side_angle_deg)), 9)
         self.reset()
@@ -134,12 +133,9 @@ class TrapEscape:
         given (which also says which flights are held in their vertical plane), else a wrapped hold or escape
         (``resets_alone``)."""
         self.mode = self.side = self.turned = self.hemmed = self.stuck = self.lost = self.circling = None
+        # per flight, from the simulator's ctx: False where the flight is held in its vertical plane
         self.planes_can_turn = None if ctx is None else np.array([s.plane != "vertical" for s in ctx.scenarios])
-        inner = getattr(self.controller, "reset", None)
-        if inner is not None and ctx is not None:
-            inner(ctx)
-        elif getattr(self.controller, "resets_alone", False):
-            inner()
+        reset_wrapped(self.controller, ctx)
 
     def _state(self, n: int) -> None:
         if self.mode is None or len(self.mode) != n:
@@ -163,7 +159,7 @@ class TrapEscape:
         v = np.abs(np.asarray(speed, dtype=float).reshape(-1))
         v = np.where(np.isfinite(v), v, np.inf)  # as the contract reads it: an invalid speed is not slow
         d = contract.clean_sonar(raw, self.range_m)  # NaN: 0 m, no echo: D
-        ahead = contract.nearest_echo(raw, self.range_m, *self.way)[:, 0]
+        ahead = contract.nearest_echo(d, self.range_m, *self.way)[:, 0]  # d is clean already: cleaning is idempotent
         t_h = np.asarray(target_angle, dtype=float).reshape(-1, 2)[:, 0]
         t_h = contract.wrap_deg(np.where(np.isfinite(t_h), t_h, 0.0))
         self._stop_following(d, ahead)

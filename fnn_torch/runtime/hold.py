@@ -115,6 +115,16 @@ class SonarHold:
         return out
 
 
+def reset_wrapped(controller, ctx=None) -> None:
+    """Reset what a runtime stage wraps: with the simulator's ``ctx`` when given, else only a stage whose
+    ``reset`` needs none (``resets_alone``: a hold or an escape; a simulator controller may need the ctx)."""
+    inner = getattr(controller, "reset", None)
+    if inner is not None and ctx is not None:
+        inner(ctx)
+    elif getattr(controller, "resets_alone", False):
+        inner()
+
+
 class HeldController:
     """A controller whose sonar readings pass through a ``SonarHold`` first (same call signature).
 
@@ -139,11 +149,7 @@ class HeldController:
 
     def reset(self, ctx=None) -> None:
         self.hold.reset()
-        inner = getattr(self.controller, "reset", None)
-        if inner is not None and ctx is not None:
-            inner(ctx)
-        elif getattr(self.controller, "resets_alone", False):  # a runtime stage inside (e.g. TrapEscape)
-            inner()
+        reset_wrapped(self.controller, ctx)
 
     def __call__(self, sonar, target_angle, speed, *altitude) -> np.ndarray:
         return self.step(sonar, target_angle, speed, *altitude)
