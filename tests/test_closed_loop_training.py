@@ -149,6 +149,50 @@ def test_the_pursuit_term_measures_the_open_water_deviation_from_the_start():
     assert got == pytest.approx([0.0, -2.0 * dev])
 
 
+def test_flies_better_wins_only_beyond_the_noise_of_the_draws():
+    """By hand: a gain G on k of n flights has mean k G / n and standard error about sqrt(k) G / n, so it is
+    sqrt(k) standard errors. On one flight (a collision the other controller had on that draw) it is one, and
+    does not win at z = 2; on ten flights (3.2) it does; so does a gain on every flight; a tie or a loss never."""
+    from fnn_torch.training.closed_loop import flies_better
+
+    base = np.random.default_rng(0).normal(0.0, 1.0, 200)
+    both = {"flight_scores": tuple(base)}
+
+    def gained(k):
+        d = base.copy()
+        d[:k] += 10.0
+        return {"flight_scores": tuple(d)}
+
+    assert not flies_better(gained(1), both, z=2.0)
+    assert flies_better(gained(1), both, z=0.5)
+    assert flies_better(gained(10), both, z=2.0) and not flies_better(gained(10), both, z=3.5)
+    assert flies_better({"flight_scores": tuple(base + 0.05)}, both, z=2.0)
+    assert not flies_better(both, both, z=0.0) and not flies_better(both, gained(10), z=0.0)
+
+
+def test_the_pursuit_term_holds_to_a_reference_other_than_the_start():
+    """From a start whose open-water pitch rule moved 3 deg away from the expert rules, measured against the
+    expert: the start's own deviation is that move's (as ``dev`` above, by symmetry), and the vector that
+    moves the rule back to the expert's consequent deviates by zero."""
+    start, rules = expert(), expert()
+    net = start.nets["pitch"]
+    table = net.rule_table.numpy()
+    d, zo = net.config.n_mfs[0] - 1, net.config.n_mfs[3] // 2
+    rule = int(np.flatnonzero((table[:, :3] == d).all(axis=1) & (table[:, 3] == zo))[0])
+    with torch.no_grad():
+        net.w[rule, 0] += 3.0
+    own, held = ParameterVector(start, TINY), ParameterVector(start, TINY)
+    own.open_water(S.range_m, V.max_speed_mps)
+    held.open_water(S.range_m, V.max_speed_mps, reference=rules)
+    back = np.zeros(held.n)
+    back[2 * len(held.units) + len(held.w0[0]) + rule] = -3.0 / TINY.scale_w_deg
+    assert own.open_water_deviation(np.zeros((1, own.n))) == pytest.approx([0.0], abs=1e-12)
+    moved = float(held.open_water_deviation(np.zeros((1, held.n)))[0])
+    assert 0.0 < moved <= 0.3 + 1e-6
+    assert own.open_water_deviation(back[None]) == pytest.approx([moved], rel=1e-5)
+    assert held.open_water_deviation(back[None]) == pytest.approx([0.0], abs=1e-5)
+
+
 def test_training_worlds_are_fresh_per_generation_and_seeded():
     a, lag_a = training_flights(TINY, 0)
     b, _ = training_flights(TINY, 1)
@@ -428,6 +472,35 @@ def test_traps_close_the_track_ahead_in_their_own_stream_and_never_the_suites():
         assert ((wall >= 10.0) & (wall <= 65.0)).all()
     known = {s.env for s in suite() + validation_set() + edge_set()}
     assert not known & {s.env for s in traps}
+
+
+def test_climbs_stand_on_the_track_in_the_vertical_plane_in_their_own_stream():
+    """Tall vertical-plane obstacles join the training worlds without changing the others, reproducibly: a
+    ray from the start along the track meets each 150-300 m ahead (a sphere's near face or a box's front),
+    its top stands 8-30 m above the cruise depth, and none is the suite's or the validation set's."""
+    from fnn_torch.sim.scenarios import START, suite, validation_set
+    from fnn_torch.sim.world import World
+
+    cfg = dataclasses.replace(TINY, climbs_per_generation=4)
+    with_climbs, _ = training_flights(cfg, 0)
+    without, _ = training_flights(TINY, 0)
+    assert with_climbs[: len(without)] == without
+    climbs = with_climbs[len(without):]
+    assert [s.name.split(":")[0] for s in climbs] == [f"climb {k}" for k in range(4)]
+    assert all(s.plane == "vertical" for s in climbs)
+    assert [s.env for s in climbs] != [s.env for s in training_flights(cfg, 1)[0][len(without):]]
+    world = World.from_environments([s.env for s in climbs])
+    n = len(climbs)
+    envs = np.arange(n)
+    ahead = world.ray_cast(envs, np.tile(START, (n, 1)), np.tile([1.0, 0.0, 0.0], (n, 1)), 1000.0)
+    assert ((ahead >= 150.0) & (ahead <= 300.0)).all()
+    tops = np.full(n, -np.inf)
+    for dx in np.arange(0.0, 101.0, 1.0):  # rays straight down from 100 m above the cruise depth, along it
+        above = np.stack([ahead + dx, np.full(n, START[1]), np.full(n, START[2] + 100.0)], axis=1)
+        tops = np.maximum(tops, 100.0 - world.ray_cast(envs, above, np.tile([0.0, 0.0, -1.0], (n, 1)), 1000.0))
+    assert ((tops >= 8.0 - 1e-6) & (tops <= 30.0 + 1e-6)).all()  # each top 8-30 m above the cruise depth
+    known = {s.env for s in suite() + validation_set()}
+    assert not known & {s.env for s in climbs}
 
 
 def test_bad_closed_loop_settings_are_refused_naming_the_field():

@@ -30,11 +30,14 @@ from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import PLANES, VehicleParams
 from fnn_torch.track import Guidance
 from fnn_torch.training.checkpoint import build_model, model_spec, save_checkpoint
-from fnn_torch.training.closed_loop import ClosedLoopConfig, submit_validation
+from fnn_torch.training.closed_loop import ClosedLoopConfig, flies_better, submit_validation
 from fnn_torch.training.fit import FitConfig, fit
 
 #: which samples teach each network: its channel must be the one that flies in that plane
 TRAIN_PLANES = {"heading": ("horizontal", "free"), "pitch": ("vertical", "free"), "speed": PLANES}
+#: selection keeps a trained network in place of the expert rules' only when it flies better by more than this
+#: many standard errors of the paired difference of the validation flights' scores (``flies_better``)
+SELECTION_Z = 2.0
 
 
 @dataclass(frozen=True)
@@ -205,7 +208,7 @@ class _Run:
         if job.closed_loop.method != "none":  # keep what imitation and selection chose, then train on flights
             save_checkpoint(self.out / "imitation.pt", self.model, self.spec,
                             {"kind": "imitation", "selection": dict(selection)})
-            closed = _closed_loop_stage(self.model, job, self.out, self.log, self.background)
+            closed = _closed_loop_stage(self.model, job, self.out, self.log, self.background, self.expert)
             selection["closed_loop"] = {k: closed[k] for k in ("method", "chosen_generation", "chosen_averaged",
                                                                "vehicle_steps", "seconds")}
             if closed["chosen_generation"] > 0:
@@ -296,7 +299,7 @@ def run(job: TrainJob, out_dir: str | Path, log=print, resume: bool = False) -> 
                                   job.closed_loop, background)
         fit_summary = r.write_training(ds, data_dir, selection)
         exported, evaluation = r.export_and_evaluate(overwrite=resume)
-        flown, rules = final.result()
+        flown, rules = ({k: v for k, v in r.items() if k != "flight_scores"} for r in final.result())
     log(f"closed-loop validation score of the shipped controller: {flown['score']:+.3f}, {flown['collisions']} "
         f"collisions in {flown['flights']} flights (expert rules: {rules['score']:+.3f}, {rules['collisions']})")
     imitation = float(np.mean([fit_summary[n]["val_loss"] / fit_summary[n]["expert_val_loss"] for n in job.networks]))
@@ -327,8 +330,10 @@ def select(model: AUVController, candidates: list, job: TrainJob, log=print, bac
 
     Imitation loss is not closed-loop skill: a network can fit the teacher better and fly worse. Each
     candidate (the expert rules, then each training round) is flown whole; then, starting from the best,
-    each trained network of the last round is swapped in alone and kept if it flies better. Ties keep the
-    earlier, simpler choice. The validation scenarios are not in the evaluation suite.
+    each trained network of the last round is swapped in alone and kept if it flies better. "Better" is
+    beyond the noise of the draws: the mean paired difference of the flight scores exceeds ``SELECTION_Z``
+    of its standard errors (``flies_better``); else the earlier, simpler choice stays. The validation
+    scenarios are not in the evaluation suite.
 
     With ``background`` (an enabled ``fnn_torch.background.Background``) the candidates fly there while this
     process flies the first swaps into every earlier candidate (zero-order networks, at most two earlier
@@ -359,29 +364,35 @@ def select(model: AUVController, candidates: list, job: TrainJob, log=print, bac
     there = tried[-1:] if len(tried) > 1 else []
     guesses = {k: submit([swapped(dict(candidates)[k[0]], k[1])], background if k in there else None)
                for k in there + [k for k in tried if k not in there]}
-    scores = dict(zip([name for name, _ in candidates], [r["score"] for r in whole.result()], strict=True))
+    flown = dict(zip([name for name, _ in candidates], whole.result(), strict=True))
+    scores = {name: r["score"] for name, r in flown.items()}
     for name in scores:
         log(f"closed-loop validation, {name}: score {scores[name]:+.3f}")
-    order = [c[0] for c in candidates]
-    best = max(scores, key=lambda k: (scores[k], -order.index(k)))
-    state, best_score, parts = copy.deepcopy(dict(candidates)[best]), scores[best], {n: best for n in NETWORKS}
+    best = candidates[0][0]
+    for name, _ in candidates[1:]:  # a later candidate wins only beyond the noise of the draws
+        if flies_better(flown[name], flown[best], SELECTION_Z):
+            best = name
+    state, best_flown, parts = copy.deepcopy(dict(candidates)[best]), flown[best], {n: best for n in NETWORKS}
     for net in job.networks:
         if parts[net] == last_name:
             continue
         trial = swapped(state, net)
         guessed = (best, net) in guesses and last_name not in parts.values()  # nothing kept yet: as guessed
-        s = (guesses[best, net] if guessed else submit([trial])).result()[0]["score"]
-        log(f"closed-loop validation, {parts[net]} with the {net} network of {last_name}: {s:+.3f}")
-        if s > best_score:
-            state, best_score, parts[net] = trial, s, last_name
+        r = (guesses[best, net] if guessed else submit([trial])).result()[0]
+        log(f"closed-loop validation, {parts[net]} with the {net} network of {last_name}: {r['score']:+.3f}")
+        if flies_better(r, best_flown, SELECTION_Z):
+            state, best_flown, parts[net] = trial, r, last_name
     flights.close()
     model.load_state_dict(state)
     log(f"selected: {parts}")
-    return {"networks": parts, "score": best_score, "scores": scores, "scenarios": [s.name for s in scenarios]}
+    return {"networks": parts, "score": best_flown["score"], "scores": scores,
+            "scenarios": [s.name for s in scenarios]}
 
 
-def _closed_loop_stage(model: AUVController, job: TrainJob, out: Path, log, background) -> dict:
-    """Train the selected networks on flights (``closed_loop``); writes closed_loop.csv and its figure."""
+def _closed_loop_stage(model: AUVController, job: TrainJob, out: Path, log, background,
+                       expert: AUVController) -> dict:
+    """Train the selected networks on flights (``closed_loop``), the pursuit term holding them to the
+    ``expert`` rules' open-water commands; writes closed_loop.csv and its figure."""
     from fnn_torch.training.closed_loop import train_closed_loop
 
     t0 = time.perf_counter()
@@ -397,7 +408,7 @@ def _closed_loop_stage(model: AUVController, job: TrainJob, out: Path, log, back
     with generations:
         closed = train_closed_loop(model, job.closed_loop, job.vehicle, job.sonar, job.sonar_hold, job.validation,
                                    out, log=log, progress=progress, fit_config=job.optim, networks=job.networks,
-                                   background=background)
+                                   background=background, reference=expert)
     closed["seconds"] = time.perf_counter() - t0
     _write_rows(out / "closed_loop.csv", closed["history"])
     _write_rows(out / "closed_loop_validation.csv", closed["validation"])

@@ -20,6 +20,7 @@ from fnn_torch.training.closed_loop.config import METHODS, ClosedLoopConfig, Fli
 from fnn_torch.training.closed_loop.flights import (
     CommonFaults,
     Lagged,
+    flies_better,
     fly,
     fly_controller,
     submit_validation,
@@ -42,6 +43,7 @@ __all__ = [
     "Lagged",
     "Objective",
     "ParameterVector",
+    "flies_better",
     "flight_scores",
     "fly",
     "fly_controller",

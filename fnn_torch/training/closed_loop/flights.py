@@ -13,10 +13,10 @@ from fnn_torch.data.typical import TypicalConfig, typical_scenarios
 from fnn_torch.models.auv import AUVController
 from fnn_torch.runtime import HeldController, SonarHold
 from fnn_torch.sim.episode import EpisodeBatch, PassesAltitude, fault_levels, run_episodes
-from fnn_torch.sim.scenarios import START, Disturbance, Scenario, clutter, corridor, wall_gap
+from fnn_torch.sim.scenarios import START, Disturbance, Scenario, block, clutter, corridor, wall_gap
 from fnn_torch.sim.sonar import SonarConfig, apply_faults
 from fnn_torch.sim.vehicle import VehicleParams
-from fnn_torch.sim.world import Box, Environment
+from fnn_torch.sim.world import Box, Environment, Sphere
 from fnn_torch.training.closed_loop.config import ClosedLoopConfig, FlightFaults
 from fnn_torch.training.closed_loop.objective import Objective, flight_scores
 from fnn_torch.training.closed_loop.vector import ParameterVector
@@ -27,7 +27,8 @@ def training_flights(cfg: ClosedLoopConfig, generation: int) -> tuple[list[Scena
 
     ``worlds_per_kind`` typical worlds of every kind (``data.typical``), ``clutter_per_generation`` clutter
     fields (``scenarios.clutter`` with 6-14 obstacles), ``passages_per_generation`` passages
-    (``random_passage``) and ``traps_per_generation`` traps (``random_trap``), all seeded by (cfg.seed,
+    (``random_passage``), ``traps_per_generation`` traps (``random_trap``) and ``climbs_per_generation``
+    tall vertical-plane obstacles (``random_climb``), all seeded by (cfg.seed,
     generation) in streams of their own: the clutter seeds start at 10^6, far from the suite's (0-7) and the
     validation set's (100-105).
     """
@@ -45,6 +46,9 @@ def training_flights(cfg: ClosedLoopConfig, generation: int) -> tuple[list[Scena
     traps = np.random.default_rng((cfg.seed, generation, 31))  # its own stream too
     worlds += [dataclasses.replace(random_trap(traps, k), max_time_s=cfg.episode_time_s + 40.0)
                for k in range(cfg.traps_per_generation)]
+    climbs = np.random.default_rng((cfg.seed, generation, 37))  # and this
+    worlds += [dataclasses.replace(random_climb(climbs, k), max_time_s=cfg.episode_time_s + 40.0)
+               for k in range(cfg.climbs_per_generation)]
     return with_drawn_faults(worlds, cfg.faults, rng)
 
 
@@ -57,6 +61,21 @@ def random_passage(rng, k: int) -> Scenario:
     else:
         world = wall_gap(gap_centre_m=centre, gap_width_m=width)
     return dataclasses.replace(world, name=f"passage {k}: {world.name} {centre:+.0f} m, {width:.0f} m wide")
+
+
+def random_climb(rng, k: int) -> Scenario:
+    """A tall obstacle on the track in the vertical plane, to climb over near the pitch limit: a sphere (even
+    ``k``) 18-30 m in radius centred up to 8 m below the cruise depth, or a box like the paper's (odd ``k``)
+    20-100 m long with its top 8-20 m above the cruise depth, 180-300 m from the start. The typical worlds'
+    vertical spheres reach 25 m in radius; the suite's sphere lies at that edge."""
+    x = float(rng.uniform(180.0, 300.0))
+    if k % 2 == 0:
+        radius, dz = float(rng.uniform(18.0, 30.0)), float(rng.uniform(-8.0, 0.0))
+        world = Scenario(name="", env=Environment(obstacles=(Sphere((x, START[1], START[2] + dz), radius),)),
+                         plane="vertical")
+        return dataclasses.replace(world, name=f"climb {k}: sphere {radius:.0f} m, {dz:+.0f} m")
+    length, top = float(rng.uniform(20.0, 100.0)), float(rng.uniform(8.0, 20.0))
+    return dataclasses.replace(block("vertical", x, length, top), name=f"climb {k}: box {length:.0f} m, +{top:.0f} m")
 
 
 def random_trap(rng, k: int) -> Scenario:
@@ -308,11 +327,20 @@ def fly_outcomes(graph, members: int, flights, lagged, vehicle, sonar, hold_peri
 
 
 def fly_summaries(graph, members: int, flights, lagged, vehicle, sonar, hold_periods, objective, seed) -> list[dict]:
-    """``fly_outcomes`` summed up per member: the mean score and the outcome counts."""
+    """``fly_outcomes`` summed up per member: the mean score and the outcome counts, and each flight's score
+    (``flight_scores``, for paired comparisons)."""
     scores, m = fly_outcomes(graph, members, flights, lagged, vehicle, sonar, hold_periods, objective, seed)
     return [{"score": float(scores[p].mean()), "success": float(m["reached"][p].mean()),
              "collisions": int(m["collided"][p].sum()), "timeouts": int(m["timeout"][p].sum()),
-             "flights": len(flights)} for p in range(members)]
+             "flights": len(flights), "flight_scores": tuple(scores[p].tolist())} for p in range(members)]
+
+
+def flies_better(a: dict, b: dict, z: float = 2.0) -> bool:
+    """Whether summary ``a`` (``fly_summaries``) beats ``b`` on the same flights by more than ``z`` standard
+    errors of the paired difference of their flight scores: not a win of the draws."""
+    d = np.asarray(a["flight_scores"], dtype=float) - np.asarray(b["flight_scores"], dtype=float)
+    se = float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else 0.0
+    return float(d.mean()) > z * se
 
 
 class Recorder:

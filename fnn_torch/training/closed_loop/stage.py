@@ -32,7 +32,8 @@ STATE = "closed_loop.pkl"
 
 def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: VehicleParams, sonar: SonarConfig,
                       hold_periods: int, validation: list[Scenario], out: Path, log=print, progress=None,
-                      fit_config=None, networks=tuple(NETWORKS), background: Background | None = None) -> dict:
+                      fit_config=None, networks=tuple(NETWORKS), background: Background | None = None,
+                      reference: AUVController | None = None) -> dict:
     """Run the stage from the parameters in ``model`` and load the result into it; returns its history.
 
     After every generation the stage's state goes to ``out/closed_loop.pkl`` (atomically), and a call with
@@ -44,12 +45,13 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
     ``cfg.average_last`` > 1 the mean of the last that many such estimates (under the last generation's number).
     ``fit_config`` (a ``FitConfig``) sets the refit of the filtered method; only ``networks`` are trained.
     ``background`` flies the validation flights while the generations go on (None: here, in turn with them);
-    the results are recorded in generation order either way, so they are the same.
+    the results are recorded in generation order either way, so they are the same. ``reference`` (a model of
+    the start's structure; default: the start) sets the open-water commands the pursuit term holds to.
     """
     sonar = training_sonar(sonar, cfg.faults)  # the faults drawn as training draws them
     pv = ParameterVector(model, cfg, networks)
     if cfg.pursuit:
-        pv.open_water(sonar.range_m, vehicle.max_speed_mps)
+        pv.open_water(sonar.range_m, vehicle.max_speed_mps, reference)
     path = out / STATE
     state = pickle.loads(path.read_bytes()) if path.is_file() else None
     if state is not None:

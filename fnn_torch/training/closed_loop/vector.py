@@ -49,9 +49,10 @@ class ParameterVector:
                             for inp in range(speed.n_in)]
         self.speed_ends = np.array(speed.config.ranges, dtype=float)  # (n_in, 2)
 
-    def open_water(self, range_m: float, max_speed_mps: float) -> None:
+    def open_water(self, range_m: float, max_speed_mps: float, reference: AUVController | None = None) -> None:
         """Set the grid of open-water inputs (every sonar at D; goal bearings and elevations, speeds, high
-        above the bottom) and the start's commands on it, for ``open_water_deviation``."""
+        above the bottom) and the commands on it that ``open_water_deviation`` measures from: ``reference``'s
+        (a model of the start's structure, e.g. the expert rules), or the start's."""
         # denser near the course: on course in open water a controller should not turn
         bearings = np.array([0.0, 1.0, 3.0, 10.0, 30.0, 90.0, 180.0])
         bearings = np.unique(np.concatenate([-bearings, bearings]))
@@ -62,10 +63,11 @@ class ParameterVector:
                       np.full((n, 1), np.inf))
         hi = self.graph.hi.astype(float)
         self._open_scale = 1.0 / np.where(hi > 0, hi, 1.0)  # H, P, V by their limits
-        self._open_start = self.controller(np.zeros((1, self.n)))(*self._open)
+        source = self if reference is None else ParameterVector(reference, self.cfg)
+        self._open_start = source.controller(np.zeros((1, source.n)))(*self._open)
 
     def open_water_deviation(self, thetas) -> np.ndarray:
-        """Per parameter vector (P, n), the largest |command - the start's command| over the open-water grid,
+        """Per parameter vector (P, n), the largest |command - the reference command| over the open-water grid,
         each of H, P, V in units of its limit (``open_water`` first)."""
         thetas = np.atleast_2d(thetas)
         m = len(self._open_start)
