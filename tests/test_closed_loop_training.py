@@ -34,7 +34,7 @@ from fnn_torch.training.closed_loop import (
 RULES = yaml.safe_load((Path(__file__).parents[1] / "configs/rule_base/expert.yaml").read_text())
 V, S = VehicleParams(), SonarConfig()
 TINY = ClosedLoopConfig(generations=3, popsize=6, worlds_per_kind=1, clutter_per_generation=1,
-                        passages_per_generation=0, val_every=1, episode_time_s=140.0)
+                        passages_per_generation=0, climbs_per_generation=0, val_every=1, episode_time_s=140.0)
 
 
 def expert() -> AUVController:
@@ -256,7 +256,7 @@ def test_a_tiny_run_improves_its_training_objective_from_the_expert(tmp_path):
     validation (``closed_loop.csv``, README).
     """
     cfg = ClosedLoopConfig(generations=2, popsize=8, worlds_per_kind=1, clutter_per_generation=1,
-                           passages_per_generation=0, val_every=2, episode_time_s=140.0,
+                           passages_per_generation=0, climbs_per_generation=0, val_every=2, episode_time_s=140.0,
                            objective=Objective(clearance=1.0, margin_m=5.0))
     model = expert()
     pv = ParameterVector(model, cfg)

@@ -49,7 +49,7 @@ def base_job(tmp_path_factory) -> TrainJob:
         eval_scenarios=tuple(make_scenarios("paper_horizontal")),
         data_root=str(tmp_path_factory.mktemp("data")),
         closed_loop=ClosedLoopConfig(generations=2, popsize=4, worlds_per_kind=1, clutter_per_generation=1,
-                                     passages_per_generation=0,
+                                     passages_per_generation=0, climbs_per_generation=0,
                                      val_every=2, val_draws=1, val_worlds_per_kind=1))
 
 

@@ -11,7 +11,7 @@ traps_per_generation: 0 # fresh passages closed at their far end (dead ends, U-t
 climbs_per_generation: 0 # fresh tall obstacles on the track in the vertical plane: spheres of 18-30 m, boxes 8-20 m high
 episode_time_s: 160.0
 anchor: 0.02           # score penalty: anchor * mean squared scaled deviation from the start
-pursuit: 0.0           # > 0: score penalty pursuit * the largest |command - the start's| / limits in open water (all sonars at D)
+pursuit: 2.0           # score penalty pursuit * the largest |command - the expert rules'| / limits in open water (all sonars at D); 0: off
 val_every: 5           # generations between flights of the estimate on the validation set
 val_draws: 3           # the validation flights as they are, then val_draws - 1 times with faults drawn as in training
 val_repeats: 1         # the validation scenarios flown this many times as they are (own noise draws each)

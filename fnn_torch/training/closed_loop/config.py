@@ -46,9 +46,10 @@ class ClosedLoopConfig:
     climbs_per_generation: int = 0  # fresh tall obstacles on the track in the vertical plane, to climb over
     episode_time_s: float = 160.0
     anchor: float = 0.02  # pull towards the start: anchor * mean squared scaled deviation, off the score
-    # nothing in range, pursue the goal as the start did: pursuit * the largest |command - the start's command|
-    # (in units of the limits) with every sonar at D, off the score (0: off; README: "The closed-loop objective")
-    pursuit: float = 0.0
+    # nothing in range, pursue the goal as the expert rules do: pursuit * the largest |command - the rules'
+    # command| (in units of the limits) with every sonar at D, off the score (0: off; README: "The closed-loop
+    # objective"; the stage's ``reference``, the start's without one)
+    pursuit: float = 2.0
     val_every: int = 5  # generations between validation flights of the current estimate
     val_draws: int = 3  # the validation flights as they are, then val_draws - 1 times with faults as in training
     val_repeats: int = 1  # the given validation scenarios flown this many times as they are (own noise draws each)
