@@ -323,9 +323,29 @@ def test_select_keeps_the_candidate_that_flies_better(bad_first):
     assert lines[-1] == f"selected: {chosen['networks']}"
 
 
+def test_select_keeps_the_start_when_a_candidate_wins_by_one_flight():
+    """The start's heading turns a little too weakly (consequents x 0.6) and collides in one of the 34
+    validation flights; the last round (the right networks) flies them all safely. It scores higher, but
+    by one flight's collision: 1.4 standard errors of the paired difference, within the noise of the
+    draws, so ``select`` keeps the start, whole and network by network."""
+    from fnn_torch.training.pipeline import select
+
+    job = _selection_job()
+    model = build_model(model_spec(job.vehicle, job.sonar, job.net, job.rule_base))
+    good = {k: v.clone() for k, v in model.state_dict().items()}
+    start = {k: v.clone() for k, v in good.items()}
+    start["nets.heading.consequent.w"] = start["nets.heading.consequent.w"] * 0.6
+    chosen = select(model, [("expert", start), ("round 0", good)], job, log=lambda *_: None)
+    assert chosen["scores"]["round 0"] > chosen["scores"]["expert"]
+    assert chosen["networks"] == {"heading": "expert", "pitch": "expert", "speed": "expert"}
+    assert torch.equal(model.state_dict()["nets.heading.consequent.w"], start["nets.heading.consequent.w"])
+
+
 def test_select_swaps_in_one_better_network_alone():
-    """The start turns too weakly (heading consequents x 0.6: it collides); the last round has the right
-    heading network but a speed network that never moves (x 0), so as a whole it flies worse than the start.
+    """The start turns too weakly (heading consequents x 0.3: it collides in 4 of the 34 flights, a gain
+    beyond the noise of the draws; at x 0.6 it is one collision, 1.4 standard errors, and no swap would be
+    kept); the last round has the right heading network but a speed network that never moves (x 0), so as a
+    whole it flies worse than the start.
     ``select`` keeps the start, then swaps in the round's heading network alone (the one being trained).
     With a background process, the candidates fly there while the swaps into the start fly here; once the
     heading swap is kept, the pitch and speed swaps are flown again onto it: the same choice and scores."""
@@ -336,7 +356,7 @@ def test_select_swaps_in_one_better_network_alone():
     model = build_model(model_spec(job.vehicle, job.sonar, job.net, job.rule_base))
     good = {k: v.clone() for k, v in model.state_dict().items()}
     start = {k: v.clone() for k, v in good.items()}
-    start["nets.heading.consequent.w"] = start["nets.heading.consequent.w"] * 0.6
+    start["nets.heading.consequent.w"] = start["nets.heading.consequent.w"] * 0.3
     last = {k: v.clone() for k, v in good.items()}
     last["nets.speed.consequent.w"] = last["nets.speed.consequent.w"] * 0.0
     lines = []
