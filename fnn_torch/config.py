@@ -63,7 +63,7 @@ class TrainSchema:
     seed: int = 0
     networks: list[str] = field(default_factory=lambda: ["heading", "pitch", "speed"])  # the ones to train
     evaluate: bool = True  # fly the result through ``scenario`` after training
-    select_closed_loop: bool = True  # keep the round (expert included) that flies best on the validation set
+    select_closed_loop: bool = True  # keep the earliest round (expert first) no later one beats on the validation set
     sonar_hold: int = 2  # periods a lost echo is held (runtime.SonarHold) when flying the networks; 0 = off
     trap_escape: bool = True  # the evaluation flies the controllers behind runtime.TrapEscape
     plots: bool = True  # write figures (needs matplotlib)

@@ -45,10 +45,10 @@ def test_avoidance_begins_when_the_obstacle_enters_sonar_range(planes, expert_pl
     """The obstacle face is 200 m ahead: nothing is seen and no avoidance is done until it is within D.
 
     The expert rules (the paper's) pursue the goal straight ahead until then (every command below 1 deg).
-    The shipped controller pursues it with an offset that the closed-loop stage learned in open water: in
-    the flown channel it commands at most 2.5 deg after its first 5 periods, and the goal stays within 6 deg
-    of its course (the README gives the measured offsets; ``closed_loop.pursuit`` removes them, at a cost
-    in the fault sweep)."""
+    The shipped controller pursues it with the small offset that the closed-loop stage's pursuit term
+    leaves in open water (held to the expert rules' commands): in the flown channel it commands at most
+    2.5 deg after its first 5 periods, and the goal stays within 6 deg of its course (the README gives the
+    measured offsets)."""
     for batch in (planes, expert_planes):
         assert (batch.metrics["avoidance_start_m"] > 40.0).all()
     for i, channel in ((0, 0), (1, 1)):  # heading in the horizontal plane, pitch in the vertical plane

@@ -170,6 +170,39 @@ def test_flies_better_wins_only_beyond_the_noise_of_the_draws():
     assert not flies_better(both, both, z=0.0) and not flies_better(both, gained(10), z=0.0)
 
 
+def test_flies_better_refuses_summaries_of_other_flights_or_non_finite_scores():
+    from fnn_torch.training.closed_loop import flies_better
+
+    three, two = {"flight_scores": (0.0, 1.0, 2.0)}, {"flight_scores": (0.0, 1.0)}
+    with pytest.raises(ValueError, match="same flights"):
+        flies_better(three, two)
+    with pytest.raises(ValueError, match="same flights"):
+        flies_better({"flight_scores": (1.0,)}, {"flight_scores": (0.0,)})
+    with pytest.raises(ValueError, match="not finite"):
+        flies_better({"flight_scores": (0.0, float("nan"), 2.0)}, three)
+    assert not flies_better({"flight_scores": (1e-12, 1e-12, 1e-12)}, {"flight_scores": (0.0, 0.0, 0.0)})
+
+
+def test_the_stage_holds_the_pursuit_to_its_reference(monkeypatch, tmp_path):
+    """``train_closed_loop(reference=...)`` hands its reference (the pipeline passes the expert rules) to the
+    open-water grid, not the model being trained."""
+    seen = []
+    original = ParameterVector.open_water
+
+    def spy(self, range_m, max_speed_mps, reference=None):
+        seen.append(reference)
+        return original(self, range_m, max_speed_mps, reference)
+
+    monkeypatch.setattr(ParameterVector, "open_water", spy)
+    rules = expert()
+    cfg = dataclasses.replace(TINY, generations=1, pursuit=2.0, val_worlds_per_kind=0, val_draws=1)
+    from fnn_torch.sim.scenarios import validation_set
+
+    train_closed_loop(expert(), cfg, V, S, 2, validation_set(clutter_seeds=0)[:2], tmp_path, log=lambda *_: None,
+                      reference=rules)
+    assert len(seen) == 1 and seen[0] is rules
+
+
 def test_the_pursuit_term_holds_to_a_reference_other_than_the_start():
     """From a start whose open-water pitch rule moved 3 deg away from the expert rules, measured against the
     expert: the start's own deviation is that move's (as ``dev`` above, by symmetry), and the vector that
@@ -250,14 +283,15 @@ def test_a_tiny_run_improves_its_training_objective_from_the_expert(tmp_path):
     """Two generations of 8 candidates: the estimate beats the expert on the worlds it was trained on.
 
     Flown again on both generations' worlds with the same fault draws, the gain was positive for each of
-    the seeds 0-4 (0.001 to 0.68) with a clearance term of 1 x the shortfall below 5 m; seed 0 gave 0.14.
+    the seeds 0-4 (0.001 to 0.68) with a clearance term of 1 x the shortfall below 5 m and no pursuit term;
+    seed 0 gives 0.09.
     With the default's 2 x below 8 m, two generations are within the noise (-0.48 to +0.41 over seeds 0-4),
     so this test pins the search's mechanism on the gentler objective; the default's gain is measured on
     validation (``closed_loop.csv``, README).
     """
     cfg = ClosedLoopConfig(generations=2, popsize=8, worlds_per_kind=1, clutter_per_generation=1,
                            passages_per_generation=0, climbs_per_generation=0, val_every=2, episode_time_s=140.0,
-                           objective=Objective(clearance=1.0, margin_m=5.0))
+                           objective=Objective(clearance=1.0, margin_m=5.0), pursuit=0.0)
     model = expert()
     pv = ParameterVector(model, cfg)
     from fnn_torch.sim.scenarios import validation_set

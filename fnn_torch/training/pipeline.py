@@ -51,7 +51,7 @@ class TrainJob:
     optim: FitConfig = field(default_factory=FitConfig)
     data: TypicalConfig = field(default_factory=TypicalConfig)
     dagger_rounds: int = 0  # fly the trained controller in new typical worlds, label with the teacher, retrain
-    select_closed_loop: bool = True  # keep the round (expert rules included) that flies best on validation_set()
+    select_closed_loop: bool = True  # keep the earliest round (expert first) no later one beats on validation_set()
     closed_loop: ClosedLoopConfig = field(default_factory=ClosedLoopConfig)  # then train on flights (method none: off)
     sonar_hold: int = 2  # the networks fly behind a SonarHold of this many periods (0 = raw readings)
     networks: tuple[str, ...] = ("heading", "pitch", "speed")  # which networks to train (others stay expert)
@@ -299,7 +299,7 @@ def run(job: TrainJob, out_dir: str | Path, log=print, resume: bool = False) -> 
                                   job.closed_loop, background)
         fit_summary = r.write_training(ds, data_dir, selection)
         exported, evaluation = r.export_and_evaluate(overwrite=resume)
-        flown, rules = ({k: v for k, v in r.items() if k != "flight_scores"} for r in final.result())
+        flown, rules = ({k: v for k, v in summary.items() if k != "flight_scores"} for summary in final.result())
     log(f"closed-loop validation score of the shipped controller: {flown['score']:+.3f}, {flown['collisions']} "
         f"collisions in {flown['flights']} flights (expert rules: {rules['score']:+.3f}, {rules['collisions']})")
     imitation = float(np.mean([fit_summary[n]["val_loss"] / fit_summary[n]["expert_val_loss"] for n in job.networks]))

@@ -255,8 +255,8 @@ def _current_only(scenarios) -> list[Scenario]:
 def validation_score(model: AUVController, scenarios: list[Scenario], vehicle: VehicleParams, sonar: SonarConfig,
                      hold_periods: int, cfg: ClosedLoopConfig) -> dict:
     """The model flown as it ships (the compact graph behind the hold) on ``validation_flights``, as the stage
-    judges its estimates (with the training's noise rule, ``training_sonar``): the mean ``Objective`` and the
-    outcome counts."""
+    judges its estimates (with the training's noise rule, ``training_sonar``): the mean ``Objective``, the
+    outcome counts and each flight's score (``flight_scores``)."""
     return validation_scores([model], scenarios, vehicle, sonar, hold_periods, cfg)[0]
 
 
@@ -338,9 +338,15 @@ def fly_summaries(graph, members: int, flights, lagged, vehicle, sonar, hold_per
 def flies_better(a: dict, b: dict, z: float = 2.0) -> bool:
     """Whether summary ``a`` (``fly_summaries``) beats ``b`` on the same flights by more than ``z`` standard
     errors of the paired difference of their flight scores: not a win of the draws."""
-    d = np.asarray(a["flight_scores"], dtype=float) - np.asarray(b["flight_scores"], dtype=float)
-    se = float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else 0.0
-    return float(d.mean()) > z * se
+    x, y = np.asarray(a["flight_scores"], dtype=float), np.asarray(b["flight_scores"], dtype=float)
+    if x.shape != y.shape or x.ndim != 1 or len(x) < 2:
+        raise ValueError(f"flies_better: the two summaries must score the same flights, two or more; got "
+                         f"{x.shape} and {y.shape}")
+    if not (np.isfinite(x).all() and np.isfinite(y).all()):
+        raise ValueError("flies_better: a flight score is not finite")
+    d = x - y
+    se = float(d.std(ddof=1) / np.sqrt(len(d)))
+    return float(d.mean()) > max(z * se, 1e-9)  # a gain of rounding is no gain
 
 
 class Recorder:

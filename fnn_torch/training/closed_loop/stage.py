@@ -161,7 +161,7 @@ def _randn(*shape) -> np.ndarray:
 
 def _anchored(cfg, thetas, scores, pv: ParameterVector) -> np.ndarray:
     """A candidate's score: its mean flight objective, less the pulls towards the start (``anchor``) and
-    towards the start's pursuit in open water (``pursuit``)."""
+    towards the reference's open-water commands (``pursuit``; the expert rules' in the pipeline)."""
     score = scores.mean(axis=1) - cfg.anchor * np.mean(np.atleast_2d(thetas) ** 2, axis=1)
     if cfg.pursuit:
         score = score - cfg.pursuit * pv.open_water_deviation(thetas)
