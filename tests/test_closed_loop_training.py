@@ -237,19 +237,27 @@ def test_training_worlds_are_fresh_per_generation_and_seeded():
     assert all(int(s.name.split("_")[1]) >= 1_000_000 for s in a if s.name.startswith("clutter"))  # not the suite's
 
 
+def _added_worlds(count_field: str, n: int, label: str) -> list:
+    """The ``n`` worlds that ``count_field`` adds to generation 0's training flights, after the laws the kinds
+    share: the other worlds stay as they were, the added ones are named ``<label> k`` in order, the same
+    again for the same generation and other ones for the next."""
+    cfg = dataclasses.replace(TINY, **{count_field: n})
+    with_added, _ = training_flights(cfg, 0)
+    without, _ = training_flights(TINY, 0)
+    assert with_added[: len(without)] == without
+    added = with_added[len(without):]
+    assert [s.name.split(":")[0] for s in added] == [f"{label} {k}" for k in range(n)]
+    assert [s.env for s in added] == [s.env for s in training_flights(cfg, 0)[0][len(without):]]
+    assert [s.env for s in added] != [s.env for s in training_flights(cfg, 1)[0][len(without):]]
+    return added
+
+
 def test_passages_are_seeded_in_their_own_stream_and_never_the_suites():
     """Corridors and walls with a gap join the training worlds without changing the others, reproducibly,
     with exits inside the stated ranges and never the geometry of the suite's or the validation set's."""
     from fnn_torch.sim.scenarios import suite, validation_set
 
-    cfg = dataclasses.replace(TINY, passages_per_generation=4)
-    with_passages, _ = training_flights(cfg, 0)
-    without, _ = training_flights(TINY, 0)
-    assert with_passages[: len(without)] == without
-    passages = with_passages[len(without):]
-    assert [s.name.split(":")[0] for s in passages] == [f"passage {k}" for k in range(4)]
-    assert [s.env for s in passages] == [s.env for s in training_flights(cfg, 0)[0][len(without):]]
-    assert [s.env for s in passages] != [s.env for s in training_flights(cfg, 1)[0][len(without):]]
+    passages = _added_worlds("passages_per_generation", 4, "passage")
     assert ["corridor" in s.name for s in passages] == [True, False, True, False]
     for s in passages:
         centre, width = map(float, re.search(r"([+-]\d+) m, (\d+) m wide$", s.name).groups())
@@ -488,13 +496,8 @@ def test_traps_close_the_track_ahead_in_their_own_stream_and_never_the_suites():
     from fnn_torch.sim.scenarios import START, edge_set, suite, validation_set
     from fnn_torch.sim.world import World
 
-    cfg = dataclasses.replace(TINY, traps_per_generation=3)
-    with_traps, _ = training_flights(cfg, 0)
-    without, _ = training_flights(TINY, 0)
-    assert with_traps[: len(without)] == without
-    traps = with_traps[len(without):]
-    assert [s.name.split(":")[0] for s in traps] == [f"trap {k}" for k in range(3)] and all(s.trap for s in traps)
-    assert [s.env for s in traps] != [s.env for s in training_flights(cfg, 1)[0][len(without):]]
+    traps = _added_worlds("traps_per_generation", 3, "trap")
+    assert all(s.trap for s in traps)
     world = World.from_environments([s.env for s in traps])
     n = len(traps)
     envs = np.arange(n)
@@ -515,14 +518,8 @@ def test_climbs_stand_on_the_track_in_the_vertical_plane_in_their_own_stream():
     from fnn_torch.sim.scenarios import START, suite, validation_set
     from fnn_torch.sim.world import World
 
-    cfg = dataclasses.replace(TINY, climbs_per_generation=4)
-    with_climbs, _ = training_flights(cfg, 0)
-    without, _ = training_flights(TINY, 0)
-    assert with_climbs[: len(without)] == without
-    climbs = with_climbs[len(without):]
-    assert [s.name.split(":")[0] for s in climbs] == [f"climb {k}" for k in range(4)]
+    climbs = _added_worlds("climbs_per_generation", 4, "climb")
     assert all(s.plane == "vertical" for s in climbs)
-    assert [s.env for s in climbs] != [s.env for s in training_flights(cfg, 1)[0][len(without):]]
     world = World.from_environments([s.env for s in climbs])
     n = len(climbs)
     envs = np.arange(n)

@@ -40,15 +40,11 @@ def training_flights(cfg: ClosedLoopConfig, generation: int) -> tuple[list[Scena
         field_seed = 1_000_000 * (cfg.seed + 1) + 100 * generation + k
         worlds.append(dataclasses.replace(clutter(field_seed, int(rng.integers(6, 15))),
                                           max_time_s=cfg.episode_time_s + 40.0))
-    passages = np.random.default_rng((cfg.seed, generation, 29))  # its own stream: the other worlds stay as they were
-    worlds += [dataclasses.replace(random_passage(passages, k), max_time_s=cfg.episode_time_s + 40.0)
-               for k in range(cfg.passages_per_generation)]
-    traps = np.random.default_rng((cfg.seed, generation, 31))  # its own stream too
-    worlds += [dataclasses.replace(random_trap(traps, k), max_time_s=cfg.episode_time_s + 40.0)
-               for k in range(cfg.traps_per_generation)]
-    climbs = np.random.default_rng((cfg.seed, generation, 37))  # and this
-    worlds += [dataclasses.replace(random_climb(climbs, k), max_time_s=cfg.episode_time_s + 40.0)
-               for k in range(cfg.climbs_per_generation)]
+    for build, count, stream in ((random_passage, cfg.passages_per_generation, 29),
+                                 (random_trap, cfg.traps_per_generation, 31),
+                                 (random_climb, cfg.climbs_per_generation, 37)):
+        own = np.random.default_rng((cfg.seed, generation, stream))  # its own stream: the others stay as they were
+        worlds += [dataclasses.replace(build(own, k), max_time_s=cfg.episode_time_s + 40.0) for k in range(count)]
     return with_drawn_faults(worlds, cfg.faults, rng)
 
 
