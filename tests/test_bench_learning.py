@@ -60,3 +60,28 @@ def test_the_table_lists_the_short_levels_of_each_run():
             "0.0 (0-0) |") in table(runs)
     assert text.endswith("Fault levels where the trained controller reached fewer goals: b: noise_std_m 2.0, "
                          "combined x.")
+
+
+def test_the_mean_over_runs_misses_a_level_only_where_the_runs_lose_goals_on_average():
+    """One run one goal short at a level where another is one goal ahead is even on average: not lower; a
+    level where the runs lose more than they gain is named. Results without per-level goals (older files)
+    give no such row."""
+    from fnn_torch.bench.learning import level_goals, short_on_average, table
+
+    def run(name, noise, dropout):
+        rows = [_row("trained", "noise_std_m", 2.0, noise / 60), _row("trained", "dropout_prob", 0.3, dropout / 60),
+                _row("expert", "noise_std_m", 2.0, 59 / 60), _row("expert", "dropout_prob", 0.3, 59 / 60)]
+        return {"run": name, "faults_level_goals": level_goals(rows)}
+
+    assert run("a", 58, 60)["faults_level_goals"] == [{"level": "noise_std_m 2.0", "trained": 58, "expert": 59},
+                                                       {"level": "dropout_prob 0.3", "trained": 60, "expert": 59}]
+    assert short_on_average([run("a", 58, 60), run("b", 60, 59)]) == []
+    assert short_on_average([run("a", 58, 58), run("b", 60, 59)]) == ["dropout_prob 0.3"]
+    assert short_on_average([run("a", 58, 60), {"run": "old"}]) is None
+    sets = {f"{k}_{who}": {"collision": 0, "success": 10, "flights": 10, "mean_time_s": 100.0,
+                           "p5_clearance_m": 2.0} for k in ("validation", "suite", "edge", "faults")
+            for who in ("trained", "expert")}
+    runs = [{**sets, **run("runs/a", 58, 58), "faults_success_never_lower": False, "faults_short_levels": []},
+            {**sets, **run("runs/b", 60, 59), "faults_success_never_lower": True, "faults_short_levels": []}]
+    assert "| fault sweep: mean goals over the runs not lower at any level | no: dropout_prob 0.3 | |" in table(runs)
+    assert "mean goals over the runs" not in table([{**r, "faults_level_goals": []} for r in runs])

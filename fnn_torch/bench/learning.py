@@ -9,7 +9,8 @@ seeds: the validation set, the evaluation suite and the edge scenarios (each cal
 per level. Reported per run and as mean and spread (min-max) over the runs: collisions, success, mean time
 to goal on suite flights that both reached, and the 5th percentile of the minimum clearance over the suite
 (both over the flights as flown, so a disturbed scenario counts ``--draws`` times), each run's fault levels
-where the trained controller reached fewer goals than the expert rules, and what the escape costs in time:
+where the trained controller reached fewer goals than the expert rules, the levels where it did so on average
+over the runs (the acceptance's mean over seeds), and what the escape costs in time:
 each controller's suite flown again behind the hold alone, the change of its mean time to goal on the
 flights that both reach. Writes ``learning.json`` and ``learning.md``.
 """
@@ -73,6 +74,7 @@ def compare(run_dir: str | Path, repeats: int = 3, escape: bool = True, draws: i
                               "missed": [flight for r in mine for flight in r["missed"]]}
     out["faults_short_levels"] = short_levels(rows)
     out["faults_success_never_lower"] = not out["faults_short_levels"]
+    out["faults_level_goals"] = level_goals(rows)
     return out
 
 
@@ -89,6 +91,25 @@ def short_levels(rows: list[dict]) -> list[str]:
     expert = [r for r in rows if r["controller"] == "expert"]
     return [f"{t['fault']} {t['level']}" for t, e in zip(trained, expert, strict=True)
             if t["success"] < e["success"] - 1e-9]
+
+
+def level_goals(rows: list[dict]) -> list[dict]:
+    """Goals of the trained controller and of the expert rules at each of the fault sweep's levels, in its
+    order: [{"level": "<fault> <level>", "trained": goals, "expert": goals}, ...]."""
+    trained = [r for r in rows if r["controller"] == "trained"]
+    expert = [r for r in rows if r["controller"] == "expert"]
+    return [{"level": f"{t['fault']} {t['level']}", "trained": round(t["success"] * t["episodes"]),
+             "expert": round(e["success"] * e["episodes"])} for t, e in zip(trained, expert, strict=True)]
+
+
+def short_on_average(results: list[dict]) -> list[str] | None:
+    """The levels where the trained controllers' goals, averaged over the runs, fall below the expert rules'
+    average (the acceptance's mean over seeds); None if a run lacks its per-level goals."""
+    if not all(r.get("faults_level_goals") for r in results):
+        return None
+    per_run = [r["faults_level_goals"] for r in results]
+    return [level["level"] for k, level in enumerate(per_run[0])
+            if np.mean([run[k]["trained"] - run[k]["expert"] for run in per_run]) < -1e-9]
 
 
 def with_draws(scenarios: Sequence[Scenario], draws: int) -> list[Scenario]:
@@ -128,6 +149,10 @@ def table(results: list[dict]) -> str:
                      f"{cost['trained']} | {cost['expert']} |")
     lines.append(f"| fault sweep: success never lower at any level | "
                  f"{sum(r['faults_success_never_lower'] for r in results)} of {len(results)} runs | |")
+    on_average = short_on_average(results)
+    if on_average is not None:
+        lines.append(f"| fault sweep: mean goals over the runs not lower at any level | "
+                     f"{'yes' if not on_average else 'no: ' + ', '.join(on_average)} | |")
     short = [f"{Path(r['run']).name}: {', '.join(r['faults_short_levels'])}" for r in results
              if r.get("faults_short_levels")]
     if short:
