@@ -77,11 +77,21 @@ def test_the_mean_over_runs_misses_a_level_only_where_the_runs_lose_goals_on_ave
                                                        {"level": "dropout_prob 0.3", "trained": 60, "expert": 59}]
     assert short_on_average([run("a", 58, 60), run("b", 60, 59)]) == []
     assert short_on_average([run("a", 58, 58), run("b", 60, 59)]) == ["dropout_prob 0.3"]
+    # a mean, not a median: -3, +1, +1 goals at the noise level is below on average, though two runs are ahead
+    assert short_on_average([run("a", 56, 59), run("b", 60, 59), run("c", 60, 59)]) == ["noise_std_m 2.0"]
     assert short_on_average([run("a", 58, 60), {"run": "old"}]) is None
+    # levels are matched by name, in any order; runs swept at other levels are refused
+    swapped = run("b", 60, 59) | {"faults_level_goals": run("b", 60, 59)["faults_level_goals"][::-1]}
+    assert short_on_average([run("a", 58, 58), swapped]) == ["dropout_prob 0.3"]
+    other = {"run": "c", "faults_level_goals": [{"level": "current_mps 0.5", "trained": 60, "expert": 60}]}
+    with pytest.raises(ValueError, match=r"different fault levels: \['current_mps 0.5', 'dropout_prob 0.3'"):
+        short_on_average([run("a", 58, 58), other])
     sets = {f"{k}_{who}": {"collision": 0, "success": 10, "flights": 10, "mean_time_s": 100.0,
                            "p5_clearance_m": 2.0} for k in ("validation", "suite", "edge", "faults")
             for who in ("trained", "expert")}
     runs = [{**sets, **run("runs/a", 58, 58), "faults_success_never_lower": False, "faults_short_levels": []},
             {**sets, **run("runs/b", 60, 59), "faults_success_never_lower": True, "faults_short_levels": []}]
     assert "| fault sweep: mean goals over the runs not lower at any level | no: dropout_prob 0.3 | |" in table(runs)
+    runs[0] |= run("runs/a", 60, 60)
+    assert "| fault sweep: mean goals over the runs not lower at any level | yes | |" in table(runs)
     assert "mean goals over the runs" not in table([{**r, "faults_level_goals": []} for r in runs])

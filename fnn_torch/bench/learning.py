@@ -107,9 +107,12 @@ def short_on_average(results: list[dict]) -> list[str] | None:
     average (the acceptance's mean over seeds); None if a run lacks its per-level goals."""
     if not all(r.get("faults_level_goals") for r in results):
         return None
-    per_run = [r["faults_level_goals"] for r in results]
-    return [level["level"] for k, level in enumerate(per_run[0])
-            if np.mean([run[k]["trained"] - run[k]["expert"] for run in per_run]) < -1e-9]
+    per_run = [{level["level"]: level["trained"] - level["expert"] for level in r["faults_level_goals"]}
+               for r in results]
+    if any(set(run) != set(per_run[0]) for run in per_run):
+        raise ValueError("short_on_average: the runs were swept at different fault levels: "
+                         f"{sorted(set().union(*per_run) - set.intersection(*map(set, per_run)))}")
+    return [level for level in per_run[0] if np.mean([run[level] for run in per_run]) < -1e-9]
 
 
 def with_draws(scenarios: Sequence[Scenario], draws: int) -> list[Scenario]:
