@@ -87,10 +87,7 @@ def _metrics(scenarios, controller, sonar) -> dict:
 def short_levels(rows: list[dict]) -> list[str]:
     """The fault sweep's levels (``"<fault> <level>"``) where the trained controller reached fewer goals than
     the expert rules, in the sweep's order."""
-    trained = [r for r in rows if r["controller"] == "trained"]
-    expert = [r for r in rows if r["controller"] == "expert"]
-    return [f"{t['fault']} {t['level']}" for t, e in zip(trained, expert, strict=True)
-            if t["success"] < e["success"] - 1e-9]
+    return [g["level"] for g in level_goals(rows) if g["trained"] < g["expert"]]
 
 
 def level_goals(rows: list[dict]) -> list[dict]:
