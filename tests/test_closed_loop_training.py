@@ -298,8 +298,8 @@ def test_a_tiny_run_improves_its_training_objective_from_the_expert(tmp_path):
     validation (``closed_loop.csv``, README).
     """
     cfg = ClosedLoopConfig(generations=2, popsize=8, worlds_per_kind=1, clutter_per_generation=1,
-                           passages_per_generation=0, climbs_per_generation=0, val_every=2, episode_time_s=140.0,
-                           objective=Objective(clearance=1.0, margin_m=5.0), pursuit=0.0)
+                           passages_per_generation=0, climbs_per_generation=0, replay_per_generation=0, val_every=2,
+                           episode_time_s=140.0, objective=Objective(clearance=1.0, margin_m=5.0), pursuit=0.0)
     model = expert()
     pv = ParameterVector(model, cfg)
     from fnn_torch.sim.scenarios import validation_set

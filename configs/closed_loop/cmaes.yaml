@@ -8,7 +8,9 @@ worlds_per_kind: 2     # fresh worlds of each of the 8 typical kinds per generat
 clutter_per_generation: 2  # fresh clutter fields per generation (seeds far from the suite's and validation's)
 passages_per_generation: 2 # fresh narrowing corridors and walls with a gap, exits and widths of their own
 traps_per_generation: 0 # fresh passages closed at their far end (dead ends, U-traps), 40-110 m wide, 60-150 m long
-climbs_per_generation: 0 # fresh tall obstacles on the track in the vertical plane: spheres of 18-30 m, boxes topping 8-20 m above
+climbs_per_generation: 1 # fresh tall obstacles on the track in the vertical plane: spheres of 18-30 m, boxes topping 8-20 m above
+replay_per_generation: 4 # worlds of earlier generations where the estimate or a candidate collided or missed a goal the start reached, flown again
+replay_times: 3        # each at most this many times (while some flight of the search still fails in it)
 episode_time_s: 160.0
 anchor: 0.02           # score penalty: anchor * mean squared scaled deviation from the start
 pursuit: 2.0           # score penalty pursuit * the largest |command - the expert rules'| / limits in open water (all sonars at D); 0: off

@@ -43,7 +43,10 @@ class ClosedLoopConfig:
     clutter_per_generation: int = 2  # fresh seeded clutter fields (the suite's kind of world, other seeds)
     passages_per_generation: int = 2  # fresh narrowing corridors and walls with a gap, at random exits and widths
     traps_per_generation: int = 0  # fresh passages closed at their far end (dead ends, U-traps), of random size
-    climbs_per_generation: int = 0  # fresh tall obstacles on the track in the vertical plane, to climb over
+    climbs_per_generation: int = 1  # fresh tall obstacles on the track in the vertical plane, to climb over
+    # worlds of earlier generations where the estimate or its candidates failed, flown again (``replay``)
+    replay_per_generation: int = 4
+    replay_times: int = 3  # a replayed world is flown again at most this many times
     episode_time_s: float = 160.0
     anchor: float = 0.02  # pull towards the start: anchor * mean squared scaled deviation, off the score
     # nothing in range, pursue the goal as the expert rules do: pursuit * the largest |command - the rules'
@@ -73,8 +76,9 @@ class ClosedLoopConfig:
         checks.one_of(self, "method", METHODS)
         checks.integer(self, "generations", "worlds_per_kind", "val_every", "val_draws", "val_repeats", "refit_epochs")
         checks.integer(self, "popsize", low=2)
+        checks.integer(self, "replay_times", low=1)
         checks.integer(self, "clutter_per_generation", "passages_per_generation", "traps_per_generation",
-                       "climbs_per_generation",
+                       "climbs_per_generation", "replay_per_generation",
                        "val_worlds_per_kind",
                        "average_last", low=0)
         checks.positive(self, "sigma0", "episode_time_s", "scale_c_distance", "scale_c_angle_deg", "scale_log_sigma",

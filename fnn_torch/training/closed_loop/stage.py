@@ -16,6 +16,7 @@ from fnn_torch.models.auv import NETWORKS, AUVController
 from fnn_torch.sim.scenarios import Scenario
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
+from fnn_torch.training.closed_loop import replay
 from fnn_torch.training.closed_loop.config import ClosedLoopConfig
 from fnn_torch.training.closed_loop.flights import (
     Recorder,
@@ -114,8 +115,15 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
     t0 = time.perf_counter()
     step = _cmaes_generation if cfg.method == "cmaes" else _filtered_iteration
     for g in range(state["generation"], cfg.generations):
-        scenarios, lagged = training_flights(cfg, g)
-        row = step(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold_periods, g, model, fit_config)
+        fresh, fresh_lagged = training_flights(cfg, g)
+        picked = replay.pick(state.setdefault("replay", []), cfg.replay_per_generation)
+        scenarios = fresh + [e["scenario"] for e in picked]
+        lagged = np.concatenate([fresh_lagged, np.array([e["lagged"] for e in picked], dtype=bool)])
+        row, failed = step(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold_periods, g, model, fit_config)
+        if cfg.replay_per_generation:
+            state["replay"] = replay.update(state["replay"], picked, fresh, fresh_lagged, failed, g,
+                                            cfg.replay_per_generation, cfg.replay_times)
+        row["replayed"] = len(picked)
         row.update(generation=g + 1, seconds=time.perf_counter() - t0)
         state["history"].append(row)
         state["generation"] = g + 1
@@ -177,7 +185,16 @@ def _cmaes_generation(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold, g
     es.tell(list(x), list(-_anchored(cfg, x, scores[2:], pv)))
     state["search"]["theta"] = np.array(es.mean, dtype=float)
     state["steps"] += int(batch.n_steps.sum())
-    return _row(scores, batch, len(scenarios), es.sigma)
+    return _row(scores, batch, len(scenarios), es.sigma), _failed(batch, len(thetas))
+
+
+def _failed(batch, members: int) -> np.ndarray:
+    """(members - 1, S): which flights of the estimate and the candidates (every row but the start's) collided
+    or missed a goal the start reached: what ``replay`` keeps worlds by (a world whose goal is out of reach
+    for the start too is no lesson)."""
+    reached = batch.metrics["reached"].astype(bool).reshape(members, -1)
+    collided = batch.metrics["collided"].astype(bool).reshape(members, -1)
+    return collided[1:] | (~reached[1:] & reached[0])
 
 
 def _row(scores, batch, s, step_size) -> dict:
@@ -224,4 +241,4 @@ def _filtered_iteration(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold,
             fit(work.nets[name], feats[name][rows], y, config=refit)
     state["search"]["theta"] = pv.encode(work)
     state["steps"] += int(batch.n_steps.sum())
-    return _row(scores, batch, s, cfg.sigma0)
+    return _row(scores, batch, s, cfg.sigma0), _failed(batch, len(thetas))
