@@ -119,7 +119,11 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
         picked = replay.pick(state.setdefault("replay", []), cfg.replay_per_generation)
         scenarios = fresh + [e["scenario"] for e in picked]
         lagged = np.concatenate([fresh_lagged, np.array([e["lagged"] for e in picked], dtype=bool)])
-        row, failed = step(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold_periods, g, model, fit_config)
+        scores, batch, step_size = step(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold_periods, g, model,
+                                        fit_config)
+        state["steps"] += int(batch.n_steps.sum())
+        row = _row(scores, batch, len(fresh), step_size)  # the curve: the fresh worlds, as a generalisation estimate
+        failed = _failed(batch, len(scores))
         if cfg.replay_per_generation:
             state["replay"] = replay.update(state["replay"], picked, fresh, fresh_lagged, failed, g,
                                             cfg.replay_per_generation, cfg.replay_times)
@@ -176,7 +180,7 @@ def _anchored(cfg, thetas, scores, pv: ParameterVector) -> np.ndarray:
     return score
 
 
-def _cmaes_generation(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold, g, model, fit_config) -> dict:
+def _cmaes_generation(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold, g, model, fit_config) -> tuple:
     es = state["search"]["es"]
     np.random.seed(cfg.seed * 100_003 + g)  # noqa: NPY002 (pycma draws from numpy's global generator)
     x = np.array(es.ask())
@@ -184,8 +188,7 @@ def _cmaes_generation(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold, g
     scores, batch = fly(pv, thetas, scenarios, vehicle, sonar, hold, cfg.objective, seed=cfg.seed + g, lagged=lagged)
     es.tell(list(x), list(-_anchored(cfg, x, scores[2:], pv)))
     state["search"]["theta"] = np.array(es.mean, dtype=float)
-    state["steps"] += int(batch.n_steps.sum())
-    return _row(scores, batch, len(scenarios), es.sigma), _failed(batch, len(thetas))
+    return scores, batch, es.sigma
 
 
 def _failed(batch, members: int) -> np.ndarray:
@@ -197,16 +200,17 @@ def _failed(batch, members: int) -> np.ndarray:
     return collided[1:] | (~reached[1:] & reached[0])
 
 
-def _row(scores, batch, s, step_size) -> dict:
-    m = batch.metrics
+def _row(scores, batch, fresh: int, step_size) -> dict:
+    """The generation's line of ``closed_loop.csv``: scores and collisions on its ``fresh`` worlds (the first of
+    each member's flights; replayed worlds are excluded, being chosen for failing), steps over all of them."""
+    scores, hit = scores[:, :fresh], batch.metrics["collided"].reshape(len(scores), -1)[:, :fresh]
     return {"train_start": float(scores[0].mean()), "train_estimate": float(scores[1].mean()),
             "train_best": float(scores[2:].mean(axis=1).max()), "train_population": float(scores[2:].mean()),
-            "collision_start": float(m["collided"][:s].mean()),
-            "collision_estimate": float(m["collided"][s:2 * s].mean()),
+            "collision_start": float(hit[0].mean()), "collision_estimate": float(hit[1].mean()),
             "step_size": float(step_size), "vehicle_steps": int(batch.n_steps.sum())}
 
 
-def _filtered_iteration(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold, g, model, fit_config) -> dict:
+def _filtered_iteration(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold, g, model, fit_config) -> tuple:
     """Fly the current estimate and ``popsize`` perturbations of it; per world keep the best flight without a
     collision, and refit each network to the commands of the kept flights (what the controller saw, held)."""
     from fnn_torch.sim.vehicle import PLANES
@@ -240,5 +244,4 @@ def _filtered_iteration(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold,
             y = torch.as_tensor(command[rows, col], dtype=torch.float32)
             fit(work.nets[name], feats[name][rows], y, config=refit)
     state["search"]["theta"] = pv.encode(work)
-    state["steps"] += int(batch.n_steps.sum())
-    return _row(scores, batch, s, cfg.sigma0), _failed(batch, len(thetas))
+    return scores, batch, cfg.sigma0
