@@ -15,7 +15,7 @@ from fnn_torch.sim.scenarios import validation_set
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
 from fnn_torch.training.checkpoint import build_model, model_spec
-from fnn_torch.training.closed_loop import STATE, ClosedLoopConfig, train_closed_loop, training_flights
+from fnn_torch.training.closed_loop import STATE, ClosedLoopConfig, fly, train_closed_loop, training_flights
 from fnn_torch.training.closed_loop.replay import BUFFER_PER_SLOT, pick, update
 
 RULES = yaml.safe_load((Path(__file__).parents[1] / "configs/rule_base/expert.yaml").read_text())
@@ -49,6 +49,9 @@ def test_a_replayed_world_stays_while_it_is_failed_and_flown_fewer_than_times_ti
     names = {e["scenario"]: e for e in out}
     assert set(names) == {"failing", "waiting"}  # solved: no failed flight; worn: its third replay
     assert names["failing"]["flown"] == 1 and names["failing"]["born"] == 1
+    assert names["failing"]["hardness"] == 1.0 and failing["flown"] == 0  # the new share; the old entry untouched
+    out = update(out, [names["failing"]], [], [], np.array([[True], [False]]), generation=6, k=3, times=3)
+    assert [(e["scenario"], e["hardness"], e["flown"]) for e in out] == [("failing", 0.5, 2), ("waiting", 0.1, 0)]
     assert names["waiting"] is waiting  # not flown this generation: untouched
 
 
@@ -59,14 +62,43 @@ def test_the_buffer_keeps_the_hardest_up_to_its_size():
     for i in range(len(fresh)):
         failed[: 1 + i % 4, i] = True  # hardness 0.25, 0.5, 0.75, 1, 0.25, ...
     out = update([], [], fresh, [False] * len(fresh), failed, generation=0, k=k, times=3)
-    assert len(out) == BUFFER_PER_SLOT * k
-    assert min(e["hardness"] for e in out) >= max(h for h in failed.mean(axis=0)
-                                                  if h not in [e["hardness"] for e in out])
+    # 7 worlds of hardness 0.25, 0.5, 0.75, 1, 0.25, 0.5, 0.75: the 4 kept are the hardest
+    assert sorted(e["hardness"] for e in out) == [0.5, 0.75, 0.75, 1.0] == sorted(failed.mean(axis=0))[-4:]
 
 
 def test_update_refuses_a_failure_table_of_other_flights():
     with pytest.raises(ValueError, match=r"failed must be \(members, 2\)"):
         update([], [], ["a", "b"], [False, False], np.zeros((3, 3), dtype=bool), 0, 1, 3)
+
+
+class _Batch:
+    """What ``_failed`` and ``_row`` read of an ``EpisodeBatch``: member-major metrics and steps."""
+
+    def __init__(self, reached, collided):
+        self.metrics = {"reached": np.ravel(reached), "collided": np.ravel(collided)}
+        self.n_steps = np.full(np.size(reached), 10)
+
+
+def test_a_collision_always_fails_and_a_miss_only_where_the_start_reached_the_goal():
+    from fnn_torch.training.closed_loop.stage import _failed
+
+    # members: the start, the estimate, one candidate; worlds: start reached (estimate misses without a
+    # collision), start collided (the candidate collides too), start timed out (the estimate times out too)
+    reached = np.array([[1, 0, 0], [0, 0, 0], [1, 1, 1]], dtype=bool)
+    collided = np.array([[0, 1, 0], [0, 0, 0], [0, 1, 0]], dtype=bool)
+    assert _failed(_Batch(reached, collided), 3).tolist() == [[True, False, False], [False, True, False]]
+
+
+def test_the_curve_of_a_generation_is_over_its_fresh_worlds_only():
+    from fnn_torch.training.closed_loop.stage import _row
+
+    scores = np.array([[1.0, 0.0, -9.0], [0.5, 0.5, -9.0], [0.0, 1.0, -9.0], [1.0, 1.0, -9.0]])  # 2 fresh, 1 replayed
+    collided = np.array([[0, 1, 1], [0, 0, 1], [0, 0, 1], [0, 0, 1]], dtype=bool)
+    row = _row(scores, _Batch(~collided, collided), 2, 0.3)
+    curve = (row["train_start"], row["train_estimate"], row["train_best"], row["train_population"])
+    assert curve == (0.5, 0.5, 1.0, 0.75)
+    assert (row["collision_start"], row["collision_estimate"]) == (0.5, 0.0)
+    assert row["vehicle_steps"] == 120 and row["step_size"] == 0.3  # every flight's steps, replayed ones too
 
 
 def test_bad_replay_settings_are_refused_naming_the_field():
@@ -90,18 +122,36 @@ def expert():
 
 @pytest.fixture(scope="module")
 def replayed_run(tmp_path_factory):
+    from fnn_torch.training.closed_loop import stage
+
     out = tmp_path_factory.mktemp("replay")
     model = expert()
-    result = train_closed_loop(model, REPLAY, V, S, 2, validation_set(clutter_seeds=1), out, log=lambda *_: None)
-    return model, result, out
+    flown = []  # the worlds of each generation's batch, as the stage flew them
+
+    def recording(pv, thetas, scenarios, *args, **kwargs):
+        flown.append((list(scenarios), np.asarray(kwargs["lagged"])))
+        return fly(pv, thetas, scenarios, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(stage, "fly", recording)
+        result = train_closed_loop(model, REPLAY, V, S, 2, validation_set(clutter_seeds=1), out, log=lambda *_: None)
+    return model, result, out, flown
 
 
 def test_the_stage_flies_earlier_worlds_again_and_only_those(replayed_run):
-    """Every generation after the first flies up to two replayed worlds, each one a world of an earlier
-    generation's fresh flights (the same obstacles, current and latency); the buffer holds worlds only."""
-    _, result, out = replayed_run
+    """Every generation flies its own fresh worlds and then up to two replayed ones, each a fresh world of an
+    earlier generation (the same obstacles, faults and latency), none twice; the buffer holds such worlds."""
+    _, result, out, flown = replayed_run
     replayed = [r["replayed"] for r in result["history"]]
     assert replayed[0] == 0 and all(0 <= n <= 2 for n in replayed) and sum(replayed) > 0  # seed 0: 0, 1, 1, 2
+    assert len(flown) == REPLAY.generations
+    for g, (scenarios, lagged) in enumerate(flown):
+        fresh, fresh_lagged = training_flights(REPLAY, g)
+        assert scenarios[:len(fresh)] == fresh and lagged[:len(fresh)].tolist() == fresh_lagged.tolist()
+        tail = list(zip(scenarios[len(fresh):], lagged[len(fresh):], strict=True))
+        assert len(tail) == replayed[g]
+        earlier = [(s, bool(lag)) for h in range(g) for s, lag in zip(*training_flights(REPLAY, h), strict=True)]
+        assert all((s, bool(lag)) in earlier for s, lag in tail) and len({id(s) for s, _ in tail}) == len(tail)
     state = pickle.loads((out / STATE).read_bytes())
     for e in state["replay"]:
         fresh, lagged = training_flights(REPLAY, e["born"])
@@ -111,7 +161,7 @@ def test_the_stage_flies_earlier_worlds_again_and_only_those(replayed_run):
 
 
 def test_a_stage_with_replay_resumes_to_the_same_result(replayed_run, tmp_path):
-    model, result, _ = replayed_run
+    model, result, _, _ = replayed_run
     train_closed_loop(expert(), dataclasses.replace(REPLAY, generations=2), V, S, 2, validation_set(clutter_seeds=1),
                       tmp_path, log=lambda *_: None)
     resumed = expert()
@@ -124,3 +174,29 @@ def test_a_stage_with_replay_resumes_to_the_same_result(replayed_run, tmp_path):
     assert untimed(again["history"]) == untimed(result["history"]) and again["validation"] == result["validation"]
     for (name, a), b in zip(model.state_dict().items(), resumed.state_dict().values(), strict=True):
         assert torch.equal(a, b), name
+
+
+def test_a_stage_begun_before_replay_resumes_without_it(tmp_path):
+    """A state written before hard-world replay (no buffer, rows without ``replayed``) goes on without replay,
+    so it ends where the stage it began as would have, and its csv holds every row."""
+    from fnn_torch.training.pipeline import _write_rows
+
+    plain = dataclasses.replace(REPLAY, replay_per_generation=0)
+    whole = train_closed_loop(expert(), plain, V, S, 2, validation_set(clutter_seeds=1), tmp_path / "a",
+                              log=lambda *_: None)
+    train_closed_loop(expert(), dataclasses.replace(plain, generations=2), V, S, 2, validation_set(clutter_seeds=1),
+                      tmp_path / "b", log=lambda *_: None)
+    state = pickle.loads((tmp_path / "b" / STATE).read_bytes())
+    del state["replay"]
+    for row in state["history"]:
+        del row["replayed"]
+    (tmp_path / "b" / STATE).write_bytes(pickle.dumps(state))
+    logs, resumed = [], expert()
+    again = train_closed_loop(resumed, REPLAY, V, S, 2, validation_set(clutter_seeds=1), tmp_path / "b",
+                              log=logs.append)
+    assert any("goes on without it" in line for line in logs)
+    assert [r["replayed"] for r in again["history"][2:]] == [0, 0]
+    assert [r["train_estimate"] for r in again["history"]] == [r["train_estimate"] for r in whole["history"]]
+    _write_rows(tmp_path / "rows.csv", again["history"])
+    lines = (tmp_path / "rows.csv").read_text().splitlines()
+    assert len(lines) == 1 + REPLAY.generations and lines[0].split(",")[-1] == "replayed"

@@ -421,8 +421,8 @@ def _closed_loop_stage(model: AUVController, job: TrainJob, out: Path, log, back
 
 def _write_rows(path: Path, rows: list[dict]) -> None:
     buf = io.StringIO()
-    if rows:
-        w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    if rows:  # every row's keys (a stage resumed from an older state has rows without the newer ones)
+        w = csv.DictWriter(buf, fieldnames=list(dict.fromkeys(k for r in rows for k in r)), restval="")
         w.writeheader()
         w.writerows(rows)
     atomic_write_text(path, buf.getvalue())

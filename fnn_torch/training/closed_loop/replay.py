@@ -3,11 +3,11 @@
 A generation's fresh worlds are drawn once and never seen again, so a world in which the estimate or part of
 its population collides (a rare geometry: a goal just off the nose with an obstacle ahead, a climb at the
 pitch limit) weighs on one generation's ranking and is gone. Replay keeps such worlds, each with its drawn
-current and latency (the sonar faults are drawn anew by the generation that flies it), and adds the
-``replay_per_generation`` hardest of them to each generation's fresh worlds, until the search's flights no
-longer fail in it or it has been flown ``replay_times`` times (a world no member can pass stops costing flights).
-The buffer is a list of plain dicts, so the stage's pickled state carries it and a resumed stage replays the
-same worlds.
+fault levels, current and latency (only the per-period fault draws are new in the generation that flies
+it), and adds the ``replay_per_generation`` hardest of them to each generation's fresh worlds, until the
+search's flights no longer fail in it or it has been flown ``replay_times`` times (a world no member can
+pass stops costing flights). The buffer is a list of plain dicts, so the stage's pickled state carries it
+and a resumed stage replays the same worlds.
 """
 
 from __future__ import annotations

@@ -59,9 +59,14 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
         if state.get("format") != "fnn_torch.closed_loop/1" or state.get("n") != pv.n:
             raise ValueError(f"{path} is not the closed-loop state of this run")
         log(f"closed loop: resuming after generation {state['generation']}")
+        if "replay" not in state:  # a state from before hard-world replay: its generations flew without it
+            if cfg.replay_per_generation:
+                log("closed loop: the stage began without hard-world replay, and goes on without it")
+            state["replay"] = None
     else:
         state = {"format": "fnn_torch.closed_loop/1", "n": pv.n, "generation": 0, "history": [], "validation": [],
-                 "best": (-np.inf, np.zeros(pv.n), 0), "search": _new_search(cfg, pv), "steps": 0}
+                 "best": (-np.inf, np.zeros(pv.n), 0), "search": _new_search(cfg, pv), "steps": 0, "replay": []}
+    replaying = cfg.replay_per_generation if state["replay"] is not None else 0
     start = np.zeros(pv.n)
 
     val_flights, val_lagged = validation_flights(validation, cfg)
@@ -116,7 +121,7 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
     step = _cmaes_generation if cfg.method == "cmaes" else _filtered_iteration
     for g in range(state["generation"], cfg.generations):
         fresh, fresh_lagged = training_flights(cfg, g)
-        picked = replay.pick(state.setdefault("replay", []), cfg.replay_per_generation)
+        picked = replay.pick(state["replay"] or [], replaying)
         scenarios = fresh + [e["scenario"] for e in picked]
         lagged = np.concatenate([fresh_lagged, np.array([e["lagged"] for e in picked], dtype=bool)])
         scores, batch, step_size = step(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold_periods, g, model,
@@ -124,9 +129,9 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
         state["steps"] += int(batch.n_steps.sum())
         row = _row(scores, batch, len(fresh), step_size)  # the curve: the fresh worlds, as a generalisation estimate
         failed = _failed(batch, len(scores))
-        if cfg.replay_per_generation:
-            state["replay"] = replay.update(state["replay"], picked, fresh, fresh_lagged, failed, g,
-                                            cfg.replay_per_generation, cfg.replay_times)
+        if replaying:
+            state["replay"] = replay.update(state["replay"], picked, fresh, fresh_lagged, failed, g, replaying,
+                                            cfg.replay_times)
         row["replayed"] = len(picked)
         row.update(generation=g + 1, seconds=time.perf_counter() - t0)
         state["history"].append(row)
@@ -193,8 +198,8 @@ def _cmaes_generation(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold, g
 
 def _failed(batch, members: int) -> np.ndarray:
     """(members - 1, S): which flights of the estimate and the candidates (every row but the start's) collided
-    or missed a goal the start reached: what ``replay`` keeps worlds by (a world whose goal is out of reach
-    for the start too is no lesson)."""
+    or missed a goal the start reached: what ``replay`` keeps worlds by. A collision always counts; a miss
+    only where the start reached the goal (a goal out of reach in the time is no lesson)."""
     reached = batch.metrics["reached"].astype(bool).reshape(members, -1)
     collided = batch.metrics["collided"].astype(bool).reshape(members, -1)
     return collided[1:] | (~reached[1:] & reached[0])
