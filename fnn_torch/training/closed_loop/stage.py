@@ -121,17 +121,16 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
     step = _cmaes_generation if cfg.method == "cmaes" else _filtered_iteration
     for g in range(state["generation"], cfg.generations):
         fresh, fresh_lagged = training_flights(cfg, g)
-        picked = replay.pick(state["replay"] or [], replaying)
+        picked = replay.pick(state["replay"], replaying) if replaying else []
         scenarios = fresh + [e["scenario"] for e in picked]
         lagged = np.concatenate([fresh_lagged, np.array([e["lagged"] for e in picked], dtype=bool)])
         scores, batch, step_size = step(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold_periods, g, model,
                                         fit_config)
         state["steps"] += int(batch.n_steps.sum())
         row = _row(scores, batch, len(fresh), step_size)  # the curve: the fresh worlds, as a generalisation estimate
-        failed = _failed(batch, len(scores))
         if replaying:
-            state["replay"] = replay.update(state["replay"], picked, fresh, fresh_lagged, failed, g, replaying,
-                                            cfg.replay_times)
+            state["replay"] = replay.update(state["replay"], picked, fresh, fresh_lagged, _failed(batch, len(scores)),
+                                            g, replaying, cfg.replay_times)
         row["replayed"] = len(picked)
         row.update(generation=g + 1, seconds=time.perf_counter() - t0)
         state["history"].append(row)
