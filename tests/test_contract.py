@@ -226,13 +226,25 @@ def three(tmp_path_factory):
     return model.eval(), OnnxController.load(path), NumpyGraph(CompactController(model))
 
 
-special = st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -5.0, D, 80.0, S_C_TOP, 3.0])
+def float32s(*values: float) -> list[float]:
+    """The values as float32 holds them: hypothesis refuses an element its array's dtype cannot represent."""
+    return [float(np.float32(v)) for v in values]
+
+
+special = st.sampled_from(float32s(math.nan, math.inf, -math.inf, 0.0, -5.0, D, 80.0, S_C_TOP, 3.0))
 ranges = st.one_of(st.floats(0.0, 60.0, width=32), special)
 angles = st.one_of(st.floats(-720.0, 720.0, width=32), st.sampled_from([math.nan, math.inf, -math.inf, 180.0,
                                                                           -180.0, 540.0]))
 speeds = st.one_of(st.floats(-1.0, 5.0, width=32), st.sampled_from([math.nan, math.inf, -math.inf]))
 FLOOR = VehicleParams().min_altitude_m
-altitudes = st.one_of(st.floats(-2.0, 20.0, width=32), st.sampled_from([math.nan, math.inf, -math.inf, FLOOR]))
+altitudes = st.one_of(st.floats(-2.0, 20.0, width=32), st.sampled_from(float32s(math.nan, math.inf, -math.inf, FLOOR)))
+
+
+@given(st.one_of(ranges, angles, speeds, altitudes))
+def test_every_element_these_strategies_draw_is_a_float32(x):
+    """The float32 arrays' element strategies draw only values that float32 holds exactly (a newer hypothesis
+    refuses any other, e.g. S_C_TOP as a float64 constant)."""
+    assert math.isnan(x) or float(np.float32(x)) == x
 
 
 @settings(max_examples=60)

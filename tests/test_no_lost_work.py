@@ -12,7 +12,8 @@ from fnn_torch.training.closed_loop import ClosedLoopConfig
 from fnn_torch.training.fit import FitConfig
 from fnn_torch.training.pipeline import TrainJob, run
 
-RULES = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs/rule_base/expert.yaml").read_text())
+ROOT = Path(__file__).resolve().parents[1]
+RULES = yaml.safe_load((ROOT / "configs/rule_base/expert.yaml").read_text())
 TINY = TypicalConfig(worlds_per_kind=1, vehicles_per_world=4, episode_time_s=40.0)
 
 
@@ -63,8 +64,8 @@ def _train(*args, wait=True):
 
     cmd = [sys.executable, "train.py", *args]
     if wait:
-        return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 @pytest.mark.slow
