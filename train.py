@@ -27,7 +27,7 @@ BAD_INPUT = (ValueError, TypeError, FileNotFoundError, FileExistsError)
 _task_started = False  # Hydra exits 1 on an override it cannot compose (a typo), before main is called
 
 
-@hydra.main(config_path="configs", config_name="train", version_base="1.3")
+@hydra.main(config_path=str(Path(__file__).resolve().parent / "configs"), config_name="train", version_base="1.3")
 def main(cfg: DictConfig) -> float:
     global _task_started
     _task_started = True
@@ -75,14 +75,32 @@ def _fail(err: Exception):
 
 
 def _discard(run_dir: Path) -> None:
-    """Remove a run directory that holds nothing but Hydra's own files and the log."""
+    """Remove a run directory that holds nothing but Hydra's own files and the log (its log closed first)."""
     if run_dir.is_dir() and {p.name for p in run_dir.iterdir()} <= {".hydra", "train.log"}:
-        logging.shutdown()
+        root = logging.getLogger()
+        for handler in list(root.handlers):
+            if isinstance(handler, logging.FileHandler) and Path(handler.baseFilename).parent == run_dir.resolve():
+                root.removeHandler(handler)
+                handler.close()
         shutil.rmtree(run_dir, ignore_errors=True)
 
 
-if __name__ == "__main__":
+def cli(argv: list[str] | None = None) -> int:
+    """``python train.py *argv``; returns the exit code: 0, or 2 for bad input (Hydra's own errors on an
+    override it cannot compose included, which it reports with 1)."""
+    global _task_started
+    _task_started = False
+    saved = sys.argv
+    if argv is not None:
+        sys.argv = [saved[0], *argv]
     try:
         main()
     except SystemExit as stop:  # Hydra has printed its one-line message: a bad override is bad input
-        raise SystemExit(2 if stop.code == 1 and not _task_started else stop.code) from None
+        return 2 if stop.code == 1 and not _task_started else int(stop.code or 0)
+    finally:
+        sys.argv = saved
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(cli())

@@ -8,9 +8,14 @@ replay it with ``--hypothesis-seed``.
 """
 
 import hashlib
+import json
 import os
 import shutil
+import subprocess
+import sys
+from contextlib import contextmanager
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 import torch
@@ -81,3 +86,72 @@ def default_run(request, tmp_path_factory) -> Path:
     shutil.move(str(work), str(partial))
     os.replace(partial, done)
     return done
+
+
+def pytest_collection_modifyitems(config, items):
+    """Under pytest-xdist (``--dist loadgroup``), every test of the default run goes to one worker, so the run
+    is trained once while the other workers go on with the rest."""
+    for item in items:
+        if "default_run" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group("default_run"))
+
+
+def cli_env() -> dict:
+    """The environment of a command-line test: Hydra's one-line errors, one BLAS thread, no display."""
+    return {**os.environ, "HYDRA_FULL_ERROR": "0", "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+
+
+def train_in_process(*overrides: str, out: Path, resume: bool = False) -> list[str]:
+    """What ``python train.py *overrides`` does with the run folder ``out`` (``resume``: what ``python train.py
+    resume=out`` does), composed from ``configs/`` in this process; returns the run's log lines."""
+    from hydra import compose, initialize_config_dir
+
+    from fnn_torch.config import build_job, register, resumed_config
+    from fnn_torch.training.pipeline import run
+
+    if resume:
+        cfg = resumed_config(str(out))
+    else:
+        register()
+        with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
+            cfg = compose(config_name="train", overrides=list(overrides))
+    logs: list[str] = []
+    run(build_job(cfg), out, log=logs.append, resume=resume)
+    return logs
+
+
+@pytest.fixture(scope="session")
+def train_here():
+    """``train_in_process``: a run of train.py's job without a new interpreter."""
+    return train_in_process
+
+
+@contextmanager
+def shared(tmp_path_factory, name: str):
+    """A folder ``name`` shared by every worker of this test session (pytest-xdist's workers each have a
+    base temp below one common folder), held under a file lock: the first to enter makes what is in it,
+    the others find it made."""
+    from filelock import FileLock
+
+    base = tmp_path_factory.getbasetemp()
+    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    with FileLock(str(root / f"{name}.lock")):
+        yield root / name
+
+
+@pytest.fixture(scope="session")
+def smoke(tmp_path_factory) -> SimpleNamespace:
+    """The README's ``python train.py experiment=smoke``, as a subprocess, once for the whole test session:
+    the tiny run of every test that needs "a run", and with ``data`` the one folder of the smoke config's data,
+    reused by every test that trains that config. ``proc`` holds its exit code and output."""
+    with shared(tmp_path_factory, "smoke") as folder:
+        out, data, record = folder / "run", folder / "data", folder / "proc.json"
+        if not record.is_file():
+            proc = subprocess.run([sys.executable, "train.py", "experiment=smoke", f"hydra.run.dir={out}",
+                                   f"data.root={data}"], cwd=ROOT, capture_output=True, text=True, timeout=600,
+                                  env=cli_env())
+            record.write_text(json.dumps({"returncode": proc.returncode, "stdout": proc.stdout,
+                                          "stderr": proc.stderr}))
+        proc = SimpleNamespace(**json.loads(record.read_text()))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return SimpleNamespace(proc=proc, out=out, data=data)

@@ -595,16 +595,52 @@ def finished_run(folder: Path) -> Path:
     ("resume={tmp}/nope", r"train\.py: cannot resume .*nope: .*config\.yaml not found .*\n"),
     ("resume={tmp}/done", r"train\.py: .*done has finished \(result\.json exists\): nothing to resume\n"),
 ], ids=["typo", "forced-key", "bad-value", "bad-method", "unknown-option", "resume-not-a-run", "resume-finished"])
-def test_train_bad_input_is_exit_2_and_leaves_nothing(tmp_path, override, message):
+def test_train_bad_input_is_exit_2_and_leaves_nothing(tmp_path, override, message, capsys):
+    """Checked in this process through train.py's own entry (``cli``): the exit code and stderr the command
+    line gets (``test_train_bad_input_exits_2_from_the_command_line`` runs one in a process of its own)."""
     finished_run(tmp_path / "done")
     before = (tmp_path / "done" / "result.json").read_bytes()
     run_dir = tmp_path / "runs" / "new"
-    r = run_cli("train.py", "experiment=smoke", override.format(tmp=tmp_path), f"hydra.run.dir={run_dir}",
-                f"data.root={tmp_path / 'data'}")
-    assert r.returncode == 2, r.stderr
-    assert re.search(message, r.stderr), r.stderr
-    assert "Traceback" not in r.stderr
+    code = train_cli(["experiment=smoke", override.format(tmp=tmp_path), f"hydra.run.dir={run_dir}",
+                      f"data.root={tmp_path / 'data'}"])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert re.search(message, err), err
+    assert "Traceback" not in err
     if message.startswith("train"):  # our own errors are one line (Hydra's own add their cause below)
-        assert r.stderr.count("\n") == 1, r.stderr
+        assert err.count("\n") == 1, err
     assert not run_dir.exists() and not (tmp_path / "data").exists()  # nothing was started, nothing left behind
     assert (tmp_path / "done" / "result.json").read_bytes() == before
+
+
+def test_train_bad_input_exits_2_from_the_command_line(tmp_path):
+    run_dir = tmp_path / "runs" / "new"
+    r = run_cli("train.py", "experiment=smoke", "optim.lr_ww=1", f"hydra.run.dir={run_dir}",
+                f"data.root={tmp_path / 'data'}")
+    assert r.returncode == 2, r.stderr
+    assert "Could not override 'optim.lr_ww'" in r.stderr and "Traceback" not in r.stderr
+    assert not run_dir.exists()
+
+
+def train_cli(argv: list[str]) -> int:
+    """train.py's ``cli`` (the module loaded from its file once), with Hydra's one-line errors."""
+    import importlib.util
+    import os
+
+    if "train" not in sys.modules:
+        spec = importlib.util.spec_from_file_location("train", ROOT / "train.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules["train"] = module
+        spec.loader.exec_module(module)
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()
+    saved = os.environ.get("HYDRA_FULL_ERROR")
+    os.environ["HYDRA_FULL_ERROR"] = "0"
+    try:
+        return sys.modules["train"].cli(argv)
+    finally:
+        if saved is None:
+            os.environ.pop("HYDRA_FULL_ERROR")
+        else:
+            os.environ["HYDRA_FULL_ERROR"] = saved

@@ -2,7 +2,6 @@
 resume after an interruption, and the monotone speed law after training."""
 
 import dataclasses
-import pickle
 import re
 from pathlib import Path
 
@@ -21,7 +20,6 @@ from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
 from fnn_torch.training.checkpoint import build_model, model_spec
 from fnn_torch.training.closed_loop import (
-    STATE,
     ClosedLoopConfig,
     Objective,
     ParameterVector,
@@ -30,6 +28,7 @@ from fnn_torch.training.closed_loop import (
     train_closed_loop,
     training_flights,
 )
+from fnn_torch.training.closed_loop import state as saved_state
 
 RULES = yaml.safe_load((Path(__file__).parents[1] / "configs/rule_base/expert.yaml").read_text())
 V, S = VehicleParams(), SonarConfig()
@@ -305,7 +304,7 @@ def test_a_tiny_run_improves_its_training_objective_from_the_expert(tmp_path):
     from fnn_torch.sim.scenarios import validation_set
 
     result = train_closed_loop(model, cfg, V, S, 2, validation_set(clutter_seeds=1), tmp_path, log=lambda *_: None)
-    theta = pickle.loads((tmp_path / STATE).read_bytes())["search"]["theta"]
+    theta = saved_state.load(tmp_path)["search"]["theta"]
     (a, lag_a), (b, lag_b) = training_flights(cfg, 0), training_flights(cfg, 1)
     scores, _ = fly(pv, np.stack([np.zeros(pv.n), theta]), a + b, V, S, 2, cfg.objective, seed=0,
                     lagged=np.concatenate([lag_a, lag_b]))
@@ -322,7 +321,7 @@ def test_every_validated_estimate_scores_what_it_scores_as_shipped(tiny_run):
     model, result, out, validation = tiny_run
     start = ParameterVector(expert(), TINY)
     rows = {r["generation"]: r for r in result["validation"] if not r["averaged"]}
-    estimates = [(g, theta) for g, theta, _ in pickle.loads((out / STATE).read_bytes())["validated"] if g > 0]
+    estimates = [(g, theta) for g, theta, _ in saved_state.load(out)["validated"] if g > 0]
     assert len(estimates) == TINY.generations
     for g, theta in estimates:
         flown = validation_score(start.model_with(expert(), theta), validation, V, S, 2, TINY)
@@ -371,7 +370,7 @@ def test_the_stage_resumes_from_its_state_to_the_same_result(tiny_run, tmp_path)
     short = dataclasses.replace(TINY, generations=1)
     first = expert()
     train_closed_loop(first, short, V, S, 2, validation, tmp_path, log=lambda *_: None)
-    state = pickle.loads((tmp_path / STATE).read_bytes())
+    state = saved_state.load(tmp_path)
     assert state["generation"] == 1
     resumed = expert()
     logs = []
@@ -426,12 +425,12 @@ def test_a_stage_stopped_with_validations_pending_flies_them_on_resume(tiny_run,
     model, result, _, validation = tiny_run
     with pytest.raises(_Stopped):
         train_closed_loop(expert(), TINY, V, S, 2, validation, tmp_path, log=lambda *_: None, background=_NeverFlies())
-    state = pickle.loads((tmp_path / STATE).read_bytes())
+    state = saved_state.load(tmp_path)
     assert state["generation"] == TINY.generations and not state["validation"]
     assert [g for g, _, _ in state["pending"]] == list(range(TINY.generations + 1))  # val_every=1: all waiting
     resumed = expert()
     again = train_closed_loop(resumed, TINY, V, S, 2, validation, tmp_path, log=lambda *_: None)
-    assert again["validation"] == result["validation"] and not pickle.loads((tmp_path / STATE).read_bytes())["pending"]
+    assert again["validation"] == result["validation"] and not saved_state.load(tmp_path)["pending"]
     for (name, a), b in zip(model.state_dict().items(), resumed.state_dict().values(), strict=True):
         assert torch.equal(a, b), name
 
@@ -448,7 +447,7 @@ def test_the_mean_of_the_last_safe_estimates_is_one_more_candidate(tmp_path):
     model = expert()
     pv = ParameterVector(model, cfg)
     result = train_closed_loop(model, cfg, V, S, 2, validation, tmp_path, log=lambda *_: None)
-    state = pickle.loads((tmp_path / STATE).read_bytes())
+    state = saved_state.load(tmp_path)
     rows = result["validation"]
     safe = [(g, theta) for g, theta, ok in state["validated"] if g > 0 and ok]
     assert len(safe) >= 2 and rows[-1]["averaged"] and rows[-1]["generation"] == cfg.generations

@@ -1,5 +1,10 @@
 """No lost work: a run never writes over another, and a diverging fit leaves its last good model on disk."""
 
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -58,29 +63,21 @@ def assert_same_run(a_dir, b_dir) -> None:
     assert ra["objective"] == rb["objective"]
 
 
-def _train(*args, wait=True):
-    import subprocess
-    import sys
-
-    cmd = [sys.executable, "train.py", *args]
-    if wait:
-        return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
-    return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+def _killable(*args) -> subprocess.Popen:
+    """``python train.py *args`` in a process of its own, to be killed (one torch thread, as in this session)."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    return subprocess.Popen([sys.executable, "train.py", *args], cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
 
 
 @pytest.mark.slow
-def test_a_run_killed_with_sigkill_resumes_to_the_same_result(tmp_path):
-    import os
-    import signal
-    import time
-
+def test_a_run_killed_with_sigkill_resumes_to_the_same_result(tmp_path, smoke, train_here):
     slow = ["experiment=smoke", "optim=adam", "optim.epochs=40", "optim.batch_size=32", "optim.patience=null",
-            "evaluate=false", "plots=false", "closed_loop=none", f"data.root={tmp_path / 'data'}"]
-    whole = _train(*slow, f"hydra.run.dir={tmp_path / 'whole'}")
-    assert whole.returncode == 0, whole.stderr
+            "evaluate=false", "plots=false", "closed_loop=none", f"data.root={smoke.data}"]
+    train_here(*slow, out=tmp_path / "whole")
 
     killed = tmp_path / "killed"
-    proc = _train(*slow, f"hydra.run.dir={killed}", wait=False)
+    proc = _killable(*slow, f"hydra.run.dir={killed}")
     deadline = time.time() + 120
     while not (killed / "progress.pt").exists() and proc.poll() is None and time.time() < deadline:
         time.sleep(0.01)
@@ -88,9 +85,7 @@ def test_a_run_killed_with_sigkill_resumes_to_the_same_result(tmp_path):
     proc.wait()
     assert not (killed / "result.json").exists() and not (killed / "model.pt").exists()
 
-    resumed = _train(f"resume={killed}", f"hydra.run.dir={tmp_path / 'resume-log'}")
-    assert resumed.returncode == 0, resumed.stderr
-    assert "resuming" in resumed.stdout + resumed.stderr
+    assert any(line.startswith("resuming") for line in train_here(out=killed, resume=True))
     assert_same_run(tmp_path / "whole", killed)
     csv_a = (tmp_path / "whole" / "metrics.csv").read_text().splitlines()
     csv_b = (killed / "metrics.csv").read_text().splitlines()
@@ -107,37 +102,39 @@ def test_resume_refuses_a_finished_run_and_a_missing_one(tmp_path, data_root):
 
 
 @pytest.mark.slow
-def test_a_run_killed_during_the_closed_loop_stage_resumes_from_its_last_generation(tmp_path):
-    import os
-    import pickle
-    import signal
-    import time
-
+def test_a_run_killed_during_the_closed_loop_stage_resumes_from_its_last_generation(tmp_path, smoke, train_here):
     args = ["experiment=smoke", "evaluate=false", "plots=false", "closed_loop.generations=4",
-            f"data.root={tmp_path / 'data'}"]
-    whole = _train(*args, f"hydra.run.dir={tmp_path / 'whole'}")
-    assert whole.returncode == 0, whole.stderr
+            f"data.root={smoke.data}"]
+    train_here(*args, out=tmp_path / "whole")
 
     killed = tmp_path / "killed"
-    proc = _train(*args, f"hydra.run.dir={killed}", wait=False)
-    state = killed / "closed_loop.pkl"
+    proc = _killable(*args, f"hydra.run.dir={killed}")
     deadline = time.time() + 200
     while proc.poll() is None and time.time() < deadline:
-        if state.exists() and pickle.loads(state.read_bytes())["generation"] >= 1:
+        if generations_done(killed) >= 1:
             break
         time.sleep(0.02)
     os.kill(proc.pid, signal.SIGKILL)  # at least one generation done, the last one not
     proc.wait()
     assert not (killed / "result.json").exists()
-    done = pickle.loads(state.read_bytes())["generation"]
+    done = generations_done(killed)
     assert 1 <= done < 4
 
-    resumed = _train(f"resume={killed}", f"hydra.run.dir={tmp_path / 'resume-log'}")
-    assert resumed.returncode == 0, resumed.stderr
-    assert f"closed loop: resuming after generation {done}" in resumed.stdout + resumed.stderr
+    assert f"closed loop: resuming after generation {done}" in train_here(out=killed, resume=True)
     assert_same_run(tmp_path / "whole", killed)
     assert (tmp_path / "whole" / "closed_loop_validation.csv").read_text() == \
         (killed / "closed_loop_validation.csv").read_text()
+
+
+def generations_done(run_dir: Path) -> int:
+    """The generations of the closed-loop stage recorded in a run's state (0 before the first)."""
+    from fnn_torch.training.closed_loop import state
+
+    try:
+        saved = state.load(run_dir)
+    except (ValueError, OSError):  # caught between the arrays and the JSON that names them
+        return 0
+    return 0 if saved is None else saved["generation"]
 
 
 class Interrupted(Exception):

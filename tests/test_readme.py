@@ -51,15 +51,16 @@ def run(args: list[str], cwd: Path, timeout: float = 300) -> subprocess.Complete
 
 
 @pytest.fixture(scope="module")
-def smoke_run(tmp_path_factory) -> Path:
-    """The README's ``python train.py experiment=smoke``, as written, into a temporary run folder."""
-    line = next(c for c in commands() if c.startswith("python train.py experiment=smoke"))
-    out = tmp_path_factory.mktemp("readme") / "run"
-    args = [*shlex.split(line)[1:], f"hydra.run.dir={out}", f"data.root={out.parent / 'data'}"]
-    proc = run(args, ROOT)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "trained:" in proc.stdout and " goal, " in proc.stdout and f"wrote {out}" in proc.stdout
-    return out
+def smoke_run(smoke) -> Path:
+    """The folder of the README's ``python train.py experiment=smoke``: the session's smoke run
+    (``conftest.smoke``) is that line as written, into a temporary run folder."""
+    assert "python train.py experiment=smoke" in commands()
+    return smoke.out
+
+
+def test_the_smoke_run_says_what_it_did_and_where(smoke):
+    out = smoke.proc.stdout
+    assert "trained:" in out and " goal, " in out and f"wrote {smoke.out}" in out
 
 
 def test_the_two_set_up_commands_are_what_ci_runs():
@@ -118,7 +119,10 @@ def test_every_train_command_composes(line, smoke_run):
 
 @pytest.mark.parametrize("line", [c for c in commands() if not c.startswith("python train.py")])
 def test_every_other_command_runs_or_matches_its_help(line, smoke_run, tmp_path):
-    args = shlex.split(line.replace(RUN, str(smoke_run)))[1:]
+    import shutil
+
+    run_copy = shutil.copytree(smoke_run, tmp_path / "run")  # export.py writes beside the run's checkpoint
+    args = shlex.split(line.replace(RUN, str(run_copy)))[1:]
     program = args[1] if args[0] == "-m" else args[0]
     cheap = program in CHEAP_MODULES or (program == "fnn_torch.evaluate" and not LONG_FLAGS & set(args))
     if cheap:

@@ -253,20 +253,16 @@ def test_a_small_pitch_limit_still_measures_a_pitch_rate():
     assert 0 < remus.pitch_rate(Remus100(max_pitch_deg=10.0), 2.0) <= 10.0
 
 
-def test_train_py_on_the_remus_ships_a_file_that_states_the_model_s_limits(tmp_path):
+def test_train_py_on_the_remus_ships_a_file_that_states_the_model_s_limits(tmp_path, train_here):
     """``python train.py vehicle=remus100 experiment=smoke``: the exported controller's metadata are the
-    limits measured from the model (not the kinematic vehicle's), and it flies the REMUS."""
-    import subprocess
-    import sys
-
+    limits measured from the model (not the kinematic vehicle's), and it flies the REMUS. (The closed-loop
+    stage and the evaluation, which decide nothing here, are left out.)"""
     from fnn_torch.evaluate import metadata_vehicle
     from fnn_torch.runtime import HeldController, OnnxController
 
-    root = Path(__file__).parents[1]
     out = tmp_path / "run"
-    proc = subprocess.run([sys.executable, "train.py", "vehicle=remus100", "experiment=smoke", f"hydra.run.dir={out}",
-                           f"data.root={tmp_path / 'data'}", "plots=false"], cwd=root, capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    train_here("vehicle=remus100", "experiment=smoke", f"data.root={tmp_path / 'data'}", "plots=false",
+               "closed_loop=none", "evaluate=false", out=out)
     measured = remus.measured_limits(HULL, VehicleParams(length_m=1.33))
     m = OnnxController.load(out / "controller.onnx").metadata
     assert m.max_speed_mps == pytest.approx(measured.max_speed_mps, abs=1e-6)

@@ -2,7 +2,6 @@
 and a stage that replays them resuming to the same result."""
 
 import dataclasses
-import pickle
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +15,7 @@ from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
 from fnn_torch.training.checkpoint import build_model, model_spec
 from fnn_torch.training.closed_loop import STATE, ClosedLoopConfig, fly, train_closed_loop, training_flights
+from fnn_torch.training.closed_loop import state as saved_state
 from fnn_torch.training.closed_loop.replay import BUFFER_PER_SLOT, pick, update
 
 RULES = yaml.safe_load((Path(__file__).parents[1] / "configs/rule_base/expert.yaml").read_text())
@@ -152,11 +152,12 @@ def test_the_stage_flies_earlier_worlds_again_and_only_those(replayed_run):
         assert len(tail) == replayed[g]
         earlier = [(s, bool(lag)) for h in range(g) for s, lag in zip(*training_flights(REPLAY, h), strict=True)]
         assert all((s, bool(lag)) in earlier for s, lag in tail) and len({id(s) for s, _ in tail}) == len(tail)
-    state = pickle.loads((out / STATE).read_bytes())
-    for e in state["replay"]:
+    state = saved_state.load(out, world=lambda born, index: training_flights(REPLAY, born)[0][index])
+    assert state["replay"]
+    for e in state["replay"]:  # each saved entry names a fresh world of an earlier generation, lag included
         fresh, lagged = training_flights(REPLAY, e["born"])
-        same = [i for i, s in enumerate(fresh) if s == e["scenario"]]
-        assert same and bool(lagged[same[0]]) == e["lagged"], e["scenario"].name
+        assert e["scenario"] == fresh[e["index"]] and bool(lagged[e["index"]]) == e["lagged"]
+        assert e["born"] < REPLAY.generations
         assert 0 < e["hardness"] <= 1 and 0 <= e["flown"] < REPLAY.replay_times
 
 
@@ -176,27 +177,30 @@ def test_a_stage_with_replay_resumes_to_the_same_result(replayed_run, tmp_path):
         assert torch.equal(a, b), name
 
 
-def test_a_stage_begun_before_replay_resumes_without_it(tmp_path):
-    """A state written before hard-world replay (no buffer, rows without ``replayed``) goes on without replay,
-    so it ends where the stage it began as would have, and its csv holds every row."""
-    from fnn_torch.training.pipeline import _write_rows
+def test_a_pickled_state_in_a_run_folder_is_refused_and_never_loaded(tmp_path):
+    """A ``closed_loop.pkl`` (an older version's state, or a hostile file that would run code when unpickled)
+    stops the stage with the reason before any flight, and its code never runs."""
+    import os
+    import pickle
 
-    plain = dataclasses.replace(REPLAY, replay_per_generation=0)
-    whole = train_closed_loop(expert(), plain, V, S, 2, validation_set(clutter_seeds=1), tmp_path / "a",
-                              log=lambda *_: None)
-    train_closed_loop(expert(), dataclasses.replace(plain, generations=2), V, S, 2, validation_set(clutter_seeds=1),
-                      tmp_path / "b", log=lambda *_: None)
-    state = pickle.loads((tmp_path / "b" / STATE).read_bytes())
-    del state["replay"]
-    for row in state["history"]:
-        del row["replayed"]
-    (tmp_path / "b" / STATE).write_bytes(pickle.dumps(state))
-    logs, resumed = [], expert()
-    again = train_closed_loop(resumed, REPLAY, V, S, 2, validation_set(clutter_seeds=1), tmp_path / "b",
-                              log=logs.append)
-    assert any("goes on without it" in line for line in logs)
-    assert [r["replayed"] for r in again["history"][2:]] == [0, 0]
-    assert [r["train_estimate"] for r in again["history"]] == [r["train_estimate"] for r in whole["history"]]
-    _write_rows(tmp_path / "rows.csv", again["history"])
-    lines = (tmp_path / "rows.csv").read_text().splitlines()
-    assert len(lines) == 1 + REPLAY.generations and lines[0].split(",")[-1] == "replayed"
+    ran = tmp_path / "ran"
+
+    class Hostile:
+        def __reduce__(self):
+            return (os.system, (f"touch {ran}",))
+
+    (tmp_path / "closed_loop.pkl").write_bytes(pickle.dumps({"format": "fnn_torch.closed_loop/1", "x": Hostile()}))
+    with pytest.raises(ValueError, match=r"closed_loop\.pkl .* stored as a pickle; it is never loaded"):
+        train_closed_loop(expert(), REPLAY, V, S, 2, validation_set(clutter_seeds=1), tmp_path, log=lambda *_: None)
+    assert not ran.exists() and not (tmp_path / STATE).exists()
+
+
+def test_a_state_whose_arrays_do_not_match_it_is_refused(replayed_run, tmp_path):
+    import shutil
+
+    _, _, out, _ = replayed_run
+    for name in (STATE, "closed_loop.npz"):
+        shutil.copy(out / name, tmp_path / name)
+    (tmp_path / "closed_loop.npz").write_bytes((tmp_path / "closed_loop.npz").read_bytes()[:-10])
+    with pytest.raises(ValueError, match=r"closed_loop\.npz is missing or does not match"):
+        train_closed_loop(expert(), REPLAY, V, S, 2, validation_set(clutter_seeds=1), tmp_path, log=lambda *_: None)

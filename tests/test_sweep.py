@@ -33,16 +33,15 @@ def train(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
 
 
 @pytest.fixture(scope="module")
-def data_root(tmp_path_factory) -> Path:
-    return tmp_path_factory.mktemp("data")
+def data_root(smoke) -> Path:
+    """The smoke config's data folder of the session, made by its smoke run and reused by the sweeps."""
+    return smoke.data
 
 
 @pytest.fixture(scope="module")
-def single_run(tmp_path_factory, data_root):
-    """``python train.py experiment=smoke`` once; its tiny dataset is then reused by the sweeps."""
-    out = tmp_path_factory.mktemp("single") / "run"
-    proc = train("experiment=smoke", f"hydra.run.dir={out}", f"data.root={data_root}")
-    return proc, out
+def single_run(smoke):
+    """``python train.py experiment=smoke`` (the session's smoke run, ``conftest.smoke``)."""
+    return smoke.proc, smoke.out
 
 
 def test_single_run_end_to_end(single_run, data_root):
@@ -156,32 +155,34 @@ def test_sweep_callback_respects_plots(tmp_path):
     assert not (tmp_path / "learning_curves.png").exists()
 
 
-def test_a_run_pointed_at_an_old_run_directory_moves_to_a_fresh_one(tmp_path):
-    run_dir, data = tmp_path / "run", tmp_path / "data"
-    first = train(*FAST, "plots=false", f"hydra.run.dir={run_dir}", f"data.root={data}")
-    assert first.returncode == 0, first.stderr
+def test_a_run_pointed_at_an_old_run_directory_moves_to_a_fresh_one(tmp_path, single_run, data_root):
+    import shutil
+
+    run_dir = shutil.copytree(single_run[1], tmp_path / "run")  # a finished run of train.py
     record = {p.name: p.read_bytes() for p in (run_dir / ".hydra").iterdir()}
     model = (run_dir / "model.pt").read_bytes()
-    second = train(*FAST, "plots=false", "optim=adam", f"hydra.run.dir={run_dir}", f"data.root={data}")
+    second = train(*FAST, "plots=false", "optim=adam", f"hydra.run.dir={run_dir}", f"data.root={data_root}")
     assert second.returncode == 0, second.stderr
     assert {p.name: p.read_bytes() for p in (run_dir / ".hydra").iterdir()} == record  # the old record is intact
     assert (run_dir / "model.pt").read_bytes() == model
     assert (tmp_path / "run-1" / "result.json").is_file()  # the new run went next to it
 
 
-def test_a_run_that_fails_during_the_work_is_marked_failed(tmp_path):
+def test_a_run_that_fails_during_the_work_is_marked_failed(tmp_path, data_root):
     proc = train("experiment=smoke", "optim=gd", "optim.lr_w=1e30", "optim.lr_c=1e30", "optim.lr_sigma=1e30",
-                 f"hydra.run.dir={tmp_path / 'run'}", f"data.root={tmp_path / 'data'}")
+                 f"hydra.run.dir={tmp_path / 'run'}", f"data.root={data_root}")
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     failed = (tmp_path / "run" / "failed.txt").read_text()
     assert failed.startswith("FloatingPointError:") and "last good model is saved" in failed
     assert "last good model is saved" in (tmp_path / "run" / "train.log").read_text()
 
 
-def test_export_without_o_writes_a_free_name_and_no_absolute_path_ships(single_run):
+def test_export_without_o_writes_a_free_name_and_no_absolute_path_ships(single_run, tmp_path):
+    import shutil
+
     import onnx
 
-    _, out = single_run
+    out = shutil.copytree(single_run[1], tmp_path / single_run[1].name)  # the session's run stays as it was
     for name in ("exported.onnx", "exported-1.onnx"):
         proc = subprocess.run([sys.executable, "export.py", str(out)], cwd=ROOT, capture_output=True, text=True,
                               timeout=300)

@@ -6,8 +6,9 @@ pitch limit) weighs on one generation's ranking and is gone. Replay keeps such w
 fault levels, current and latency (only the per-period fault draws are new in the generation that flies
 it), and adds the ``replay_per_generation`` hardest of them to each generation's fresh worlds, until the
 search's flights no longer fail in it or it has been flown ``replay_times`` times (a world no member can
-pass stops costing flights). The buffer is a list of plain dicts, so the stage's pickled state carries it
-and a resumed stage replays the same worlds.
+pass stops costing flights). The buffer is a list of plain dicts; the stage's saved state names each world by
+the generation that drew it and its index among that generation's fresh worlds (``born``, ``index``), so a
+resumed stage rebuilds and replays the same worlds.
 """
 
 from __future__ import annotations
@@ -42,7 +43,8 @@ def update(buffer: list[dict], picked: list[dict], fresh, fresh_lagged, failed, 
         flown = entry["flown"] + 1
         if h > 0 and flown < times:
             kept.append({**entry, "hardness": float(h), "flown": flown})
-    for s, lag, h in zip(fresh, fresh_lagged, share[:len(fresh)], strict=True):
+    for i, (s, lag, h) in enumerate(zip(fresh, fresh_lagged, share[:len(fresh)], strict=True)):
         if h > 0:
-            kept.append({"scenario": s, "lagged": bool(lag), "hardness": float(h), "flown": 0, "born": generation})
+            kept.append({"scenario": s, "lagged": bool(lag), "hardness": float(h), "flown": 0, "born": generation,
+                         "index": i})
     return pick(kept, BUFFER_PER_SLOT * k)

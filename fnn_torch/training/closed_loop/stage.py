@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-import pickle
+import functools
 import time
 from pathlib import Path
 
@@ -11,12 +11,12 @@ import numpy as np
 import torch
 
 from fnn_torch.background import Background
-from fnn_torch.io import atomic_write_bytes
 from fnn_torch.models.auv import NETWORKS, AUVController
 from fnn_torch.sim.scenarios import Scenario
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
 from fnn_torch.training.closed_loop import replay
+from fnn_torch.training.closed_loop import state as saved
 from fnn_torch.training.closed_loop.config import ClosedLoopConfig
 from fnn_torch.training.closed_loop.flights import (
     Recorder,
@@ -28,7 +28,7 @@ from fnn_torch.training.closed_loop.flights import (
 )
 from fnn_torch.training.closed_loop.vector import ParameterVector
 
-STATE = "closed_loop.pkl"
+STATE = saved.STATE
 
 
 def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: VehicleParams, sonar: SonarConfig,
@@ -37,13 +37,14 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
                       reference: AUVController | None = None) -> dict:
     """Run the stage from the parameters in ``model`` and load the result into it; returns its history.
 
-    After every generation the stage's state goes to ``out/closed_loop.pkl`` (atomically), and a call with
-    that file present continues from it: every draw is seeded by the generation, so a resumed stage ends
-    where an uninterrupted one would. The result is the estimate (CMA-ES mean, or the refit networks) that
-    scored best on ``validation`` (``validation_flights``) among those flown there every ``val_every``
-    generations that collided no more often than the start (and, with ``cfg.safety_percentile``, came no closer
-    to obstacles at that percentile of the flights); the start itself (generation 0) included, and with
-    ``cfg.average_last`` > 1 the mean of the last that many such estimates (under the last generation's number).
+    After every generation the stage's state goes to ``out/closed_loop.json`` and ``.npz`` (``state``: data,
+    never a pickle), and a call with that state present continues from it: every draw is seeded by the
+    generation, so a resumed stage ends where an uninterrupted one would. The result is the estimate (CMA-ES
+    mean, or the refit networks) that scored best on ``validation`` (``validation_flights``) among those flown
+    there every ``val_every`` generations that collided no more often than the start (and, with
+    ``cfg.safety_percentile``, came no closer to obstacles at that percentile of the flights); the start itself
+    (generation 0) included, and with ``cfg.average_last`` > 1 the mean of the last that many such estimates
+    (under the last generation's number).
     ``fit_config`` (a ``FitConfig``) sets the refit of the filtered method; only ``networks`` are trained.
     ``background`` flies the validation flights while the generations go on (None: here, in turn with them);
     the results are recorded in generation order either way, so they are the same. ``reference`` (a model of
@@ -53,20 +54,15 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
     pv = ParameterVector(model, cfg, networks)
     if cfg.pursuit:
         pv.open_water(sonar.range_m, vehicle.max_speed_mps, reference)
-    path = out / STATE
-    state = pickle.loads(path.read_bytes()) if path.is_file() else None
+    state = saved.load(out, pv.n, world=functools.lru_cache(maxsize=None)(
+        lambda born, index: training_flights(cfg, born)[0][index]))
     if state is not None:
-        if state.get("format") != "fnn_torch.closed_loop/1" or state.get("n") != pv.n:
-            raise ValueError(f"{path} is not the closed-loop state of this run")
         log(f"closed loop: resuming after generation {state['generation']}")
-        if "replay" not in state:  # a state from before hard-world replay: its generations flew without it
-            if cfg.replay_per_generation:
-                log("closed loop: the stage began without hard-world replay, and goes on without it")
-            state["replay"] = None
+        state["search"] = _resumed_search(cfg, pv, state)
     else:
-        state = {"format": "fnn_torch.closed_loop/1", "n": pv.n, "generation": 0, "history": [], "validation": [],
-                 "best": (-np.inf, np.zeros(pv.n), 0), "search": _new_search(cfg, pv), "steps": 0, "replay": []}
-    replaying = cfg.replay_per_generation if state["replay"] is not None else 0
+        state = saved.new_state(pv.n)
+        state["search"] = _new_search(cfg, pv)
+    replaying = cfg.replay_per_generation
     start = np.zeros(pv.n)
 
     val_flights, val_lagged = validation_flights(validation, cfg)
@@ -105,7 +101,7 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
             state["best"] = (row["val_score"], theta, g)
             state["best_averaged"] = averaged
         if not averaged:
-            state.setdefault("validated", []).append((g, theta, safe))
+            state["validated"].append((g, theta, safe))
         log(f"closed loop, {'the mean of the last validated estimates' if averaged else f'generation {g}'}: "
             f"validation score {row['val_score']:+.3f} (start {start_score:+.3f}), "
             f"success {row['val_success']:.2f}, collisions {hit} (start {start_hit}) in {len(val_flights)} flights"
@@ -113,7 +109,7 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
                if cfg.safety_percentile else ""))
 
     flier = background or Background(enabled=False)  # the caller's: it closes it
-    for g, theta, averaged in state.get("pending", []):  # asked for before a stop, not yet recorded
+    for g, theta, averaged in state["pending"]:  # asked for before a stop, not yet recorded
         validate(g, theta, averaged)
     if not state["validation"] and not pending:
         validate(0, start)
@@ -140,18 +136,18 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
         collect(wait=False)
         if progress is not None:
             progress(row, cfg.generations)
-        atomic_write_bytes(path, pickle.dumps(state))
+        saved.save(out, state)
     collect(wait=True)
-    atomic_write_bytes(path, pickle.dumps(state))  # every validation recorded
+    saved.save(out, state)  # every validation recorded
     if cfg.average_last > 1:  # the mean of the last safe validated estimates, a candidate of its own
-        last = [theta for g, theta, safe in state.get("validated", []) if g > 0 and safe][-cfg.average_last:]
+        last = [theta for g, theta, safe in state["validated"] if g > 0 and safe][-cfg.average_last:]
         if len(last) > 1:
             validate(cfg.generations, np.mean(last, axis=0), averaged=True)
             collect(wait=True)
     best_score, best, chosen = state["best"]
     if chosen > 0:  # the start itself stays exactly as it was
         pv.load_into(model, best)
-    averaged = bool(state.get("best_averaged", False))
+    averaged = bool(state["best_averaged"])
     kept = f"the mean of the last {cfg.average_last} validated estimates" if averaged else f"the estimate of " \
         f"generation {chosen}"
     log(f"closed loop: kept {kept} (validation score {best_score:+.3f}); {state['steps']:,} vehicle-steps flown")
@@ -169,9 +165,28 @@ def _new_search(cfg: ClosedLoopConfig, pv: ParameterVector) -> dict:
     return search
 
 
+def _resumed_search(cfg: ClosedLoopConfig, pv: ParameterVector, state: dict) -> dict:
+    """The search of a resumed state: CMA-ES replayed from its record of asked candidates and told fitness
+    (each ``ask`` seeded as its generation was), which must end at the saved mean."""
+    search = _new_search(cfg, pv)
+    if cfg.method != "cmaes":
+        search["theta"] = state["search"]["theta"]
+        return search
+    es = search["es"]
+    for g, (asked, told) in enumerate(zip(state["cmaes_asked"], state["cmaes_told"], strict=True)):
+        np.random.seed(cfg.seed * 100_003 + g)  # noqa: NPY002 (as _cmaes_generation)
+        es.ask()
+        es.tell(list(asked), list(told))
+    search["theta"] = np.array(es.mean, dtype=float)
+    if not np.array_equal(search["theta"], state["search"]["theta"]):
+        raise ValueError("the closed-loop state's CMA-ES record does not replay to its saved mean (another "
+                         "version of pycma?); start the run again")
+    return search
+
+
 def _randn(*shape) -> np.ndarray:
-    """pycma's normal draws, from numpy's global generator, which each generation seeds; a module function, so
-    a pickled (resumed) search still draws from it rather than from a copy of the generator."""
+    """pycma's normal draws, from numpy's global generator, which each generation seeds (a module function:
+    the search's options hold no generator of their own)."""
     return np.random.standard_normal(shape)  # noqa: NPY002
 
 
@@ -190,7 +205,10 @@ def _cmaes_generation(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold, g
     x = np.array(es.ask())
     thetas = np.vstack([np.zeros(pv.n), es.mean, x])
     scores, batch = fly(pv, thetas, scenarios, vehicle, sonar, hold, cfg.objective, seed=cfg.seed + g, lagged=lagged)
-    es.tell(list(x), list(-_anchored(cfg, x, scores[2:], pv)))
+    fitness = -_anchored(cfg, x, scores[2:], pv)
+    es.tell(list(x), list(fitness))
+    state["cmaes_asked"].append(x)  # the record a resumed stage replays the search from
+    state["cmaes_told"].append(np.asarray(fitness, dtype=float))
     state["search"]["theta"] = np.array(es.mean, dtype=float)
     return scores, batch, es.sigma
 
