@@ -89,11 +89,12 @@ def default_run(request, tmp_path_factory) -> Path:
 
 
 def pytest_collection_modifyitems(config, items):
-    """Under pytest-xdist (``--dist loadgroup``), every test of the default run goes to one worker, so the run
-    is trained once while the other workers go on with the rest."""
+    """Under pytest-xdist (``--dist loadgroup``) a module's tests go to one worker, so its module-scoped
+    fixtures are made once; every test of the default run goes to one worker too, so the run is trained once
+    while the other workers go on with the rest."""
     for item in items:
-        if "default_run" in getattr(item, "fixturenames", ()):
-            item.add_marker(pytest.mark.xdist_group("default_run"))
+        uses_default_run = "default_run" in getattr(item, "fixturenames", ())
+        item.add_marker(pytest.mark.xdist_group("default_run" if uses_default_run else item.module.__name__))
 
 
 def cli_env() -> dict:
@@ -118,6 +119,22 @@ def train_in_process(*overrides: str, out: Path, resume: bool = False) -> list[s
     logs: list[str] = []
     run(build_job(cfg), out, log=logs.append, resume=resume)
     return logs
+
+
+def assert_drawn(path: Path, min_px: int = 300) -> None:
+    """A figure that draws something: a PNG that decodes, at least ``min_px`` across, not one flat colour."""
+    import matplotlib.image
+
+    img = matplotlib.image.imread(path)
+    assert min(img.shape[:2]) >= min_px, (path, img.shape)
+    ink = (img[..., :3].min(axis=2) < 0.5).mean()  # dark pixels: lines, text, markers
+    assert 0.001 < ink < 0.9 and img[..., :3].std() > 0.02, (path, ink)
+
+
+@pytest.fixture(scope="session")
+def drawn():
+    """``assert_drawn``."""
+    return assert_drawn
 
 
 @pytest.fixture(scope="session")

@@ -42,22 +42,17 @@ def expert_planes(expert):
 
 
 def test_avoidance_begins_when_the_obstacle_enters_sonar_range(planes, expert_planes):
-    """The obstacle face is 200 m ahead: nothing is seen and no avoidance is done until it is within D.
-
-    The expert rules (the paper's) pursue the goal straight ahead until then (every command below 1 deg).
-    The shipped controller pursues it with the small offset that the closed-loop stage's pursuit term
-    leaves in open water (held to the expert rules' commands): in the flown channel it commands at most
-    2.5 deg after its first 5 periods, and the goal stays within 6 deg of its course (the README gives the
-    measured offsets)."""
+    """The obstacle face is 200 m ahead: nothing is seen and no avoidance is done until it is within D. The
+    shipped controller, like the expert rules (the paper's), pursues the goal straight ahead until then: every
+    command below 1 deg and the goal held within 1 deg of the course (in open water it commands exactly what
+    the rules command: ``closed_loop.exact_open_water``)."""
     for batch in (planes, expert_planes):
         assert (batch.metrics["avoidance_start_m"] > 40.0).all()
-    for i, channel in ((0, 0), (1, 1)):  # heading in the horizontal plane, pitch in the vertical plane
-        first = int(np.argmax(expert_planes.sonar[:, i].min(axis=1) < 50.0))
-        assert np.abs(expert_planes.command[:first, i, :2]).max() < 1.0
-        first = int(np.argmax(planes.sonar[:, i].min(axis=1) < 50.0))
-        assert first > 30  # 200 m at up to 4 m/s
-        assert np.abs(planes.command[5:first, i, channel]).max() < 2.5
-        assert np.abs(planes.target_angle[5:first, i, channel]).max() < 6.0
+        for i in range(2):  # the horizontal and the vertical plane
+            first = int(np.argmax(batch.sonar[:, i].min(axis=1) < 50.0))
+            assert first > 30  # 200 m at up to 4 m/s
+            assert np.abs(batch.command[:first, i, :2]).max() < 1.0
+            assert np.abs(batch.target_angle[:first, i]).max() < 1.0
 
 
 def test_speed_drops_near_the_obstacle_and_returns_to_maximum(planes, expert_planes):
@@ -74,13 +69,13 @@ def test_speed_drops_near_the_obstacle_and_returns_to_maximum(planes, expert_pla
 
 
 def test_heading_and_pitch_return_towards_the_target(planes, expert_planes):
-    """Turned well away, then back to the goal: within 5 deg for the expert rules, within 8 deg for the
-    shipped controller, whose learned open-water offset (see above) grows a little as the goal comes close."""
-    for batch, within in ((expert_planes, 5.0), (planes, 8.0)):
+    """Turned well away, then back to the goal: within 5 deg at the end, for the shipped controller as for the
+    expert rules."""
+    for batch in (planes, expert_planes):
         h = batch.target_angle[: batch.n_steps[0], 0, 0]  # T_H in the horizontal plane
         p = batch.target_angle[: batch.n_steps[1], 1, 1]  # T_V in the vertical plane
-        assert np.abs(h).max() > 30.0 and np.abs(h[-5:]).max() < within
-        assert np.abs(p).max() > 10.0 and np.abs(p[-5:]).max() < within
+        assert np.abs(h).max() > 30.0 and np.abs(h[-5:]).max() < 5.0
+        assert np.abs(p).max() > 10.0 and np.abs(p[-5:]).max() < 5.0
 
 
 def test_trained_controller_beats_the_potential_field_on_the_suite(trained):

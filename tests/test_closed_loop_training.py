@@ -293,12 +293,14 @@ def test_a_tiny_run_improves_its_training_objective_from_the_expert(tmp_path):
     the seeds 0-4 (0.001 to 0.68) with a clearance term of 1 x the shortfall below 5 m and no pursuit term;
     seed 0 gives 0.09.
     With the default's 2 x below 8 m, two generations are within the noise (-0.48 to +0.41 over seeds 0-4),
-    so this test pins the search's mechanism on the gentler objective; the default's gain is measured on
-    validation (``closed_loop.csv``, README).
+    so this test pins the search's mechanism on the gentler objective, over the unpinned vector it was
+    measured on (``exact_open_water=False``; pinned, seed 0 loses 0.04 in two generations); the default's gain
+    is measured on validation (``closed_loop.csv``, README).
     """
     cfg = ClosedLoopConfig(generations=2, popsize=8, worlds_per_kind=1, clutter_per_generation=1,
                            passages_per_generation=0, climbs_per_generation=0, replay_per_generation=0, val_every=2,
-                           episode_time_s=140.0, objective=Objective(clearance=1.0, margin_m=5.0), pursuit=0.0)
+                           episode_time_s=140.0, objective=Objective(clearance=1.0, margin_m=5.0), pursuit=0.0,
+                           exact_open_water=False)
     model = expert()
     pv = ParameterVector(model, cfg)
     from fnn_torch.sim.scenarios import validation_set
@@ -320,6 +322,7 @@ def test_every_validated_estimate_scores_what_it_scores_as_shipped(tiny_run):
 
     model, result, out, validation = tiny_run
     start = ParameterVector(expert(), TINY)
+    start.pin_open_water()  # as the stage pins its vector (TINY.exact_open_water; the reference is the start)
     rows = {r["generation"]: r for r in result["validation"] if not r["averaged"]}
     estimates = [(g, theta) for g, theta, _ in saved_state.load(out)["validated"] if g > 0]
     assert len(estimates) == TINY.generations
@@ -442,7 +445,8 @@ def test_the_mean_of_the_last_safe_estimates_is_one_more_candidate(tmp_path):
     from fnn_torch.sim.scenarios import validation_set
     from fnn_torch.training.closed_loop.flights import training_sonar, validation_flights
 
-    cfg = dataclasses.replace(TINY, average_last=2, generations=4)  # four validations: at least two are safe
+    # four validations: at least two are safe (the mechanism, on the unpinned vector)
+    cfg = dataclasses.replace(TINY, average_last=2, generations=4, exact_open_water=False)
     validation = validation_set(clutter_seeds=1)
     model = expert()
     pv = ParameterVector(model, cfg)
@@ -557,3 +561,54 @@ def test_only_the_networks_being_trained_move(tmp_path):
     assert ParameterVector(model, cfg, ("speed",)).n == 15 * 2 + 243
     after = model.state_dict()
     assert all(torch.equal(before[k], after[k]) for k in before if k.startswith(("nets.heading.", "nets.pitch.")))
+
+
+def open_water_grid(max_speed_mps: float = 4.0) -> tuple:
+    """Every sonar at D, far above the bottom: goal bearings -180..180 deg (5 deg), elevations -60..60 deg
+    (5 deg), speeds 0..max (1 m/s)."""
+    th, tv, v = np.meshgrid(np.arange(-180.0, 181.0, 5.0), np.arange(-60.0, 61.0, 5.0),
+                            np.linspace(0.0, max_speed_mps, 5), indexing="ij")
+    n = th.size
+    return (np.full((n, 5), S.range_m), np.stack([th.ravel(), tv.ravel()], axis=1), v.reshape(-1, 1),
+            np.full((n, 1), np.inf))
+
+
+def test_pinned_candidates_fly_the_references_open_water_commands_exactly():
+    """``pin_open_water``: from a start whose every parameter moved, any parameter vector (large ones too)
+    decodes to networks that command exactly what the expert rules command on the open-water grid (to
+    float64 rounding, and to float32's in the torch model that ships it), while near an obstacle they still
+    differ; the target-angle MFs (7 per angle input, c and sigma each) leave the vector."""
+    from fnn_torch.models.auv import TorchController
+
+    start, rules = expert(), expert()
+    g = torch.Generator().manual_seed(0)
+    with torch.no_grad():
+        for p in start.parameters():
+            p.add_(0.1 * torch.randn(p.shape, generator=g) * p.abs().mean())
+    pv = ParameterVector(start, TINY)
+    n = pv.n
+    pv.pin_open_water(rules)
+    assert pv.n == n - 2 * (7 + 7)
+    grid = open_water_grid()
+    want = ParameterVector(rules, TINY).controller(np.zeros((1, n)))(*grid)
+    unpinned = ParameterVector(start, TINY).controller(np.zeros((1, n)))(*grid)
+    assert np.abs(unpinned - want)[:, :2].max() > 1.0  # the start alone does not pursue as the rules do
+    near = (np.array([[50.0, 50.0, 20.0, 50.0, 50.0]]), np.array([[0.0, 0.0]]), np.array([[3.0]]))
+    rng = np.random.default_rng(1)
+    for theta in (np.zeros(pv.n), rng.standard_normal(pv.n), 3.0 * rng.standard_normal(pv.n)):
+        got = pv.controller(theta[None])(*grid)
+        assert np.abs(got - want).max() < 1e-9
+        shipped = TorchController(pv.model_with(start, theta))(*grid)
+        assert np.abs(shipped - want).max() < 1e-4
+        assert not np.allclose(pv.controller(theta[None])(*near), ParameterVector(rules, TINY).controller(
+            np.zeros((1, n)))(*near), atol=1e-3)
+
+
+def test_the_stage_ships_a_controller_that_pursues_as_its_reference_in_open_water(tiny_run):
+    """The tiny stage (``exact_open_water`` by default; the reference is its start, the expert rules) returns
+    a model whose open-water commands are the rules' on the whole grid, whatever generation it kept."""
+    from fnn_torch.models.auv import TorchController
+
+    model = tiny_run[0]
+    grid = open_water_grid()
+    assert np.abs(TorchController(model)(*grid) - TorchController(expert())(*grid)).max() < 1e-4

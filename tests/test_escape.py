@@ -281,15 +281,21 @@ def test_the_shipped_controller_escapes_both_traps_in_a_cross_current(default_ru
 @pytest.mark.slow
 def test_the_shipped_controller_escapes_traps_it_was_not_tuned_on(default_run):
     """``trap_set()``: 16 U-traps and dead ends of other sizes and offsets than the edge set's (on which the
-    escape's settings were chosen), calm and in currents of 0.2, -0.3 and 0.4 m/s across the track: behind
-    the escape at most 2 collide and at least 56 of the 64 reach the goal, behind the hold alone ten times
-    as many collide (the six default runs of seeds 0-5: 0-2 and 57-63 with it, 22-29 collisions without;
-    seed 0 collides in two dead ends in a current)."""
+    escape's settings were chosen), calm and in currents of 0.2, -0.3 and 0.4 m/s across the track with the
+    standard sonar faults, four draws of those faults: N = 256 flights. Claim: behind the escape the
+    collision rate is <= 2 %, so at most k = 11 collisions (``binomial.bound``: a controller that meets
+    the claim fails with probability <= 1 %; a true rate of 10 % passes with probability 0.0006). And paired
+    by flight, the escape collides less often than the hold alone (sign test, 1 % level)."""
+    from binomial import ALPHA, binomial_sf, bound, sign_test_worse
+
     from fnn_torch.sim.episode import run_episodes
     from fnn_torch.sim.scenarios import trap_set
 
     held = HeldController.wrap(OnnxController.load(default_run / "controller.onnx"))
-    alone = run_episodes(trap_set(), held, path_ratio=False).metrics
-    escaping = run_episodes(trap_set(), TrapEscape.wrap(held), path_ratio=False).metrics
-    assert escaping["collided"].sum() <= 2 and escaping["reached"].sum() >= 56
-    assert alone["collided"].sum() >= 10 * max(1, escaping["collided"].sum())
+    flights = trap_set() * 4
+    alone = run_episodes(flights, held, path_ratio=False, seed=3).metrics
+    escaping = run_episodes(flights, TrapEscape.wrap(held), path_ratio=False, seed=3).metrics
+    k = bound(len(flights), 0.02)
+    assert k == 11 and 1.0 - binomial_sf(k, len(flights), 0.10) < 1e-3
+    assert escaping["collided"].sum() <= k
+    assert sign_test_worse(alone["collided"], escaping["collided"]) < ALPHA

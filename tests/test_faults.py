@@ -62,18 +62,21 @@ def test_scaling_bench_rule_grids_span_81_to_3125_rules():
 
 
 def test_the_robustness_target_under_the_combined_fault_over_1000_draws():
-    """The held expert's collision rate under the combined fault (1 m noise, 10 % dropouts, 0.3 m/s) is low,
-    as a rate over independent draws, not one lucky seed.
+    """The expert rules behind the sonar hold under the combined fault (1 m noise, 10 % dropouts, 0.3 m/s)
+    collide rarely, as a rate over independent draws, not one lucky seed; flown through the batched numpy
+    graph (``export.reference``, the ONNX file's math; the shipped file itself is bounded in ``test_shipped``).
 
     N = 1000 flights (the 20 calm non-trap suite scenarios, 50 draws each), at most k = 11 collisions.
-    For a true rate p the count is Binomial(N, p): p = 0.5 % (the rate seen over 400 earlier draws) passes
-    with probability P(X <= 11 | N, 0.005) = 0.995, and p = 3 % fails with P(X > 11 | N, 0.03) > 0.9999
-    (mean 30). The same network on raw readings, whose rate is about 5 %, must fail the bound.
+    For a true rate p the count is Binomial(N, p): p = 0.5 % passes with probability P(X <= 11 | N, 0.005) =
+    0.995, and p = 3 % fails with P(X > 11 | N, 0.03) > 0.9999 (mean 30). The same network on raw readings,
+    whose rate is about 5 %, must fail the bound: the hold is what meets it.
     """
     import yaml
 
+    from fnn_torch.export.graph import CompactController
+    from fnn_torch.export.reference import NumpyGraph
     from fnn_torch.faults import COMBINED, disturbance
-    from fnn_torch.models.auv import NETWORKS, AUVController, TorchController
+    from fnn_torch.models.auv import NETWORKS, AUVController
     from fnn_torch.rules import parse_rule_bases
     from fnn_torch.runtime import HeldController, SonarHold
     from fnn_torch.sim.episode import run_episodes
@@ -82,7 +85,7 @@ def test_the_robustness_target_under_the_combined_fault_over_1000_draws():
     cdf = lambda p: sum(math.comb(n, i) * p**i * (1 - p) ** (n - i) for i in range(k + 1))  # noqa: E731
     assert cdf(0.005) >= 0.99 and 1 - cdf(0.03) >= 0.9999  # the bound's calculation
     rules = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs/rule_base/expert.yaml").read_text())
-    expert = TorchController(AUVController(parse_rule_bases(rules, tuple(NETWORKS))))
+    expert = NumpyGraph(CompactController(AUVController(parse_rule_bases(rules, tuple(NETWORKS)))), np.float32)
     base = [s for s in suite(disturbed=False) if not s.trap]
     flights = [replace(s, disturbance=disturbance(s, **COMBINED)) for s in base for _ in range(n // len(base))]
     held = run_episodes(flights, HeldController(expert, SonarHold(50.0, 1.0, 2)), seed=1, path_ratio=False)

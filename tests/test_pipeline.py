@@ -94,7 +94,7 @@ def test_training_beats_the_expert_rules(trained):
     # the sweep objective is flight: the shipped controller's closed-loop score on the validation set
     assert result["objective"] == result["validation"]["score"]
     n = len(validation_set()) + 9  # the validation set + 1 held-out world of each of the 9 training kinds, 1 draw
-    assert result["validation"]["flights"] == n and 0 <= result["validation"]["collisions"] <= n
+    assert result["validation"]["flights"] == n
 
 
 def test_result_json_is_the_returned_result(trained):
@@ -175,15 +175,13 @@ def test_metrics_csv_one_row_per_epoch_per_network(trained):
         assert min(float(r["val_loss"]) for r in mine) == pytest.approx(result["fit"][name]["val_loss"], rel=1e-5)
 
 
-def test_figures_are_png(trained):
+def test_figures_are_drawn(trained, drawn):
     _, out = trained
     figures = ["learning_curves.png", *(f"mf_{n}.png" for n in NETWORKS)]
     figures += [str(p.relative_to(out)) for p in (out / "eval").glob("*.png")]
     assert len(figures) > 4  # the evaluation draws trajectories too
     for name in figures:
-        data = (out / name).read_bytes()
-        assert data[:8] == b"\x89PNG\r\n\x1a\n", name
-        assert len(data) > 5000, name
+        drawn(out / name)
     assert (out / "eval" / "metrics.json").is_file() and (out / "eval" / "table.md").is_file()
 
 

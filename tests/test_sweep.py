@@ -21,7 +21,6 @@ from omegaconf import OmegaConf
 from fnn_torch.sweep import SweepSummary, job_labels, summarise
 
 ROOT = Path(__file__).resolve().parents[1]
-PNG = b"\x89PNG\r\n\x1a\n"
 # A sweep needs no flights to be summarised; the single run below does fly (experiment=smoke as it is).
 FAST = ["experiment=smoke", "evaluate=false"]
 
@@ -73,7 +72,7 @@ def test_single_run_end_to_end(single_run, data_root):
     assert any(not (weights["controller"][k] == v).all() for k, v in weights["expert"].items())
 
 
-def check_sweep(sweep: Path, proc: subprocess.CompletedProcess) -> None:
+def check_sweep(sweep: Path, proc: subprocess.CompletedProcess, drawn) -> None:
     assert proc.returncode == 0, proc.stderr[-3000:]
     jobs = sorted(p for p in sweep.iterdir() if (p / ".hydra").is_dir())
     assert [p.name for p in jobs] == ["0", "1"]
@@ -94,16 +93,15 @@ def check_sweep(sweep: Path, proc: subprocess.CompletedProcess) -> None:
     assert [r["job"] for r in rows] == ["0", "1"]
     for job in jobs:  # a job's lines carry its number (the jobs share one console)
         assert f"][job {job.name}][fnn_torch.train][INFO] - shipping: {{" in (job / "train.log").read_text()
-    assert (sweep / "learning_curves.png").read_bytes()[:8] == PNG
-    assert (sweep / "learning_curves.png").stat().st_size > 5000
+    drawn(sweep / "learning_curves.png")
 
 
 @pytest.mark.slow
-def test_multirun_joblib(tmp_path, data_root, single_run):
+def test_multirun_joblib(tmp_path, data_root, single_run, drawn):
     sweep = tmp_path / "sweep"
     proc = train("-m", *FAST, "optim.lr_c=0.001,0.01", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2",
                  f"hydra.sweep.dir={sweep}", f"data.root={data_root}")
-    check_sweep(sweep, proc)
+    check_sweep(sweep, proc, drawn)
 
 
 # --- the summary itself, on hand-made job folders -------------------------------------------------------------
@@ -122,7 +120,7 @@ def fake_job(sweep: Path, name: str, overrides: list[str], objective: float | No
         (job / "metrics.csv").write_text("round,network,epoch,train_loss,val_loss,lr_w,lr_c,lr_sigma,seconds\n" + rows)
 
 
-def test_summarise_by_hand(tmp_path):
+def test_summarise_by_hand(tmp_path, drawn):
     fake_job(tmp_path, "10", ["optim.lr_w=0.3"], 0.25, curve=(2.0, 1.0))
     fake_job(tmp_path, "2", ["optim.lr_w=0.1", "seed=1"], 0.5, curve=(2.0, 1.5))
     fake_job(tmp_path, "3", ["optim.lr_w=9"], None)  # a job that failed
@@ -137,7 +135,7 @@ def test_summarise_by_hand(tmp_path):
     ]
     with open(tmp_path / "summary.csv") as f:
         assert [r["job"] for r in csv.DictReader(f)] == ["2", "3", "10"]
-    assert (tmp_path / "learning_curves.png").read_bytes()[:8] == PNG
+    drawn(tmp_path / "learning_curves.png")
 
 
 def test_job_labels_name_the_overrides_that_differ(tmp_path):

@@ -13,7 +13,8 @@ replay_per_generation: 4 # worlds of earlier generations where the estimate or a
 replay_times: 3        # each at most this many times (while some flight of the search still fails in it)
 episode_time_s: 160.0
 anchor: 0.02           # score penalty: anchor * mean squared scaled deviation from the start
-pursuit: 2.0           # score penalty pursuit * the largest |command - the expert rules'| / limits in open water (all sonars at D); 0: off
+exact_open_water: true # in open water (all sonars at D) every candidate commands exactly what the expert rules do: their target-angle MFs, w projected
+pursuit: 0.0           # instead (exact_open_water: false): score penalty pursuit * the largest |command - the expert rules'| / limits in open water; 0: off
 val_every: 5           # generations between flights of the estimate on the validation set
 val_draws: 3           # the validation flights as they are, then val_draws - 1 times with faults drawn as in training
 val_repeats: 1         # the validation scenarios flown this many times as they are (own noise draws each)

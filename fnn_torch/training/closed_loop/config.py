@@ -49,10 +49,13 @@ class ClosedLoopConfig:
     replay_times: int = 3  # a replayed world is flown again at most this many times
     episode_time_s: float = 160.0
     anchor: float = 0.02  # pull towards the start: anchor * mean squared scaled deviation, off the score
-    # nothing in range, pursue the goal as the expert rules do: pursuit * the largest |command - the rules'
-    # command| (in units of the limits) with every sonar at D, off the score (0: off; README: "The closed-loop
-    # objective"; the stage's ``reference``, the start's without one)
-    pursuit: float = 2.0
+    # nothing in range, every candidate pursues the goal exactly as the stage's ``reference`` does (the expert
+    # rules in the pipeline; the start without one): the target-angle MFs stay the reference's and w is projected
+    # (``ParameterVector.pin_open_water``); false: the networks may learn open-water offsets
+    exact_open_water: bool = True
+    # a penalty instead of the construction: pursuit * the largest |command - the reference's command| (in units
+    # of the limits) with every sonar at D, off the score (0: off; with exact_open_water it is always 0)
+    pursuit: float = 0.0
     val_every: int = 5  # generations between validation flights of the current estimate
     val_draws: int = 3  # the validation flights as they are, then val_draws - 1 times with faults as in training
     val_repeats: int = 1  # the given validation scenarios flown this many times as they are (own noise draws each)

@@ -48,10 +48,14 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
     ``fit_config`` (a ``FitConfig``) sets the refit of the filtered method; only ``networks`` are trained.
     ``background`` flies the validation flights while the generations go on (None: here, in turn with them);
     the results are recorded in generation order either way, so they are the same. ``reference`` (a model of
-    the start's structure; default: the start) sets the open-water commands the pursuit term holds to.
+    the start's structure; default: the start) sets the open-water commands that every candidate flies
+    (``cfg.exact_open_water``; the start is pinned to them first) or that the pursuit term holds to.
     """
     sonar = training_sonar(sonar, cfg.faults)  # the faults drawn as training draws them
     pv = ParameterVector(model, cfg, networks)
+    if cfg.exact_open_water:  # the start too: the model now holds the pinned start, which ships if nothing beats it
+        pv.pin_open_water(reference)
+        pv.load_into(model, np.zeros(pv.n))
     if cfg.pursuit:
         pv.open_water(sonar.range_m, vehicle.max_speed_mps, reference)
     state = saved.load(out, pv.n, world=functools.lru_cache(maxsize=None)(
@@ -72,7 +76,7 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
         # the draws are the same for every member (CommonFaults), so the start is flown once, at generation 0;
         # an estimate flies exactly as it would ship: the float32 model holding it, flown from its own
         # parameters (on the REMUS the last bits of a parameter changed validation outcomes)
-        flown = pv if g == 0 else pv.shipped(model, theta)
+        flown = pv if g == 0 and not cfg.exact_open_water else pv.shipped(model, theta)
         graph = flown.controller(np.zeros((1, flown.n)))
         pending.append((g, np.array(theta, dtype=float), averaged, flier.submit(
             fly_outcomes, graph, 1, val_flights, val_lagged, vehicle, sonar, hold_periods, cfg.objective, cfg.seed)))

@@ -48,6 +48,75 @@ class ParameterVector:
         self.speed_units = [[u for u, (n, i, _) in enumerate(self.units) if n == "speed" and i == inp]
                             for inp in range(speed.n_in)]
         self.speed_ends = np.array(speed.config.ranges, dtype=float)  # (n_in, 2)
+        self.angle_unit = np.array([NETWORKS[n][0][i].startswith("T_") for n, i, _ in self.units])  # (K,)
+        self._pin = None  # pin_open_water's targets
+
+    def pin_open_water(self, reference: AUVController | None = None) -> None:
+        """From now on every decoded parameter set flies ``reference``'s open-water commands exactly (every
+        sonar at D, any goal angle and speed; default reference: the start), by construction.
+
+        With every beam at D each distance input sits at u = 2, and with full-grid product rules the normalised
+        firing factorises into one label distribution per input, so a network's open-water output is
+        sum_l p_T(l | T) Wbar_l: the target angle's labels l weighted by their MFs, with Wbar_l = sum over the
+        rules of label l of q_r w_r, q_r the product of the rule's distance labels' probabilities at u = 2. So
+        the target-angle MFs stay the reference's (they leave the vector: fewer parameters to search), and
+        after every step w is projected onto the plane Wbar_l = the reference's Wbar_l: the least-norm
+        correction w_r += q_r (Wbar*_l - Wbar_l) / sum q^2, which moves the rules that fire in open water and
+        hardly the others. The speed network (no angle input) is shifted as a whole instead, which keeps its
+        monotone grid monotone.
+        """
+        ref = self if reference is None else ParameterVector(reference, self.cfg)
+        if ref.units != self.units:
+            raise ValueError("pin_open_water: the reference needs the same membership units as the start")
+        pinned = np.concatenate([self.angle_unit, self.angle_unit, np.zeros(self.scale.size - 2 * len(self.units),
+                                                                             dtype=bool)])
+        self.active = self.active & ~pinned
+        self._pin = {"c": ref.c0[self.angle_unit], "sigma": ref.sigma0[self.angle_unit]}
+        self._pin["target"] = [self._open_water_means(ref.c0[None], ref.sigma0[None], k, ref.w0[k][None])[0]
+                               for k in range(len(NETWORKS))]
+
+    def _open_water_means(self, c, sigma, k: int, w) -> np.ndarray:
+        """Wbar (P, L) of network k: the open-water mean of w per target-angle label (L = 1: no angle input)."""
+        q, label, n_labels = self._open_water_weights(c, sigma, k)
+        return np.stack([np.einsum("pr,pr->p", q[:, label == j], w[:, label == j]) for j in range(n_labels)],
+                        axis=1)
+
+    def _open_water_weights(self, c, sigma, k: int) -> tuple[np.ndarray, np.ndarray, int]:
+        """q (P, R_k): each rule's probability under the distance labels at u = 2; the target-angle label of
+        each rule (R_k,); the number of such labels (1 when the network has no angle input)."""
+        lo = sum(self.graph.units[:k])
+        units = slice(lo, lo + self.graph.units[k])
+        inc = -self.graph.neg_incidence[k]  # (K_k, R_k), 1 where the rule uses the unit
+        owner = [(n, i) for n, i, _ in self.units[units]]
+        angle = self.angle_unit[units]
+        if not np.allclose(inc.sum(axis=0), len(set(owner))):
+            raise ValueError(f"pin_open_water: the {list(NETWORKS)[k]} network's rules are not a full grid")
+        log_mu = -(((2.0 - c[:, units]) / sigma[:, units]) ** 2)  # (P, K_k)
+        log_p = np.empty_like(log_mu)
+        for o in set(owner):  # normalised over the labels of each input
+            cols = [j for j, x in enumerate(owner) if x == o]
+            log_p[:, cols] = log_mu[:, cols] - np.logaddexp.reduce(log_mu[:, cols], axis=1, keepdims=True)
+        q = np.exp(np.where(angle[None], 0.0, log_p) @ inc)  # (P, R_k)
+        if not angle.any():
+            return q, np.zeros(inc.shape[1], dtype=int), 1
+        rows = np.flatnonzero(angle)
+        return q, np.argmax(inc[rows], axis=0), len(rows)
+
+    def _pinned(self, c, sigma, w) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+        c, sigma, w = c.copy(), sigma.copy(), [wk.copy() for wk in w]
+        c[:, self.angle_unit], sigma[:, self.angle_unit] = self._pin["c"], self._pin["sigma"]
+        for k, name in enumerate(NETWORKS):
+            if name not in self.networks:
+                continue
+            q, label, n_labels = self._open_water_weights(c, sigma, k)
+            gap = self._pin["target"][k][None] - self._open_water_means(c, sigma, k, w[k])  # (P, L)
+            if n_labels == 1 and name == "speed":
+                w[k] = w[k] + gap  # the weights of q sum to 1: a shift, which keeps a monotone grid monotone
+                continue
+            for j in range(n_labels):
+                qj = q[:, label == j]
+                w[k][:, label == j] += qj * (gap[:, j:j + 1] / np.sum(qj * qj, axis=1, keepdims=True))
+        return c, sigma, w
 
     def open_water(self, range_m: float, max_speed_mps: float, reference: AUVController | None = None) -> None:
         """Set the grid of open-water inputs (every sonar at D; goal bearings and elevations, speeds, high
@@ -95,6 +164,8 @@ class ParameterVector:
                 for inp, units in enumerate(self.speed_units):  # MFs that break the order go back to the start's
                     if self.monotone[inp] and _mlr_broken(c[p, units], sigma[p, units], self.speed_ends[inp]):
                         c[p, units], sigma[p, units] = self.c0[units], self.sigma0[units]
+        if self._pin is not None:
+            c, sigma, w = self._pinned(c, sigma, w)
         return c, sigma, w
 
     def controller(self, theta, member=None) -> NumpyGraph:
