@@ -88,13 +88,23 @@ def default_run(request, tmp_path_factory) -> Path:
     return done
 
 
+#: the test modules that take longest, longest first: sent to the workers first, so that no long module is
+#: left for the end while the other workers idle (longest-processing-time-first scheduling)
+LONG_FIRST = ("test_no_lost_work", "test_sweep", "test_pipeline", "test_closed_loop_training", "test_remus",
+              "test_config", "test_readme", "test_bad_input", "test_replay")
+
+
 def pytest_collection_modifyitems(config, items):
     """Under pytest-xdist (``--dist loadgroup``) a module's tests go to one worker, so its module-scoped
     fixtures are made once; every test of the default run goes to one worker too, so the run is trained once
-    while the other workers go on with the rest."""
+    while the other workers go on with the rest. The default run's group is sent first, then ``LONG_FIRST``."""
+    def group(item) -> str:
+        return "default_run" if "default_run" in getattr(item, "fixturenames", ()) else item.module.__name__
+
+    order = {name: k for k, name in enumerate(("default_run", *LONG_FIRST))}
+    items.sort(key=lambda item: order.get(group(item), len(order)))  # stable: the collection order within
     for item in items:
-        uses_default_run = "default_run" in getattr(item, "fixturenames", ())
-        item.add_marker(pytest.mark.xdist_group("default_run" if uses_default_run else item.module.__name__))
+        item.add_marker(pytest.mark.xdist_group(group(item)))
 
 
 def cli_env() -> dict:

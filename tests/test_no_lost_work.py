@@ -72,7 +72,7 @@ def _killable(*args) -> subprocess.Popen:
 
 @pytest.mark.slow
 def test_a_run_killed_with_sigkill_resumes_to_the_same_result(tmp_path, smoke, train_here):
-    slow = ["experiment=smoke", "optim=adam", "optim.epochs=40", "optim.batch_size=32", "optim.patience=null",
+    slow = ["experiment=smoke", "optim=adam", "optim.epochs=15", "optim.batch_size=32", "optim.patience=null",
             "evaluate=false", "plots=false", "closed_loop=none", f"data.root={smoke.data}"]
     train_here(*slow, out=tmp_path / "whole")
 

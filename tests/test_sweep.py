@@ -21,8 +21,9 @@ from omegaconf import OmegaConf
 from fnn_torch.sweep import SweepSummary, job_labels, summarise
 
 ROOT = Path(__file__).resolve().parents[1]
-# A sweep needs no flights to be summarised; the single run below does fly (experiment=smoke as it is).
-FAST = ["experiment=smoke", "evaluate=false"]
+# A sweep needs no flights to be summarised, nor a closed-loop stage; the single run does fly (experiment=smoke as
+# it is).
+FAST = ["experiment=smoke", "evaluate=false", "closed_loop=none"]
 
 
 def train(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
@@ -175,21 +176,28 @@ def test_a_run_that_fails_during_the_work_is_marked_failed(tmp_path, data_root):
     assert "last good model is saved" in (tmp_path / "run" / "train.log").read_text()
 
 
-def test_export_without_o_writes_a_free_name_and_no_absolute_path_ships(single_run, tmp_path):
+def test_export_without_o_writes_a_free_name_and_no_absolute_path_ships(single_run, tmp_path, capsys):
+    """``python export.py <run>`` twice and once with ``--contract 1 -o``: the first from the command line,
+    the others through export.py's ``main`` in this process."""
+    import importlib.util
     import shutil
 
     import onnx
 
     out = shutil.copytree(single_run[1], tmp_path / single_run[1].name)  # the session's run stays as it was
-    for name in ("exported.onnx", "exported-1.onnx"):
-        proc = subprocess.run([sys.executable, "export.py", str(out)], cwd=ROOT, capture_output=True, text=True,
-                              timeout=300)
-        assert proc.returncode == 0, proc.stderr
-        assert f"wrote {out / name}" in proc.stdout
-    proc = subprocess.run([sys.executable, "export.py", str(out), "--contract", "1", "-o", str(out / "v1.onnx")],
-                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run([sys.executable, "export.py", str(out)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=300)
     assert proc.returncode == 0, proc.stderr
-    for f, contract in (("controller.onnx", "/2"), ("exported.onnx", "/2"), ("v1.onnx", "/1")):
+    assert f"wrote {out / 'exported.onnx'}" in proc.stdout
+    spec = importlib.util.spec_from_file_location("export_entry", ROOT / "export.py")
+    export = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(export)
+    capsys.readouterr()
+    assert export.main([str(out)]) == 0
+    assert f"wrote {out / 'exported-1.onnx'}" in capsys.readouterr().out
+    assert export.main([str(out), "--contract", "1", "-o", str(out / "v1.onnx")]) == 0
+    for f, contract in (("controller.onnx", "/2"), ("exported.onnx", "/2"), ("exported-1.onnx", "/2"),
+                        ("v1.onnx", "/1")):
         props = {p.key: p.value for p in onnx.load(out / f).metadata_props}
         assert props["run"] == out.name  # the run's id, not the training machine's absolute path
         assert "/" not in props["run"] or not props["run"].startswith("/")

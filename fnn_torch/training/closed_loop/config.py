@@ -53,6 +53,9 @@ class ClosedLoopConfig:
     # rules in the pipeline; the start without one): the target-angle MFs stay the reference's and w is projected
     # (``ParameterVector.pin_open_water``); false: the networks may learn open-water offsets
     exact_open_water: bool = True
+    # left-right mirror equivariance of what the search learns (``ParameterVector.tie_mirror``): S1 and S2 share
+    # their MFs, a rule and its mirror image move together (H negated); the start's tie-breaks stay
+    mirror: bool = False
     # a penalty instead of the construction: pursuit * the largest |command - the reference's command| (in units
     # of the limits) with every sonar at D, off the score (0: off; with exact_open_water it is always 0)
     pursuit: float = 0.0

@@ -41,7 +41,12 @@ class ParameterVector:
         owner = np.array(unit_net * 2 + [n for n, w in zip(NETWORKS, self.w0, strict=True) for _ in range(len(w))])
         self.networks = tuple(networks)
         self.active = np.isin(owner, list(networks))  # the parameters of the networks being trained
+        # ties (``tie_mirror``): entry k of the full vector is sign[k] * entry leader[k]; the free parameters
+        # (theta) are the active leaders
+        self.leader, self.sign = np.arange(self.scale.size), np.ones(self.scale.size)
         self.floor = np.array([float(model.nets[n].membership.sigma_floor[i, 0]) for n, i, _ in self.units])
+        self.rule_tables = {n: model.nets[n].rule_table.numpy() for n in NETWORKS}  # (R_k, n_in) MF per input
+        self.n_mfs = {n: tuple(model.nets[n].config.n_mfs) for n in NETWORKS}
         speed = model.nets["speed"]
         self.monotone = speed.config.monotone if speed.config.monotone and any(speed.config.monotone) else None
         self.speed_grid = (*speed.config.n_mfs, 1)
@@ -145,14 +150,80 @@ class ParameterVector:
         return (np.abs(got - self._open_start[None]) * self._open_scale).max(axis=(1, 2))
 
     @property
+    def free(self) -> np.ndarray:
+        """(n_full,) bool: the entries theta holds (the active ones that lead their tie)."""
+        return self.active & (self.leader == np.arange(self.scale.size))
+
+    @property
     def n(self) -> int:
-        return int(self.active.sum())
+        return int(self.free.sum())
+
+    def tie_mirror(self) -> None:
+        """Left-right mirror equivariance of the heading and speed networks: mirroring the world (S1 <-> S2,
+        T_H -> -T_H) mirrors the command (H -> -H; P, V unchanged) in everything the search learns.
+
+        S1 and S2 share their membership functions (the start's are averaged: c the mean, sigma the geometric
+        mean), the target-angle labels l and L-1-l move as mirror images (c opposite, sigma alike; the middle
+        label's centre stays), and each rule and its mirror image move by one consequent change, negated for
+        H. The start's own consequents stay as they are: the rules of the rule base that are their own mirror
+        image (S1 and S2 in the same label, T_H in ZO), and the few pairs it breaks on purpose (hemmed in dead
+        ahead with the goal slightly off, it still turns left), keep their deliberate tie-break, and a rule that
+        is its own mirror image is not moved by the search at all (its H would have to be its own negative).
+        """
+        k = len(self.units)
+        index = {u: n for n, u in enumerate(self.units)}
+        offsets = np.cumsum([0, *self.sizes])
+        for name in ("heading", "speed"):
+            inputs = NETWORKS[name][0]
+            s1, s2 = inputs.index("S1"), inputs.index("S2")
+            for (net, i, j), u in index.items():
+                if net != name:
+                    continue
+                if i == s2:  # S2's MF j is S1's MF j
+                    v = index[(net, s1, j)]
+                    for part in (0, k):
+                        self._tie(part + u, part + v, 1.0)
+                    self.c0[[u, v]] = self.c0[[u, v]].mean()
+                    self.sigma0[[u, v]] = np.sqrt(self.sigma0[u] * self.sigma0[v])
+                elif inputs[i].startswith("T_"):
+                    m = self._mirror_label(net, i, j)
+                    if m == j:
+                        self.active[u] = False  # the middle label's centre: its own mirror image
+                    elif m > j:
+                        v = index[(net, i, m)]
+                        self._tie(v, u, -1.0)
+                        self._tie(k + v, k + u, 1.0)
+                        self.c0[[u, v]] = (self.c0[u] - self.c0[v]) / 2.0 * np.array([1.0, -1.0])
+                        self.sigma0[[u, v]] = np.sqrt(self.sigma0[u] * self.sigma0[v])
+            table = self.rule_tables[name]
+            rows = {tuple(t): r for r, t in enumerate(table)}
+            base = offsets[2 + list(NETWORKS).index(name)]
+            for r, t in enumerate(table):
+                mt = list(t)
+                mt[s1], mt[s2] = t[s2], t[s1]
+                if name == "heading":
+                    a = inputs.index("T_H")
+                    mt[a] = self.n_mfs[name][a] - 1 - t[a]
+                m = rows[tuple(mt)]
+                if m == r and name == "heading":
+                    self.active[base + r] = False  # H(x) = -H(x): the start's tie-break stays
+                elif m > r:
+                    self._tie(base + m, base + r, -1.0 if name == "heading" else 1.0)
+        self.graph.set_params(*self.decode(np.zeros((1, self.n))))
+
+    def _mirror_label(self, net: str, i: int, j: int) -> int:
+        return self.n_mfs[net][i] - 1 - j
+
+    def _tie(self, follower: int, leader: int, sign: float) -> None:
+        self.leader[follower], self.sign[follower] = self.leader[leader], sign * self.sign[leader]
 
     def decode(self, theta) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
         """c (P, K), sigma (P, K), w [3 x (P, R_k)] of the parameter vectors theta (P, n), made feasible."""
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
         full = np.zeros((len(theta), self.scale.size))
-        full[:, self.active] = theta
+        full[:, self.free] = theta
+        full = full[:, self.leader] * self.sign
+        full[:, ~self.active] = 0.0
         parts = np.split(full * self.scale, np.cumsum(self.sizes)[:-1], axis=1)
         c = self.c0 + parts[0]
         sigma = np.maximum(self.sigma0 * np.exp(parts[1]), 1.01 * self.floor)
@@ -205,7 +276,12 @@ class ParameterVector:
         g = NumpyGraph(CompactController(model.eval()))
         dev = [g.c[0] - self.c0, np.log(1.0 / g.inv_sigma[0] / self.sigma0), *[w[0] - w0 for w, w0 in
                                                                               zip(g.w, self.w0, strict=True)]]
-        return (np.concatenate(dev) / self.scale)[self.active]
+        full = np.concatenate(dev) / self.scale * self.sign  # each entry as its leader's value
+        groups = np.where(self.active, self.leader, -1)
+        theta = np.zeros(self.scale.size)
+        for j in np.flatnonzero(self.free):  # a tie's entries moved alike in a model made from this vector
+            theta[j] = full[groups == j].mean()
+        return theta[self.free]
 
 
 def _mlr_broken(c, sigma, ends) -> bool:
