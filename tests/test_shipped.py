@@ -122,3 +122,22 @@ def test_in_open_water_the_shipped_file_commands_what_its_expert_commands(defaul
                                                                                                   "expert"))
     assert np.abs(shipped[:, :2] - expert[:, :2]).max() <= 0.1
     assert np.abs(shipped[:, 2] - expert[:, 2]).max() <= 0.01
+
+
+def test_the_shipped_stack_passes_under_ledges_no_worse_than_its_expert(default_run):
+    """A kind of world the project never trains, validates or selects on: 40 ledges to pass under
+    (``random_overhang``), calm and with 1 m sonar noise, 10 % dropouts and a vertical current of up to
+    0.2 m/s (80 flights). Paired by flight, the shipped controller neither collides nor misses the goal more
+    often than its expert rules (sign tests, 1 % level). (Before the open water was pinned, it rose 4 m in open
+    water towards such a ledge.)"""
+    from fnn_torch.sim.scenarios import Disturbance
+    from fnn_torch.training.closed_loop.flights import random_overhang
+
+    rng = np.random.default_rng(5)
+    calm = [random_overhang(rng, k) for k in range(40)]
+    flights = calm + [dataclasses.replace(s, disturbance=Disturbance(noise_std_m=1.0, dropout_prob=0.1, current_mps=(
+        0.0, 0.0, float(rng.uniform(-0.2, 0.2))))) for s in calm]
+    got = {name: run_episodes(flights, stack(default_run / f"{name}.onnx"), seed=2, path_ratio=False).metrics
+           for name in ("controller", "expert")}
+    assert sign_test_worse(got["controller"]["collided"], got["expert"]["collided"]) > ALPHA
+    assert sign_test_worse(~got["controller"]["reached"].astype(bool), ~got["expert"]["reached"].astype(bool)) > ALPHA

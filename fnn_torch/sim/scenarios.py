@@ -156,6 +156,15 @@ def block(plane: str, x_m: float, length_m: float, top_m: float) -> Scenario:
                     plane=plane)
 
 
+def overhang(x_m: float = 220.0, length_m: float = 60.0, below_m: float = 10.0) -> Scenario:
+    """A ledge to pass under in the vertical plane: a box as wide as the paper's across the track, from ``x_m``
+    for ``length_m`` along it, its bottom ``below_m`` below the cruise depth and its top 60 m above, so that
+    climbing over it is out of reach and the way on is underneath."""
+    box = Box((x_m, PAPER_BOX.lo[1], START[2] - below_m), (x_m + length_m, PAPER_BOX.hi[1], START[2] + 60.0))
+    return Scenario(name=f"overhang_{x_m:g}_{length_m:g}_-{below_m:g}", env=Environment(obstacles=(box,)),
+                    plane="vertical")
+
+
 def single_obstacle(offset_m: float = 0.0, radius_m: float = 20.0) -> Scenario:
     """One tall cylinder of radius r centred ``offset_m`` to the left of the track (negative: right)."""
     cyl = Cylinder(x=250.0, y=START[1] + offset_m, radius=radius_m, z_min=120.0, z_max=280.0)

@@ -13,7 +13,7 @@ from fnn_torch.data.typical import TypicalConfig, typical_scenarios
 from fnn_torch.models.auv import AUVController
 from fnn_torch.runtime import HeldController, SonarHold
 from fnn_torch.sim.episode import EpisodeBatch, PassesAltitude, fault_levels, run_episodes
-from fnn_torch.sim.scenarios import START, Disturbance, Scenario, block, clutter, corridor, wall_gap
+from fnn_torch.sim.scenarios import START, Disturbance, Scenario, block, clutter, corridor, overhang, wall_gap
 from fnn_torch.sim.sonar import SonarConfig, apply_faults
 from fnn_torch.sim.vehicle import VehicleParams
 from fnn_torch.sim.world import Box, Environment, Sphere
@@ -72,6 +72,13 @@ def random_climb(rng, k: int) -> Scenario:
         return dataclasses.replace(world, name=f"climb {k}: sphere {radius:.0f} m, {dz:+.0f} m")
     length, top = float(rng.uniform(20.0, 100.0)), float(rng.uniform(8.0, 20.0))
     return dataclasses.replace(block("vertical", x, length, top), name=f"climb {k}: box {length:.0f} m, +{top:.0f} m")
+
+
+def random_overhang(rng, k: int) -> Scenario:
+    """A ledge to pass under (``scenarios.overhang``), 180-300 m from the start, 20-120 m long, its bottom
+    6-14 m below the cruise depth: a kind of world that no training, validation or suite set holds."""
+    x, length, below = float(rng.uniform(180.0, 300.0)), float(rng.uniform(20.0, 120.0)), float(rng.uniform(6.0, 14.0))
+    return dataclasses.replace(overhang(x, length, below), name=f"overhang {k}: {length:.0f} m, bottom -{below:.0f} m")
 
 
 def random_trap(rng, k: int) -> Scenario:
