@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from fnn_torch.background import Background, offloads
-from fnn_torch.io import atomic_write_json, atomic_write_text
+from fnn_torch.bench import report
 from fnn_torch.sim.scenarios import Scenario
 
 
@@ -122,13 +122,6 @@ def with_draws(scenarios: Sequence[Scenario], draws: int) -> list[Scenario]:
     return [s for s in scenarios if not s.disturbed] + [s for s in scenarios if s.disturbed] * int(draws)
 
 
-def _spread(values) -> str:
-    values = [v for v in values if v is not None]
-    if not values:
-        return "-"
-    return f"{np.mean(values):.1f} ({min(values):g}-{max(values):g})" if len(values) > 1 else f"{values[0]:g}"
-
-
 def table(results: list[dict]) -> str:
     lines = ["| measure | trained | expert |", "|---|---:|---:|"]
     for key, label in (("validation", "validation set"), ("suite", "suite"), ("edge", "edge scenarios"),
@@ -136,14 +129,14 @@ def table(results: list[dict]) -> str:
         for what in ("collision", "success"):
             noun = "collisions" if what == "collision" else "goals"
             lines.append(f"| {label}: {noun} (of {results[0][f'{key}_trained']['flights']}) | "
-                         f"{_spread([r[f'{key}_trained'][what] for r in results])} | "
-                         f"{_spread([r[f'{key}_expert'][what] for r in results])} |")
+                         f"{report.spread([r[f'{key}_trained'][what] for r in results])} | "
+                         f"{report.spread([r[f'{key}_expert'][what] for r in results])} |")
     for what, label in (("mean_time_s", "suite: mean time to goal, s"),
                         ("p5_clearance_m", "suite: 5th pct clearance, m")):
-        lines.append(f"| {label} | {_spread([round(r['suite_trained'][what], 1) for r in results])} | "
-                     f"{_spread([round(r['suite_expert'][what], 1) for r in results])} |")
+        lines.append(f"| {label} | {report.spread([round(r['suite_trained'][what], 1) for r in results])} | "
+                     f"{report.spread([round(r['suite_expert'][what], 1) for r in results])} |")
     if all(r["suite_trained"].get("escape_time_change") is not None for r in results):
-        cost = {k: _spread([round(100 * r[f"suite_{k}"]["escape_time_change"], 1) for r in results])
+        cost = {k: report.spread([round(100 * r[f"suite_{k}"]["escape_time_change"], 1) for r in results])
                 for k in ("trained", "expert")}
         lines.append(f"| suite: time to goal with the escape against the hold alone, on flights both reach, % | "
                      f"{cost['trained']} | {cost['expert']} |")
@@ -170,20 +163,12 @@ def main(argv=None) -> dict:
     ap.add_argument("--noise-every-reading", action="store_true",
                     help="sonar noise on beams without an echo too, as training draws it (default: echoes only)")
     args = ap.parse_args(argv)
-    from fnn_torch.bench.sim import machine
 
     t0 = time.perf_counter()
     with Background() as background:  # the expert's flights on the second core
         results = [compare(r, escape=args.escape, draws=args.draws, noise_every_reading=args.noise_every_reading,
                            background=background) for r in args.runs]
-    text = table(results)
-    out = Path(args.out or args.runs[0])
-    atomic_write_json(out / "learning.json", {"machine": machine(), "results": results,
-                                              "seconds": time.perf_counter() - t0})
-    atomic_write_text(out / "learning.md", text + "\n")
-    print(f"machine: {machine()}")
-    print(text)
-    print(f"wrote {out / 'learning.md'} ({time.perf_counter() - t0:.0f} s)")
+    report.write(Path(args.out or args.runs[0]), "learning", {"results": results}, table(results), t0)
     return {"results": results}
 
 

@@ -13,10 +13,10 @@ from fnn_torch.data.typical import TypicalConfig, typical_scenarios
 from fnn_torch.models.auv import AUVController
 from fnn_torch.runtime import HeldController, SonarHold
 from fnn_torch.sim.episode import EpisodeBatch, PassesAltitude, fault_levels, run_episodes
-from fnn_torch.sim.scenarios import START, Disturbance, Scenario, block, clutter, corridor, overhang, wall_gap
+from fnn_torch.sim.families import random_climb, random_overhang, random_passage, random_trap  # noqa: F401 (theirs)
+from fnn_torch.sim.scenarios import Disturbance, Scenario, clutter
 from fnn_torch.sim.sonar import SonarConfig, apply_faults
 from fnn_torch.sim.vehicle import VehicleParams
-from fnn_torch.sim.world import Box, Environment, Sphere
 from fnn_torch.training.closed_loop.config import ClosedLoopConfig, FlightFaults
 from fnn_torch.training.closed_loop.objective import Objective, flight_scores
 from fnn_torch.training.closed_loop.vector import ParameterVector
@@ -46,55 +46,6 @@ def training_flights(cfg: ClosedLoopConfig, generation: int) -> tuple[list[Scena
         own = np.random.default_rng((cfg.seed, generation, stream))  # its own stream: the others stay as they were
         worlds += [dataclasses.replace(build(own, k), max_time_s=cfg.episode_time_s + 40.0) for k in range(count)]
     return with_drawn_faults(worlds, cfg.faults, rng)
-
-
-def random_passage(rng, k: int) -> Scenario:
-    """A narrowing corridor (even ``k``) or a wall with a gap (odd ``k``), its exit 0-35 m either side of the
-    track and 24-40 m wide: the suite's and the validation set's kinds of passage at parameters of its own."""
-    centre, width = float(rng.choice([-1.0, 1.0]) * rng.uniform(0.0, 35.0)), float(rng.uniform(24.0, 40.0))
-    if k % 2 == 0:
-        world = corridor(n_steps=int(rng.integers(3, 9)), exit_centre_m=centre, exit_width_m=width)
-    else:
-        world = wall_gap(gap_centre_m=centre, gap_width_m=width)
-    return dataclasses.replace(world, name=f"passage {k}: {world.name} {centre:+.0f} m, {width:.0f} m wide")
-
-
-def random_climb(rng, k: int) -> Scenario:
-    """A tall obstacle on the track in the vertical plane, to climb over near the pitch limit: a sphere (even
-    ``k``) 18-30 m in radius centred up to 8 m below the cruise depth, or a box like the paper's (odd ``k``)
-    20-100 m long with its top 8-20 m above the cruise depth, 180-300 m from the start. The typical worlds'
-    vertical spheres reach 25 m in radius; the suite's sphere lies at that edge."""
-    x = float(rng.uniform(180.0, 300.0))
-    if k % 2 == 0:
-        radius, dz = float(rng.uniform(18.0, 30.0)), float(rng.uniform(-8.0, 0.0))
-        world = Scenario(name="", env=Environment(obstacles=(Sphere((x, START[1], START[2] + dz), radius),)),
-                         plane="vertical")
-        return dataclasses.replace(world, name=f"climb {k}: sphere {radius:.0f} m, {dz:+.0f} m")
-    length, top = float(rng.uniform(20.0, 100.0)), float(rng.uniform(8.0, 20.0))
-    return dataclasses.replace(block("vertical", x, length, top), name=f"climb {k}: box {length:.0f} m, +{top:.0f} m")
-
-
-def random_overhang(rng, k: int) -> Scenario:
-    """A ledge to pass under (``scenarios.overhang``), 180-300 m from the start, 20-120 m long, its bottom
-    6-14 m below the cruise depth: a kind of world that no training, validation or suite set holds."""
-    x, length, below = float(rng.uniform(180.0, 300.0)), float(rng.uniform(20.0, 120.0)), float(rng.uniform(6.0, 14.0))
-    return dataclasses.replace(overhang(x, length, below), name=f"overhang {k}: {length:.0f} m, bottom -{below:.0f} m")
-
-
-def random_trap(rng, k: int) -> Scenario:
-    """A passage closed at its far end across the track, 40-110 m wide inside and 60-150 m long, its end
-    260-340 m from the start and its centre up to 10 m off the track: the dead end's and the U-trap's kind of
-    world (``scenarios.dead_end``, ``scenarios.u_trap``) at dimensions of its own. The goal lies behind it; in
-    a current, a vehicle that stops inside drifts onto a wall unless it keeps clear of them."""
-    width, length = float(rng.uniform(40.0, 110.0)), float(rng.uniform(60.0, 150.0))
-    end, centre = float(rng.uniform(260.0, 340.0)), float(START[1] + rng.uniform(-10.0, 10.0))
-    z, wall = (120.0, 280.0), 5.0
-    left, right = centre + width / 2.0, centre - width / 2.0
-    return Scenario(name=f"trap {k}: {width:.0f} m wide, {length:.0f} m long", trap=True, env=Environment(obstacles=(
-        Box((end - length, right - wall, z[0]), (end + wall, right, z[1])),  # right wall
-        Box((end - length, left, z[0]), (end + wall, left + wall, z[1])),  # left wall
-        Box((end, right - wall, z[0]), (end + wall, left + wall, z[1])),  # the closed end
-    )))
 
 
 def training_sonar(sonar: SonarConfig, faults: FlightFaults) -> SonarConfig:

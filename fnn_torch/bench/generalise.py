@@ -1,0 +1,114 @@
+"""Does learning carry to kinds of world it never flew? Trained against expert on every world family.
+
+    python -m fnn_torch.bench.generalise runs/<seed 0 run> runs/<seed 1 run> ... [--worlds 20] [-o out_dir]
+
+For every family of ``sim.families`` (the training's own and the held-out ones, tagged in the table) it
+draws ``--worlds`` fresh worlds (a seed stream no training, validation or suite set uses), flies each calm and
+disturbed by the combined fault (1 m sonar noise, 10 % dropouts, a 0.3 m/s current across the track, head-on
+in the vertical plane), and flies them with each run's ``controller.onnx`` and ``expert.onnx`` behind the
+2-period ``SonarHold`` and the ``TrapEscape``, as ``evaluate`` does, on the same seeds. Per family and run:
+goals, collisions, timeouts, the mean time to goal on the flights both reach, and the 5th percentile of the
+minimum clearance; then mean and spread over the runs. Writes ``generalise.json`` and ``generalise.md``.
+
+Not here yet: the leave-one-family-out stage (training with a family removed, then flying it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fnn_torch.bench import report
+
+SEED = 31_000_007  # the families' worlds here: apart from every training, validation and suite seed
+
+
+def family_flights(name: str, worlds: int, seed: int = SEED) -> list:
+    """``worlds`` fresh worlds of family ``name``, calm, then each disturbed by the combined fault."""
+    from fnn_torch.faults import COMBINED, disturbance
+    from fnn_torch.sim.families import draw
+
+    calm = draw(name, seed, worlds)
+    return calm + [dataclasses.replace(s, name=f"{s.name}+disturbed", disturbance=disturbance(s, **COMBINED))
+                   for s in calm]
+
+
+def outcomes(batch, reached_by_both=None) -> dict:
+    m = batch.metrics
+    reached = m["reached"].astype(bool)
+    both = reached if reached_by_both is None else reached_by_both
+    t = batch.n_steps[both] * batch.dt_s
+    return {"flights": len(reached), "goals": int(reached.sum()), "collisions": int(m["collided"].sum()),
+            "timeouts": int(m["timeout"].sum()), "mean_time_s": float(t.mean()) if len(t) else None,
+            "p5_clearance_m": float(np.percentile(np.minimum(m["min_clearance_m"], 50.0), 5))}
+
+
+def compare_run(run_dir: str | Path, worlds: int, families=None) -> dict:
+    """Per family: the run's shipped controller and its expert rules on the same flights and seeds."""
+    from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
+    from fnn_torch.sim.episode import run_episodes
+    from fnn_torch.sim.families import FAMILIES
+
+    run_dir = Path(run_dir)
+    stacks = {name: TrapEscape.wrap(HeldController.wrap(OnnxController.load(run_dir / f"{name}.onnx")))
+              for name in ("controller", "expert")}
+    out = {}
+    for fam in families or FAMILIES:
+        flights = family_flights(fam, worlds)
+        batches = {name: run_episodes(flights, c, seed=SEED, path_ratio=False) for name, c in stacks.items()}
+        both = batches["controller"].metrics["reached"].astype(bool) & batches["expert"].metrics["reached"].astype(bool)
+        out[fam] = {name: outcomes(b, both) for name, b in batches.items()}
+    return {"run": str(run_dir), "families": out}
+
+
+def table(results: list[dict]) -> str:
+    from fnn_torch.sim.families import FAMILIES, HELD_OUT
+
+    lines = ["| family | demands | held out | flights | goals: trained | expert | collisions: trained | expert "
+             "| timeouts: trained | expert | mean time to goal, s: trained | expert | p5 clearance, m: trained "
+             "| expert |",
+             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for fam in results[0]["families"]:
+        cells = []
+        for what in ("goals", "collisions", "timeouts", "mean_time_s", "p5_clearance_m"):
+            for who in ("controller", "expert"):
+                vals = [r["families"][fam][who][what] for r in results]
+                cells.append(report.spread([None if v is None else round(v, 1) for v in vals]))
+        flights = results[0]["families"][fam]["expert"]["flights"]
+        lines.append(f"| {fam} | {', '.join(FAMILIES[fam].demands)} | {'yes' if fam in HELD_OUT else 'no'} | "
+                     f"{flights} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+", help="train.py run directories (one per seed)")
+    ap.add_argument("--worlds", type=int, default=20, help="fresh worlds per family, each flown calm and "
+                                                           "disturbed (default 20)")
+    ap.add_argument("--families", nargs="+", default=None, help="only these families (default: all)")
+    ap.add_argument("-o", "--out", default=None, help="where to write generalise.json / .md (default: the first run)")
+    args = ap.parse_args(argv)
+    from fnn_torch.sim.families import FAMILIES
+
+    if args.worlds < 1:
+        ap.error(f"--worlds must be >= 1, got {args.worlds}")
+    unknown = [f for f in args.families or () if f not in FAMILIES]
+    if unknown:
+        ap.error(f"unknown families {unknown}; the families are {sorted(FAMILIES)}")
+    missing = [str(Path(r) / f) for r in args.runs for f in ("controller.onnx", "expert.onnx")
+               if not (Path(r) / f).is_file()]
+    if missing:
+        ap.error(f"not a train.py run (missing {', '.join(missing)})")
+    t0 = time.perf_counter()
+    results = [compare_run(r, args.worlds, args.families) for r in args.runs]
+    report.write(Path(args.out or args.runs[0]), "generalise", {"worlds": args.worlds, "seed": SEED,
+                                                                "results": results}, table(results), t0)
+    return {"results": results}
+
+
+if __name__ == "__main__":
+    main()
