@@ -612,3 +612,49 @@ def test_the_stage_ships_a_controller_that_pursues_as_its_reference_in_open_wate
     model = tiny_run[0]
     grid = open_water_grid()
     assert np.abs(TorchController(model)(*grid) - TorchController(expert())(*grid)).max() < 1e-4
+
+
+@pytest.mark.parametrize("plane, net, beams, angle, out", [("horizontal", "heading", (0, 1), 0, 0),
+                                                          ("vertical", "pitch", (3, 4), 1, 1)])
+def test_mirror_ties_make_what_is_learned_mirror_equivariant(plane, net, beams, angle, out):
+    """``tie_mirror``: from a start whose rules are mirror-symmetric (the expert's heading or pitch consequents
+    made antisymmetric), every parameter vector, large ones too, commands the negated H (P) in the mirrored
+    world (the two beams swapped, the target angle negated), to float64 rounding, and the other two commands
+    unchanged: exactly for the untied output, within 0.05 m/s for V (the monotone projection, applied after
+    the ties, breaks them by a few cm/s). The vector holds 199 fewer numbers."""
+    model = expert()
+    n = model.nets[net]
+    table, mfs = n.rule_table.numpy(), n.config.n_mfs
+    rows = {tuple(r): i for i, r in enumerate(table)}
+    ia, ib = (0, 1) if net == "heading" else (1, 2)  # the beams' positions among the network's inputs
+    with torch.no_grad():
+        w = n.w[:, 0].clone()
+        for i, r in enumerate(table):
+            m = list(r)
+            m[ia], m[ib], m[3] = r[ib], r[ia], mfs[3] - 1 - r[3]
+            n.w[i, 0] = (w[i] - w[rows[tuple(m)]]) / 2.0
+    cfg = dataclasses.replace(TINY, exact_open_water=False)
+    pv = ParameterVector(model, cfg)
+    before = pv.n
+    pv.tie_mirror(plane)
+    assert pv.n == before - 199
+    rng = np.random.default_rng(0)
+    sonar = rng.uniform(0.0, 60.0, (3000, 5))
+    sonar[rng.random((3000, 5)) < 0.3] = S.range_m
+    target = np.stack([rng.uniform(-180.0, 180.0, 3000), rng.uniform(-60.0, 60.0, 3000)], axis=1)
+    speed, alt = rng.uniform(0.0, 4.0, (3000, 1)), np.full((3000, 1), 1e3)
+    mirrored_sonar, mirrored_target = sonar.copy(), target.copy()
+    mirrored_sonar[:, list(beams)] = sonar[:, list(beams[::-1])]
+    mirrored_target[:, angle] *= -1.0
+    other = 1 - out  # H <-> P: the command the mirror leaves alone
+    for theta in (np.zeros(pv.n), rng.standard_normal(pv.n), 3.0 * rng.standard_normal(pv.n)):
+        g = pv.controller(theta[None])
+        a, b = g(sonar, target, speed, alt), g(mirrored_sonar, mirrored_target, speed, alt)
+        assert np.abs(a[:, out] + b[:, out]).max() < 1e-9
+        assert np.abs(a[:, other] - b[:, other]).max() < 1e-9
+        assert np.abs(a[:, 2] - b[:, 2]).max() < 0.05
+
+
+def test_an_unknown_mirror_plane_is_refused():
+    with pytest.raises(ValueError, match="plane must be one of"):
+        ParameterVector(expert(), TINY).tie_mirror("diagonal")

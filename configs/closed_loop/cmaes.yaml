@@ -15,6 +15,7 @@ episode_time_s: 160.0
 anchor: 0.02           # score penalty: anchor * mean squared scaled deviation from the start
 exact_open_water: true # in open water (all sonars at D) every candidate commands exactly what the expert rules do: their target-angle MFs, w projected
 mirror: false          # left-right mirror equivariance of what is learned: S1 and S2 share MFs, mirrored rules one consequent change (H negated)
+mirror_vertical: false # the same up-down: S4 and S5 share MFs, T_V mirrored, P negated
 pursuit: 0.0           # instead (exact_open_water: false): score penalty pursuit * the largest |command - the expert rules'| / limits in open water; 0: off
 val_every: 5           # generations between flights of the estimate on the validation set
 val_draws: 3           # the validation flights as they are, then val_draws - 1 times with faults drawn as in training

@@ -56,6 +56,8 @@ class ClosedLoopConfig:
     # left-right mirror equivariance of what the search learns (``ParameterVector.tie_mirror``): S1 and S2 share
     # their MFs, a rule and its mirror image move together (H negated); the start's tie-breaks stay
     mirror: bool = False
+    # the same up-down for the pitch (and speed) network: S4 and S5 share their MFs, T_V's labels mirror (P negated)
+    mirror_vertical: bool = False
     # a penalty instead of the construction: pursuit * the largest |command - the reference's command| (in units
     # of the limits) with every sonar at D, off the score (0: off; with exact_open_water it is always 0)
     pursuit: float = 0.0

@@ -56,8 +56,11 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
     if cfg.exact_open_water:
         pv.pin_open_water(reference)
     if cfg.mirror:
-        pv.tie_mirror()
-    if cfg.exact_open_water or cfg.mirror:  # the start too: the model now holds it, and ships it if nothing beats it
+        pv.tie_mirror("horizontal")
+    if cfg.mirror_vertical:
+        pv.tie_mirror("vertical")
+    if cfg.exact_open_water or cfg.mirror or cfg.mirror_vertical:  # the start too: the model holds it from now on
+        # (and ships it if nothing beats it)
         pv.load_into(model, np.zeros(pv.n))
     if cfg.pursuit:
         pv.open_water(sonar.range_m, vehicle.max_speed_mps, reference)
@@ -79,7 +82,8 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
         # the draws are the same for every member (CommonFaults), so the start is flown once, at generation 0;
         # an estimate flies exactly as it would ship: the float32 model holding it, flown from its own
         # parameters (on the REMUS the last bits of a parameter changed validation outcomes)
-        flown = pv if g == 0 and not (cfg.exact_open_water or cfg.mirror) else pv.shipped(model, theta)
+        flown = pv if g == 0 and not (cfg.exact_open_water or cfg.mirror or cfg.mirror_vertical) else \
+            pv.shipped(model, theta)
         graph = flown.controller(np.zeros((1, flown.n)))
         pending.append((g, np.array(theta, dtype=float), averaged, flier.submit(
             fly_outcomes, graph, 1, val_flights, val_lagged, vehicle, sonar, hold_periods, cfg.objective, cfg.seed)))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import typing
 
 import numpy as np
 import torch
@@ -158,34 +159,44 @@ class ParameterVector:
     def n(self) -> int:
         return int(self.free.sum())
 
-    def tie_mirror(self) -> None:
-        """Left-right mirror equivariance of the heading and speed networks: mirroring the world (S1 <-> S2,
-        T_H -> -T_H) mirrors the command (H -> -H; P, V unchanged) in everything the search learns.
+    #: the mirror of each plane: the beams it swaps, the target angle it negates, and the networks whose output
+    #: it negates (-1) or keeps (+1)
+    MIRRORS: typing.ClassVar[dict] = {"horizontal": ("S1", "S2", "T_H", (("heading", -1.0), ("speed", 1.0))),
+                                      "vertical": ("S4", "S5", "T_V", (("pitch", -1.0), ("speed", 1.0)))}
 
-        S1 and S2 share their membership functions (the start's are averaged: c the mean, sigma the geometric
-        mean), the target-angle labels l and L-1-l move as mirror images (c opposite, sigma alike; the middle
-        label's centre stays), and each rule and its mirror image move by one consequent change, negated for
-        H. The start's own consequents stay as they are: the rules of the rule base that are their own mirror
-        image (S1 and S2 in the same label, T_H in ZO), and the few pairs it breaks on purpose (hemmed in dead
-        ahead with the goal slightly off, it still turns left), keep their deliberate tie-break, and a rule that
-        is its own mirror image is not moved by the search at all (its H would have to be its own negative).
+    def tie_mirror(self, plane: str = "horizontal") -> None:
+        """Mirror equivariance of what the search learns. ``horizontal``: mirroring the world left-right (S1 <->
+        S2, T_H -> -T_H) mirrors the command (H -> -H; P, V unchanged); ``vertical``: mirroring it up-down (S4 <->
+        S5, T_V -> -T_V) gives P -> -P with H and V unchanged (the seabed is the altitude floor's, outside the
+        networks).
+
+        The swapped beams share their membership functions (the start's are averaged: c the mean, sigma the
+        geometric mean), the target-angle labels l and L-1-l move as mirror images (c opposite, sigma alike; the
+        middle label's centre stays), and each rule and its mirror image move by one consequent change, negated
+        where the output is. The start's own consequents stay as they are: the rules of the rule base that are
+        their own mirror image (both beams in the same label, the angle in ZO), and the few pairs it breaks on
+        purpose (hemmed in dead ahead with the goal slightly off, it still turns left), keep their deliberate
+        tie-break, and a rule that is its own mirror image in a negated output is not moved by the search at all.
         """
+        if plane not in self.MIRRORS:
+            raise ValueError(f"tie_mirror: plane must be one of {sorted(self.MIRRORS)}, got {plane!r}")
+        beam_a, beam_b, angle_name, nets = self.MIRRORS[plane]
         k = len(self.units)
         index = {u: n for n, u in enumerate(self.units)}
         offsets = np.cumsum([0, *self.sizes])
-        for name in ("heading", "speed"):
+        for name, out_sign in nets:
             inputs = NETWORKS[name][0]
-            s1, s2 = inputs.index("S1"), inputs.index("S2")
+            s1, s2 = inputs.index(beam_a), inputs.index(beam_b)
             for (net, i, j), u in index.items():
                 if net != name:
                     continue
-                if i == s2:  # S2's MF j is S1's MF j
+                if i == s2:  # the second beam's MF j is the first's MF j
                     v = index[(net, s1, j)]
                     for part in (0, k):
                         self._tie(part + u, part + v, 1.0)
                     self.c0[[u, v]] = self.c0[[u, v]].mean()
                     self.sigma0[[u, v]] = np.sqrt(self.sigma0[u] * self.sigma0[v])
-                elif inputs[i].startswith("T_"):
+                elif inputs[i] == angle_name:
                     m = self._mirror_label(net, i, j)
                     if m == j:
                         self.active[u] = False  # the middle label's centre: its own mirror image
@@ -201,14 +212,14 @@ class ParameterVector:
             for r, t in enumerate(table):
                 mt = list(t)
                 mt[s1], mt[s2] = t[s2], t[s1]
-                if name == "heading":
-                    a = inputs.index("T_H")
+                if angle_name in inputs:
+                    a = inputs.index(angle_name)
                     mt[a] = self.n_mfs[name][a] - 1 - t[a]
                 m = rows[tuple(mt)]
-                if m == r and name == "heading":
-                    self.active[base + r] = False  # H(x) = -H(x): the start's tie-break stays
+                if m == r and out_sign < 0:
+                    self.active[base + r] = False  # its output would have to be its own negative: the start's stays
                 elif m > r:
-                    self._tie(base + m, base + r, -1.0 if name == "heading" else 1.0)
+                    self._tie(base + m, base + r, out_sign)
         self.graph.set_params(*self.decode(np.zeros((1, self.n))))
 
     def _mirror_label(self, net: str, i: int, j: int) -> int:
