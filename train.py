@@ -96,6 +96,9 @@ def cli(argv: list[str] | None = None) -> int:
     try:
         main()
     except SystemExit as stop:  # Hydra has printed its one-line message: a bad override is bad input
+        if isinstance(stop.code, str):  # a message instead of a code: say it, and fail as Python would
+            print(stop.code, file=sys.stderr)
+            return 1
         return 2 if stop.code == 1 and not _task_started else int(stop.code or 0)
     finally:
         sys.argv = saved

@@ -9,9 +9,9 @@ from fnn_torch.sim.episode import run_episodes
 from fnn_torch.sim.families import DEMANDS, FAMILIES, HELD_OUT, PLANES, draw, family
 from fnn_torch.sim.world import World
 
-#: families whose worlds may leave the straight line open: a hole on the track, a seabed below it, a corridor's
-#: mouth (the others always block it)
-OPEN_ON_THE_TRACK = {"arch", "slope", "passage"}
+#: families whose worlds may leave the straight line open: a hole on the track (the arch asks the vehicle to hold
+#: its course through it), a corridor's mouth (the others always block it)
+OPEN_ON_THE_TRACK = {"arch", "passage"}
 
 
 def test_the_registry_holds_the_training_kinds_and_the_held_out_ones():

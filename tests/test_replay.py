@@ -195,12 +195,11 @@ def test_a_pickled_state_in_a_run_folder_is_refused_and_never_loaded(tmp_path):
     assert not ran.exists() and not (tmp_path / STATE).exists()
 
 
-def test_a_state_whose_arrays_do_not_match_it_is_refused(replayed_run, tmp_path):
+def test_a_truncated_state_is_refused_with_its_name(replayed_run, tmp_path):
     import shutil
 
     _, _, out, _ = replayed_run
-    for name in (STATE, "closed_loop.npz"):
-        shutil.copy(out / name, tmp_path / name)
-    (tmp_path / "closed_loop.npz").write_bytes((tmp_path / "closed_loop.npz").read_bytes()[:-10])
-    with pytest.raises(ValueError, match=r"closed_loop\.npz is missing or does not match"):
+    shutil.copy(out / STATE, tmp_path / STATE)
+    (tmp_path / STATE).write_bytes((tmp_path / STATE).read_bytes()[:-10])
+    with pytest.raises(ValueError, match=r"closed_loop\.npz is corrupt"):
         train_closed_loop(expert(), REPLAY, V, S, 2, validation_set(clutter_seeds=1), tmp_path, log=lambda *_: None)

@@ -6,7 +6,8 @@ For every family of ``sim.families`` (the training's own and the held-out ones, 
 draws ``--worlds`` fresh worlds (a seed stream no training, validation or suite set uses), flies each calm and
 disturbed by the combined fault (1 m sonar noise, 10 % dropouts, a 0.3 m/s current across the track, head-on
 in the vertical plane), and flies them with each run's ``controller.onnx`` and ``expert.onnx`` behind the
-2-period ``SonarHold`` and the ``TrapEscape``, as ``evaluate`` does, on the same seeds. Per family and run:
+2-period ``SonarHold`` and the ``TrapEscape``, as ``evaluate`` does, on the same seeds, on the kinematic
+vehicle with the limits and the sonar range the controller file states. Per family and run:
 goals, collisions, timeouts, the mean time to goal on the flights both reach, and the 5th percentile of the
 minimum clearance; then mean and spread over the runs. Writes ``generalise.json`` and ``generalise.md``.
 
@@ -37,31 +38,38 @@ def family_flights(name: str, worlds: int, seed: int = SEED) -> list:
                    for s in calm]
 
 
-def outcomes(batch, reached_by_both=None) -> dict:
+def outcomes(batch, reached_by_both=None, range_m: float = 50.0) -> dict:
+    """Goals, collisions, timeouts, the mean time to goal on ``reached_by_both`` (default: the flights that
+    reached) and the 5th percentile of the minimum clearance (capped at the sonar range)."""
     m = batch.metrics
     reached = m["reached"].astype(bool)
     both = reached if reached_by_both is None else reached_by_both
     t = batch.n_steps[both] * batch.dt_s
     return {"flights": len(reached), "goals": int(reached.sum()), "collisions": int(m["collided"].sum()),
             "timeouts": int(m["timeout"].sum()), "mean_time_s": float(t.mean()) if len(t) else None,
-            "p5_clearance_m": float(np.percentile(np.minimum(m["min_clearance_m"], 50.0), 5))}
+            "p5_clearance_m": float(np.percentile(np.minimum(m["min_clearance_m"], range_m), 5))}
 
 
 def compare_run(run_dir: str | Path, worlds: int, families=None) -> dict:
     """Per family: the run's shipped controller and its expert rules on the same flights and seeds."""
+    from fnn_torch.evaluate import metadata_vehicle
     from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
     from fnn_torch.sim.episode import run_episodes
     from fnn_torch.sim.families import FAMILIES
+    from fnn_torch.sim.sonar import SonarConfig
 
     run_dir = Path(run_dir)
-    stacks = {name: TrapEscape.wrap(HeldController.wrap(OnnxController.load(run_dir / f"{name}.onnx")))
-              for name in ("controller", "expert")}
+    files = {name: OnnxController.load(run_dir / f"{name}.onnx") for name in ("controller", "expert")}
+    stacks = {name: TrapEscape.wrap(HeldController.wrap(f)) for name, f in files.items()}
+    meta = files["controller"].metadata  # the kinematic vehicle with the limits and the sonar the file states
+    vehicle, sonar = metadata_vehicle(meta), SonarConfig(range_m=meta.sonar_range_m)
     out = {}
     for fam in families or FAMILIES:
         flights = family_flights(fam, worlds)
-        batches = {name: run_episodes(flights, c, seed=SEED, path_ratio=False) for name, c in stacks.items()}
+        batches = {name: run_episodes(flights, c, vehicle, sonar, seed=SEED, path_ratio=False)
+                   for name, c in stacks.items()}
         both = batches["controller"].metrics["reached"].astype(bool) & batches["expert"].metrics["reached"].astype(bool)
-        out[fam] = {name: outcomes(b, both) for name, b in batches.items()}
+        out[fam] = {name: outcomes(b, both, sonar.range_m) for name, b in batches.items()}
     return {"run": str(run_dir), "families": out}
 
 

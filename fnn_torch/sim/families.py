@@ -197,17 +197,18 @@ def random_canyon(rng, k: int) -> Scenario:
                     env=Environment(obstacles=parts))
 
 
-@family("slope", "vertical", ("climb_over",), "a seabed rising into a plateau 6-12 m below the cruise depth")
+@family("slope", "vertical", ("climb_over",), "a seabed rising into a plateau 3-12 m above the cruise depth")
 def random_slope(rng, k: int) -> Scenario:
-    """A seabed 30 m below the cruise depth that rises over 40-100 m, from 150-250 m from the start, to a
-    plateau 6-12 m below the cruise depth which lasts to the goal: a climb to stay above the seabed, seen by the
-    forward-down sonar and the altimeter."""
-    x, run = float(rng.uniform(150.0, 250.0)), float(rng.uniform(40.0, 100.0))
-    top = START[2] - float(rng.uniform(6.0, 12.0))
+    """A seabed 30 m below the cruise depth that rises over 30-70 m, from 130-200 m from the start, into a
+    plateau 50-110 m long whose top stands 3-12 m above the cruise depth, and falls back as steeply: a climb
+    over a rise of the seabed, which the forward-down sonar and the altimeter see coming."""
+    x, run, length = float(rng.uniform(130.0, 200.0)), float(rng.uniform(30.0, 70.0)), float(rng.uniform(50.0, 110.0))
+    top = START[2] + float(rng.uniform(3.0, 12.0))
     xs = np.arange(-60.0, 561.0, 5.0)
-    profile = START[2] - 30.0 + (top - START[2] + 30.0) * np.clip((xs - x) / run, 0.0, 1.0)
+    rise = np.clip((xs - x) / run, 0.0, 1.0) * np.clip((x + 2.0 * run + length - xs) / run, 0.0, 1.0)
+    profile = START[2] - 30.0 + (top - START[2] + 30.0) * rise
     heights = np.broadcast_to(profile, (11, len(xs)))
-    return Scenario(name=f"slope over {run:.0f} m to {top - START[2]:+.0f} m",
+    return Scenario(name=f"slope over {run:.0f} m to a {length:.0f} m plateau at {top - START[2]:+.0f} m",
                     env=Environment(seabed=Seabed.heightfield(xs[0], 0.0, 5.0, 50.0, heights)))
 
 

@@ -37,8 +37,8 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
                       reference: AUVController | None = None) -> dict:
     """Run the stage from the parameters in ``model`` and load the result into it; returns its history.
 
-    After every generation the stage's state goes to ``out/closed_loop.json`` and ``.npz`` (``state``: data,
-    never a pickle), and a call with that state present continues from it: every draw is seeded by the
+    After every generation the stage's state goes to ``out/closed_loop.npz`` (``state``: data, never a
+    pickle), and a call with that state present continues from it: every draw is seeded by the
     generation, so a resumed stage ends where an uninterrupted one would. The result is the estimate (CMA-ES
     mean, or the refit networks) that scored best on ``validation`` (``validation_flights``) among those flown
     there every ``val_every`` generations that collided no more often than the start (and, with

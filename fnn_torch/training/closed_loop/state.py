@@ -1,9 +1,11 @@
 """The closed-loop stage's resume state on disk: JSON and numpy arrays, never a pickle.
 
 A run folder may come from someone else; loading a pickle from it would run whatever code it names. So the
-state is ``closed_loop.json`` (the history, the bookkeeping, the replay buffer's entries) beside
-``closed_loop.npz`` (every parameter vector; read with ``allow_pickle=False``), both written atomically, the
-npz first and the JSON last, which names the npz's sha256. What is not data is rebuilt from data:
+state is one ``closed_loop.npz``, read with ``allow_pickle=False`` and written atomically (a kill leaves the
+last generation's state whole): every parameter vector as an array, and beside them ``meta``, the JSON of
+the history, the bookkeeping and the replay buffer's entries (``python -c "import numpy, json;
+print(json.loads(bytes(numpy.load('closed_loop.npz')['meta'])))"`` reads it). What is not data is rebuilt
+from data:
 
 - the CMA-ES search is replayed from the candidates it asked for and the fitness it was told, generation by
   generation (``cmaes_asked``, ``cmaes_told``): ``ask`` draws from numpy's global generator seeded per
@@ -16,18 +18,17 @@ A ``closed_loop.pkl`` of an older version is refused with the reason, never load
 
 from __future__ import annotations
 
-import hashlib
 import io
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from fnn_torch.io import atomic_write_bytes, atomic_write_json
+from fnn_torch.io import atomic_write_bytes
 
 FORMAT = "fnn_torch.closed_loop/2"
-STATE = "closed_loop.json"
-ARRAYS = "closed_loop.npz"
+STATE = "closed_loop.npz"
 OLD_PICKLE = "closed_loop.pkl"
 
 
@@ -39,30 +40,26 @@ def new_state(n: int) -> dict:
 
 
 def save(out: Path, state: dict) -> None:
-    """Write ``state`` to ``out``: the arrays, then the JSON that names them (each file atomically)."""
+    """Write ``state`` to ``out/closed_loop.npz`` in one atomic write."""
     arrays = {"search_theta": np.asarray(state["search"]["theta"], dtype=float),
               "best_theta": np.asarray(state["best"][1], dtype=float),
               "validated_theta": _stack([t for _, t, _ in state["validated"]], state["n"]),
               "pending_theta": _stack([t for _, t, _ in state["pending"]], state["n"])}
     for g, (asked, told) in enumerate(zip(state["cmaes_asked"], state["cmaes_told"], strict=True)):
         arrays[f"cmaes_asked_{g}"], arrays[f"cmaes_told_{g}"] = np.asarray(asked), np.asarray(told)
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    data = buf.getvalue()
-    atomic_write_bytes(out / ARRAYS, data)
     best_score, _, best_generation = state["best"]
-    atomic_write_json(out / STATE, {
-        "format": FORMAT, "n": state["n"], "arrays_sha256": hashlib.sha256(data).hexdigest(),
-        "generation": state["generation"], "steps": state["steps"], "history": state["history"],
-        "validation": state["validation"], "val_start": state.get("val_start"),
-        "best_score": None if not np.isfinite(best_score) else float(best_score),
-        "best_generation": int(best_generation), "best_averaged": bool(state["best_averaged"]),
-        "validated": [[int(g), bool(safe)] for g, _, safe in state["validated"]],
-        "pending": [[int(g), bool(averaged)] for g, _, averaged in state["pending"]],
-        "cmaes_generations": len(state["cmaes_asked"]),
-        "replay": None if state["replay"] is None else [
-            {k: e[k] for k in ("born", "index", "lagged", "hardness", "flown")} for e in state["replay"]],
-    })
+    meta = {"format": FORMAT, "n": state["n"], "generation": state["generation"], "steps": state["steps"],
+            "history": state["history"], "validation": state["validation"], "val_start": state.get("val_start"),
+            "best_score": float(best_score) if np.isfinite(best_score) else None,
+            "best_generation": int(best_generation), "best_averaged": bool(state["best_averaged"]),
+            "validated": [[int(g), bool(safe)] for g, _, safe in state["validated"]],
+            "pending": [[int(g), bool(averaged)] for g, _, averaged in state["pending"]],
+            "cmaes_generations": len(state["cmaes_asked"]),
+            "replay": [{k: e[k] for k in ("born", "index", "lagged", "hardness", "flown")} for e in state["replay"]]}
+    text = json.dumps(meta, sort_keys=True, default=_jsonable).encode()
+    buf = io.BytesIO()
+    np.savez(buf, meta=np.frombuffer(text, dtype=np.uint8), **arrays)
+    atomic_write_bytes(out / STATE, buf.getvalue())
 
 
 def load(out: Path, n: int | None = None, world=None) -> dict | None:
@@ -79,16 +76,13 @@ def load(out: Path, n: int | None = None, world=None) -> dict | None:
     if not path.is_file():
         return None
     try:
-        meta = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{path} is corrupt ({err})") from None
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        meta = json.loads(bytes(arrays.pop("meta")))
+    except (zipfile.BadZipFile, OSError, EOFError, KeyError, ValueError) as err:
+        raise ValueError(f"{path} is corrupt ({err}); remove it to start the closed-loop stage again") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT or n not in (None, meta.get("n")):
         raise ValueError(f"{path} is not the closed-loop state of this run (format {FORMAT}, {n} parameters)")
-    data = (out / ARRAYS).read_bytes() if (out / ARRAYS).is_file() else b""
-    if hashlib.sha256(data).hexdigest() != meta["arrays_sha256"]:
-        raise ValueError(f"{out / ARRAYS} is missing or does not match {path}")
-    with np.load(io.BytesIO(data), allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
     best = meta["best_score"]
     state = {"format": FORMAT, "n": meta["n"], "generation": meta["generation"], "steps": meta["steps"],
              "history": meta["history"], "validation": meta["validation"],
@@ -100,12 +94,17 @@ def load(out: Path, n: int | None = None, world=None) -> dict | None:
                                                                      strict=True)],
              "cmaes_asked": [arrays[f"cmaes_asked_{g}"] for g in range(meta["cmaes_generations"])],
              "cmaes_told": [arrays[f"cmaes_told_{g}"] for g in range(meta["cmaes_generations"])],
-             "replay": None if meta["replay"] is None else [
-                 {**e, "scenario": world(e["born"], e["index"])} if world is not None else dict(e)
-                 for e in meta["replay"]]}
+             "replay": [{**e, "scenario": world(e["born"], e["index"])} if world is not None else dict(e)
+                        for e in meta["replay"]]}
     if meta.get("val_start") is not None:
         state["val_start"] = tuple(meta["val_start"])
     return state
+
+
+def _jsonable(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 def _stack(thetas: list, n: int) -> np.ndarray:

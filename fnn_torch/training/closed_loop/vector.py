@@ -77,7 +77,9 @@ class ParameterVector:
         pinned = np.concatenate([self.angle_unit, self.angle_unit, np.zeros(self.scale.size - 2 * len(self.units),
                                                                              dtype=bool)])
         self.active = self.active & ~pinned
-        self._pin = {"c": ref.c0[self.angle_unit], "sigma": ref.sigma0[self.angle_unit]}
+        # the angle units of the networks being trained (the others stay the start's, as load_into leaves them)
+        self._pin_units = self.angle_unit & np.isin([n for n, _, _ in self.units], list(self.networks))
+        self._pin = {"c": ref.c0[self._pin_units], "sigma": ref.sigma0[self._pin_units]}
         self._pin["target"] = [self._open_water_means(ref.c0[None], ref.sigma0[None], k, ref.w0[k][None])[0]
                                for k in range(len(NETWORKS))]
 
@@ -95,7 +97,7 @@ class ParameterVector:
         inc = -self.graph.neg_incidence[k]  # (K_k, R_k), 1 where the rule uses the unit
         owner = [(n, i) for n, i, _ in self.units[units]]
         angle = self.angle_unit[units]
-        if not np.allclose(inc.sum(axis=0), len(set(owner))):
+        if not np.allclose(inc.sum(axis=0), len(set(owner))) or inc.shape[1] != np.prod(self.n_mfs[list(NETWORKS)[k]]):
             raise ValueError(f"pin_open_water: the {list(NETWORKS)[k]} network's rules are not a full grid")
         log_mu = -(((2.0 - c[:, units]) / sigma[:, units]) ** 2)  # (P, K_k)
         log_p = np.empty_like(log_mu)
@@ -110,7 +112,7 @@ class ParameterVector:
 
     def _pinned(self, c, sigma, w) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
         c, sigma, w = c.copy(), sigma.copy(), [wk.copy() for wk in w]
-        c[:, self.angle_unit], sigma[:, self.angle_unit] = self._pin["c"], self._pin["sigma"]
+        c[:, self._pin_units], sigma[:, self._pin_units] = self._pin["c"], self._pin["sigma"]
         for k, name in enumerate(NETWORKS):
             if name not in self.networks:
                 continue
@@ -185,6 +187,8 @@ class ParameterVector:
         index = {u: n for n, u in enumerate(self.units)}
         offsets = np.cumsum([0, *self.sizes])
         for name, out_sign in nets:
+            if name not in self.networks:  # left exactly as it is, as load_into leaves it
+                continue
             inputs = NETWORKS[name][0]
             s1, s2 = inputs.index(beam_a), inputs.index(beam_b)
             for (net, i, j), u in index.items():
@@ -226,7 +230,15 @@ class ParameterVector:
         return self.n_mfs[net][i] - 1 - j
 
     def _tie(self, follower: int, leader: int, sign: float) -> None:
-        self.leader[follower], self.sign[follower] = self.leader[leader], sign * self.sign[leader]
+        """Entry ``follower`` moves as ``sign`` times entry ``leader``. Every entry names the root of its group
+        (``leader``) and its sign against it, so the follower's whole group joins the leader's."""
+        root_f, root_l = self.leader[follower], self.leader[leader]
+        if root_f == root_l:
+            return
+        factor = sign * self.sign[leader] * self.sign[follower]  # signs are +-1: a division is a product
+        group = self.leader == root_f
+        self.sign[group] *= factor
+        self.leader[group] = root_l
 
     def decode(self, theta) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
         """c (P, K), sigma (P, K), w [3 x (P, R_k)] of the parameter vectors theta (P, n), made feasible."""
