@@ -658,3 +658,23 @@ def test_mirror_ties_make_what_is_learned_mirror_equivariant(plane, net, beams, 
 def test_an_unknown_mirror_plane_is_refused():
     with pytest.raises(ValueError, match="plane must be one of"):
         ParameterVector(expert(), TINY).tie_mirror("diagonal")
+
+
+def test_an_estimate_is_kept_only_if_no_kind_of_validation_world_loses():
+    """``family_losses`` by hand: one more collision in a kind is a loss; fewer goals are a loss only beyond the
+    noise (one-sided sign test at 5 %: 5 lost of 5 changed, p = 1/32; 4 of 4, p = 1/16, is not)."""
+    from fnn_torch.training.closed_loop.stage import family_losses, flight_kind
+
+    assert [flight_kind(n) for n in ("held-out clutter 2", "clutter_101+disturbed", "block_vertical_230_60_+12",
+                                     "held-out open_3_0", "sphere_vertical_20_-6+disturbed")] == [
+        "clutter", "clutter", "block", "open", "sphere"]
+    kinds = ["a"] * 6 + ["b"] * 6
+    start = {"collided": [False] * 12, "reached": [True] * 12}
+    same = {"collided": np.zeros(12, bool), "reached": np.ones(12, bool)}
+    assert family_losses(kinds, same, start) == []
+    hit = {"collided": np.eye(12, dtype=bool)[7], "reached": np.ones(12, bool)}
+    assert family_losses(kinds, hit, start) == ["b: 1 collisions against 0"]
+    four = {"collided": np.zeros(12, bool), "reached": np.array([False] * 4 + [True] * 8)}
+    five = {"collided": np.zeros(12, bool), "reached": np.array([False] * 5 + [True] * 7)}
+    assert family_losses(kinds, four, start) == []
+    assert family_losses(kinds, five, start) == ["a: 1 goals against 6"]

@@ -58,6 +58,9 @@ class ClosedLoopConfig:
     mirror: bool = False
     # the same up-down for the pitch (and speed) network: S4 and S5 share their MFs, T_V's labels mirror (P negated)
     mirror_vertical: bool = False
+    # selection that cannot lose a competence: an estimate is kept only if, in every kind of validation world,
+    # it collides no more often than the start and reaches no fewer goals beyond the noise (stage.family_losses)
+    per_family: bool = True
     # a penalty instead of the construction: pursuit * the largest |command - the reference's command| (in units
     # of the limits) with every sonar at D, off the score (0: off; with exact_open_water it is always 0)
     pursuit: float = 0.0

@@ -76,6 +76,7 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
     start = np.zeros(pv.n)
 
     val_flights, val_lagged = validation_flights(validation, cfg)
+    kinds = [flight_kind(s.name) for s in val_flights]
     pending = []  # (generation, theta, averaged, Future): asked for in generation order, recorded in it
 
     def validate(g: int, theta, averaged: bool = False) -> None:
@@ -108,6 +109,11 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
         # safety first: an estimate is kept only if it collides no more often than the start did and (with
         # safety_percentile) comes no closer at that percentile of its flights
         safe = hit <= start_hit and (cfg.safety_percentile == 0 or closest >= start_closest)
+        if g == 0:
+            state["val_start_flights"] = {k: [bool(x) for x in outcomes[k]] for k in ("collided", "reached")}
+        worse = family_losses(kinds, outcomes, state["val_start_flights"]) if cfg.per_family and g > 0 else []
+        safe = safe and not worse
+        row["val_worse_families"] = "; ".join(worse)
         if safe and row["val_score"] > state["best"][0]:
             state["best"] = (row["val_score"], theta, g)
             state["best_averaged"] = averaged
@@ -117,7 +123,8 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
             f"validation score {row['val_score']:+.3f} (start {start_score:+.3f}), "
             f"success {row['val_success']:.2f}, collisions {hit} (start {start_hit}) in {len(val_flights)} flights"
             + (f", closest approach p{cfg.safety_percentile:g} {closest:.1f} m (start {start_closest:.1f} m)"
-               if cfg.safety_percentile else ""))
+               if cfg.safety_percentile else "")
+            + (f"; not kept, worse than the start in: {row['val_worse_families']}" if worse else ""))
 
     flier = background or Background(enabled=False)  # the caller's: it closes it
     for g, theta, averaged in state["pending"]:  # asked for before a stop, not yet recorded
@@ -278,3 +285,34 @@ def _filtered_iteration(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold,
             fit(work.nets[name], feats[name][rows], y, config=refit)
     state["search"]["theta"] = pv.encode(work)
     return scores, batch, cfg.sigma0
+
+
+def flight_kind(name: str) -> str:
+    """The kind of world a validation flight flies, from its name: ``held-out clutter 2`` and
+    ``clutter_101+disturbed`` are ``clutter``, ``block_vertical_230_60_+12`` is ``block``."""
+    name = name.removeprefix("held-out ").split("+disturbed")[0]
+    return name.replace(" ", "_").split("_")[0]
+
+
+def family_losses(kinds, outcomes, start, alpha: float = 0.05) -> list[str]:
+    """The kinds in which an estimate's validation flights did worse than the start's on the same flights:
+    more collisions (any), or fewer goals beyond the noise (a one-sided sign test over the kind's flights where
+    exactly one of the two reached the goal, at level ``alpha``). Each as "kind: what"."""
+    import math
+
+    kinds = np.asarray(kinds)
+    hit, got = np.asarray(outcomes["collided"], bool), np.asarray(outcomes["reached"], bool)
+    hit0, got0 = np.asarray(start["collided"], bool), np.asarray(start["reached"], bool)
+    worse = []
+    for kind in dict.fromkeys(kinds.tolist()):
+        k = kinds == kind
+        if hit[k].sum() > hit0[k].sum():
+            worse.append(f"{kind}: {int(hit[k].sum())} collisions against {int(hit0[k].sum())}")
+            continue
+        lost, gained = int((got0 & ~got & k).sum()), int((got & ~got0 & k).sum())
+        n = lost + gained
+        p = sum(math.comb(n, i) for i in range(lost, n + 1)) / 2**n if lost else 1.0
+        if p < alpha:
+            worse.append(f"{kind}: {int(got[k].sum())} goals against {int(got0[k].sum())}")
+    return worse
+

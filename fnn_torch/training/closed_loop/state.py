@@ -50,6 +50,7 @@ def save(out: Path, state: dict) -> None:
     best_score, _, best_generation = state["best"]
     meta = {"format": FORMAT, "n": state["n"], "generation": state["generation"], "steps": state["steps"],
             "history": state["history"], "validation": state["validation"], "val_start": state.get("val_start"),
+            "val_start_flights": state.get("val_start_flights"),
             "best_score": float(best_score) if np.isfinite(best_score) else None,
             "best_generation": int(best_generation), "best_averaged": bool(state["best_averaged"]),
             "validated": [[int(g), bool(safe)] for g, _, safe in state["validated"]],
@@ -98,6 +99,8 @@ def load(out: Path, n: int | None = None, world=None) -> dict | None:
                         for e in meta["replay"]]}
     if meta.get("val_start") is not None:
         state["val_start"] = tuple(meta["val_start"])
+    if meta.get("val_start_flights") is not None:
+        state["val_start_flights"] = meta["val_start_flights"]
     return state
 
 
