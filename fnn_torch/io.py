@@ -26,10 +26,11 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
 
 
 def atomic_write_json(path: str | Path, obj) -> Path:
-    return atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=_jsonable) + "\n")
+    return atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=jsonable) + "\n")
 
 
-def _jsonable(o):
+def jsonable(o):
+    """numpy scalars and arrays as JSON values (``json.dumps(..., default=jsonable)``)."""
     import numpy as np
 
     if isinstance(o, np.generic):

@@ -57,26 +57,17 @@ def default_run(request, tmp_path_factory) -> Path:
     """The run directory of ``python train.py`` with its defaults: the controller the project ships.
 
     Made once per version of the source (``source_key``) and kept in pytest's cache directory, so a second
-    test session on the same source reuses it; a clean clone (CI) trains it once, about 1.5 minutes here.
+    test session on the same source reuses it; a clean clone (CI) trains it once, under a minute here.
     The job is composed from ``configs/`` as train.py composes it, with torch's default threads."""
-    from hydra import compose, initialize_config_dir
-
-    from fnn_torch.config import build_job, register
-    from fnn_torch.training.pipeline import run
-
     cache = getattr(request.config, "cache", None)  # absent with -p no:cacheprovider
     base = cache.mkdir("default_run") if cache is not None else tmp_path_factory.mktemp("default_run")
     done = base / source_key()
     if (done / "result.json").is_file():
         return done
-    register()
-    with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
-        cfg = compose(config_name="train", overrides=[f"data.root={base / 'data'}"])
-    job = build_job(cfg)
     work = tmp_path_factory.mktemp("default_run_work") / "run"
     torch.set_num_threads(TORCH_THREADS)
     try:
-        run(job, work, log=lambda *_: None)
+        train_in_process(f"data.root={base / 'data'}", out=work)
     finally:
         torch.set_num_threads(1)
     for stale in base.iterdir():  # runs of older sources

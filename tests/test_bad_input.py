@@ -624,21 +624,16 @@ def test_train_bad_input_exits_2_from_the_command_line(tmp_path):
 
 def train_cli(argv: list[str]) -> int:
     """train.py's ``cli`` (the module loaded from its file once), with Hydra's one-line errors."""
-    import importlib.util
     import os
 
-    if "train" not in sys.modules:
-        spec = importlib.util.spec_from_file_location("train", ROOT / "train.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules["train"] = module
-        spec.loader.exec_module(module)
     from hydra.core.global_hydra import GlobalHydra
+    from scripts import load_script
 
     GlobalHydra.instance().clear()
     saved = os.environ.get("HYDRA_FULL_ERROR")
     os.environ["HYDRA_FULL_ERROR"] = "0"
     try:
-        return sys.modules["train"].cli(argv)
+        return load_script("train").cli(argv)
     finally:
         if saved is None:
             os.environ.pop("HYDRA_FULL_ERROR")

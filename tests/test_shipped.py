@@ -96,8 +96,8 @@ def test_the_shipped_stack_escapes_random_traps(default_run):
     default training never flies), each in a current of up to 0.4 m/s across the track drawn per flight.
     Claim: behind the escape, a collision rate <= p0 = 2 %, so at most k = 9 collisions (a true rate of 10 %
     passes with probability 0.0035); and a rate of missing the goal <= 8 %, so at most k' = 25 misses."""
+    from fnn_torch.sim.families import random_trap
     from fnn_torch.sim.scenarios import Disturbance
-    from fnn_torch.training.closed_loop.flights import random_trap
 
     rng = np.random.default_rng(20261224)  # a stream of its own: not a training, validation or suite seed
     flights = [dataclasses.replace(random_trap(rng, k), disturbance=Disturbance(
@@ -130,8 +130,8 @@ def test_the_shipped_stack_passes_under_ledges_no_worse_than_its_expert(default_
     0.2 m/s (80 flights). Paired by flight, the shipped controller neither collides nor misses the goal more
     often than its expert rules (sign tests, 1 % level). (Before the open water was pinned, it rose 4 m in open
     water towards such a ledge.)"""
+    from fnn_torch.sim.families import random_overhang
     from fnn_torch.sim.scenarios import Disturbance
-    from fnn_torch.training.closed_loop.flights import random_overhang
 
     rng = np.random.default_rng(5)
     calm = [random_overhang(rng, k) for k in range(40)]

@@ -179,19 +179,17 @@ def test_a_run_that_fails_during_the_work_is_marked_failed(tmp_path, data_root):
 def test_export_without_o_writes_a_free_name_and_no_absolute_path_ships(single_run, tmp_path, capsys):
     """``python export.py <run>`` twice and once with ``--contract 1 -o``: the first from the command line,
     the others through export.py's ``main`` in this process."""
-    import importlib.util
     import shutil
 
     import onnx
+    from scripts import load_script
 
     out = shutil.copytree(single_run[1], tmp_path / single_run[1].name)  # the session's run stays as it was
     proc = subprocess.run([sys.executable, "export.py", str(out)], cwd=ROOT, capture_output=True, text=True,
                           timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert f"wrote {out / 'exported.onnx'}" in proc.stdout
-    spec = importlib.util.spec_from_file_location("export_entry", ROOT / "export.py")
-    export = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(export)
+    export = load_script("export")
     capsys.readouterr()
     assert export.main([str(out)]) == 0
     assert f"wrote {out / 'exported-1.onnx'}" in capsys.readouterr().out

@@ -13,7 +13,7 @@ from fnn_torch.data.typical import TypicalConfig, typical_scenarios
 from fnn_torch.models.auv import AUVController
 from fnn_torch.runtime import HeldController, SonarHold
 from fnn_torch.sim.episode import EpisodeBatch, PassesAltitude, fault_levels, run_episodes
-from fnn_torch.sim.families import random_climb, random_overhang, random_passage, random_trap  # noqa: F401 (theirs)
+from fnn_torch.sim.families import random_climb, random_passage, random_trap
 from fnn_torch.sim.scenarios import Disturbance, Scenario, clutter
 from fnn_torch.sim.sonar import SonarConfig, apply_faults
 from fnn_torch.sim.vehicle import VehicleParams

@@ -59,8 +59,8 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
         pv.tie_mirror("horizontal")
     if cfg.mirror_vertical:
         pv.tie_mirror("vertical")
-    if cfg.exact_open_water or cfg.mirror or cfg.mirror_vertical:  # the start too: the model holds it from now on
-        # (and ships it if nothing beats it)
+    reshaped = cfg.exact_open_water or cfg.mirror or cfg.mirror_vertical  # the start itself is moved
+    if reshaped:  # the model holds the start from now on (and ships it if nothing beats it)
         pv.load_into(model, np.zeros(pv.n))
     if cfg.pursuit:
         pv.open_water(sonar.range_m, vehicle.max_speed_mps, reference)
@@ -83,8 +83,7 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
         # the draws are the same for every member (CommonFaults), so the start is flown once, at generation 0;
         # an estimate flies exactly as it would ship: the float32 model holding it, flown from its own
         # parameters (on the REMUS the last bits of a parameter changed validation outcomes)
-        flown = pv if g == 0 and not (cfg.exact_open_water or cfg.mirror or cfg.mirror_vertical) else \
-            pv.shipped(model, theta)
+        flown = pv if g == 0 and not reshaped else pv.shipped(model, theta)
         graph = flown.controller(np.zeros((1, flown.n)))
         pending.append((g, np.array(theta, dtype=float), averaged, flier.submit(
             fly_outcomes, graph, 1, val_flights, val_lagged, vehicle, sonar, hold_periods, cfg.objective, cfg.seed)))
@@ -298,7 +297,7 @@ def family_losses(kinds, outcomes, start, alpha: float = 0.05) -> list[str]:
     """The kinds in which an estimate's validation flights did worse than the start's on the same flights:
     more collisions (any), or fewer goals beyond the noise (a one-sided sign test over the kind's flights where
     exactly one of the two reached the goal, at level ``alpha``). Each as "kind: what"."""
-    import math
+    from fnn_torch.stats import sign_test_worse
 
     kinds = np.asarray(kinds)
     hit, got = np.asarray(outcomes["collided"], bool), np.asarray(outcomes["reached"], bool)
@@ -308,11 +307,6 @@ def family_losses(kinds, outcomes, start, alpha: float = 0.05) -> list[str]:
         k = kinds == kind
         if hit[k].sum() > hit0[k].sum():
             worse.append(f"{kind}: {int(hit[k].sum())} collisions against {int(hit0[k].sum())}")
-            continue
-        lost, gained = int((got0 & ~got & k).sum()), int((got & ~got0 & k).sum())
-        n = lost + gained
-        p = sum(math.comb(n, i) for i in range(lost, n + 1)) / 2**n if lost else 1.0
-        if p < alpha:
+        elif sign_test_worse(~got[k], ~got0[k]) < alpha:
             worse.append(f"{kind}: {int(got[k].sum())} goals against {int(got0[k].sum())}")
     return worse
-

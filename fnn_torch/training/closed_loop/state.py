@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fnn_torch.io import atomic_write_bytes
+from fnn_torch.io import atomic_write_bytes, jsonable
 
 FORMAT = "fnn_torch.closed_loop/2"
 STATE = "closed_loop.npz"
@@ -57,7 +57,7 @@ def save(out: Path, state: dict) -> None:
             "pending": [[int(g), bool(averaged)] for g, _, averaged in state["pending"]],
             "cmaes_generations": len(state["cmaes_asked"]),
             "replay": [{k: e[k] for k in ("born", "index", "lagged", "hardness", "flown")} for e in state["replay"]]}
-    text = json.dumps(meta, sort_keys=True, default=_jsonable).encode()
+    text = json.dumps(meta, sort_keys=True, default=jsonable).encode()
     buf = io.BytesIO()
     np.savez(buf, meta=np.frombuffer(text, dtype=np.uint8), **arrays)
     atomic_write_bytes(out / STATE, buf.getvalue())
@@ -102,12 +102,6 @@ def load(out: Path, n: int | None = None, world=None) -> dict | None:
     if meta.get("val_start_flights") is not None:
         state["val_start_flights"] = meta["val_start_flights"]
     return state
-
-
-def _jsonable(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 def _stack(thetas: list, n: int) -> np.ndarray:

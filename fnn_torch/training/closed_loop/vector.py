@@ -80,35 +80,41 @@ class ParameterVector:
         # the angle units of the networks being trained (the others stay the start's, as load_into leaves them)
         self._pin_units = self.angle_unit & np.isin([n for n, _, _ in self.units], list(self.networks))
         self._pin = {"c": ref.c0[self._pin_units], "sigma": ref.sigma0[self._pin_units]}
-        self._pin["target"] = [self._open_water_means(ref.c0[None], ref.sigma0[None], k, ref.w0[k][None])[0]
-                               for k in range(len(NETWORKS))]
+        self._open_grid = [self._open_water_structure(k) for k in range(len(NETWORKS))]
+        self._pin["target"] = [self._open_water_means(self._open_water_weights(ref.c0[None], ref.sigma0[None], k), k,
+                                                      ref.w0[k][None])[0] for k in range(len(NETWORKS))]
 
-    def _open_water_means(self, c, sigma, k: int, w) -> np.ndarray:
-        """Wbar (P, L) of network k: the open-water mean of w per target-angle label (L = 1: no angle input)."""
-        q, label, n_labels = self._open_water_weights(c, sigma, k)
-        return np.stack([np.einsum("pr,pr->p", q[:, label == j], w[:, label == j]) for j in range(n_labels)],
-                        axis=1)
-
-    def _open_water_weights(self, c, sigma, k: int) -> tuple[np.ndarray, np.ndarray, int]:
-        """q (P, R_k): each rule's probability under the distance labels at u = 2; the target-angle label of
-        each rule (R_k,); the number of such labels (1 when the network has no angle input)."""
+    def _open_water_structure(self, k: int) -> dict:
+        """Network k's rules as the pin reads them: its units (a slice of all K), the incidence (K_k, R_k),
+        the columns of each input's labels, which units are the target angle's, and each rule's angle label."""
+        name = list(NETWORKS)[k]
         lo = sum(self.graph.units[:k])
         units = slice(lo, lo + self.graph.units[k])
         inc = -self.graph.neg_incidence[k]  # (K_k, R_k), 1 where the rule uses the unit
-        owner = [(n, i) for n, i, _ in self.units[units]]
+        owner = [i for _, i, _ in self.units[units]]
+        if not np.allclose(inc.sum(axis=0), len(set(owner))) or inc.shape[1] != np.prod(self.n_mfs[name]):
+            raise ValueError(f"pin_open_water: the {name} network's rules are not a full grid")
         angle = self.angle_unit[units]
-        if not np.allclose(inc.sum(axis=0), len(set(owner))) or inc.shape[1] != np.prod(self.n_mfs[list(NETWORKS)[k]]):
-            raise ValueError(f"pin_open_water: the {list(NETWORKS)[k]} network's rules are not a full grid")
-        log_mu = -(((2.0 - c[:, units]) / sigma[:, units]) ** 2)  # (P, K_k)
-        log_p = np.empty_like(log_mu)
-        for o in set(owner):  # normalised over the labels of each input
-            cols = [j for j, x in enumerate(owner) if x == o]
-            log_p[:, cols] = log_mu[:, cols] - np.logaddexp.reduce(log_mu[:, cols], axis=1, keepdims=True)
-        q = np.exp(np.where(angle[None], 0.0, log_p) @ inc)  # (P, R_k)
-        if not angle.any():
-            return q, np.zeros(inc.shape[1], dtype=int), 1
         rows = np.flatnonzero(angle)
-        return q, np.argmax(inc[rows], axis=0), len(rows)
+        return {"units": units, "inc": inc, "angle": angle,
+                "inputs": [np.flatnonzero(np.array(owner) == i) for i in dict.fromkeys(owner)],
+                "label": np.argmax(inc[rows], axis=0) if len(rows) else np.zeros(inc.shape[1], dtype=int),
+                "n_labels": max(len(rows), 1)}
+
+    def _open_water_weights(self, c, sigma, k: int) -> np.ndarray:
+        """q (P, R_k): each rule's probability under the distance labels at u = 2 (every sonar at D)."""
+        grid = self._open_grid[k]
+        log_mu = -(((2.0 - c[:, grid["units"]]) / sigma[:, grid["units"]]) ** 2)  # (P, K_k)
+        log_p = np.empty_like(log_mu)
+        for cols in grid["inputs"]:  # normalised over the labels of each input
+            log_p[:, cols] = log_mu[:, cols] - np.logaddexp.reduce(log_mu[:, cols], axis=1, keepdims=True)
+        return np.exp(np.where(grid["angle"][None], 0.0, log_p) @ grid["inc"])  # (P, R_k)
+
+    def _open_water_means(self, q, k: int, w) -> np.ndarray:
+        """Wbar (P, L) of network k: the open-water mean of w per target-angle label (L = 1: no angle input)."""
+        label = self._open_grid[k]["label"]
+        return np.stack([np.einsum("pr,pr->p", q[:, label == j], w[:, label == j])
+                         for j in range(self._open_grid[k]["n_labels"])], axis=1)
 
     def _pinned(self, c, sigma, w) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
         c, sigma, w = c.copy(), sigma.copy(), [wk.copy() for wk in w]
@@ -116,12 +122,13 @@ class ParameterVector:
         for k, name in enumerate(NETWORKS):
             if name not in self.networks:
                 continue
-            q, label, n_labels = self._open_water_weights(c, sigma, k)
-            gap = self._pin["target"][k][None] - self._open_water_means(c, sigma, k, w[k])  # (P, L)
-            if n_labels == 1 and name == "speed":
-                w[k] = w[k] + gap  # the weights of q sum to 1: a shift, which keeps a monotone grid monotone
+            q = self._open_water_weights(c, sigma, k)
+            gap = self._pin["target"][k][None] - self._open_water_means(q, k, w[k])  # (P, L)
+            if not self._open_grid[k]["angle"].any():  # the speed network: the weights of q sum to 1, so a
+                w[k] = w[k] + gap  # shift corrects it exactly and keeps a monotone grid monotone
                 continue
-            for j in range(n_labels):
+            label = self._open_grid[k]["label"]
+            for j in range(self._open_grid[k]["n_labels"]):
                 qj = q[:, label == j]
                 w[k][:, label == j] += qj * (gap[:, j:j + 1] / np.sum(qj * qj, axis=1, keepdims=True))
         return c, sigma, w
@@ -218,7 +225,7 @@ class ParameterVector:
                 mt[s1], mt[s2] = t[s2], t[s1]
                 if angle_name in inputs:
                     a = inputs.index(angle_name)
-                    mt[a] = self.n_mfs[name][a] - 1 - t[a]
+                    mt[a] = self._mirror_label(name, a, t[a])
                 m = rows[tuple(mt)]
                 if m == r and out_sign < 0:
                     self.active[base + r] = False  # its output would have to be its own negative: the start's stays
