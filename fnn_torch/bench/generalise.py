@@ -1,15 +1,16 @@
 """Does learning carry to kinds of world it never flew? Trained against expert on every world family.
 
-    python -m fnn_torch.bench.generalise runs/<seed 0 run> runs/<seed 1 run> ... [--worlds 20] [-o out_dir]
+    python -m fnn_torch.bench.generalise runs/<seed 0 run> runs/<seed 1 run> ... [--worlds 20] [--draws 1] [-o out_dir]
 
 For every family of ``sim.families`` (the training's own and the held-out ones, tagged in the table) it
-draws ``--worlds`` fresh worlds (a seed stream no training, validation or suite set uses), flies each calm and
-disturbed by the combined fault (1 m sonar noise, 10 % dropouts, a 0.3 m/s current across the track, head-on
-in the vertical plane), and flies them with each run's ``controller.onnx`` and ``expert.onnx`` behind the
-2-period ``SonarHold`` and the ``TrapEscape``, as ``evaluate`` does, on the same seeds, on the kinematic
-vehicle with the limits and the sonar range the controller file states. Per family and run:
-goals, collisions, timeouts, the mean time to goal on the flights both reach, and the 5th percentile of the
-minimum clearance; then mean and spread over the runs. Writes ``generalise.json`` and ``generalise.md``.
+draws ``--worlds`` fresh worlds (a seed stream no training, validation or suite set uses) and flies each calm
+and ``--draws`` times disturbed by the combined fault (1 m sonar noise, 10 % dropouts, a 0.3 m/s current
+across the track, head-on in the vertical plane; each flight draws its own sonar faults), with each run's
+``controller.onnx`` and ``expert.onnx`` behind the 2-period ``SonarHold`` and the ``TrapEscape``, as
+``evaluate`` does, on the same seeds, on the kinematic vehicle with the limits and the sonar range the
+controller file states. Per family and run: goals, collisions, timeouts, the mean time to goal on the flights
+both reach, and the 5th percentile of the minimum clearance; then mean and spread over the runs. Writes
+``generalise.json`` and ``generalise.md``.
 
 Not here yet: the leave-one-family-out stage (training with a family removed, then flying it).
 """
@@ -28,14 +29,16 @@ from fnn_torch.bench import report
 SEED = 31_000_007  # the families' worlds here: apart from every training, validation and suite seed
 
 
-def family_flights(name: str, worlds: int, seed: int = SEED) -> list:
-    """``worlds`` fresh worlds of family ``name``, calm, then each disturbed by the combined fault."""
+def family_flights(name: str, worlds: int, draws: int = 1, seed: int = SEED) -> list:
+    """``worlds`` fresh worlds of family ``name``, calm, then each disturbed by the combined fault ``draws``
+    times (each flight draws its own sonar faults: ``bench.learning.with_draws``)."""
+    from fnn_torch.bench.learning import with_draws
     from fnn_torch.faults import COMBINED, disturbance
     from fnn_torch.sim.families import draw
 
     calm = draw(name, seed, worlds)
-    return calm + [dataclasses.replace(s, name=f"{s.name}+disturbed", disturbance=disturbance(s, **COMBINED))
-                   for s in calm]
+    return with_draws(calm + [dataclasses.replace(s, name=f"{s.name}+disturbed", disturbance=disturbance(s, **COMBINED))
+                              for s in calm], draws)
 
 
 def outcomes(batch, reached_by_both=None, range_m: float = 50.0) -> dict:
@@ -50,7 +53,7 @@ def outcomes(batch, reached_by_both=None, range_m: float = 50.0) -> dict:
             "p5_clearance_m": float(np.percentile(np.minimum(m["min_clearance_m"], range_m), 5))}
 
 
-def compare_run(run_dir: str | Path, worlds: int, families=None) -> dict:
+def compare_run(run_dir: str | Path, worlds: int, families=None, draws: int = 1) -> dict:
     """Per family: the run's shipped controller and its expert rules on the same flights and seeds."""
     from fnn_torch.evaluate import metadata_vehicle
     from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
@@ -65,7 +68,7 @@ def compare_run(run_dir: str | Path, worlds: int, families=None) -> dict:
     vehicle, sonar = metadata_vehicle(meta), SonarConfig(range_m=meta.sonar_range_m)
     out = {}
     for fam in families or FAMILIES:
-        flights = family_flights(fam, worlds)
+        flights = family_flights(fam, worlds, draws)
         batches = {name: run_episodes(flights, c, vehicle, sonar, seed=SEED, path_ratio=False)
                    for name, c in stacks.items()}
         both = batches["controller"].metrics["reached"].astype(bool) & batches["expert"].metrics["reached"].astype(bool)
@@ -97,6 +100,7 @@ def main(argv=None) -> dict:
     ap.add_argument("runs", nargs="+", help="train.py run directories (one per seed)")
     ap.add_argument("--worlds", type=int, default=20, help="fresh worlds per family, each flown calm and "
                                                            "disturbed (default 20)")
+    ap.add_argument("--draws", type=int, default=1, help="fault draws of each disturbed world (default 1)")
     ap.add_argument("--families", nargs="+", default=None, help="only these families (default: all)")
     ap.add_argument("-o", "--out", default=None, help="where to write generalise.json / .md (default: the first run)")
     args = ap.parse_args(argv)
@@ -112,9 +116,9 @@ def main(argv=None) -> dict:
     if missing:
         ap.error(f"not a train.py run (missing {', '.join(missing)})")
     t0 = time.perf_counter()
-    results = [compare_run(r, args.worlds, args.families) for r in args.runs]
-    report.write(Path(args.out or args.runs[0]), "generalise", {"worlds": args.worlds, "seed": SEED,
-                                                                "results": results}, table(results), t0)
+    results = [compare_run(r, args.worlds, args.families, args.draws) for r in args.runs]
+    payload = {"worlds": args.worlds, "draws": args.draws, "seed": SEED, "results": results}
+    report.write(Path(args.out or args.runs[0]), "generalise", payload, table(results), t0)
     return {"results": results}
 
 
