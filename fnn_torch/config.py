@@ -31,6 +31,8 @@ def schema_of(cls: type, extra: tuple = (), nested: dict | None = None) -> type:
     """
     hints, nested = typing.get_type_hints(cls), nested or {}
     fields = [(f.name, nested[f.name], field(default_factory=nested[f.name])) if f.name in nested
+              else (f.name, hints[f.name], field(default_factory=f.default_factory))
+              if f.default_factory is not dataclasses.MISSING
               else (f.name, hints[f.name], field(default=f.default)) for f in dataclasses.fields(cls)]
     fields += [(name, typ, field(default=default)) for name, typ, default in extra]
     return dataclasses.make_dataclass(f"{cls.__name__}Schema", fields)
@@ -229,4 +231,4 @@ def _closed_loop(d: dict, slowness: float = 1.0) -> ClosedLoopConfig:
     d = {**d, "episode_time_s": d["episode_time_s"] * slowness}
     objective = Objective(**_options("closed_loop.objective", d["objective"], Objective))
     faults = FlightFaults(**_options("closed_loop.faults", d["faults"], FlightFaults))
-    return ClosedLoopConfig(**{**d, "objective": objective, "faults": faults})
+    return ClosedLoopConfig(**{**d, "objective": objective, "faults": faults, "hold_out": tuple(d["hold_out"])})

@@ -265,6 +265,35 @@ def test_passages_are_seeded_in_their_own_stream_and_never_the_suites():
     assert not known & {s.env for s in passages}
 
 
+def test_any_registered_family_joins_training_and_validation_and_a_held_out_one_leaves_both():
+    """``families`` adds fresh worlds of a registry family to every generation (the others stay as they were) and
+    ``val_worlds_per_kind`` of them to validation; ``hold_out`` removes a family from both, given ones included
+    (the validation set's passages, its clutter fields)."""
+    from fnn_torch.sim.scenarios import validation_set
+    from fnn_torch.training.closed_loop import validation_flights
+
+    cfg = dataclasses.replace(TINY, families={"overhang": 2}, val_worlds_per_kind=1, val_draws=1)
+    added = _added_worlds_of(cfg, 2, "overhang")
+    assert all(s.family == "overhang" and s.plane == "vertical" for s in added)
+    val, _ = validation_flights(validation_set(), cfg)
+    assert [s.family for s in val].count("overhang") == 1 and "passage" in {s.family for s in val}
+    held = dataclasses.replace(cfg, hold_out=("overhang", "passage", "clutter", "wall"))
+    for flights in (training_flights(held, 0)[0], training_flights(held, 4)[0], validation_flights(validation_set(),
+                                                                                                   held)[0]):
+        assert flights and not {s.family for s in flights} & {"overhang", "passage", "clutter", "wall"}
+    assert {s.family for s in validation_flights(validation_set(), held)[0]} >= {"ahead", "climb", "seabed"}
+
+
+def _added_worlds_of(cfg, n: int, label: str) -> list:
+    with_added, _ = training_flights(cfg, 0)
+    without, _ = training_flights(dataclasses.replace(cfg, families={}), 0)
+    assert with_added[: len(without)] == without
+    added = with_added[len(without):]
+    assert [s.name.split(":")[0] for s in added] == [f"{label} {k}" for k in range(n)]
+    assert [s.env for s in added] != [s.env for s in training_flights(cfg, 1)[0][len(without):]]
+    return added
+
+
 def test_common_random_numbers_give_equal_members_equal_scores():
     pv = ParameterVector(expert(), TINY)
     scenarios, lagged = training_flights(dataclasses.replace(TINY, faults=dataclasses.replace(TINY.faults, prob=1.0)),
@@ -548,6 +577,12 @@ def test_bad_closed_loop_settings_are_refused_naming_the_field():
         ClosedLoopConfig(sigma0=-1.0)
     with pytest.raises(ValueError, match=r"FlightFaults.prob must be a probability in \[0, 1\]"):
         FlightFaults(prob=2.0)
+    with pytest.raises(ValueError, match=r"unknown world families \['tunnel'\]; the families are \['ahead'"):
+        ClosedLoopConfig(hold_out=("tunnel",))
+    with pytest.raises(ValueError, match=r"families: \['clutter'\] have counts of their own"):
+        ClosedLoopConfig(families={"clutter": 3})
+    with pytest.raises(ValueError, match=r"counts must be integers >= 0, got \{'arch': -1\}"):
+        ClosedLoopConfig(families={"arch": -1})
 
 
 def test_only_the_networks_being_trained_move(tmp_path):

@@ -6,17 +6,19 @@ import pytest
 
 from fnn_torch.sim.controllers import StraightToGoal
 from fnn_torch.sim.episode import run_episodes
-from fnn_torch.sim.families import DEMANDS, FAMILIES, HELD_OUT, PLANES, draw, family
+from fnn_torch.sim.families import DEMANDS, FAMILIES, HELD_OUT, PLANES, TRAINING, draw, family
+from fnn_torch.sim.typical import KINDS
 from fnn_torch.sim.world import World
 
 #: families whose worlds may leave the straight line open: a hole on the track (the arch asks the vehicle to hold
-#: its course through it), a corridor's mouth (the others always block it)
-OPEN_ON_THE_TRACK = {"arch", "passage"}
+#: its course through it), a corridor's mouth, and the typical kinds, whose obstacles lie beside, above or below
+#: the line as often as on it (the others always block it)
+OPEN_ON_THE_TRACK = {"arch", "passage", *KINDS}
 
 
 def test_the_registry_holds_the_training_kinds_and_the_held_out_ones():
-    assert {"passage", "trap", "climb", "clutter"} <= set(FAMILIES)
-    assert set(HELD_OUT) == set(FAMILIES) - {"passage", "trap", "climb", "clutter"} and len(HELD_OUT) >= 9
+    assert set(TRAINING) == {*KINDS, "passage", "trap", "climb", "clutter"} <= set(FAMILIES)
+    assert set(HELD_OUT) == set(FAMILIES) - set(TRAINING) and len(HELD_OUT) >= 9
     assert {d for f in FAMILIES.values() for d in f.demands} == set(DEMANDS)  # every demand is some family's
     assert {"pass_under"} <= {d for name in HELD_OUT for d in FAMILIES[name].demands}
     for f in FAMILIES.values():
@@ -30,7 +32,7 @@ def test_a_bad_registration_and_an_unknown_family_are_clear_errors():
         family("x", "free", ("fly",), "")
     with pytest.raises(ValueError, match="registered already"):
         family("trap", "free", ("turn",), "")(lambda rng, k: None)
-    with pytest.raises(ValueError, match=r"unknown world family 'tunnel'; the families are \['arch'"):
+    with pytest.raises(ValueError, match=r"unknown world family 'tunnel'; the families are \['ahead'"):
         draw("tunnel", 0, 1)
 
 
@@ -39,7 +41,8 @@ def test_a_draw_is_reproducible_new_for_another_seed_and_named_by_its_family(nam
     a, b, c = draw(name, 3, 4), draw(name, 3, 4), draw(name, 4, 4)
     assert a == b and a != c
     assert [w.name.split(":")[0] for w in a] == [f"{name} {k}" for k in range(4)]
-    assert all(w.plane == FAMILIES[name].plane for w in a)
+    assert all(w.plane == FAMILIES[name].plane or FAMILIES[name].plane == "either" for w in a)
+    assert all(w.family == name for w in a)
 
 
 @pytest.mark.parametrize("name", sorted(FAMILIES))

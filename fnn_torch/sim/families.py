@@ -7,15 +7,18 @@ A family is one function ``build(rng, k) -> Scenario`` (the k-th world of a draw
 
 | demand | what passing the world asks |
 |---|---|
+| ``fly_on`` | hold the course to the goal with nothing in range |
 | ``turn`` | steer round an obstacle in the horizontal plane |
 | ``climb_over`` | climb over an obstacle or a rising seabed |
 | ``pass_under`` | dive under an obstacle that blocks the track from above |
 | ``thread_gap`` | pass through an opening: a gap, a hole, a canyon |
 | ``escape_trap`` | leave a dead end or a U that reactive rules stop in |
 
-The training flights draw ``passage``, ``trap`` and ``climb`` (``training.closed_loop.flights``); the others
-are kinds no training, validation or suite set holds, for judging what learning carries to worlds it never
-flew (``python -m fnn_torch.bench.generalise``).
+The closed-loop stage trains and validates on the families of ``TRAINING`` (the typical kinds of
+``sim.typical``, clutter, passages, climbs, traps) and on any other it is given
+(``closed_loop.families``), less those it holds out (``closed_loop.hold_out``:
+``training.closed_loop.flights``). ``HELD_OUT`` are the families the default run never flies, for judging
+what learning carries to kinds of world it never flew (``python -m fnn_torch.bench.generalise``).
 """
 
 from __future__ import annotations
@@ -37,10 +40,11 @@ from fnn_torch.sim.scenarios import (
     overhang,
     wall_gap,
 )
+from fnn_torch.sim.typical import KINDS, typical_worlds
 from fnn_torch.sim.world import Box, Cylinder, Environment, Seabed, Sphere
 
-DEMANDS = ("turn", "climb_over", "pass_under", "thread_gap", "escape_trap")
-PLANES = ("horizontal", "vertical", "free")
+DEMANDS = ("fly_on", "turn", "climb_over", "pass_under", "thread_gap", "escape_trap")
+PLANES = ("horizontal", "vertical", "free", "either")  # either: each world draws its plane
 WIDE = (PAPER_BOX.lo[1], PAPER_BOX.hi[1])  # across the track, as wide as the paper's box (y, m)
 
 
@@ -49,7 +53,7 @@ class Family:
     """A registered world family (``FAMILIES[name]``)."""
 
     name: str
-    plane: str  # the plane of motion of its worlds
+    plane: str  # the plane of motion of its worlds (of PLANES)
     demands: tuple[str, ...]  # of DEMANDS
     build: Callable[[np.random.Generator, int], Scenario]
     doc: str
@@ -79,11 +83,32 @@ def draw(name: str, seed: int, n: int) -> list[Scenario]:
     fam = FAMILIES[name]
     rng = np.random.default_rng((int(seed), zlib.crc32(name.encode())))
     worlds = [fam.build(rng, k) for k in range(n)]
-    return [dataclasses.replace(w, name=w.name if w.name.startswith(f"{name} {k}:") else f"{name} {k}: {w.name}",
-                                plane=fam.plane) for k, w in enumerate(worlds)]
+    named = (w.name if w.name.startswith(f"{name} {k}:") else f"{name} {k}: {w.name}" for k, w in enumerate(worlds))
+    return [dataclasses.replace(w, name=n, family=name, plane=w.plane if fam.plane == "either" else fam.plane)
+            for n, w in zip(named, worlds, strict=True)]
 
 
 # --- the kinds the training flies ----------------------------------------------------------------------------
+
+TYPICAL = {"open": ("either", ("fly_on",), "open water, in either plane"),
+           "ahead": ("horizontal", ("turn",), "a cylinder, sphere or box 8-30 m in size up to 20 m off the track"),
+           "side": ("horizontal", ("turn",), "the same 20-45 m beside the track"),
+           "wall": ("horizontal", ("turn",), "a wall across the track, 60-240 m wide"),
+           "corner": ("horizontal", ("turn",), "a wall across the track and one along it: an inside corner"),
+           "gap": ("horizontal", ("thread_gap",), "a wall across the track with a gap 20-40 m wide"),
+           "vertical": ("vertical", ("climb_over", "pass_under"),
+                        "a sphere or a box up to 15 m above or below the track, in the vertical plane"),
+           "seabed": ("vertical", ("climb_over",), "a seabed ridge whose crest is near or above the cruise depth")}
+
+
+def _typical(kind: str):
+    def build(rng, k: int) -> Scenario:
+        return dataclasses.replace(typical_worlds((kind,), 1, 1, 160.0, rng)[0], name=kind)
+    return build
+
+
+for _kind in KINDS:  # the typical kinds of sim.typical, each a family (one start per world)
+    family(_kind, TYPICAL[_kind][0], TYPICAL[_kind][1], TYPICAL[_kind][2])(_typical(_kind))
 
 @family("passage", "horizontal", ("thread_gap",), "a narrowing corridor or a wall with a gap, exit off the track")
 def random_passage(rng, k: int) -> Scenario:
@@ -252,4 +277,7 @@ def random_pair(rng, k: int) -> Scenario:
                     env=Environment(obstacles=(pillar, box)))
 
 
-HELD_OUT = tuple(name for name in FAMILIES if name not in ("passage", "climb", "trap", "clutter"))
+TRAINING = (*KINDS, "clutter", "passage", "climb", "trap")
+"""The families the closed-loop stage draws by default (``closed_loop.worlds_per_kind`` and the per-generation
+counts); ``traps_per_generation`` is 0 in the default run."""
+HELD_OUT = tuple(name for name in FAMILIES if name not in TRAINING)

@@ -84,6 +84,7 @@ class Scenario:
     trap: bool = False  # a local minimum by design (U-shape): reactive controllers may fail it
     disturbance: Disturbance = field(default_factory=Disturbance)
     waypoints: tuple[tuple[float, float, float], ...] = ()  # the track between start and goal (none: straight)
+    family: str = ""  # the world family (sim.families) it is a world of; "" when it is of none
 
     @cached_property
     def track(self) -> tuple[tuple[float, float, float], ...]:
@@ -371,15 +372,22 @@ def suite(clutter_seeds: int = 8, disturbed: bool = True, include_paper: bool = 
 
 
 def validation_set(clutter_seeds: int = 6) -> list[Scenario]:
-    """Scenarios like the suite's but not in it (other offsets, sizes, gaps and seeds), for model selection."""
-    out = [single_obstacle(o, 15.0) for o in (-15.0, -5.0, 5.0, 15.0)]
-    out += [wall_gap(-25.0, 35.0), corridor(exit_centre_m=-20.0), sphere("horizontal", 20.0, 8.0),
-            seabed_ridge("free", 210.0)]
+    """Scenarios like the suite's but not in it (other offsets, sizes, gaps and seeds), for model selection;
+    each names the world family (``sim.families``) it is of, so that a run holding a family out of its
+    training (``closed_loop.hold_out``) does not select on it either."""
+    out = [_of("ahead", single_obstacle(o, 15.0)) for o in (-15.0, -5.0, 5.0, 15.0)]
+    out += [_of("passage", wall_gap(-25.0, 35.0)), _of("passage", corridor(exit_centre_m=-20.0)),
+            _of("ahead", sphere("horizontal", 20.0, 8.0)), _of("seabed", seabed_ridge("free", 210.0))]
     # the vertical plane, where the suite has the paper's box, a sphere and a ridge: a shorter, lower box, a
     # smaller sphere centred below the track and a lower ridge
-    out += [block("vertical", 230.0, 60.0, 12.0), sphere("vertical", 20.0, -6.0), seabed_ridge("vertical", 210.0)]
-    out += [clutter(100 + s) for s in range(clutter_seeds)]
+    out += [_of("climb", block("vertical", 230.0, 60.0, 12.0)), _of("vertical", sphere("vertical", 20.0, -6.0)),
+            _of("seabed", seabed_ridge("vertical", 210.0))]
+    out += [_of("clutter", clutter(100 + s)) for s in range(clutter_seeds)]
     return out + [s.with_disturbance() for s in out]
+
+
+def _of(family: str, scenario: Scenario) -> Scenario:
+    return replace(scenario, family=family)
 
 
 _BUILDERS: dict[str, Callable[..., list[Scenario]]] = {

@@ -44,6 +44,12 @@ class ClosedLoopConfig:
     passages_per_generation: int = 2  # fresh narrowing corridors and walls with a gap, at random exits and widths
     traps_per_generation: int = 0  # fresh passages closed at their far end (dead ends, U-traps), of random size
     climbs_per_generation: int = 1  # fresh tall obstacles on the track in the vertical plane, to climb over
+    # any other world family of sim.families -> fresh worlds of it per generation (and val_worlds_per_kind of it
+    # in validation); e.g. {overhang: 1}
+    families: dict[str, int] = field(default_factory=dict)
+    # families left out of training and validation altogether: a typical kind, clutter, passage, trap, climb or one
+    # of ``families`` (the leave-one-family-out runs of bench.generalise)
+    hold_out: tuple[str, ...] = ()
     # worlds of earlier generations where the estimate or its candidates failed, flown again (``replay``)
     replay_per_generation: int = 4
     replay_times: int = 3  # a replayed world is flown again at most this many times
@@ -95,6 +101,22 @@ class ClosedLoopConfig:
         checks.positive(self, "sigma0", "episode_time_s", "scale_c_distance", "scale_c_angle_deg", "scale_log_sigma",
                         "scale_w_deg", "scale_w_mps")
         checks.non_negative(self, "anchor", "pursuit")
+        _check_families(self.families, self.hold_out)
         checks.boolean(self, "background")
         if not 0 <= self.safety_percentile < 100:
             raise ValueError(f"ClosedLoopConfig.safety_percentile must be in [0, 100), got {self.safety_percentile!r}")
+
+
+def _check_families(families: dict, hold_out) -> None:
+    from fnn_torch.sim.families import FAMILIES, TRAINING
+
+    unknown = sorted(set(families) - set(FAMILIES)) + sorted(set(hold_out) - set(FAMILIES))
+    if unknown:
+        raise ValueError(f"ClosedLoopConfig: unknown world families {unknown}; the families are {sorted(FAMILIES)}")
+    own = sorted(set(families) & set(TRAINING))
+    if own:
+        raise ValueError(f"ClosedLoopConfig.families: {own} have counts of their own (worlds_per_kind, "
+                         f"clutter_/passages_/traps_/climbs_per_generation); set those instead")
+    bad = {k: v for k, v in families.items() if isinstance(v, bool) or not isinstance(v, int) or v < 0}
+    if bad:
+        raise ValueError(f"ClosedLoopConfig.families: counts must be integers >= 0, got {bad}")

@@ -13,9 +13,10 @@ from fnn_torch.data.typical import TypicalConfig, typical_scenarios
 from fnn_torch.models.auv import AUVController
 from fnn_torch.runtime import HeldController, SonarHold
 from fnn_torch.sim.episode import EpisodeBatch, PassesAltitude, fault_levels, run_episodes
-from fnn_torch.sim.families import random_climb, random_passage, random_trap
+from fnn_torch.sim.families import draw, random_climb, random_passage, random_trap
 from fnn_torch.sim.scenarios import Disturbance, Scenario, clutter
 from fnn_torch.sim.sonar import SonarConfig, apply_faults
+from fnn_torch.sim.typical import KINDS
 from fnn_torch.sim.vehicle import VehicleParams
 from fnn_torch.training.closed_loop.config import ClosedLoopConfig, FlightFaults
 from fnn_torch.training.closed_loop.objective import Objective, flight_scores
@@ -27,24 +28,32 @@ def training_flights(cfg: ClosedLoopConfig, generation: int) -> tuple[list[Scena
 
     ``worlds_per_kind`` typical worlds of every kind (``data.typical``), ``clutter_per_generation`` clutter
     fields (``scenarios.clutter`` with 6-14 obstacles), ``passages_per_generation`` passages
-    (``random_passage``), ``traps_per_generation`` traps (``random_trap``) and ``climbs_per_generation``
-    tall vertical-plane obstacles (``random_climb``), all seeded by (cfg.seed,
-    generation) in streams of their own: the clutter seeds start at 10^6, far from the suite's (0-7) and the
-    validation set's (100-105).
+    (``random_passage``), ``traps_per_generation`` traps (``random_trap``), ``climbs_per_generation``
+    tall vertical-plane obstacles (``random_climb``) and ``families``' counts of their families
+    (``sim.families.draw``), less the families of ``hold_out``; all seeded by (cfg.seed, generation) in
+    streams of their own: the clutter seeds start at 10^6, far from the suite's (0-7) and the validation set's
+    (100-105).
     """
     seed = 1_000_003 * (cfg.seed + 1) + 7919 * generation
+    held = set(cfg.hold_out)
+    kinds = tuple(k for k in KINDS if k not in held)
     worlds = typical_scenarios(TypicalConfig(seed=seed, worlds_per_kind=cfg.worlds_per_kind, vehicles_per_world=1,
-                                             episode_time_s=cfg.episode_time_s))
+                                             episode_time_s=cfg.episode_time_s, kinds=kinds)) if kinds else []
     rng = np.random.default_rng(seed)
-    for k in range(cfg.clutter_per_generation):
+    longer = cfg.episode_time_s + 40.0
+    for k in range(cfg.clutter_per_generation if "clutter" not in held else 0):
         field_seed = 1_000_000 * (cfg.seed + 1) + 100 * generation + k
-        worlds.append(dataclasses.replace(clutter(field_seed, int(rng.integers(6, 15))),
-                                          max_time_s=cfg.episode_time_s + 40.0))
-    for build, count, stream in ((random_passage, cfg.passages_per_generation, 29),
-                                 (random_trap, cfg.traps_per_generation, 31),
-                                 (random_climb, cfg.climbs_per_generation, 37)):
+        worlds.append(dataclasses.replace(clutter(field_seed, int(rng.integers(6, 15))), max_time_s=longer,
+                                          family="clutter"))
+    for name, build, count, stream in (("passage", random_passage, cfg.passages_per_generation, 29),
+                                       ("trap", random_trap, cfg.traps_per_generation, 31),
+                                       ("climb", random_climb, cfg.climbs_per_generation, 37)):
         own = np.random.default_rng((cfg.seed, generation, stream))  # its own stream: the others stay as they were
-        worlds += [dataclasses.replace(build(own, k), max_time_s=cfg.episode_time_s + 40.0) for k in range(count)]
+        worlds += [dataclasses.replace(build(own, k), max_time_s=longer, family=name)
+                   for k in range(count if name not in held else 0)]
+    for name, count in sorted(cfg.families.items()):
+        if name not in held:
+            worlds += [dataclasses.replace(w, max_time_s=longer) for w in draw(name, seed, count)]
     return with_drawn_faults(worlds, cfg.faults, rng)
 
 
@@ -72,19 +81,29 @@ def validation_flights(validation: list[Scenario], cfg: ClosedLoopConfig) -> tup
     """What selection judges an estimate on, and which flights lag a period.
 
     ``validation`` as given (calm and its own disturbances) plus ``val_worlds_per_kind`` held-out worlds of
-    every training kind (typical kinds and clutter, seeded apart from every training generation: worlds
-    never trained on, vertical-plane ones included), then all of them ``val_draws - 1`` more times with
+    every training kind (typical kinds, clutter and each of ``families``, seeded apart from every training
+    generation: worlds never trained on, vertical-plane ones included), less the worlds of the families of
+    ``hold_out``, then all of them ``val_draws - 1`` more times with
     faults drawn per flight as in training. With ``val_repeats`` > 1 ``validation`` is flown that many times
     as it is (each flight draws its own sonar noise and dropouts).
     """
+    held = set(cfg.hold_out)
     held_out = []
     if cfg.val_worlds_per_kind:
         seed = 900_000_011 + cfg.seed
+        kinds = tuple(k for k in KINDS if k not in held)
         held_out = typical_scenarios(TypicalConfig(seed=seed, worlds_per_kind=cfg.val_worlds_per_kind,
-                                                   vehicles_per_world=1, episode_time_s=cfg.episode_time_s))
+                                                   vehicles_per_world=1, episode_time_s=cfg.episode_time_s,
+                                                   kinds=kinds)) if kinds else []
         held_out = [dataclasses.replace(s, name=f"held-out {s.name}") for s in held_out]
-        held_out += [dataclasses.replace(clutter(seed + k), name=f"held-out clutter {k}",
-                                         max_time_s=cfg.episode_time_s + 40.0) for k in range(cfg.val_worlds_per_kind)]
+        if "clutter" not in held:
+            held_out += [dataclasses.replace(clutter(seed + k), name=f"held-out clutter {k}", family="clutter",
+                                             max_time_s=cfg.episode_time_s + 40.0)
+                         for k in range(cfg.val_worlds_per_kind)]
+        for name in sorted(n for n, count in cfg.families.items() if count and n not in held):
+            held_out += [dataclasses.replace(w, name=f"held-out {w.name}", max_time_s=cfg.episode_time_s + 40.0)
+                         for w in draw(name, seed, cfg.val_worlds_per_kind)]
+    validation = [s for s in validation if s.family not in held]
     base = list(validation) + held_out
     flights = list(validation) * (cfg.val_repeats - 1) + base  # repeats: the same scenarios, other noise draws
     lagged = [np.zeros(len(flights), dtype=bool)]
