@@ -351,3 +351,34 @@ def test_goal_astern_reads_the_same_in_the_simulator_and_through_onnx(three):
     with torch.no_grad():
         h = expert(*(torch.from_numpy(a) for a in (sonar, target, speed)))[:, 0]
     assert h.numpy() == pytest.approx([10.0] * 3, abs=0.5)
+
+
+def test_the_numpy_graphs_product_form_is_its_log_domain_form_for_a_population():
+    """A full-grid rule base (each of the expert's three networks) fires as the product of each input's
+    memberships: for a population of 4 members in blocks and in any order, the same command as the log-domain
+    softmax over the rules to 1e-12; a rule base that is no grid (one rule short, a rule using two labels of an
+    input) takes the log-domain form."""
+    from fnn_torch.export import reference
+
+    rng = np.random.default_rng(5)
+    rules = parse_rule_bases(RULES, ("heading", "pitch", "speed"))
+    g = NumpyGraph(CompactController(AUVController(rules, VehicleParams())))
+    assert all(grid is not None for grid in g.grids)
+    p, n = 4, 60
+    k = g.c.shape[1]
+    g.set_params(g.c + rng.normal(0, 0.3, (p, k)), np.exp(rng.normal(0, 0.2, (p, k))) / g.inv_sigma,
+                 [wk + rng.normal(0, 2.0, (p, wk.shape[1])) for wk in g.w])
+    sonar = np.minimum(rng.uniform(0, 70, (n, 5)), D)
+    args = (sonar, rng.uniform(-3.2, 3.2, (n, 2)), rng.uniform(0, 4, (n, 1)), rng.uniform(0, 60, (n, 1)))
+    for member in (np.repeat(np.arange(p), n // p), rng.integers(0, p, n)):
+        g.member, grids = member, g.grids
+        fast = g(*args)
+        g.grids = [None] * 3
+        slow = g(*args)
+        g.grids = grids
+        np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-12)
+    cols, inc = g.select[:g.units[0]], -g.neg_incidence[0]
+    assert reference._grid(cols, inc[:, :-1]) is None
+    doubled = inc.copy()
+    doubled[1, 0] = 1.0  # rule 0 uses two labels of its first input
+    assert reference._grid(cols, doubled) is None

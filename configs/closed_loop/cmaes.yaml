@@ -21,6 +21,7 @@ val_every: 5           # generations between flights of the estimate on the vali
 val_draws: 3           # the validation flights as they are, then val_draws - 1 times with faults drawn as in training
 val_repeats: 1         # the validation scenarios flown this many times as they are (own noise draws each)
 val_worlds_per_kind: 4 # held-out worlds of every training kind (and clutter) added to the validation set
+val_every_family: true # ... and of every other world family (sim.families) not held out, trained on or not
 per_family: true       # keep an estimate only if in every kind of validation world it collides no more often than the start and loses no goals beyond the noise
 safety_percentile: 0   # > 0: keep only estimates no closer to obstacles than the start at this percentile of flights
 average_last: 0        # > 1: the mean of the last this many safe validated estimates is a candidate too

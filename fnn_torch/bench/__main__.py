@@ -16,6 +16,7 @@ from pathlib import Path
 
 from fnn_torch.bench.runtime import bench_runtime
 from fnn_torch.bench.sim import bench_against, bench_dynamics, bench_sim, machine
+from fnn_torch.bench.stage import bench_stage
 from fnn_torch.io import atomic_write_json, atomic_write_text, new_run_dir
 
 OPTIMS = ("hybrid", "adam", "gd")  # configs/optim/*.yaml; hybrid is the default of python train.py
@@ -103,8 +104,8 @@ def main(argv=None) -> dict:
     args = ap.parse_args(argv)
     if args.out and (Path(args.out) / "bench.json").exists():
         raise SystemExit(f"{Path(args.out) / 'bench.json'} exists; choose another --out (nothing was overwritten)")
-    r = {"machine": machine(), "sim": bench_sim(), "dynamics": bench_dynamics(), "runtime": bench_runtime(),
-         "training": bench_training()}
+    r = {"machine": machine(), "sim": bench_sim(), "dynamics": bench_dynamics(), "stage": bench_stage(),
+         "runtime": bench_runtime(), "training": bench_training()}
     if args.against:
         r["sim_against"] = bench_against(args.against)
     if args.main_job:
@@ -132,6 +133,10 @@ def table(r: dict) -> str:
                f"{d['remus100_vehicle_steps_per_s']:,.0f} vehicle-steps/s | kinematic, in turns: "
                f"{d['kinematic_vehicle_steps_per_s']:,.0f}/s | {d['ratio']:.1f}x slower | |"]
               if (d := r.get("dynamics")) else []),
+            *([f"| the closed-loop stage ({g['vehicles']} vehicles a generation, {g['generations']} generations) | "
+               f"{g['stage_vehicle_steps_per_s']:,.0f} vehicle-steps/s | the same flights replayed by a fixed "
+               f"controller: {g['bare_vehicle_steps_per_s']:,.0f}/s | {g['ratio']:.2f} | >= 0.5 |"]
+              if (g := r.get("stage")) else []),
             f"| OnnxController.step, batch 1 | {lat['onnx_controller_step_us']:.1f} us | one-node ONNX: "
             f"{lat['one_node_onnx_us']:.1f} us | {lat['ratio_step_to_one_node']:.2f} | <= 3 |",
             f"| the same behind SonarHold (2 periods), batch 1 | {lat['held_step_us']:.1f} us | OnnxController.step | "

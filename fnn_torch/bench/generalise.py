@@ -1,6 +1,8 @@
 """Does learning carry to kinds of world it never flew? Trained against expert on every world family.
 
     python -m fnn_torch.bench.generalise runs/<seed 0 run> runs/<seed 1 run> ... [--worlds 20] [--draws 1] [-o out_dir]
+    python -m fnn_torch.bench.generalise --leave-out [FAMILY ...] [--seeds 0 1 2] [--jobs 2] -o out_dir
+    python -m fnn_torch.bench.generalise --sweep out_dir/leave_out     # judge a finished leave-one-out sweep
 
 For every family of ``sim.families`` (the training's own and the held-out ones, tagged in the table) it
 draws ``--worlds`` fresh worlds (a seed stream no training, validation or suite set uses) and flies each calm
@@ -12,7 +14,11 @@ controller file states. Per family and run: goals, collisions, timeouts, the mea
 both reach, and the 5th percentile of the minimum clearance; then mean and spread over the runs. Writes
 ``generalise.json`` and ``generalise.md``.
 
-Not here yet: the leave-one-family-out stage (training with a family removed, then flying it).
+``--leave-out`` trains first: one ``train.py`` multirun (``bench.leave_out``) over ``--seeds`` with each
+family held out of the training and the validation worlds in turn (every family the default run trains on
+when none is named), then flies each run's held-out family the same way, and tables it per family over the
+seeds, with whether the trained controller's mean collisions are at most the expert's and its mean goals at
+least the expert's.
 """
 
 from __future__ import annotations
@@ -96,30 +102,63 @@ def table(results: list[dict]) -> str:
 
 
 def main(argv=None) -> dict:
+    from fnn_torch.bench import leave_out
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("runs", nargs="+", help="train.py run directories (one per seed)")
+    ap.add_argument("runs", nargs="*", help="train.py run directories (one per seed)")
     ap.add_argument("--worlds", type=int, default=20, help="fresh worlds per family, each flown calm and "
                                                            "disturbed (default 20)")
     ap.add_argument("--draws", type=int, default=1, help="fault draws of each disturbed world (default 1)")
     ap.add_argument("--families", nargs="+", default=None, help="only these families (default: all)")
+    ap.add_argument("--leave-out", nargs="*", default=None, metavar="FAMILY",
+                    help="train with each of these families held out, then fly it (none named: every family the "
+                         "default run trains on)")
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="seeds of the leave-out runs")
+    ap.add_argument("--launcher", default="joblib", help="Hydra launcher of the leave-out runs (default joblib)")
+    ap.add_argument("--jobs", type=int, default=None, help="joblib: runs at a time (default: the launcher's)")
+    ap.add_argument("--override", action="append", default=[], help="a train.py override for the leave-out runs "
+                                                                    "(repeatable)")
+    ap.add_argument("--sweep", default=None, help="judge this finished leave-out sweep directory instead")
     ap.add_argument("-o", "--out", default=None, help="where to write generalise.json / .md (default: the first run)")
     args = ap.parse_args(argv)
     from fnn_torch.sim.families import FAMILIES
 
     if args.worlds < 1:
         ap.error(f"--worlds must be >= 1, got {args.worlds}")
-    unknown = [f for f in args.families or () if f not in FAMILIES]
+    unknown = [f for f in (args.families or []) + (args.leave_out or []) if f not in FAMILIES]
     if unknown:
         ap.error(f"unknown families {unknown}; the families are {sorted(FAMILIES)}")
+    if not args.runs and args.leave_out is None and args.sweep is None:
+        ap.error("give run directories, --leave-out or --sweep")
+    if args.leave_out is not None and not args.out:
+        ap.error("--leave-out needs -o: the directory its runs and tables go to")
     missing = [str(Path(r) / f) for r in args.runs for f in ("controller.onnx", "expert.onnx")
                if not (Path(r) / f).is_file()]
     if missing:
         ap.error(f"not a train.py run (missing {', '.join(missing)})")
     t0 = time.perf_counter()
-    results = [compare_run(r, args.worlds, args.families, args.draws) for r in args.runs]
-    payload = {"worlds": args.worlds, "draws": args.draws, "seed": SEED, "results": results}
-    report.write(Path(args.out or args.runs[0]), "generalise", payload, table(results), t0)
-    return {"results": results}
+    out = Path(args.out or args.sweep or args.runs[0])
+    payload, text = {"worlds": args.worlds, "draws": args.draws, "seed": SEED}, []
+    if args.runs:
+        results = [compare_run(r, args.worlds, args.families, args.draws) for r in args.runs]
+        payload["results"] = results
+        text.append(table(results))
+    if args.leave_out is not None or args.sweep:
+        sweep = Path(args.sweep) if args.sweep else out / "leave_out"
+        if args.sweep is None:
+            held = args.leave_out or leave_out.trained_families(args.override)
+            payload["leave_out_command"] = leave_out.sweep_command(held, args.seeds, sweep, args.launcher, args.jobs,
+                                                                   args.override)
+            try:
+                leave_out.launch(held, args.seeds, sweep, args.launcher, args.jobs, args.override)
+            except (FileExistsError, FileNotFoundError, RuntimeError) as err:
+                ap.exit(2, f"{ap.prog}: error: {err}\n")
+            payload["leave_out_train_s"] = time.perf_counter() - t0
+        rows = leave_out.collect(sweep, args.worlds, args.draws)
+        payload.update(leave_out=rows, leave_out_verdicts=leave_out.verdicts(rows), sweep=str(sweep))
+        text.append(leave_out.table(rows))
+    report.write(out, "generalise", payload, "\n\n".join(text), t0)
+    return payload
 
 
 if __name__ == "__main__":

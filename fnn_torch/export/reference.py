@@ -40,6 +40,8 @@ class NumpyGraph:
         self.set_params(arr(compact.unit_centre)[None] / inv_sigma, 1.0 / inv_sigma[None],
                         [arr(w)[None] for w in compact.consequents])  # the compact graph's own, as member 0
         self.member = None  # (N,) parameter set of each vehicle; None: set 0 for every vehicle
+        self.grids = [_grid(self.select[lo:hi], -inc) for lo, hi, inc in zip(
+            np.cumsum([0, *self.units[:-1]]), np.cumsum(self.units), self.neg_incidence, strict=True)]
 
     def set_params(self, c, sigma, w) -> None:
         """Load a population: c, sigma (P, K) and w, a list of three (P, R_k) arrays."""
@@ -60,11 +62,54 @@ class NumpyGraph:
         m = np.zeros(len(x), dtype=np.intp) if self.member is None else self.member
         z = (x[:, self.select] - self.c[m]) * self.inv_sigma[m]  # (N, K)
         out = []
-        for zz, inc, w in zip(np.split(z * z, np.cumsum(self.units)[:-1], axis=1), self.neg_incidence, self.w,
-                              strict=True):
-            f = zz @ inc  # (N, R_k) log firing
-            e = np.exp(f - f.max(axis=1, keepdims=True))
-            out.append(np.einsum("nr,nr->n", e, w[m]) / e.sum(axis=1))
+        for zz, inc, w, grid in zip(np.split(z * z, np.cumsum(self.units)[:-1], axis=1), self.neg_incidence, self.w,
+                                    self.grids, strict=True):
+            if grid is None:
+                f = zz @ inc  # (N, R_k) log firing
+                e = np.exp(f - f.max(axis=1, keepdims=True))
+                out.append(np.einsum("nr,nr->n", e, w[m]) / e.sum(axis=1))
+                continue
+            # every combination of one label per input is a rule: the firing is the product of each input's
+            # memberships, each input shifted by its largest (the same normalisation as the max over rules)
+            slots, order = grid
+            mus = [np.exp(zz[:, s].min(axis=1, keepdims=True) - zz[:, s]) for s in slots]
+            e, den = mus[0], mus[0].sum(axis=1)
+            for mu in mus[1:]:
+                e = (e[:, :, None] * mu[:, None, :]).reshape(len(e), -1)
+                den = den * mu.sum(axis=1)
+            out.append(_weighted(e, w[:, order], m) / den)
         return contract.limit_command(np.stack(out, axis=1), self.lo, self.hi, self.lift, np.asarray(sonar, self.dtype),
                                       None if altitude is None else np.asarray(altitude, self.dtype),
                                       self.min_altitude_m, self.limits[0], self.stop)
+
+
+def _weighted(e, w, member) -> np.ndarray:
+    """sum_r e[n, r] w[member[n], r]: for members in equal consecutive blocks (a population as ``fly`` flies it)
+    one product per member, else a gather."""
+    p, n = len(w), len(e)
+    if p == 1:
+        return e @ w[0]
+    if n % p == 0 and member[0] == 0 and member[-1] == p - 1 and (
+            member.reshape(p, -1) == np.arange(p)[:, None]).all():
+        return np.einsum("psr,pr->ps", e.reshape(p, n // p, -1), w).reshape(n)
+    return np.einsum("nr,nr->n", e, w[member])
+
+
+def _grid(columns, incidence):
+    """For a network whose rules are every combination of one membership unit per input: the units of each input
+    (in the order of its first unit) and the rule of each combination in C order; None for any other rule base."""
+    columns, incidence = np.asarray(columns), np.asarray(incidence)
+    inputs = list(dict.fromkeys(columns.tolist()))
+    slots = [np.flatnonzero(columns == col) for col in inputs]
+    if not np.isin(incidence, (0.0, 1.0)).all() or (incidence.sum(axis=0) != len(inputs)).any():
+        return None
+    label = np.stack([np.argmax(incidence[s], axis=0) for s in slots])  # (inputs, R) the label of each rule
+    if any((incidence[s].sum(axis=0) != 1).any() for s in slots):
+        return None
+    dims = [len(s) for s in slots]
+    flat = np.ravel_multi_index(tuple(label), dims)
+    if incidence.shape[1] != int(np.prod(dims)) or len(np.unique(flat)) != len(flat):
+        return None
+    order = np.empty(len(flat), dtype=np.intp)
+    order[flat] = np.arange(len(flat))  # the rule of each grid cell
+    return slots, order

@@ -74,6 +74,9 @@ class ClosedLoopConfig:
     val_draws: int = 3  # the validation flights as they are, then val_draws - 1 times with faults as in training
     val_repeats: int = 1  # the given validation scenarios flown this many times as they are (own noise draws each)
     val_worlds_per_kind: int = 4  # held-out worlds of every training kind added to the validation set (0: none)
+    # ... and of every other registered family not held out, trained on or not (false: of the trained ones only):
+    # selection then sees a competence the start has in any kind of world
+    val_every_family: bool = True
     # safety first, beyond collisions: an estimate is kept only if this percentile of its closest approaches on
     # the validation flights is not below the start's (0: off)
     safety_percentile: float = 0.0
@@ -102,7 +105,7 @@ class ClosedLoopConfig:
                         "scale_w_deg", "scale_w_mps")
         checks.non_negative(self, "anchor", "pursuit")
         _check_families(self.families, self.hold_out)
-        checks.boolean(self, "background")
+        checks.boolean(self, "background", "val_every_family")
         if not 0 <= self.safety_percentile < 100:
             raise ValueError(f"ClosedLoopConfig.safety_percentile must be in [0, 100), got {self.safety_percentile!r}")
 

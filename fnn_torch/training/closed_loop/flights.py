@@ -13,7 +13,7 @@ from fnn_torch.data.typical import TypicalConfig, typical_scenarios
 from fnn_torch.models.auv import AUVController
 from fnn_torch.runtime import HeldController, SonarHold
 from fnn_torch.sim.episode import EpisodeBatch, PassesAltitude, fault_levels, run_episodes
-from fnn_torch.sim.families import draw, random_climb, random_passage, random_trap
+from fnn_torch.sim.families import FAMILIES, draw, random_climb, random_passage, random_trap
 from fnn_torch.sim.scenarios import Disturbance, Scenario, clutter
 from fnn_torch.sim.sonar import SonarConfig, apply_faults
 from fnn_torch.sim.typical import KINDS
@@ -80,8 +80,8 @@ def with_drawn_faults(scenarios, faults: FlightFaults, rng) -> tuple[list[Scenar
 def validation_flights(validation: list[Scenario], cfg: ClosedLoopConfig) -> tuple[list[Scenario], np.ndarray]:
     """What selection judges an estimate on, and which flights lag a period.
 
-    ``validation`` as given (calm and its own disturbances) plus ``val_worlds_per_kind`` held-out worlds of
-    every training kind (typical kinds, clutter and each of ``families``, seeded apart from every training
+    ``validation`` as given (calm and its own disturbances) plus ``val_worlds_per_kind`` fresh worlds of
+    every typical kind, of clutter and of each of ``validated_families`` (seeded apart from every training
     generation: worlds never trained on, vertical-plane ones included), less the worlds of the families of
     ``hold_out``, then all of them ``val_draws - 1`` more times with
     faults drawn per flight as in training. With ``val_repeats`` > 1 ``validation`` is flown that many times
@@ -100,7 +100,7 @@ def validation_flights(validation: list[Scenario], cfg: ClosedLoopConfig) -> tup
             held_out += [dataclasses.replace(clutter(seed + k), name=f"held-out clutter {k}", family="clutter",
                                              max_time_s=cfg.episode_time_s + 40.0)
                          for k in range(cfg.val_worlds_per_kind)]
-        for name in sorted(n for n, count in cfg.families.items() if count and n not in held):
+        for name in validated_families(cfg):
             held_out += [dataclasses.replace(w, name=f"held-out {w.name}", max_time_s=cfg.episode_time_s + 40.0)
                          for w in draw(name, seed, cfg.val_worlds_per_kind)]
     validation = [s for s in validation if s.family not in held]
@@ -113,6 +113,15 @@ def validation_flights(validation: list[Scenario], cfg: ClosedLoopConfig) -> tup
         flights += drawn
         lagged.append(lag)
     return flights, np.concatenate(lagged)
+
+
+def validated_families(cfg: ClosedLoopConfig) -> list[str]:
+    """The registry families (besides the typical kinds and clutter) whose fresh worlds validation flies: every
+    one not held out with ``val_every_family``, else those training flies."""
+    trained = {"passage": cfg.passages_per_generation, "trap": cfg.traps_per_generation,
+               "climb": cfg.climbs_per_generation, **cfg.families}
+    return [name for name in FAMILIES if name not in KINDS and name != "clutter" and name not in cfg.hold_out
+            and (cfg.val_every_family or trained.get(name))]
 
 
 class Lagged(PassesAltitude):
@@ -205,14 +214,21 @@ def fly(pv: ParameterVector, thetas, scenarios: list[Scenario], vehicle: Vehicle
 def fly_controller(controller, members: int, scenarios: list[Scenario], vehicle: VehicleParams, sonar: SonarConfig,
                    hold_periods: int, objective: Objective, seed: int, lagged=None) -> tuple[np.ndarray, EpisodeBatch]:
     """``fly`` for any controller of ``members`` x S vehicles (member-major): scores (members, S), the batch."""
-    p, s = members, len(scenarios)
+    ctrl, flights, clean = stage_stack(controller, members, scenarios, vehicle, sonar, hold_periods, seed, lagged)
+    batch = run_episodes(flights, ctrl, vehicle, clean, seed=seed, path_ratio=False)
+    return flight_scores(batch, objective, vehicle).reshape(members, len(scenarios)), batch
+
+
+def stage_stack(controller, members: int, scenarios: list[Scenario], vehicle: VehicleParams, sonar: SonarConfig,
+                hold_periods: int, seed: int, lagged=None) -> tuple:
+    """What ``fly_controller`` hands the simulator: the controller behind the hold, the common faults and the
+    lag; the members x S flights with their currents only; the sonar without faults of its own."""
     ctrl = HeldController(controller, SonarHold(sonar.range_m, vehicle.dt_s, hold_periods))
-    ctrl = _with_common_faults(ctrl, scenarios, p, sonar, seed)
+    ctrl = _with_common_faults(ctrl, scenarios, members, sonar, seed)
     if lagged is not None:
-        ctrl = Lagged(ctrl, np.tile(lagged, p))
+        ctrl = Lagged(ctrl, np.tile(lagged, members))
     clean = dataclasses.replace(sonar, noise_std_m=0.0, dropout_prob=0.0, spurious_prob=0.0)
-    batch = run_episodes(_current_only(scenarios) * p, ctrl, vehicle, clean, seed=seed, path_ratio=False)
-    return flight_scores(batch, objective, vehicle).reshape(p, s), batch
+    return ctrl, _current_only(scenarios) * members, clean
 
 
 def _with_common_faults(controller, scenarios, members, sonar: SonarConfig, seed: int) -> CommonFaults:

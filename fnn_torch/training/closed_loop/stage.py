@@ -76,7 +76,7 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
     start = np.zeros(pv.n)
 
     val_flights, val_lagged = validation_flights(validation, cfg)
-    kinds = [flight_kind(s.name) for s in val_flights]
+    kinds = [s.family or flight_kind(s.name) for s in val_flights]  # the world family of each flight
     pending = []  # (generation, theta, averaged, Future): asked for in generation order, recorded in it
 
     def validate(g: int, theta, averaged: bool = False) -> None:
@@ -293,10 +293,14 @@ def flight_kind(name: str) -> str:
     return name.replace(" ", "_").split("_")[0]
 
 
-def family_losses(kinds, outcomes, start, alpha: float = 0.05) -> list[str]:
-    """The kinds in which an estimate's validation flights did worse than the start's on the same flights:
-    more collisions (any), or fewer goals beyond the noise (a one-sided sign test over the kind's flights where
-    exactly one of the two reached the goal, at level ``alpha``). Each as "kind: what"."""
+def family_losses(kinds, outcomes, start, alpha: float = 0.05, collision_alpha: float = 0.25) -> list[str]:
+    """The kinds in which an estimate's validation flights did worse than the start's on the same flights, each
+    as "kind: what": more collisions beyond the noise (a one-sided sign test over the kind's flights where
+    exactly one of the two collided, at level ``collision_alpha``: two collisions more of two changed flights
+    is a loss, one is not), or fewer goals beyond the noise (the same test over the flights where exactly one
+    of the two reached the goal, at level ``alpha``). One collision more in one of twenty kinds is what chance
+    gives a controller no worse than the start; the stage's own rule, no more collisions than the start over
+    all the validation flights, still holds beside this."""
     from fnn_torch.stats import sign_test_worse
 
     kinds = np.asarray(kinds)
@@ -305,7 +309,7 @@ def family_losses(kinds, outcomes, start, alpha: float = 0.05) -> list[str]:
     worse = []
     for kind in dict.fromkeys(kinds.tolist()):
         k = kinds == kind
-        if hit[k].sum() > hit0[k].sum():
+        if sign_test_worse(hit[k], hit0[k]) <= collision_alpha:
             worse.append(f"{kind}: {int(hit[k].sum())} collisions against {int(hit0[k].sum())}")
         elif sign_test_worse(~got[k], ~got0[k]) < alpha:
             worse.append(f"{kind}: {int(got[k].sum())} goals against {int(got0[k].sum())}")
