@@ -150,16 +150,23 @@ def resumed_config(run_dir: str):
     """The composed config an interrupted run was started with (its ``.hydra/config.yaml``), schema-checked."""
     from pathlib import Path
 
+    if (Path(run_dir) / "result.json").exists():
+        raise FileExistsError(f"{run_dir} has finished (result.json exists): nothing to resume")
+    cfg = saved_config(run_dir, "cannot resume")
+    cfg.resume = None
+    return cfg
+
+
+def saved_config(run_dir: str, what: str = "cannot read the config of"):
+    """The composed config a train.py run was started with (its ``.hydra/config.yaml``), schema-checked."""
+    from pathlib import Path
+
     from omegaconf import OmegaConf
 
     saved = Path(run_dir) / ".hydra" / "config.yaml"
     if not saved.is_file():
-        raise FileNotFoundError(f"cannot resume {run_dir}: {saved} not found (is it a train.py run directory?)")
-    if (Path(run_dir) / "result.json").exists():
-        raise FileExistsError(f"{run_dir} has finished (result.json exists): nothing to resume")
-    cfg = OmegaConf.merge(OmegaConf.structured(TrainSchema), OmegaConf.load(saved))
-    cfg.resume = None
-    return cfg
+        raise FileNotFoundError(f"{what} {run_dir}: {saved} not found (is it a train.py run directory?)")
+    return OmegaConf.merge(OmegaConf.structured(TrainSchema), OmegaConf.load(saved))
 
 
 def build_job(cfg):

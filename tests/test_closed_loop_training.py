@@ -29,11 +29,13 @@ from fnn_torch.training.closed_loop import (
     training_flights,
 )
 from fnn_torch.training.closed_loop import state as saved_state
+from fnn_torch.training.closed_loop.stage import search_vector
 
 RULES = yaml.safe_load((Path(__file__).parents[1] / "configs/rule_base/expert.yaml").read_text())
 V, S = VehicleParams(), SonarConfig()
 TINY = ClosedLoopConfig(generations=3, popsize=6, worlds_per_kind=1, clutter_per_generation=1,
-                        passages_per_generation=0, climbs_per_generation=0, val_every=1, episode_time_s=140.0)
+                        passages_per_generation=0, climbs_per_generation=0, val_every=1, episode_time_s=140.0,
+                        val_every_family=False)  # validation: the typical kinds and clutter (210 flights)
 
 
 def expert() -> AUVController:
@@ -323,13 +325,14 @@ def test_a_tiny_run_improves_its_training_objective_from_the_expert(tmp_path):
     seed 0 gives 0.09.
     With the default's 2 x below 8 m, two generations are within the noise (-0.48 to +0.41 over seeds 0-4),
     so this test pins the search's mechanism on the gentler objective, over the unpinned vector it was
-    measured on (``exact_open_water=False``; pinned, seed 0 loses 0.04 in two generations); the default's gain
+    measured on (``exact_open_water=False``, no mirror ties; pinned, seed 0 loses 0.04 in two generations); the
+    default's gain
     is measured on validation (``closed_loop.csv``, README).
     """
     cfg = ClosedLoopConfig(generations=2, popsize=8, worlds_per_kind=1, clutter_per_generation=1,
                            passages_per_generation=0, climbs_per_generation=0, replay_per_generation=0, val_every=2,
                            episode_time_s=140.0, objective=Objective(clearance=1.0, margin_m=5.0), pursuit=0.0,
-                           exact_open_water=False)
+                           exact_open_water=False, mirror=False, mirror_vertical=False)
     model = expert()
     pv = ParameterVector(model, cfg)
     from fnn_torch.sim.scenarios import validation_set
@@ -350,8 +353,7 @@ def test_every_validated_estimate_scores_what_it_scores_as_shipped(tiny_run):
     from fnn_torch.training.closed_loop.flights import validation_score
 
     model, result, out, validation = tiny_run
-    start = ParameterVector(expert(), TINY)
-    start.pin_open_water()  # as the stage pins its vector (TINY.exact_open_water; the reference is the start)
+    start = search_vector(expert(), TINY)  # as the stage pins and ties its vector (the reference is the start)
     rows = {r["generation"]: r for r in result["validation"] if not r["averaged"]}
     estimates = [(g, theta) for g, theta, _ in saved_state.load(out)["validated"] if g > 0]
     assert len(estimates) == TINY.generations
@@ -474,8 +476,9 @@ def test_the_mean_of_the_last_safe_estimates_is_one_more_candidate(tmp_path):
     from fnn_torch.sim.scenarios import validation_set
     from fnn_torch.training.closed_loop.flights import training_sonar, validation_flights
 
-    # four validations: at least two are safe (the mechanism, on the unpinned vector)
-    cfg = dataclasses.replace(TINY, average_last=2, generations=4, exact_open_water=False)
+    # four validations: at least two are safe (the mechanism, on the unpinned, untied vector)
+    cfg = dataclasses.replace(TINY, average_last=2, generations=4, exact_open_water=False, mirror=False,
+                              mirror_vertical=False)
     validation = validation_set(clutter_seeds=1)
     model = expert()
     pv = ParameterVector(model, cfg)

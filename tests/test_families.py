@@ -6,7 +6,7 @@ import pytest
 
 from fnn_torch.sim.controllers import StraightToGoal
 from fnn_torch.sim.episode import run_episodes
-from fnn_torch.sim.families import DEMANDS, FAMILIES, HELD_OUT, PLANES, TRAINING, draw, family
+from fnn_torch.sim.families import ADDED, DEMANDS, FAMILIES, PLANES, TRAINING, draw, family
 from fnn_torch.sim.typical import KINDS
 from fnn_torch.sim.world import World
 
@@ -18,9 +18,9 @@ OPEN_ON_THE_TRACK = {"arch", "passage", *KINDS}
 
 def test_the_registry_holds_the_training_kinds_and_the_held_out_ones():
     assert set(TRAINING) == {*KINDS, "passage", "trap", "climb", "clutter"} <= set(FAMILIES)
-    assert set(HELD_OUT) == set(FAMILIES) - set(TRAINING) and len(HELD_OUT) >= 9
+    assert set(ADDED) == set(FAMILIES) - set(TRAINING) and len(ADDED) >= 9
     assert {d for f in FAMILIES.values() for d in f.demands} == set(DEMANDS)  # every demand is some family's
-    assert {"pass_under"} <= {d for name in HELD_OUT for d in FAMILIES[name].demands}
+    assert {"pass_under"} <= {d for name in ADDED for d in FAMILIES[name].demands}
     for f in FAMILIES.values():
         assert f.plane in PLANES and f.doc
 
@@ -70,13 +70,14 @@ def test_the_readme_lists_every_family_as_registered():
 
 def test_the_generalisation_bench_counts_what_the_flights_show(smoke, tmp_path):
     """``bench.generalise`` on the session's smoke run, two families, two worlds each (calm and disturbed): its
-    counts are those of flying the same flights here, and it writes its JSON and table."""
+    counts are those of flying the same flights here, it writes its JSON and table, and the table says which
+    family the run trained on."""
     import json
 
     from fnn_torch.bench import generalise
     from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
 
-    got = generalise.main([str(smoke.out), "--worlds", "2", "--families", "overhang", "arch", "-o", str(tmp_path)])
+    got = generalise.main([str(smoke.out), "--worlds", "2", "--families", "overhang", "trap", "-o", str(tmp_path)])
     saved = json.loads((tmp_path / "generalise.json").read_text())
     assert saved["results"] == json.loads(json.dumps(got["results"]))
     flights = generalise.family_flights("overhang", 2)
@@ -87,7 +88,8 @@ def test_the_generalisation_bench_counts_what_the_flights_show(smoke, tmp_path):
     assert (row["goals"], row["collisions"], row["timeouts"]) == (
         int(here["reached"].sum()), int(here["collided"].sum()), int(here["timeout"].sum()))
     table = (tmp_path / "generalise.md").read_text()
-    assert "| overhang | pass_under | yes | 4 |" in table and "| arch | thread_gap | yes | 4 |" in table
+    # the smoke run trains on overhangs (configs/closed_loop/cmaes.yaml), never on traps
+    assert "| overhang | pass_under | no | 4 |" in table and "| trap | escape_trap | yes | 4 |" in table
 
 
 def test_the_generalisation_bench_refuses_an_unknown_family_and_a_folder_that_is_no_run(tmp_path, capsys):

@@ -51,7 +51,11 @@ def test_the_verdict_is_the_mean_over_seeds_against_the_expert():
 
 
 def test_the_families_a_sweep_can_hold_out_are_those_the_run_trains_on():
-    assert leave_out.trained_families() == ["open", "ahead", "side", "wall", "corner", "gap", "vertical", "seabed",
-                                            "clutter", "passage", "climb"]
-    assert leave_out.trained_families(["+closed_loop.families={arch: 1, pair: 0}", "closed_loop.hold_out=[wall]",
-                                       "closed_loop.climbs_per_generation=0"])[-2:] == ["passage", "arch"]
+    """The default run trains on every registered family but the traps (``traps_per_generation`` is 0); a
+    family at 0 worlds or held out is not trained on."""
+    from fnn_torch.sim.families import FAMILIES
+
+    assert leave_out.trained_families() == [f for f in FAMILIES if f != "trap"]
+    fewer = leave_out.trained_families(["closed_loop.families.arch=0", "closed_loop.hold_out=[wall]",
+                                        "closed_loop.climbs_per_generation=0"])
+    assert set(FAMILIES) - set(fewer) == {"trap", "arch", "wall", "climb"}

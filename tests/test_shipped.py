@@ -93,9 +93,10 @@ def test_learning_pays_on_worlds_and_draws_that_selection_never_saw(default_run)
 
 def test_the_shipped_stack_escapes_random_traps(default_run):
     """N = 200 random traps (``random_trap``: dead ends and U-traps 40-110 m wide, 60-150 m long, a kind the
-    default training never flies), each in a current of up to 0.4 m/s across the track drawn per flight.
-    Claim: behind the escape, a collision rate <= p0 = 2 %, so at most k = 9 collisions (a true rate of 10 %
-    passes with probability 0.0035); and a rate of missing the goal <= 8 %, so at most k' = 25 misses."""
+    default training never flies; its validation holds 12 of them), each in a current of up to 0.4 m/s across
+    the track drawn per flight. Claim: behind the escape, a collision rate <= p0 = 2 %, so at most k = 9
+    collisions (a true rate of 10 % passes with probability 0.0035); and a rate of missing the goal <= 8 %, so
+    at most k' = 25 misses."""
     from fnn_torch.sim.families import random_trap
     from fnn_torch.sim.scenarios import Disturbance
 
@@ -125,11 +126,11 @@ def test_in_open_water_the_shipped_file_commands_what_its_expert_commands(defaul
 
 
 def test_the_shipped_stack_passes_under_ledges_no_worse_than_its_expert(default_run):
-    """A kind of world the project never trains, validates or selects on: 40 ledges to pass under
-    (``random_overhang``), calm and with 1 m sonar noise, 10 % dropouts and a vertical current of up to
-    0.2 m/s (80 flights). Paired by flight, the shipped controller neither collides nor misses the goal more
-    often than its expert rules (sign tests, 1 % level). (Before the open water was pinned, it rose 4 m in open
-    water towards such a ledge.)"""
+    """40 ledges to pass under (``random_overhang``, a stream of its own), calm and with 1 m sonar noise, 10 %
+    dropouts and a vertical current of up to 0.2 m/s (80 flights). Paired by flight, the shipped controller
+    neither collides nor misses the goal more often than its expert rules (sign tests, 1 % level). (Before the
+    open water was pinned, it rose 4 m in open water towards such a ledge; before the default trained on
+    every family with the mirror ties, it reached fewer goals under them.)"""
     from fnn_torch.sim.families import random_overhang
     from fnn_torch.sim.scenarios import Disturbance
 

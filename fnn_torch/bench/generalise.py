@@ -4,7 +4,7 @@
     python -m fnn_torch.bench.generalise --leave-out [FAMILY ...] [--seeds 0 1 2] [--jobs 2] -o out_dir
     python -m fnn_torch.bench.generalise --sweep out_dir/leave_out     # judge a finished leave-one-out sweep
 
-For every family of ``sim.families`` (the training's own and the held-out ones, tagged in the table) it
+For every family of ``sim.families`` (tagged in the table as held out when the runs never trained on it) it
 draws ``--worlds`` fresh worlds (a seed stream no training, validation or suite set uses) and flies each calm
 and ``--draws`` times disturbed by the combined fault (1 m sonar noise, 10 % dropouts, a 0.3 m/s current
 across the track, head-on in the vertical plane; each flight draws its own sonar faults), with each run's
@@ -79,11 +79,15 @@ def compare_run(run_dir: str | Path, worlds: int, families=None, draws: int = 1)
                    for name, c in stacks.items()}
         both = batches["controller"].metrics["reached"].astype(bool) & batches["expert"].metrics["reached"].astype(bool)
         out[fam] = {name: outcomes(b, both, sonar.range_m) for name, b in batches.items()}
-    return {"run": str(run_dir), "families": out}
+    from fnn_torch.bench.leave_out import run_families
+
+    return {"run": str(run_dir), "trained_on": run_families(run_dir), "families": out}
 
 
 def table(results: list[dict]) -> str:
-    from fnn_torch.sim.families import FAMILIES, HELD_OUT
+    """Per family: trained against expert over the runs; "held out" when no run trained on it ("k of n" when
+    some did)."""
+    from fnn_torch.sim.families import FAMILIES
 
     lines = ["| family | demands | held out | flights | goals: trained | expert | collisions: trained | expert "
              "| timeouts: trained | expert | mean time to goal, s: trained | expert | p5 clearance, m: trained "
@@ -96,7 +100,9 @@ def table(results: list[dict]) -> str:
                 vals = [r["families"][fam][who][what] for r in results]
                 cells.append(report.spread([None if v is None else round(v, 1) for v in vals]))
         flights = results[0]["families"][fam]["expert"]["flights"]
-        lines.append(f"| {fam} | {', '.join(FAMILIES[fam].demands)} | {'yes' if fam in HELD_OUT else 'no'} | "
+        held = sum(fam not in r["trained_on"] for r in results)
+        held = "yes" if held == len(results) else "no" if held == 0 else f"{held} of {len(results)}"
+        lines.append(f"| {fam} | {', '.join(FAMILIES[fam].demands)} | {held} | "
                      f"{flights} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

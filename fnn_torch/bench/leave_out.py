@@ -22,20 +22,24 @@ ROOT = Path(__file__).resolve().parents[2]  # the project's checkout: train.py a
 
 
 def trained_families(overrides=()) -> list[str]:
-    """The families the default run (with ``overrides``, e.g. ``+closed_loop.families={...}``) trains on: those a
-    leave-one-out sweep can hold out."""
+    """The families the default run (with ``overrides``, e.g. ``closed_loop.families.arch=0``) trains on: those
+    a leave-one-out sweep can hold out."""
     from hydra import compose, initialize_config_dir
 
     from fnn_torch.config import build_job, register
-    from fnn_torch.sim.typical import KINDS
+    from fnn_torch.training.closed_loop.flights import trained_families as of
 
     register()
     with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
-        cl = build_job(compose(config_name="train", overrides=list(overrides))).closed_loop
-    counts = {**dict.fromkeys(KINDS, cl.worlds_per_kind), "clutter": cl.clutter_per_generation,
-              "passage": cl.passages_per_generation, "trap": cl.traps_per_generation,
-              "climb": cl.climbs_per_generation, **cl.families}
-    return [name for name, count in counts.items() if count and name not in cl.hold_out]
+        return of(build_job(compose(config_name="train", overrides=list(overrides))).closed_loop)
+
+
+def run_families(run_dir) -> list[str]:
+    """The families a finished train.py run trained on (from its own config)."""
+    from fnn_torch.config import build_job, saved_config
+    from fnn_torch.training.closed_loop.flights import trained_families as of
+
+    return of(build_job(saved_config(str(run_dir))).closed_loop)
 
 
 def sweep_command(families, seeds, sweep_dir: Path, launcher: str = "joblib", jobs: int | None = None,

@@ -84,15 +84,14 @@ class NumpyGraph:
 
 
 def _weighted(e, w, member) -> np.ndarray:
-    """sum_r e[n, r] w[member[n], r]: for members in equal consecutive blocks (a population as ``fly`` flies it)
-    one product per member, else a gather."""
+    """sum_r e[n, r] w[member[n], r], each row summed alike whatever flies beside it (a model scores the same
+    alone and as one member of a population): for members in equal consecutive blocks (a population as ``fly``
+    flies it) without gathering w per vehicle."""
     p, n = len(w), len(e)
-    if p == 1:
-        return e @ w[0]
     if n % p == 0 and member[0] == 0 and member[-1] == p - 1 and (
             member.reshape(p, -1) == np.arange(p)[:, None]).all():
-        return np.einsum("psr,pr->ps", e.reshape(p, n // p, -1), w).reshape(n)
-    return np.einsum("nr,nr->n", e, w[member])
+        return (e.reshape(p, n // p, -1) * w[:, None, :]).sum(axis=2).reshape(n)
+    return (e * w[member]).sum(axis=1)
 
 
 def _grid(columns, incidence):

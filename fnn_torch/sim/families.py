@@ -14,11 +14,12 @@ A family is one function ``build(rng, k) -> Scenario`` (the k-th world of a draw
 | ``thread_gap`` | pass through an opening: a gap, a hole, a canyon |
 | ``escape_trap`` | leave a dead end or a U that reactive rules stop in |
 
-The closed-loop stage trains and validates on the families of ``TRAINING`` (the typical kinds of
-``sim.typical``, clutter, passages, climbs, traps) and on any other it is given
-(``closed_loop.families``), less those it holds out (``closed_loop.hold_out``:
-``training.closed_loop.flights``). ``HELD_OUT`` are the families the default run never flies, for judging
-what learning carries to kinds of world it never flew (``python -m fnn_torch.bench.generalise``).
+The closed-loop stage trains on the families of ``TRAINING`` (the typical kinds of ``sim.typical``, clutter,
+passages, climbs, traps: each with a count setting of its own) and on the ``ADDED`` ones it is given in
+``closed_loop.families`` (configs/closed_loop/cmaes.yaml gives each one world a generation), and validates on
+every family, less those it holds out (``closed_loop.hold_out``: ``training.closed_loop.flights``).
+``python -m fnn_torch.bench.generalise --leave-out`` holds each out in turn, to judge what learning carries to
+a kind of world it never flew.
 """
 
 from __future__ import annotations
@@ -278,6 +279,7 @@ def random_pair(rng, k: int) -> Scenario:
 
 
 TRAINING = (*KINDS, "clutter", "passage", "climb", "trap")
-"""The families the closed-loop stage draws by default (``closed_loop.worlds_per_kind`` and the per-generation
-counts); ``traps_per_generation`` is 0 in the default run."""
-HELD_OUT = tuple(name for name in FAMILIES if name not in TRAINING)
+"""The families with a count setting of their own in the closed-loop stage (``closed_loop.worlds_per_kind`` and
+the per-generation counts; ``traps_per_generation`` is 0 in the default run)."""
+ADDED = tuple(name for name in FAMILIES if name not in TRAINING)
+"""The families the stage trains on only when ``closed_loop.families`` names them."""

@@ -44,8 +44,8 @@ class ClosedLoopConfig:
     passages_per_generation: int = 2  # fresh narrowing corridors and walls with a gap, at random exits and widths
     traps_per_generation: int = 0  # fresh passages closed at their far end (dead ends, U-traps), of random size
     climbs_per_generation: int = 1  # fresh tall obstacles on the track in the vertical plane, to climb over
-    # any other world family of sim.families -> fresh worlds of it per generation (and val_worlds_per_kind of it
-    # in validation); e.g. {overhang: 1}
+    # any other world family of sim.families -> fresh worlds of it per generation, e.g. {overhang: 1}; none here,
+    # one of each in configs/closed_loop/cmaes.yaml (what python train.py flies)
     families: dict[str, int] = field(default_factory=dict)
     # families left out of training and validation altogether: a typical kind, clutter, passage, trap, climb or one
     # of ``families`` (the leave-one-family-out runs of bench.generalise)
@@ -61,9 +61,9 @@ class ClosedLoopConfig:
     exact_open_water: bool = True
     # left-right mirror equivariance of what the search learns (``ParameterVector.tie_mirror``): S1 and S2 share
     # their MFs, a rule and its mirror image move together (H negated); the start's tie-breaks stay
-    mirror: bool = False
+    mirror: bool = True
     # the same up-down for the pitch (and speed) network: S4 and S5 share their MFs, T_V's labels mirror (P negated)
-    mirror_vertical: bool = False
+    mirror_vertical: bool = True
     # selection that cannot lose a competence: an estimate is kept only if, in every kind of validation world,
     # it collides no more often than the start and reaches no fewer goals beyond the noise (stage.family_losses)
     per_family: bool = True

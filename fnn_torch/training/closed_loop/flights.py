@@ -115,13 +115,20 @@ def validation_flights(validation: list[Scenario], cfg: ClosedLoopConfig) -> tup
     return flights, np.concatenate(lagged)
 
 
+def trained_families(cfg: ClosedLoopConfig) -> list[str]:
+    """The world families whose fresh worlds the stage trains on, in the registry's order."""
+    counts = {**dict.fromkeys(KINDS, cfg.worlds_per_kind), "clutter": cfg.clutter_per_generation,
+              "passage": cfg.passages_per_generation, "trap": cfg.traps_per_generation,
+              "climb": cfg.climbs_per_generation, **cfg.families}
+    return [name for name in FAMILIES if counts.get(name) and name not in cfg.hold_out]
+
+
 def validated_families(cfg: ClosedLoopConfig) -> list[str]:
     """The registry families (besides the typical kinds and clutter) whose fresh worlds validation flies: every
     one not held out with ``val_every_family``, else those training flies."""
-    trained = {"passage": cfg.passages_per_generation, "trap": cfg.traps_per_generation,
-               "climb": cfg.climbs_per_generation, **cfg.families}
+    trained = set(trained_families(cfg))
     return [name for name in FAMILIES if name not in KINDS and name != "clutter" and name not in cfg.hold_out
-            and (cfg.val_every_family or trained.get(name))]
+            and (cfg.val_every_family or name in trained)]
 
 
 class Lagged(PassesAltitude):

@@ -52,13 +52,7 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
     (``cfg.exact_open_water``; the start is pinned to them first) or that the pursuit term holds to.
     """
     sonar = training_sonar(sonar, cfg.faults)  # the faults drawn as training draws them
-    pv = ParameterVector(model, cfg, networks)
-    if cfg.exact_open_water:
-        pv.pin_open_water(reference)
-    if cfg.mirror:
-        pv.tie_mirror("horizontal")
-    if cfg.mirror_vertical:
-        pv.tie_mirror("vertical")
+    pv = search_vector(model, cfg, networks, reference)
     reshaped = cfg.exact_open_water or cfg.mirror or cfg.mirror_vertical  # the start itself is moved
     if reshaped:  # the model holds the start from now on (and ships it if nothing beats it)
         pv.load_into(model, np.zeros(pv.n))
@@ -123,7 +117,9 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
             f"success {row['val_success']:.2f}, collisions {hit} (start {start_hit}) in {len(val_flights)} flights"
             + (f", closest approach p{cfg.safety_percentile:g} {closest:.1f} m (start {start_closest:.1f} m)"
                if cfg.safety_percentile else "")
-            + (f"; not kept, worse than the start in: {row['val_worse_families']}" if worse else ""))
+            + (f"; not kept, worse than the start in: {row['val_worse_families']}" if worse
+               else f"; in none of the {len(set(kinds))} families worse than the start" if cfg.per_family and g > 0
+               else ""))
 
     flier = background or Background(enabled=False)  # the caller's: it closes it
     for g, theta, averaged in state["pending"]:  # asked for before a stop, not yet recorded
@@ -284,6 +280,19 @@ def _filtered_iteration(pv, state, cfg, scenarios, lagged, vehicle, sonar, hold,
             fit(work.nets[name], feats[name][rows], y, config=refit)
     state["search"]["theta"] = pv.encode(work)
     return scores, batch, cfg.sigma0
+
+
+def search_vector(model: AUVController, cfg: ClosedLoopConfig, networks=None, reference=None) -> ParameterVector:
+    """The vector the stage searches: ``model``'s parameters, pinned to ``reference``'s open-water commands
+    (``cfg.exact_open_water``) and tied left-right and up-down (``cfg.mirror``, ``cfg.mirror_vertical``)."""
+    pv = ParameterVector(model, cfg, *(() if networks is None else (networks,)))
+    if cfg.exact_open_water:
+        pv.pin_open_water(reference)
+    if cfg.mirror:
+        pv.tie_mirror("horizontal")
+    if cfg.mirror_vertical:
+        pv.tie_mirror("vertical")
+    return pv
 
 
 def flight_kind(name: str) -> str:
