@@ -1,6 +1,7 @@
 """``bench.stage``: the stage's flights and the bare simulator's replay of them are the same flights."""
 
 import numpy as np
+import pytest
 
 from fnn_torch.bench.stage import Replay
 from fnn_torch.sim.controllers import PotentialField
@@ -20,5 +21,6 @@ def test_the_stage_bench_counts_the_flights_it_times():
     from fnn_torch.bench.stage import bench_stage
 
     r = bench_stage(popsize=2, generations=1, rounds=1)
-    assert r["vehicles"] == 2 * 21 and r["vehicle_steps"] > r["vehicles"] * 50
-    assert r["ratio"] == r["stage_vehicle_steps_per_s"] / r["bare_vehicle_steps_per_s"] > 0
+    assert r["vehicles"] == 2 * 21 and r["vehicle_steps"] > r["vehicles"] * 50  # the default's 21 worlds
+    assert r["ratio"] > 0
+    assert r["ratio"] == pytest.approx(r["stage_vehicle_steps_per_s"] / r["bare_vehicle_steps_per_s"])

@@ -77,7 +77,7 @@ def test_the_generalisation_bench_counts_what_the_flights_show(smoke, tmp_path):
     from fnn_torch.bench import generalise
     from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
 
-    got = generalise.main([str(smoke.out), "--worlds", "2", "--families", "overhang", "trap", "-o", str(tmp_path)])
+    got = generalise.main([str(smoke.out), "--worlds", "2", "--families", "overhang", "passage", "-o", str(tmp_path)])
     saved = json.loads((tmp_path / "generalise.json").read_text())
     assert saved["results"] == json.loads(json.dumps(got["results"]))
     flights = generalise.family_flights("overhang", 2)
@@ -88,8 +88,8 @@ def test_the_generalisation_bench_counts_what_the_flights_show(smoke, tmp_path):
     assert (row["goals"], row["collisions"], row["timeouts"]) == (
         int(here["reached"].sum()), int(here["collided"].sum()), int(here["timeout"].sum()))
     table = (tmp_path / "generalise.md").read_text()
-    # the smoke run trains on overhangs (configs/closed_loop/cmaes.yaml), never on traps
-    assert "| overhang | pass_under | no | 4 |" in table and "| trap | escape_trap | yes | 4 |" in table
+    # the smoke run trains on passages (experiment/smoke.yaml), never on overhangs
+    assert "| overhang | pass_under | yes | 4 |" in table and "| passage | thread_gap | no | 4 |" in table
 
 
 def test_the_generalisation_bench_refuses_an_unknown_family_and_a_folder_that_is_no_run(tmp_path, capsys):

@@ -51,11 +51,12 @@ def test_the_verdict_is_the_mean_over_seeds_against_the_expert():
 
 
 def test_the_families_a_sweep_can_hold_out_are_those_the_run_trains_on():
-    """The default run trains on every registered family but the traps (``traps_per_generation`` is 0); a
-    family at 0 worlds or held out is not trained on."""
-    from fnn_torch.sim.families import FAMILIES
+    """The default run trains on the families with counts of their own but the traps (``traps_per_generation``
+    is 0) and on none of the others (``closed_loop.families`` are 0); a family given worlds joins, one at 0
+    worlds or held out does not."""
+    from fnn_torch.sim.families import ADDED, FAMILIES, TRAINING
 
-    assert leave_out.trained_families() == [f for f in FAMILIES if f != "trap"]
-    fewer = leave_out.trained_families(["closed_loop.families.arch=0", "closed_loop.hold_out=[wall]",
+    assert leave_out.trained_families() == [f for f in FAMILIES if f in TRAINING and f != "trap"]
+    other = leave_out.trained_families(["closed_loop.families.arch=1", "closed_loop.hold_out=[wall]",
                                         "closed_loop.climbs_per_generation=0"])
-    assert set(FAMILIES) - set(fewer) == {"trap", "arch", "wall", "climb"}
+    assert set(FAMILIES) - set(other) == (set(ADDED) - {"arch"}) | {"trap", "wall", "climb"}

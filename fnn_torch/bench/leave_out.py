@@ -21,17 +21,23 @@ from fnn_torch.bench import report
 ROOT = Path(__file__).resolve().parents[2]  # the project's checkout: train.py and configs/
 
 
-def trained_families(overrides=()) -> list[str]:
-    """The families the default run (with ``overrides``, e.g. ``closed_loop.families.arch=0``) trains on: those
-    a leave-one-out sweep can hold out."""
+def default_closed_loop(overrides=()):
+    """The closed-loop settings ``python train.py`` (with ``overrides``) runs with."""
     from hydra import compose, initialize_config_dir
 
     from fnn_torch.config import build_job, register
-    from fnn_torch.training.closed_loop.flights import trained_families as of
 
     register()
     with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
-        return of(build_job(compose(config_name="train", overrides=list(overrides))).closed_loop)
+        return build_job(compose(config_name="train", overrides=list(overrides))).closed_loop
+
+
+def trained_families(overrides=()) -> list[str]:
+    """The families the default run (with ``overrides``, e.g. ``closed_loop.families.arch=0``) trains on: those
+    a leave-one-out sweep can hold out."""
+    from fnn_torch.training.closed_loop.flights import trained_families as of
+
+    return of(default_closed_loop(overrides))
 
 
 def run_families(run_dir) -> list[str]:

@@ -2,16 +2,18 @@
 
     python -m fnn_torch.bench.stage [--generations 2] [--popsize 16]
 
-One generation of the default stage as it flies: a population of perturbed expert controllers in the generation's
-fresh worlds (the numpy graph behind the sonar hold, the common fault draws and the lag). The same batch is then
-flown again by a fixed controller that replays the commands the stage issued, step by step: the same
-trajectories, the same sensing, no controller math. Vehicle-steps per second of each, best of ``--rounds``
-in turns, and their ratio (the issue's target: the stage at least half the bare simulator's rate).
+Generations of the default stage (``python train.py``'s closed-loop settings) as it flies: a population of
+perturbed expert controllers in each generation's fresh worlds (the numpy graph behind the sonar hold, the
+common fault draws and the lag). The same batch is then flown again by a fixed controller that replays the
+commands the stage issued, step by step: the same trajectories, the same sensing, no controller math.
+Vehicle-steps per second of each, best of ``--rounds`` in turns, and their ratio (the target: the stage at
+least half the bare simulator's rate).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from pathlib import Path
 
@@ -38,18 +40,20 @@ class Replay(PassesAltitude):
 def bench_stage(popsize: int = 16, generations: int = 2, rounds: int = 2, seed: int = 0) -> dict:
     import yaml
 
+    from fnn_torch.bench.leave_out import default_closed_loop
     from fnn_torch.models.auv import AUVNetConfig
     from fnn_torch.sim.episode import run_episodes
     from fnn_torch.sim.sonar import SonarConfig
     from fnn_torch.sim.vehicle import VehicleParams
     from fnn_torch.training.checkpoint import build_model, model_spec
-    from fnn_torch.training.closed_loop import ClosedLoopConfig, ParameterVector, training_flights
+    from fnn_torch.training.closed_loop import training_flights
     from fnn_torch.training.closed_loop.flights import stage_stack
+    from fnn_torch.training.closed_loop.stage import search_vector
 
     rules = yaml.safe_load((Path(__file__).resolve().parents[2] / "configs/rule_base/expert.yaml").read_text())
     vehicle, sonar = VehicleParams(), SonarConfig()
-    cfg = ClosedLoopConfig(popsize=popsize, seed=seed)
-    pv = ParameterVector(build_model(model_spec(vehicle, sonar, AUVNetConfig(), rules)), cfg)
+    cfg = dataclasses.replace(default_closed_loop(), popsize=popsize, seed=seed)
+    pv = search_vector(build_model(model_spec(vehicle, sonar, AUVNetConfig(), rules)), cfg)
     rng = np.random.default_rng(seed)
     stage_s = replay_s = 0.0
     steps = 0

@@ -61,9 +61,9 @@ class ClosedLoopConfig:
     exact_open_water: bool = True
     # left-right mirror equivariance of what the search learns (``ParameterVector.tie_mirror``): S1 and S2 share
     # their MFs, a rule and its mirror image move together (H negated); the start's tie-breaks stay
-    mirror: bool = True
+    mirror: bool = False
     # the same up-down for the pitch (and speed) network: S4 and S5 share their MFs, T_V's labels mirror (P negated)
-    mirror_vertical: bool = True
+    mirror_vertical: bool = False
     # selection that cannot lose a competence: an estimate is kept only if, in every kind of validation world,
     # it collides no more often than the start and reaches no fewer goals beyond the noise (stage.family_losses)
     per_family: bool = True
@@ -76,7 +76,7 @@ class ClosedLoopConfig:
     val_worlds_per_kind: int = 4  # held-out worlds of every training kind added to the validation set (0: none)
     # ... and of every other registered family not held out, trained on or not (false: of the trained ones only):
     # selection then sees a competence the start has in any kind of world
-    val_every_family: bool = True
+    val_every_family: bool = False
     # safety first, beyond collisions: an estimate is kept only if this percentile of its closest approaches on
     # the validation flights is not below the start's (0: off)
     safety_percentile: float = 0.0
