@@ -699,9 +699,11 @@ def test_an_unknown_mirror_plane_is_refused():
 
 
 def test_an_estimate_is_kept_only_if_no_kind_of_validation_world_loses():
-    """``family_losses`` by hand: more collisions in a kind are a loss beyond the noise (one-sided sign test at
-    25 %: 2 more of 2 changed, p = 1/4, is; 1 of 1, p = 1/2, and 3 of 4, p = 5/16, are not); fewer goals are a
-    loss beyond the noise (the sign test at 5 %: 5 lost of 5 changed, p = 1/32; 4 of 4, p = 1/16, is not)."""
+    """``family_losses`` by hand: one more collision in a kind is a loss (``collision_alpha`` 0, the stage's rule
+    when validation flies its own kinds); with every family validated, more collisions are a loss beyond the
+    noise (a one-sided sign test at 25 %: 2 more of 2 changed, p = 1/4, is; 1 of 1, p = 1/2, and 3 of 4,
+    p = 5/16, are not); fewer goals are a loss beyond the noise (the sign test at 5 %: 5 lost of 5 changed,
+    p = 1/32; 4 of 4, p = 1/16, is not)."""
     from fnn_torch.training.closed_loop.stage import family_losses, flight_kind
 
     assert [flight_kind(n) for n in ("held-out clutter 2", "clutter_101+disturbed", "block_vertical_230_60_+12",
@@ -712,12 +714,13 @@ def test_an_estimate_is_kept_only_if_no_kind_of_validation_world_loses():
     same = {"collided": np.zeros(12, bool), "reached": np.ones(12, bool)}
     assert family_losses(kinds, same, start) == []
     one = {"collided": np.eye(12, dtype=bool)[7], "reached": np.ones(12, bool)}
-    assert family_losses(kinds, one, start) == []
+    assert family_losses(kinds, one, start) == ["b: 1 collisions against 0"]
+    assert family_losses(kinds, one, start, collision_alpha=0.25) == []
     two = {"collided": np.eye(12, dtype=bool)[7] | np.eye(12, dtype=bool)[9], "reached": np.ones(12, bool)}
-    assert family_losses(kinds, two, start) == ["b: 2 collisions against 0"]
+    assert family_losses(kinds, two, start, collision_alpha=0.25) == ["b: 2 collisions against 0"]
     three_of_four = {"collided": np.isin(np.arange(12), [0, 1, 2]), "reached": np.ones(12, bool)}
-    assert family_losses(kinds, three_of_four, {"collided": np.isin(np.arange(12), [3]),
-                                                "reached": [True] * 12}) == []
+    assert family_losses(kinds, three_of_four, {"collided": np.isin(np.arange(12), [3]), "reached": [True] * 12},
+                         collision_alpha=0.25) == []
     four = {"collided": np.zeros(12, bool), "reached": np.array([False] * 4 + [True] * 8)}
     five = {"collided": np.zeros(12, bool), "reached": np.array([False] * 5 + [True] * 7)}
     assert family_losses(kinds, four, start) == []

@@ -125,10 +125,9 @@ def trained_families(cfg: ClosedLoopConfig) -> list[str]:
 
 def validated_families(cfg: ClosedLoopConfig) -> list[str]:
     """The registry families (besides the typical kinds and clutter) whose fresh worlds validation flies: every
-    one not held out with ``val_every_family``, else those training flies."""
-    trained = set(trained_families(cfg))
+    one not held out with ``val_every_family``, else those ``families`` gives worlds."""
     return [name for name in FAMILIES if name not in KINDS and name != "clutter" and name not in cfg.hold_out
-            and (cfg.val_every_family or name in trained)]
+            and (cfg.val_every_family or cfg.families.get(name))]
 
 
 class Lagged(PassesAltitude):

@@ -70,7 +70,9 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
     start = np.zeros(pv.n)
 
     val_flights, val_lagged = validation_flights(validation, cfg)
-    kinds = [s.family or flight_kind(s.name) for s in val_flights]  # the world family of each flight
+    # every family validated: judged per family, collisions beyond the noise; else per kind of scenario, any more
+    every = cfg.val_every_family
+    kinds = [(s.family if every else "") or flight_kind(s.name) for s in val_flights]
     pending = []  # (generation, theta, averaged, Future): asked for in generation order, recorded in it
 
     def validate(g: int, theta, averaged: bool = False) -> None:
@@ -104,7 +106,8 @@ def train_closed_loop(model: AUVController, cfg: ClosedLoopConfig, vehicle: Vehi
         safe = hit <= start_hit and (cfg.safety_percentile == 0 or closest >= start_closest)
         if g == 0:
             state["val_start_flights"] = {k: [bool(x) for x in outcomes[k]] for k in ("collided", "reached")}
-        worse = family_losses(kinds, outcomes, state["val_start_flights"]) if cfg.per_family and g > 0 else []
+        worse = (family_losses(kinds, outcomes, state["val_start_flights"], collision_alpha=0.25 if every else 0.0)
+                 if cfg.per_family and g > 0 else [])
         safe = safe and not worse
         row["val_worse_families"] = "; ".join(worse)
         if safe and row["val_score"] > state["best"][0]:
@@ -302,14 +305,15 @@ def flight_kind(name: str) -> str:
     return name.replace(" ", "_").split("_")[0]
 
 
-def family_losses(kinds, outcomes, start, alpha: float = 0.05, collision_alpha: float = 0.25) -> list[str]:
+def family_losses(kinds, outcomes, start, alpha: float = 0.05, collision_alpha: float = 0.0) -> list[str]:
     """The kinds in which an estimate's validation flights did worse than the start's on the same flights, each
-    as "kind: what": more collisions beyond the noise (a one-sided sign test over the kind's flights where
-    exactly one of the two collided, at level ``collision_alpha``: two collisions more of two changed flights
-    is a loss, one is not), or fewer goals beyond the noise (the same test over the flights where exactly one
-    of the two reached the goal, at level ``alpha``). One collision more in one of twenty kinds is what chance
-    gives a controller no worse than the start; the stage's own rule, no more collisions than the start over
-    all the validation flights, still holds beside this."""
+    as "kind: what": more collisions (``collision_alpha`` 0: any; > 0: beyond the noise, a one-sided sign test
+    over the kind's flights where exactly one of the two collided, at that level: at 0.25 two collisions more
+    of two changed flights is a loss and one is not), or fewer goals beyond the noise (the same test over the
+    flights where exactly one of the two reached the goal, at level ``alpha``). The stage judges with 0.25
+    when validation flies every family (one collision more in one of twenty families is what chance gives a
+    controller no worse than the start); its own rule, no more collisions than the start over all the
+    validation flights, holds beside."""
     from fnn_torch.stats import sign_test_worse
 
     kinds = np.asarray(kinds)
@@ -318,7 +322,7 @@ def family_losses(kinds, outcomes, start, alpha: float = 0.05, collision_alpha: 
     worse = []
     for kind in dict.fromkeys(kinds.tolist()):
         k = kinds == kind
-        if sign_test_worse(hit[k], hit0[k]) <= collision_alpha:
+        if (sign_test_worse(hit[k], hit0[k]) <= collision_alpha if collision_alpha else hit[k].sum() > hit0[k].sum()):
             worse.append(f"{kind}: {int(hit[k].sum())} collisions against {int(hit0[k].sum())}")
         elif sign_test_worse(~got[k], ~got0[k]) < alpha:
             worse.append(f"{kind}: {int(got[k].sum())} goals against {int(got0[k].sum())}")
