@@ -377,6 +377,8 @@ def test_the_numpy_graphs_product_form_is_its_log_domain_form_for_a_population()
         slow = g(*args)
         g.grids = grids
         np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-12)
+    g.member = np.zeros(0, dtype=int)
+    assert g(*(a[:0] for a in args)).shape == (0, 3)  # an empty batch, as the log-domain form answers it
     cols, inc = g.select[:g.units[0]], -g.neg_incidence[0]
     assert reference._grid(cols, inc[:, :-1]) is None
     doubled = inc.copy()

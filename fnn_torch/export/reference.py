@@ -75,7 +75,7 @@ class NumpyGraph:
             mus = [np.exp(zz[:, s].min(axis=1, keepdims=True) - zz[:, s]) for s in slots]
             e, den = mus[0], mus[0].sum(axis=1)
             for mu in mus[1:]:
-                e = (e[:, :, None] * mu[:, None, :]).reshape(len(e), -1)
+                e = (e[:, :, None] * mu[:, None, :]).reshape(len(e), e.shape[1] * mu.shape[1])
                 den = den * mu.sum(axis=1)
             out.append(_weighted(e, w[:, order], m) / den)
         return contract.limit_command(np.stack(out, axis=1), self.lo, self.hi, self.lift, np.asarray(sonar, self.dtype),
@@ -88,6 +88,8 @@ def _weighted(e, w, member) -> np.ndarray:
     alone and as one member of a population): for members in equal consecutive blocks (a population as ``fly``
     flies it) without gathering w per vehicle."""
     p, n = len(w), len(e)
+    if n == 0:
+        return np.zeros(0, dtype=e.dtype)
     if n % p == 0 and member[0] == 0 and member[-1] == p - 1 and (
             member.reshape(p, -1) == np.arange(p)[:, None]).all():
         return (e.reshape(p, n // p, -1) * w[:, None, :]).sum(axis=2).reshape(n)
