@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fnn_torch.bench import report
+from fnn_torch.bench import leave_out, report
 
 SEED = 31_000_007  # the families' worlds here: apart from every training, validation and suite seed
 
@@ -79,9 +79,15 @@ def compare_run(run_dir: str | Path, worlds: int, families=None, draws: int = 1)
                    for name, c in stacks.items()}
         both = batches["controller"].metrics["reached"].astype(bool) & batches["expert"].metrics["reached"].astype(bool)
         out[fam] = {name: outcomes(b, both, sonar.range_m) for name, b in batches.items()}
-    from fnn_torch.bench.leave_out import run_families
+    return {"run": str(run_dir), "trained_on": leave_out.run_families(run_dir), "families": out}
 
-    return {"run": str(run_dir), "trained_on": run_families(run_dir), "families": out}
+
+def collect(sweep_dir: Path, worlds: int, draws: int = 1) -> list[dict]:
+    """Per job of a leave-one-out sweep (``leave_out.jobs_of``): its held-out families' fresh worlds flown with
+    its shipped controller and its expert rules."""
+    return [{"seed": job["seed"], "hold_out": job["hold_out"], "run": str(job["run"]),
+             "families": compare_run(job["run"], worlds, job["hold_out"], draws)["families"]}
+            for job in leave_out.jobs_of(sweep_dir)]
 
 
 def table(results: list[dict]) -> str:
@@ -108,8 +114,6 @@ def table(results: list[dict]) -> str:
 
 
 def main(argv=None) -> dict:
-    from fnn_torch.bench import leave_out
-
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="*", help="train.py run directories (one per seed)")
     ap.add_argument("--worlds", type=int, default=20, help="fresh worlds per family, each flown calm and "
@@ -160,7 +164,7 @@ def main(argv=None) -> dict:
             except (FileExistsError, FileNotFoundError, RuntimeError) as err:
                 ap.exit(2, f"{ap.prog}: error: {err}\n")
             payload["leave_out_train_s"] = time.perf_counter() - t0
-        rows = leave_out.collect(sweep, args.worlds, args.draws)
+        rows = collect(sweep, args.worlds, args.draws)
         payload.update(leave_out=rows, leave_out_verdicts=leave_out.verdicts(rows), sweep=str(sweep))
         text.append(leave_out.table(rows))
     report.write(out, "generalise", payload, "\n\n".join(text), t0)

@@ -4,8 +4,8 @@ fly fresh worlds of it with the result and with its expert rules (``python -m fn
 
 The runs are one Hydra multirun of ``train.py`` (``seed`` x ``closed_loop.hold_out``), launched through the
 launcher the sweeps use (``hydra/launcher=joblib`` here, ``submitit_slurm`` on a cluster); each job is an
-ordinary run directory. ``collect`` reads a finished sweep directory back, so a sweep run elsewhere (or
-earlier) is judged the same way.
+ordinary run directory. ``jobs_of`` reads a finished sweep directory back, so a sweep run elsewhere (or
+earlier) is judged the same way (``bench.generalise.collect``).
 """
 
 from __future__ import annotations
@@ -21,15 +21,15 @@ from fnn_torch.bench import report
 ROOT = Path(__file__).resolve().parents[2]  # the project's checkout: train.py and configs/
 
 
-def default_closed_loop(overrides=()):
-    """The closed-loop settings ``python train.py`` (with ``overrides``) runs with."""
+def default_job(overrides=()):
+    """The ``TrainJob`` that ``python train.py`` (with ``overrides``) runs."""
     from hydra import compose, initialize_config_dir
 
     from fnn_torch.config import build_job, register
 
     register()
     with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
-        return build_job(compose(config_name="train", overrides=list(overrides))).closed_loop
+        return build_job(compose(config_name="train", overrides=list(overrides)))
 
 
 def trained_families(overrides=()) -> list[str]:
@@ -37,7 +37,7 @@ def trained_families(overrides=()) -> list[str]:
     a leave-one-out sweep can hold out."""
     from fnn_torch.training.closed_loop.flights import trained_families as of
 
-    return of(default_closed_loop(overrides))
+    return of(default_job(overrides).closed_loop)
 
 
 def run_families(run_dir) -> list[str]:
@@ -89,18 +89,6 @@ def jobs_of(sweep_dir: Path) -> list[dict]:
     if not out:
         raise FileNotFoundError(f"{sweep_dir}: no finished run with closed_loop.hold_out set")
     return out
-
-
-def collect(sweep_dir: Path, worlds: int, draws: int = 1) -> list[dict]:
-    """Per job: the held-out families' fresh worlds flown with its shipped controller and its expert rules."""
-    from fnn_torch.bench.generalise import compare_run
-
-    rows = []
-    for job in jobs_of(sweep_dir):
-        result = compare_run(job["run"], worlds, job["hold_out"], draws)
-        rows.append({"seed": job["seed"], "hold_out": job["hold_out"], "run": str(job["run"]),
-                     "families": result["families"]})
-    return rows
 
 
 def verdicts(rows: list[dict]) -> dict:

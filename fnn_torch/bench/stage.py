@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -38,22 +37,17 @@ class Replay(PassesAltitude):
 
 
 def bench_stage(popsize: int = 16, generations: int = 2, rounds: int = 2, seed: int = 0) -> dict:
-    import yaml
-
-    from fnn_torch.bench.leave_out import default_closed_loop
-    from fnn_torch.models.auv import AUVNetConfig
+    from fnn_torch.bench.leave_out import default_job
     from fnn_torch.sim.episode import run_episodes
-    from fnn_torch.sim.sonar import SonarConfig
-    from fnn_torch.sim.vehicle import VehicleParams
     from fnn_torch.training.checkpoint import build_model, model_spec
     from fnn_torch.training.closed_loop import training_flights
     from fnn_torch.training.closed_loop.flights import stage_stack
     from fnn_torch.training.closed_loop.stage import search_vector
 
-    rules = yaml.safe_load((Path(__file__).resolve().parents[2] / "configs/rule_base/expert.yaml").read_text())
-    vehicle, sonar = VehicleParams(), SonarConfig()
-    cfg = dataclasses.replace(default_closed_loop(), popsize=popsize, seed=seed)
-    pv = search_vector(build_model(model_spec(vehicle, sonar, AUVNetConfig(), rules)), cfg)
+    job = default_job()  # python train.py's vehicle, sonar, networks, rules and closed-loop settings
+    vehicle, sonar = job.vehicle, job.sonar
+    cfg = dataclasses.replace(job.closed_loop, popsize=popsize, seed=seed)
+    pv = search_vector(build_model(model_spec(vehicle, sonar, job.net, job.rule_base)), cfg)
     rng = np.random.default_rng(seed)
     stage_s = replay_s = 0.0
     steps = 0

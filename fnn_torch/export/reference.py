@@ -61,6 +61,7 @@ class NumpyGraph:
         x = np.concatenate([u, a], axis=1)  # (N, 7)
         m = np.zeros(len(x), dtype=np.intp) if self.member is None else self.member
         z = (x[:, self.select] - self.c[m]) * self.inv_sigma[m]  # (N, K)
+        blocks = _in_blocks(m, len(self.c))
         out = []
         for zz, inc, w, grid in zip(np.split(z * z, np.cumsum(self.units)[:-1], axis=1), self.neg_incidence, self.w,
                                     self.grids, strict=True):
@@ -77,21 +78,24 @@ class NumpyGraph:
             for mu in mus[1:]:
                 e = (e[:, :, None] * mu[:, None, :]).reshape(len(e), e.shape[1] * mu.shape[1])
                 den = den * mu.sum(axis=1)
-            out.append(_weighted(e, w[:, order], m) / den)
+            out.append(_weighted(e, w[:, order], m, blocks) / den)
         return contract.limit_command(np.stack(out, axis=1), self.lo, self.hi, self.lift, np.asarray(sonar, self.dtype),
                                       None if altitude is None else np.asarray(altitude, self.dtype),
                                       self.min_altitude_m, self.limits[0], self.stop)
 
 
-def _weighted(e, w, member) -> np.ndarray:
+def _in_blocks(member, p: int) -> bool:
+    """Whether the vehicles' parameter sets are p equal consecutive blocks (a population as ``fly`` flies it)."""
+    n = len(member)
+    return n > 0 and n % p == 0 and bool((member.reshape(p, -1) == np.arange(p)[:, None]).all())
+
+
+def _weighted(e, w, member, blocks: bool) -> np.ndarray:
     """sum_r e[n, r] w[member[n], r], each row summed alike whatever flies beside it (a model scores the same
-    alone and as one member of a population): for members in equal consecutive blocks (a population as ``fly``
-    flies it) without gathering w per vehicle."""
-    p, n = len(w), len(e)
-    if n == 0:
-        return np.zeros(0, dtype=e.dtype)
-    if n % p == 0 and member[0] == 0 and member[-1] == p - 1 and (
-            member.reshape(p, -1) == np.arange(p)[:, None]).all():
+    alone and as one member of a population); members in ``blocks`` (``_in_blocks``) without gathering w per
+    vehicle."""
+    if blocks:
+        p, n = len(w), len(e)
         return (e.reshape(p, n // p, -1) * w[:, None, :]).sum(axis=2).reshape(n)
     return (e * w[member]).sum(axis=1)
 

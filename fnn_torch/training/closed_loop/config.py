@@ -44,8 +44,8 @@ class ClosedLoopConfig:
     passages_per_generation: int = 2  # fresh narrowing corridors and walls with a gap, at random exits and widths
     traps_per_generation: int = 0  # fresh passages closed at their far end (dead ends, U-traps), of random size
     climbs_per_generation: int = 1  # fresh tall obstacles on the track in the vertical plane, to climb over
-    # any other world family of sim.families -> fresh worlds of it per generation, e.g. {overhang: 1}; none here,
-    # one of each in configs/closed_loop/cmaes.yaml (what python train.py flies)
+    # any other world family of sim.families -> fresh worlds of it per generation (and val_worlds_per_kind of it in
+    # validation), e.g. {overhang: 1}; configs/closed_loop/cmaes.yaml lists every one at 0
     families: dict[str, int] = field(default_factory=dict)
     # families left out of training and validation altogether: a typical kind, clutter, passage, trap, climb or one
     # of ``families`` (the leave-one-family-out runs of bench.generalise)
