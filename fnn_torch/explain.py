@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from fnn_torch import contract
+from fnn_torch.models import mirror
 
 
 def _metres(u: float, s_c: float, d: float) -> float:
@@ -66,6 +67,12 @@ def explain(run_dir: str | Path, top: int = 5) -> str:
         lines += [f"  {t}" for s, t in sorted(moves, reverse=True)[:top] if s > 0] or ["  (none moved)"]
         wa, wb = a.w.detach().numpy().reshape(-1), b.w.detach().numpy().reshape(-1)
         table = b.rule_table.numpy()
+        group = new.images[net]
+        if len(group) > 1:  # what the rule contributes: its mirror-equivariant part and the rules' tie-break
+            wb = wb - mirror.residual_consequents(wb, table, b.config.n_mfs, group) + \
+                mirror.residual_consequents(wa, table, b.config.n_mfs, group)
+            lines.append(f"{net} network: mirror-symmetric by construction ({', '.join(new.net_config.mirror)}); "
+                         "each consequent below is the mean over the rule's mirror images")
         order = np.argsort(-np.abs(wb - wa))[:top]
         unit = "m/s" if net == "speed" else "deg"
         lines.append(f"{net} network: rules whose consequent changed most ({rb.output}, {unit})")

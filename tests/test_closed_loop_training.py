@@ -524,6 +524,26 @@ def test_explain_names_the_moved_mfs_and_changed_rules_linguistically(tmp_path):
     assert exit_info.value.code == 2
 
 
+def test_explain_gives_a_mirrored_networks_rules_as_the_mean_over_their_mirror_images(tmp_path):
+    """With ``net.mirror``, a rule's consequent alone is not what flies: rule 0 (S1, S2, S3 in I, T_H in NB) and
+    its mirror image m (T_H in PB) fly (w_0 - w_m) / 2 plus the expert's tie-break (w0_0 + w0_m) / 2. By hand:
+    w_0 moved by -6 deg and w_m left at the expert's gives w0_0 - 3 (the expert's TLL, +10, becomes +7)."""
+    from fnn_torch.explain import explain
+    from fnn_torch.training.checkpoint import save_checkpoint
+
+    spec = model_spec(V, S, AUVNetConfig(mirror=("horizontal",)), RULES)
+    model = build_model(spec)
+    save_checkpoint(tmp_path / "expert.pt", model, spec)
+    heading = model.nets["heading"]
+    assert float(heading.w[0, 0]) == 10.0
+    with torch.no_grad():
+        heading.w[0, 0] -= 6.0
+    save_checkpoint(tmp_path / "model.pt", model, spec)
+    text = explain(tmp_path, top=1)
+    assert "heading network: mirror-symmetric by construction (horizontal)" in text
+    assert "-> TLL became +7.00 (near" in text
+
+
 def test_traps_close_the_track_ahead_in_their_own_stream_and_never_the_suites():
     """Dead ends and U-traps of random size join the training worlds without changing the others,
     reproducibly: a ray from the start along the track meets the closed end inside the stated range, rays

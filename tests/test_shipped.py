@@ -14,6 +14,8 @@ import dataclasses
 import numpy as np
 import pytest
 from binomial import ALPHA, binomial_sf, bound, sign_test_worse
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
 from fnn_torch.sim.episode import run_episodes
@@ -123,6 +125,33 @@ def test_in_open_water_the_shipped_file_commands_what_its_expert_commands(defaul
                                                                                                   "expert"))
     assert np.abs(shipped[:, :2] - expert[:, :2]).max() <= 0.1
     assert np.abs(shipped[:, 2] - expert[:, 2]).max() <= 0.01
+
+
+@settings(max_examples=10)
+@given(st.integers(0, 2**32 - 1))
+def test_the_shipped_file_is_no_less_mirror_symmetric_than_its_expert(default_run, seed):
+    """The left-right mirror law through onnxruntime (``net.mirror``, ``fnn_torch.models.mirror``): on 5,000
+    random inputs (40 % of the beams at D, bearings +-180 deg, elevations +-60 deg, 0-4 m/s), |H(x) + H(mirror
+    x)| of the shipped file is at most its expert's, point by point and so in the mean and the 99th percentile
+    (to float32 rounding, 1e-4 deg); P and V are unchanged by the mirror. What the expert does not mirror is
+    its tie-breaks (hemmed in dead ahead it turns left), which the shipped file keeps."""
+    rng = np.random.default_rng(seed)
+    n = 5000
+    sonar = rng.uniform(0.0, 50.0, (n, 5)).astype(np.float32)
+    sonar[rng.random((n, 5)) < 0.4] = 50.0
+    target = np.c_[rng.uniform(-180.0, 180.0, n), rng.uniform(-60.0, 60.0, n)].astype(np.float32)
+    speed, alt = rng.uniform(0.0, 4.0, (n, 1)).astype(np.float32), np.full((n, 1), 1e3, np.float32)
+    mirrored_sonar, mirrored_target = sonar[:, [1, 0, 2, 3, 4]], target * np.float32([-1.0, 1.0])
+    sums = {}
+    for name in ("controller", "expert"):
+        f = OnnxController.load(default_run / f"{name}.onnx")
+        a, b = f.step(sonar, target, speed, alt), f.step(mirrored_sonar, mirrored_target, speed, alt)
+        assert np.abs(a[:, 1:] - b[:, 1:]).max() <= 1e-4
+        sums[name] = np.abs(a[:, 0] + b[:, 0])
+    assert (sums["controller"] <= sums["expert"] + 1e-4).all()
+    assert sums["controller"].mean() <= sums["expert"].mean() + 1e-4
+    assert np.percentile(sums["controller"], 99) <= np.percentile(sums["expert"], 99) + 1e-4
+    assert sums["expert"].mean() > 0.1  # the expert's tie-breaks: the comparison is not between two zeros
 
 
 def test_the_shipped_stack_passes_under_ledges_no_worse_than_its_expert(default_run):

@@ -19,6 +19,11 @@ per node on one vehicle, so the graph is arranged to have few nodes (29 with the
                                             from q to those, ``p_graph`` = readout @ p the graph's)
     firing = exp(z^2 @ -A)        (N, R)    every rule of the three networks side by side (layers 2-3)
     [num, den] = firing @ W       (N, 6)    the consequents and the firing sums of each network (layers 4-5)
+    (num / den) @ mix             (N, 3)    with ``net.mirror`` only: the blocks of rules are B > 3 (each
+                                            network, its mirror images, which read swapped beams and a negated
+                                            angle with the network's own parameters, and the expert's
+                                            tie-breaks, ``models.mirror``), W is (R, 2B), and one MatMul
+                                            weighs their outputs into the command
     ceiling = [H_max, P_max, r - a dt]  (N, 3)  the stop envelope: the nearest echo in the path is the
                                             least max(g, 2^100 (d - reach)) of the beams (a beam off the path
                                             reads far above any g: one Max, no comparison and no Where); one
@@ -61,6 +66,11 @@ BEYOND_SCALE = 2.0 ** 100
 FAR = 2.0 ** 120
 
 
+def _column(inp: str) -> int:
+    """The column of input ``inp`` in the contract's cleaned features [d (5), T (2), ...]."""
+    return SONAR_INDEX[inp] if inp in SONAR_INDEX else 5 + ANGLE_INDEX[inp]
+
+
 def _root_bounds(v_max: float, a_dt: float) -> tuple[float, float]:
     """(g_min, g_max): the float32 bounds of g whose roots r = sqrt(g) give a stop speed r - a_dt within
     [0, v_max] in float32 (as onnxruntime computes it), as close to the exact bounds as float32 allows, so
@@ -101,6 +111,7 @@ class CompactController(nn.Module):
         contract.check_limit_below_range(self.v_max, self.heading_rate_dps, self.length_m, self.range_m,
                                          "CompactController")
         self.select, centre, inv_sigma, self.incidence, self.consequents = [], [], [], [], []
+        per_network = []  # the (input position, mf index) of each network's units
         for name, (inputs, _) in NETWORKS.items():
             net = model.nets[name]
             if net.config.order != 0:
@@ -109,19 +120,20 @@ class CompactController(nn.Module):
                 sigma = net.sigma.detach()
             units = []  # (input position, mf index) of each membership unit of this network
             for i, inp in enumerate(inputs):
-                col = SONAR_INDEX[inp] if inp in SONAR_INDEX else 5 + ANGLE_INDEX[inp]
                 for j in range(net.config.n_mfs[i]):
                     units.append((i, j))
-                    self.select.append(col)
+                    self.select.append(_column(inp))
                     centre.append(float(net.c.detach()[i, j]))
                     inv_sigma.append(1.0 / float(sigma[i, j]))
             m = net.membership.c.shape[1]
             inc = net.rules.incidence  # (n_in * M, R), rows i * M + j
             self.incidence.append(torch.stack([inc[i * m + j] for i, j in units]))  # (K_k, R_k)
             self.consequents.append(net.w.detach()[:, 0].clone())  # (R_k,)
+            per_network.append(units)
         self.units = [b.shape[0] for b in self.incidence]  # membership units per network (16, 16, 15)
         self.unit_scale = torch.tensor(inv_sigma)  # (K,) 1 / sigma
         self.unit_centre = torch.tensor(centre) * self.unit_scale  # (K,) c / sigma
+        self._mirror_blocks(model, per_network)
         self.min_altitude_m = float(v.min_altitude_m)
         self.stop = v.stop(model.sonar)  # the stop envelope (contract.command_ceiling), or None
         self.register_buffer("lo", model.lo.clone())
@@ -129,6 +141,50 @@ class CompactController(nn.Module):
         self.register_buffer("lift", model.lift.clone())
         self._input_buffers()
         self._network_buffers()
+
+    def _mirror_blocks(self, model: AUVController, per_network) -> None:
+        """The networks' mirror images and the expert's tie-breaks (``models.mirror``) as ``extra`` blocks after
+        the three networks, each a dict: ``network`` (whose output it adds to), ``coef``, ``select`` and ``sign``
+        (each unit reads sign * feature[select]), and either ``gather`` (the image's units are these units of
+        the network, its consequents the network's) or its own ``centre`` (c / sigma), ``scale`` (1 / sigma) and
+        ``consequents`` (a residual network). ``coef`` holds each network's own weight, 1 / |G|."""
+        self.extra, self.coef = [], []
+        lo = 0
+        for k, (name, (inputs, _)) in enumerate(NETWORKS.items()):
+            group, units = model.images[name], per_network[k]
+            base = list(range(lo, lo + len(units)))
+            self.coef.append(1.0 / len(group))
+            for g in group[1:]:  # unit (i, j) of the image reads input perm[i], negated where sign[i] is
+                self.extra.append({"network": k, "coef": g.chi / len(group), "gather": base,
+                                   "select": [_column(inputs[g.perm[i]]) for i, _ in units],
+                                   "sign": [g.sign[i] for i, _ in units]})
+            if name in model.residual:
+                r = model.residual[name]
+                with torch.no_grad():
+                    scale = 1.0 / r.sigma.detach().double()
+                    c = r.c.detach().double()
+                self.extra.append({"network": k, "coef": 1.0, "gather": None,
+                                   "select": [self.select[u] for u in base], "sign": [1.0] * len(base),
+                                   "scale": torch.tensor([float(scale[i, j]) for i, j in units]),
+                                   "centre": torch.tensor([float(c[i, j] * scale[i, j]) for i, j in units]),
+                                   "consequents": r.w.detach()[:, 0].clone()})
+            lo += len(units)
+
+    def blocks(self):
+        """Every block of rules the graph fires, the three networks first: (select, sign, scale, centre,
+        incidence, consequents, network, coef)."""
+        lo = 0
+        for k, inc in enumerate(self.incidence):
+            part = slice(lo, lo + inc.shape[0])
+            yield (self.select[part], [1.0] * inc.shape[0], self.unit_scale[part], self.unit_centre[part], inc,
+                   self.consequents[k], k, self.coef[k])
+            lo += inc.shape[0]
+        for b in self.extra:
+            k, g = b["network"], b.get("gather")
+            scale = self.unit_scale[g] if g is not None else b["scale"]
+            centre = self.unit_centre[g] if g is not None else b["centre"]
+            yield (b["select"], b["sign"], scale, centre, self.incidence[k],
+                   self.consequents[k] if g is not None else b["consequents"], k, b["coef"])
 
     # ---- the buffers -------------------------------------------------------------------------------------
 
@@ -169,22 +225,31 @@ class CompactController(nn.Module):
         self.register_buffer("offset", offset.float())
 
     def _network_buffers(self) -> None:
-        """P (8, K) on the contract's features f = [u - 1, T, 1]: each unit's 1 / sigma at its feature and
+        """P (8, K) on the contract's features f = [u - 1, T, 1]: each unit's sign / sigma at its feature and
         -(c - 1) / sigma or -c / sigma at the constant 1;
-        -A (K, R): the rules' incidence; W (R, 6): each network's consequents and ones."""
-        k_all, r_all = len(self.select), sum(b.shape[1] for b in self.incidence)
-        p, neg_inc, w = torch.zeros(8, k_all), torch.zeros(k_all, r_all), torch.zeros(r_all, 6)
+        -A (K, R): the rules' incidence; W (R, 2B): each block's consequents and ones; with mirror images, the
+        mix (B, 3) of the B blocks' outputs into the command."""
+        blocks = list(self.blocks())
+        n_blocks = len(blocks)
+        k_all, r_all = sum(len(b[0]) for b in blocks), sum(b[4].shape[1] for b in blocks)
+        p, neg_inc, w = torch.zeros(8, k_all), torch.zeros(k_all, r_all), torch.zeros(r_all, 2 * n_blocks)
+        mix = torch.zeros(n_blocks, 3)
         unit = rule = 0
-        for k, (inc, wk) in enumerate(zip(self.incidence, self.consequents, strict=True)):
+        for b, (select, sign, scale, centre, inc, wk, network, coef) in enumerate(blocks):
             n_units, n_rules = inc.shape
-            for slot in range(unit, unit + n_units):
-                col, g = self.select[slot], self.unit_scale[slot]
-                p[col, slot] = g
+            for s, (col, sg, g, cg) in enumerate(zip(select, sign, scale, centre, strict=True)):
+                if sg < 0 and col < 5:
+                    raise ValueError("CompactController: a mirror image negates angles, never a range")
+                p[col, unit + s] = sg * g
                 # f holds u - 1 for a range: z = (u - c) / sigma = (u - 1) / sigma - (c - 1) / sigma
-                p[7, slot] = -(self.unit_centre[slot] - (g if col < 5 else 0.0))
+                p[7, unit + s] = -(cg - (g if col < 5 else 0.0))
             neg_inc[unit:unit + n_units, rule:rule + n_rules] = -inc  # the sign makes log mu = -z^2
-            w[rule:rule + n_rules, k], w[rule:rule + n_rules, 3 + k] = wk, 1.0
+            w[rule:rule + n_rules, b], w[rule:rule + n_rules, n_blocks + b] = wk, 1.0
+            mix[b, network] = coef
             unit, rule = unit + n_units, rule + n_rules
+        self.n_blocks = n_blocks
+        if self.extra:
+            self.register_buffer("out_mix", mix)
         self.register_buffer("p", p)
         readout = torch.zeros(QUOTIENTS, 8)  # f = q @ readout: [u - 1, T, 1] from the clipped quotients
         for i in range(5):
@@ -215,8 +280,10 @@ class CompactController(nn.Module):
         q, beyond, g = self.features(sonar, target_angle, speed)
         z = q @ self.p_graph  # (N, K)
         firing = torch.exp(torch.clamp((z * z) @ self.neg_incidence, min=LOG_FIRING_FLOOR))  # (N, R)
-        num, den = (firing @ self.w).split(3, dim=1)
+        num, den = (firing @ self.w).split(self.n_blocks, dim=1)
         command = num / den
+        if self.extra:  # the networks' mirror images and the expert's tie-breaks (``models.mirror``)
+            command = command @ self.out_mix
         floor = self.lo if altitude is None else contract.command_floor(self.lo, self.lift, altitude,
                                                                         self.min_altitude_m)
         ceiling = self.hi

@@ -42,6 +42,21 @@ class NumpyGraph:
         self.member = None  # (N,) parameter set of each vehicle; None: set 0 for every vehicle
         self.grids = [_grid(self.select[lo:hi], -inc) for lo, hi, inc in zip(
             np.cumsum([0, *self.units[:-1]]), np.cumsum(self.units), self.neg_incidence, strict=True)]
+        # the mirror images (the networks' parameters at mirrored inputs) and the expert's tie-breaks (fixed
+        # parameters), ``CompactController._mirror_blocks``; each network's own output weighs ``coef``
+        self.coef = np.asarray(compact.coef, dtype=dtype)
+        images = [b for b in compact.extra if b["gather"] is not None]
+        self.images = [(b["network"], dtype(b["coef"]), _grid(b["select"], -self.neg_incidence[b["network"]]))
+                       for b in images]
+        self.image_select = np.array([c for b in images for c in b["select"]], dtype=np.intp)
+        self.image_sign = np.array([s for b in images for s in b["sign"]], dtype=dtype)
+        self.image_gather = np.array([u for b in images for u in b["gather"]], dtype=np.intp)
+        self.image_units = [len(b["select"]) for b in images]
+        self.residuals = [(b["network"], dtype(b["coef"]), np.asarray(b["select"], dtype=np.intp),
+                           (arr(b["centre"]) / arr(b["scale"])).astype(dtype), arr(b["scale"]).astype(dtype),
+                           _sparse(arr(b["consequents"]).astype(dtype), _grid(b["select"], -self.neg_incidence[
+                               b["network"]]), self.neg_incidence[b["network"]]))
+                          for b in compact.extra if b["gather"] is None]
 
     def set_params(self, c, sigma, w) -> None:
         """Load a population: c, sigma (P, K) and w, a list of three (P, R_k) arrays."""
@@ -60,28 +75,62 @@ class NumpyGraph:
                                  np.asarray(speed, self.dtype), *self.limits)
         x = np.concatenate([u, a], axis=1)  # (N, 7)
         m = np.zeros(len(x), dtype=np.intp) if self.member is None else self.member
-        z = (x[:, self.select] - self.c[m]) * self.inv_sigma[m]  # (N, K)
+        c, inv_sigma = self.c[m], self.inv_sigma[m]
+        z = (x[:, self.select] - c) * inv_sigma  # (N, K)
         blocks = _in_blocks(m, len(self.c))
-        out = []
-        for zz, inc, w, grid in zip(np.split(z * z, np.cumsum(self.units)[:-1], axis=1), self.neg_incidence, self.w,
-                                    self.grids, strict=True):
-            if grid is None:
-                f = zz @ inc  # (N, R_k) log firing
-                e = np.exp(f - f.max(axis=1, keepdims=True))
-                out.append(np.einsum("nr,nr->n", e, w[m]) / e.sum(axis=1))
-                continue
-            # every combination of one label per input is a rule: the firing is the product of each input's
-            # memberships, each input shifted by its largest (the same normalisation as the max over rules)
-            slots, order = grid
-            mus = [np.exp(zz[:, s].min(axis=1, keepdims=True) - zz[:, s]) for s in slots]
-            e, den = mus[0], mus[0].sum(axis=1)
-            for mu in mus[1:]:
-                e = (e[:, :, None] * mu[:, None, :]).reshape(len(e), e.shape[1] * mu.shape[1])
-                den = den * mu.sum(axis=1)
-            out.append(_weighted(e, w[:, order], m, blocks) / den)
+        out = [_output(zz, inc, w, grid, m, blocks) for zz, inc, w, grid in zip(
+            np.split(z * z, np.cumsum(self.units)[:-1], axis=1), self.neg_incidence, self.w, self.grids, strict=True)]
+        if self.images or self.residuals:  # models.mirror: 1/|G| sum_g chi(g) f(g x), plus the expert's tie-breaks
+            out = [o * self.coef[k] for k, o in enumerate(out)]
+            zi = (x[:, self.image_select] * self.image_sign - c[:, self.image_gather]) * inv_sigma[:, self.image_gather]
+            for (k, coef, grid), zz in zip(self.images, np.split(zi * zi, np.cumsum(self.image_units)[:-1], axis=1),
+                                           strict=True):
+                out[k] = out[k] + coef * _output(zz, self.neg_incidence[k], self.w[k], grid, m, blocks)
+            for k, coef, select, centre, scale, fire in self.residuals:
+                out[k] = out[k] + coef * fire(((x[:, select] - centre) * scale) ** 2)
         return contract.limit_command(np.stack(out, axis=1), self.lo, self.hi, self.lift, np.asarray(sonar, self.dtype),
                                       None if altitude is None else np.asarray(altitude, self.dtype),
                                       self.min_altitude_m, self.limits[0], self.stop)
+
+
+def _output(zz, inc, w, grid, member, blocks: bool) -> np.ndarray:
+    """One network's output (N,) from its units' squared z (N, K_k): vehicle n weighs its rules by w[member[n]]."""
+    if grid is None:
+        f = zz @ inc  # (N, R_k) log firing
+        e = np.exp(f - f.max(axis=1, keepdims=True))
+        return np.einsum("nr,nr->n", e, w[member]) / e.sum(axis=1)
+    # every combination of one label per input is a rule: the firing is the product of each input's
+    # memberships, each input shifted by its largest (the same normalisation as the max over rules)
+    slots, order = grid
+    mus = [np.exp(zz[:, s].min(axis=1, keepdims=True) - zz[:, s]) for s in slots]
+    e, den = mus[0], mus[0].sum(axis=1)
+    for mu in mus[1:]:
+        e = (e[:, :, None] * mu[:, None, :]).reshape(len(e), e.shape[1] * mu.shape[1])
+        den = den * mu.sum(axis=1)
+    return _weighted(e, w[:, order], member, blocks) / den
+
+
+def _sparse(w, grid, neg_incidence):
+    """The output (N,) of a network with fixed consequents w (R,), most of them 0 (the expert's tie-breaks), from
+    its units' squared z: with full-grid rules the denominator is the product of each input's membership sums,
+    and the numerator needs only the rules whose consequent is not 0."""
+    if grid is None:
+        def fire(zz):
+            member = np.zeros(len(zz), dtype=np.intp)
+            return _output(zz, neg_incidence, w[None], None, member, False)
+        return fire
+    slots, order = grid
+    rules = np.flatnonzero(w)
+    cells = np.argsort(order)[rules]  # the grid cell of each of those rules
+    labels = np.unravel_index(cells, [len(s) for s in slots])  # (inputs,) of (n_rules,)
+
+    def fire(zz):
+        mus = [np.exp(zz[:, s].min(axis=1, keepdims=True) - zz[:, s]) for s in slots]
+        num, den = w[rules][None], 1.0
+        for mu, lab in zip(mus, labels, strict=True):
+            num, den = num * mu[:, lab], den * mu.sum(axis=1)
+        return num.sum(axis=1) / den
+    return fire
 
 
 def _in_blocks(member, p: int) -> bool:

@@ -17,13 +17,16 @@ NaN (an invalid reading) as an obstacle at 0 m: fail safe, never open water.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import nn
 
 from fnn_torch import contract
+from fnn_torch.models import mirror as mirrors
 from fnn_torch.models.fnn import FNNConfig, FuzzyNeuralNetwork
 from fnn_torch.rules import RuleBase, RuleError
 from fnn_torch.spec import SonarConfig, VehicleParams
@@ -51,6 +54,9 @@ class AUVNetConfig:
     angle_sigmas: tuple[float, ...] = (40.0, 12.0, 6.0, 5.0, 6.0, 12.0, 40.0)
     order: int = 0  # 0: the paper's consequent weights; 1: first-order TSK consequents
     monotone_speed: bool = True  # train V so that a closer obstacle on any sonar never raises it (order 0 only)
+    # mirror symmetry by construction (``models.mirror``): "horizontal" (S1 <-> S2, T_H -> -T_H gives H -> -H),
+    # "vertical" (S4 <-> S5, T_V -> -T_V gives P -> -P); the shipped networks are exactly as symmetric as the rules
+    mirror: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for c, s, what in ((self.distance_centres, self.distance_sigmas, "distance"),
@@ -63,6 +69,11 @@ class AUVNetConfig:
         if self.monotone_speed and self.order != 0:
             raise ValueError(f"AUVNetConfig: monotone_speed needs order 0 (got order={self.order}); first-order "
                              "consequents cannot guarantee it, so set monotone_speed=false with order=1")
+        mirrors.check_planes(self.mirror)
+        if self.mirror:
+            if self.order != 0:
+                raise ValueError(f"AUVNetConfig: mirror needs order 0 (got order={self.order})")
+            mirrors.check_symmetric_mfs(self.angle_centres, self.angle_sigmas, "target angle")
 
 
 class AUVController(nn.Module):
@@ -103,6 +114,20 @@ class AUVController(nn.Module):
                     fnn.w.zero_()
                     fnn.w[:, -1, 0] = w0  # constant term only: the same expert controller
             self.nets[name] = fnn
+        # the mirror group of each network and the expert's part that is not equivariant (``models.mirror``):
+        # plain attributes, rebuilt from the rule bases, outside the state dict
+        self.images = {name: mirrors.images(name, inputs, n.mirror) for name, (inputs, _) in NETWORKS.items()}
+        self.residual = {}
+        for name, group in self.images.items():
+            if len(group) > 1:
+                fnn = self.nets[name]
+                rw = mirrors.residual_consequents(fnn.w.detach()[:, 0].double().numpy(), fnn.rule_table.numpy(),
+                                                  fnn.config.n_mfs, group)
+                if np.abs(rw).max() > 1e-9:
+                    r = copy.deepcopy(fnn).requires_grad_(False)
+                    with torch.no_grad():
+                        r.w.copy_(torch.as_tensor(rw, dtype=r.w.dtype)[:, None])
+                    self.residual[name] = r
         self.register_buffer("lo", torch.tensor([limits[k][0] for k in NETWORKS], dtype=torch.float32))
         self.register_buffer("hi", torch.tensor([limits[k][1] for k in NETWORKS], dtype=torch.float32))
         self.register_buffer("lift", torch.tensor([0.0, -limits["pitch"][0], 0.0]), persistent=False)  # P bound to 0
@@ -140,10 +165,22 @@ class AUVController(nn.Module):
                 altitude: torch.Tensor | None = None) -> torch.Tensor:
         """command (N, 3); with ``altitude`` (N, 1) m, P >= 0 below ``vehicle.min_altitude_m`` (contract 2)."""
         feats = self.features(sonar, target_angle, speed)
-        raw = torch.cat([self.nets[name](feats[name]) for name in NETWORKS], dim=1)  # (N, 3)
+        raw = torch.cat([self.network(name, feats[name]) for name in NETWORKS], dim=1)  # (N, 3)
         v = self.vehicle
         return contract.limit_command(raw, self.lo, self.hi, self.lift, sonar, altitude, v.min_altitude_m,
                                       self.sonar.range_m, v.stop(self.sonar))
+
+
+    def network(self, name: str, x: torch.Tensor) -> torch.Tensor:
+        """Network ``name``'s output (N, 1) on its features x (N, n_in): the mean of chi(g) f(g x) over its mirror
+        group, plus the expert's tie-breaks (``models.mirror``); without mirror planes, f(x)."""
+        group, net = self.images[name], self.nets[name]
+        if len(group) == 1:
+            return net(x)
+        images = torch.cat([x[:, list(g.perm)] * x.new_tensor(g.sign) for g in group])  # (|G| N, n_in)
+        chi = x.new_tensor([g.chi for g in group]).reshape(-1, 1, 1)
+        out = (chi * net(images).reshape(len(group), len(x), -1)).mean(dim=0)
+        return out + self.residual[name](x) if name in self.residual else out
 
 
 def _check_shapes(sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor) -> None:
@@ -183,7 +220,5 @@ class TorchController:
 
     @torch.no_grad()
     def __call__(self, sonar, target_angle, speed, *altitude):
-        import numpy as np
-
         t = [torch.as_tensor(np.asarray(a, dtype=np.float32)) for a in (sonar, target_angle, speed, *altitude)]
         return self.model(*t).numpy().astype(np.float64)
