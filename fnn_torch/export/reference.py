@@ -54,8 +54,8 @@ class NumpyGraph:
         self.image_units = [len(b["select"]) for b in images]
         self.residuals = [(b["network"], dtype(b["coef"]), np.asarray(b["select"], dtype=np.intp),
                            (arr(b["centre"]) / arr(b["scale"])).astype(dtype), arr(b["scale"]).astype(dtype),
-                           _sparse(arr(b["consequents"]).astype(dtype), _grid(b["select"], -self.neg_incidence[
-                               b["network"]]), self.neg_incidence[b["network"]]))
+                           arr(b["consequents"]).astype(dtype)[None],
+                           _grid(b["select"], -self.neg_incidence[b["network"]]))
                           for b in compact.extra if b["gather"] is None]
 
     def set_params(self, c, sigma, w) -> None:
@@ -86,8 +86,10 @@ class NumpyGraph:
             for (k, coef, grid), zz in zip(self.images, np.split(zi * zi, np.cumsum(self.image_units)[:-1], axis=1),
                                            strict=True):
                 out[k] = out[k] + coef * _output(zz, self.neg_incidence[k], self.w[k], grid, m, blocks)
-            for k, coef, select, centre, scale, fire in self.residuals:
-                out[k] = out[k] + coef * fire(((x[:, select] - centre) * scale) ** 2)
+            alone = np.zeros(len(x), dtype=np.intp)
+            for k, coef, select, centre, scale, w, grid in self.residuals:
+                zz = ((x[:, select] - centre) * scale) ** 2
+                out[k] = out[k] + coef * _output(zz, self.neg_incidence[k], w, grid, alone, _in_blocks(alone, 1))
         return contract.limit_command(np.stack(out, axis=1), self.lo, self.hi, self.lift, np.asarray(sonar, self.dtype),
                                       None if altitude is None else np.asarray(altitude, self.dtype),
                                       self.min_altitude_m, self.limits[0], self.stop)
@@ -108,29 +110,6 @@ def _output(zz, inc, w, grid, member, blocks: bool) -> np.ndarray:
         e = (e[:, :, None] * mu[:, None, :]).reshape(len(e), e.shape[1] * mu.shape[1])
         den = den * mu.sum(axis=1)
     return _weighted(e, w[:, order], member, blocks) / den
-
-
-def _sparse(w, grid, neg_incidence):
-    """The output (N,) of a network with fixed consequents w (R,), most of them 0 (the expert's tie-breaks), from
-    its units' squared z: with full-grid rules the denominator is the product of each input's membership sums,
-    and the numerator needs only the rules whose consequent is not 0."""
-    if grid is None:
-        def fire(zz):
-            member = np.zeros(len(zz), dtype=np.intp)
-            return _output(zz, neg_incidence, w[None], None, member, False)
-        return fire
-    slots, order = grid
-    rules = np.flatnonzero(w)
-    cells = np.argsort(order)[rules]  # the grid cell of each of those rules
-    labels = np.unravel_index(cells, [len(s) for s in slots])  # (inputs,) of (n_rules,)
-
-    def fire(zz):
-        mus = [np.exp(zz[:, s].min(axis=1, keepdims=True) - zz[:, s]) for s in slots]
-        num, den = w[rules][None], 1.0
-        for mu, lab in zip(mus, labels, strict=True):
-            num, den = num * mu[:, lab], den * mu.sum(axis=1)
-        return num.sum(axis=1) / den
-    return fire
 
 
 def _in_blocks(member, p: int) -> bool:
