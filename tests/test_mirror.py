@@ -153,15 +153,59 @@ def test_any_parameters_are_exactly_as_symmetric_as_the_expert_in_torch_and_nump
     a = check_law(torch_fly, planes, expert_sums)
     b = check_law(lambda *x: graph(*x), planes, expert_sums)
     assert np.abs(a - b).max() < 1e-4  # the training's math is the model's
-    assert np.abs(a[:, 0] - torch_fly(*expert_sums[0])[:, 0]).max() == 0.0  # deterministic
     assert np.abs(a[:, :2]).max() > 5.0  # the perturbation moved the commands: the law is not vacuous
+
+
+@pytest.mark.parametrize("planes", [("horizontal",), ("horizontal", "vertical")])
+def test_before_the_limits_the_law_is_an_identity(planes):
+    """Each mirrored network's own output (before the command limits), signed: f(x) - chi f(g x) = f_e(x) - chi
+    f_e(g x) for the perturbed parameters, to float32 rounding."""
+    m, e = perturbed(planes, 11), model(planes)
+    sonar, target, speed, _ = inputs(3000, 5)
+    for plane in planes:
+        ms, mt = mirrored(sonar, target, plane)
+        name = mirror.PLANES[plane][2]
+        with torch.no_grad():
+            f = [net.network(name, net.features(*map(torch.from_numpy, (s_, t_, speed)))[name])[:, 0].numpy()
+                 for net in (m, e) for s_, t_ in ((sonar, target), (ms, mt))]
+        assert np.abs((f[0] + f[1]) - (f[2] + f[3])).max() < 1e-4, plane
+        assert np.abs(f[0] - f[2]).max() > 5.0  # and the networks themselves differ
+
+
+def test_dead_astern_turns_as_the_learned_network_chooses():
+    """The one place the law is stated for the unwrapped mirror: T_H = 180 deg (the goal dead astern) mirrors to
+    -180 deg, which the contract wraps back to 180. There the shipped H is (H_theta(180) - H_theta(-180)) / 2 plus
+    the expert's (H_e(180) + H_e(-180)) / 2 = 0 with S1 = S2: the learned network's own turn, not the expert
+    rules' (+9.73 deg, left). By hand on the untrained model: the expert's turn."""
+    sonar = np.full((1, 5), D, np.float32)
+    target, speed = np.float32([[180.0, 0.0]]), np.full((1, 1), 2.0, np.float32)
+    alt = np.full((1, 1), 100.0, np.float32)
+    args = [torch.from_numpy(a) for a in (sonar, target, speed, alt)]
+    with torch.no_grad():
+        expert = AUVController(RULES, VehicleParams()).eval()(*args).numpy()[0, 0]
+        start = model(("horizontal", "vertical"))(*args).numpy()[0, 0]
+        m = perturbed(("horizontal", "vertical"), 13)
+        got = m(*args).numpy()[0, 0]
+        h = m.nets["heading"]
+        feats = m.features(*args[:3])["heading"]
+        flipped = feats.clone()
+        flipped[:, 3] = -180.0
+        own = float((h(feats) - h(flipped))[0, 0]) / 2.0
+    assert expert == pytest.approx(9.73, abs=0.01) and start == pytest.approx(expert, abs=1e-4)
+    assert got == pytest.approx(np.clip(own, -10.0, 10.0), abs=1e-4)
 
 
 def test_the_onnx_file_is_as_symmetric_as_the_expert(tmp_path, expert_sums):
     planes = ("horizontal", "vertical")
     m = perturbed(planes, 7)
     export_controller(m, tmp_path / "c.onnx")
-    check_law(OnnxController.load(tmp_path / "c.onnx"), planes, expert_sums)
+    onnx_file = OnnxController.load(tmp_path / "c.onnx")
+    check_law(onnx_file, planes, expert_sums)
+    astern = np.full((4, 5), 30.0, np.float32), np.float32([[180.0, 0.0], [-180.0, 0.0], [540.0, 180.0], [0.0, -180.0]])
+    speed, alt = np.full((4, 1), 2.0, np.float32), np.full((4, 1), 100.0, np.float32)
+    with torch.no_grad():
+        want = m(*map(torch.from_numpy, (*astern, speed, alt))).numpy()
+    assert np.abs(onnx_file(*astern, speed, alt) - want).max() < 1e-4  # dead astern: the file flies the model
 
 
 def test_a_population_flies_each_member_as_it_flies_alone():

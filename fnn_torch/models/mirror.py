@@ -11,7 +11,11 @@ that ships is
 the learned network's equivariant part, plus what of the expert rules f_e is not equivariant: the rule
 base's deliberate tie-breaks (hemmed in dead ahead it turns left). Whatever theta is, f(x) - chi(g) f(g x) =
 f_e(x) - chi(g) f_e(g x) at every x: the shipped controller is exactly as mirror-symmetric as the expert
-rules, and at a situation that is its own mirror image it does what they do.
+rules, and at a situation that is its own mirror image it does what they do. The mirror negates an angle
+without wrapping it again: at exactly 180 deg (the goal dead astern), whose image -180 the contract reads
+as 180, the shipped heading is the learned network's own (H_theta(180) - H_theta(-180)) / 2 plus the expert's
+(H_e(180) + H_e(-180)) / 2, not the expert rules' turn (``tests/test_mirror.py``); one degree off it the law
+holds. Mirroring the wrapped angle would need the expert evaluated at both images (two more blocks).
 
 With mirror-symmetric expert MFs (the swapped beams alike, each angle label l the mirror image of label L-1-l),
 f_e(g x) is the expert network with its consequents permuted (rule t fires at g x as its image rule fires at
