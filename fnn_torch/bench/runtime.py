@@ -6,7 +6,8 @@
   the same feeds are bound) run by the same onnxruntime in the same process, vs torch eager;
 - throughput at batch 1, 64, 1024, 16384: onnxruntime (one intra-op thread per core) vs a numpy
   implementation of the same math (numpy's BLAS uses every core too).
-Without a path it exports the untrained expert controller to a temporary file first.
+Without a path it exports the untrained expert controller, with the default network structure
+(``configs/net/default.yaml``, mirror blocks included), to a temporary file first.
 """
 
 from __future__ import annotations
@@ -78,8 +79,11 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
         from fnn_torch.sim.sonar import SonarConfig
         from fnn_torch.sim.vehicle import VehicleParams
 
-        rules = yaml.safe_load((Path(__file__).parents[2] / "configs/rule_base/expert.yaml").read_text())
-        model = build_model(model_spec(VehicleParams(), SonarConfig(), AUVNetConfig(), rules))
+        configs = Path(__file__).parents[2] / "configs"
+        rules = yaml.safe_load((configs / "rule_base/expert.yaml").read_text())
+        net = {k: tuple(v) if isinstance(v, list) else v  # the shipped structure (net.mirror included)
+               for k, v in yaml.safe_load((configs / "net/default.yaml").read_text()).items()}
+        model = build_model(model_spec(VehicleParams(), SonarConfig(), AUVNetConfig(**net), rules))
         onnx_path = export_controller(model, tmp / "controller.onnx")["path"]
     else:
         from fnn_torch.training.checkpoint import load_checkpoint
