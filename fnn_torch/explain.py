@@ -81,7 +81,9 @@ def explain(run_dir: str | Path, top: int = 5) -> str:
                 continue
             ante = " and ".join(f"{inp} is {rb.labels[i][table[r, i]]}" for i, inp in enumerate(inputs)
                                 if table[r, i] >= 0)
-            lines.append(f"  {ante} -> {_level(rb, wa[r])} became {_level(rb, wb[r])}")
+            lo, hi = float(new.lo[NETWORKS[net][1]]), float(new.hi[NETWORKS[net][1]])
+            beyond = "" if lo - 1e-6 <= wb[r] <= hi + 1e-6 else f", beyond the limits [{lo:g}, {hi:g}]: clipped there"
+            lines.append(f"  {ante} -> {_level(rb, wa[r])} became {_level(rb, wb[r])}{beyond}")
     return "\n".join(lines)
 
 

@@ -541,7 +541,11 @@ def test_explain_gives_a_mirrored_networks_rules_as_the_mean_over_their_mirror_i
     save_checkpoint(tmp_path / "model.pt", model, spec)
     text = explain(tmp_path, top=1)
     assert "heading network: mirror-symmetric by construction (horizontal)" in text
-    assert "-> TLL became +7.00 (near" in text
+    assert "-> TLL became +7.00 (near" in text and "clipped" not in text
+    with torch.no_grad():  # beyond the 10 deg limit: said, with the limits
+        heading.w[0, 0] = 36.0  # (36 - w_m) / 2 + (10 + w_m) / 2 = 23
+    save_checkpoint(tmp_path / "model.pt", model, spec)
+    assert "-> TLL became +23.00 (near TLL), beyond the limits [-10, 10]: clipped there" in explain(tmp_path, top=1)
 
 
 def test_traps_close_the_track_ahead_in_their_own_stream_and_never_the_suites():
