@@ -380,6 +380,28 @@ def test_models_flown_side_by_side_score_what_each_scores_alone(tiny_run):
     assert validation_scores([], validation, V, S, 2, TINY) == []
 
 
+def test_a_mirrored_model_shares_a_batch_only_with_models_of_its_own_structure():
+    """``side_by_side`` puts the starts of several vectors in one numpy graph; a graph with mirror blocks (its
+    images, its fixed tie-break networks) and one without differ in more than their parameters, so they are
+    not flown as members of one batch, while two mirrored models are, each flying as it flies alone."""
+    from fnn_torch.training.closed_loop.flights import side_by_side
+
+    mirrored = build_model(model_spec(V, S, AUVNetConfig(mirror=("horizontal", "vertical")), RULES))
+    plain = ParameterVector(expert(), TINY)
+    one = ParameterVector(mirrored, TINY)
+    assert side_by_side([plain, one]) is None and side_by_side([one, plain]) is None
+    other = ParameterVector(one.model_with(mirrored, np.random.default_rng(4).normal(0.0, 1.0, one.n)), TINY)
+    rng = np.random.default_rng(5)
+    sonar, target = rng.uniform(0.0, 55.0, (50, 5)), rng.uniform(-180.0, 180.0, (50, 2))
+    speed, alt = rng.uniform(0.0, 4.0, (50, 1)), np.full((50, 1), 100.0)
+    alone = [pv.controller(np.zeros((1, pv.n)))(sonar, target, speed, alt) for pv in (one, other)]
+    graph = side_by_side([one, other])
+    graph.member = np.repeat([0, 1], 50)
+    together = graph(np.tile(sonar, (2, 1)), np.tile(target, (2, 1)), np.tile(speed, (2, 1)), np.tile(alt, (2, 1)))
+    assert np.abs(alone[0] - alone[1]).max() > 1.0  # two different controllers
+    assert np.abs(together - np.concatenate(alone)).max() < 1e-9
+
+
 def test_the_trained_speed_network_is_still_monotone(tiny_run):
     model, _, _, _ = tiny_run
     speed = model.nets["speed"]

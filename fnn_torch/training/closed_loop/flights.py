@@ -305,7 +305,20 @@ def _same_structure(a, b) -> bool:
     return (np.array_equal(a.select, b.select) and a.units == b.units
             and all(np.array_equal(x, y) for x, y in zip(a.neg_incidence, b.neg_incidence, strict=True))
             and all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("lo", "hi", "lift"))
-            and (a.min_altitude_m, a.stop, a.limits) == (b.min_altitude_m, b.stop, b.limits))
+            and (a.min_altitude_m, a.stop, a.limits) == (b.min_altitude_m, b.stop, b.limits)
+            and _same_mirror(a, b))
+
+
+def _same_mirror(a, b) -> bool:
+    """Whether numpy graphs ``a`` and ``b`` fly the same mirror images and the same fixed tie-break networks
+    (``models.mirror``): a population shares them, its members differ only in the networks' parameters."""
+    if not (np.array_equal(a.coef, b.coef) and [k for k, _, _ in a.images] == [k for k, _, _ in b.images]
+            and [c for _, c, _ in a.images] == [c for _, c, _ in b.images] and len(a.residuals) == len(b.residuals)):
+        return False
+    if not all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("image_select", "image_sign", "image_gather")):
+        return False
+    return all(ra[:2] == rb[:2] and all(np.array_equal(x, y) for x, y in zip(ra[2:6], rb[2:6], strict=True))
+               for ra, rb in zip(a.residuals, b.residuals, strict=True))
 
 
 #: what selection reads of each validation flight
