@@ -6,8 +6,8 @@
   the same feeds are bound) run by the same onnxruntime in the same process, vs torch eager;
 - throughput at batch 1, 64, 1024, 16384: onnxruntime (one intra-op thread per core) vs a numpy
   implementation of the same math (numpy's BLAS uses every core too).
-Without a path it exports the untrained expert controller, with the default network structure
-(``configs/net/default.yaml``, mirror blocks included), to a temporary file first.
+Without a path it exports the untrained expert controller of ``python train.py``'s defaults (its network
+structure, mirror blocks included) to a temporary file first.
 """
 
 from __future__ import annotations
@@ -72,18 +72,11 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
 
     tmp = Path(tempfile.mkdtemp(prefix="fnn_bench_"))
     if onnx_path is None:
-        import yaml
-
+        from fnn_torch.bench.leave_out import default_job
         from fnn_torch.export.onnx import export_controller
-        from fnn_torch.models.auv import AUVNetConfig
-        from fnn_torch.sim.sonar import SonarConfig
-        from fnn_torch.sim.vehicle import VehicleParams
 
-        configs = Path(__file__).parents[2] / "configs"
-        rules = yaml.safe_load((configs / "rule_base/expert.yaml").read_text())
-        net = {k: tuple(v) if isinstance(v, list) else v  # the shipped structure (net.mirror included)
-               for k, v in yaml.safe_load((configs / "net/default.yaml").read_text()).items()}
-        model = build_model(model_spec(VehicleParams(), SonarConfig(), AUVNetConfig(**net), rules))
+        job = default_job()  # python train.py's vehicle, sonar, rules and network structure (net.mirror included)
+        model = build_model(model_spec(job.vehicle, job.sonar, job.net, job.rule_base))
         onnx_path = export_controller(model, tmp / "controller.onnx")["path"]
     else:
         from fnn_torch.training.checkpoint import load_checkpoint

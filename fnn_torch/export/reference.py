@@ -46,16 +46,14 @@ class NumpyGraph:
         # parameters), ``CompactController._mirror_blocks``; each network's own output weighs ``coef``
         self.coef = np.asarray(compact.coef, dtype=dtype)
         images = [b for b in compact.extra if b["gather"] is not None]
-        self.images = [(b["network"], dtype(b["coef"]), _grid(b["select"], -self.neg_incidence[b["network"]]))
-                       for b in images]
+        self.images = [(b["network"], dtype(b["coef"])) for b in images]  # each fires as its network's grid
         self.image_select = np.array([c for b in images for c in b["select"]], dtype=np.intp)
         self.image_sign = np.array([s for b in images for s in b["sign"]], dtype=dtype)
         self.image_gather = np.array([u for b in images for u in b["gather"]], dtype=np.intp)
         self.image_units = [len(b["select"]) for b in images]
         self.residuals = [(b["network"], dtype(b["coef"]), np.asarray(b["select"], dtype=np.intp),
                            (arr(b["centre"]) / arr(b["scale"])).astype(dtype), arr(b["scale"]).astype(dtype),
-                           arr(b["consequents"]).astype(dtype)[None],
-                           _grid(b["select"], -self.neg_incidence[b["network"]]))
+                           arr(b["consequents"]).astype(dtype)[None])
                           for b in compact.extra if b["gather"] is None]
 
     def set_params(self, c, sigma, w) -> None:
@@ -83,13 +81,13 @@ class NumpyGraph:
         if self.images or self.residuals:  # models.mirror: 1/|G| sum_g chi(g) f(g x), plus the expert's tie-breaks
             out = [o * self.coef[k] for k, o in enumerate(out)]
             zi = (x[:, self.image_select] * self.image_sign - c[:, self.image_gather]) * inv_sigma[:, self.image_gather]
-            for (k, coef, grid), zz in zip(self.images, np.split(zi * zi, np.cumsum(self.image_units)[:-1], axis=1),
-                                           strict=True):
-                out[k] = out[k] + coef * _output(zz, self.neg_incidence[k], self.w[k], grid, m, blocks)
-            alone = np.zeros(len(x), dtype=np.intp)
-            for k, coef, select, centre, scale, w, grid in self.residuals:
+            for (k, coef), zz in zip(self.images, np.split(zi * zi, np.cumsum(self.image_units)[:-1], axis=1),
+                                     strict=True):
+                out[k] = out[k] + coef * _output(zz, self.neg_incidence[k], self.w[k], self.grids[k], m, blocks)
+            alone = np.zeros(len(x), dtype=np.intp)  # the tie-break networks: one fixed parameter set
+            for k, coef, select, centre, scale, w in self.residuals:
                 zz = ((x[:, select] - centre) * scale) ** 2
-                out[k] = out[k] + coef * _output(zz, self.neg_incidence[k], w, grid, alone, _in_blocks(alone, 1))
+                out[k] = out[k] + coef * _output(zz, self.neg_incidence[k], w, self.grids[k], alone, len(x) > 0)
         return contract.limit_command(np.stack(out, axis=1), self.lo, self.hi, self.lift, np.asarray(sonar, self.dtype),
                                       None if altitude is None else np.asarray(altitude, self.dtype),
                                       self.min_altitude_m, self.limits[0], self.stop)

@@ -170,7 +170,6 @@ class AUVController(nn.Module):
         return contract.limit_command(raw, self.lo, self.hi, self.lift, sonar, altitude, v.min_altitude_m,
                                       self.sonar.range_m, v.stop(self.sonar))
 
-
     def network(self, name: str, x: torch.Tensor) -> torch.Tensor:
         """Network ``name``'s output (N, 1) on its features x (N, n_in): the mean of chi(g) f(g x) over its mirror
         group, plus the expert's tie-breaks (``models.mirror``); without mirror planes, f(x)."""

@@ -312,13 +312,11 @@ def _same_structure(a, b) -> bool:
 def _same_mirror(a, b) -> bool:
     """Whether numpy graphs ``a`` and ``b`` fly the same mirror images and the same fixed tie-break networks
     (``models.mirror``): a population shares them, its members differ only in the networks' parameters."""
-    if not (np.array_equal(a.coef, b.coef) and [k for k, _, _ in a.images] == [k for k, _, _ in b.images]
-            and [c for _, c, _ in a.images] == [c for _, c, _ in b.images] and len(a.residuals) == len(b.residuals)):
-        return False
-    if not all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("image_select", "image_sign", "image_gather")):
-        return False
-    return all(ra[:2] == rb[:2] and all(np.array_equal(x, y) for x, y in zip(ra[2:6], rb[2:6], strict=True))
-               for ra, rb in zip(a.residuals, b.residuals, strict=True))
+    return (np.array_equal(a.coef, b.coef) and a.images == b.images and len(a.residuals) == len(b.residuals)
+            and all(np.array_equal(getattr(a, k), getattr(b, k))
+                    for k in ("image_select", "image_sign", "image_gather"))
+            and all(ra[:2] == rb[:2] and all(np.array_equal(x, y) for x, y in zip(ra[2:], rb[2:], strict=True))
+                    for ra, rb in zip(a.residuals, b.residuals, strict=True)))
 
 
 #: what selection reads of each validation flight
