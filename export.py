@@ -1,7 +1,8 @@
 """Export a trained controller to ONNX: ``python export.py <run dir or checkpoint> [-o out.onnx] [--per-network]``.
 
-Writes ``exported.onnx`` (contract fnn_torch.controller/2, or /1 with ``--contract 1`` for a vehicle without
-an altimeter; ``exported-1.onnx``, ... when taken) beside the checkpoint after the parity check, or to
+Writes ``exported.onnx`` (contract fnn_torch.controller/3, the whole controller with its state; /2 with
+``--contract 2``, the networks alone, for the runtime's numpy stages; /1 with ``--contract 1`` for a vehicle
+without an altimeter; ``exported-1.onnx``, ... when taken) beside the checkpoint after the parity check, or to
 ``-o``; never overwrites an existing file.
 """
 
@@ -18,11 +19,17 @@ def main(argv=None) -> int:
     ap.add_argument("-o", "--output", help="output path (default: the first free exported[-k].onnx beside the "
                                            "checkpoint)")
     ap.add_argument("--per-network", action="store_true", help="also write heading.onnx, pitch.onnx, speed.onnx")
-    ap.add_argument("--contract", type=int, choices=(1, 2), default=2,
-                    help="2 (default): inputs sonar, target_angle, speed, altitude with the altitude floor; "
-                         "1: without the altimeter")
+    ap.add_argument("--contract", type=int, choices=(1, 2, 3), default=3,
+                    help="3 (default): the whole controller, the sonar hold and the trap escape included, with "
+                         "state in and out; 2: the networks alone, inputs sonar, target_angle, speed, altitude "
+                         "with the altitude floor; 1: without the altimeter")
+    ap.add_argument("--hold", type=int, default=2, metavar="N",
+                    help="contract 3: the sonar hold in the file, in control periods (default 2, as python "
+                         "train.py flies it; 0 = off)")
     args = ap.parse_args(argv)
-    from fnn_torch.contract import CONTRACT_V1, CONTRACT_V2
+    if args.hold < 0:
+        ap.error(f"--hold must be >= 0 control periods, got {args.hold}")
+    from fnn_torch.contract import CONTRACT_V1, CONTRACT_V2, CONTRACT_V3
     from fnn_torch.export.onnx import export_controller, export_networks
     from fnn_torch.training.checkpoint import load_checkpoint
     from fnn_torch.training.pipeline import run_id
@@ -38,7 +45,8 @@ def main(argv=None) -> int:
             raise FileExistsError(f"{', '.join(taken)} already exist(s); pass -o with a new path (nothing was "
                                   f"written)")
         info = export_controller(model, out, run=run_id(ckpt.parent),
-                                 contract=CONTRACT_V1 if args.contract == 1 else CONTRACT_V2)
+                                 contract=(CONTRACT_V1, CONTRACT_V2, CONTRACT_V3)[args.contract - 1],
+                                 hold_periods=args.hold)
         print(f"wrote {info['path']} ({info['compute_nodes']} compute nodes, opset {info['opset']}, "
               f"parity {info['parity']})")
         if args.per_network:

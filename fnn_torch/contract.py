@@ -28,7 +28,9 @@ stop envelope       (optional, metadata ``stop_margin_m``, ``stop_beams``, ``sto
                     of the echo (a the deceleration limit, dt the control period)
 ==================  =====================================================================================
 
-Two versions of the ONNX file's inputs exist; every loader accepts both (``INPUTS``).
+Three versions of the ONNX file's inputs exist; every loader accepts each (``INPUTS``). Contract 3 carries
+the runtime stages' state (``STATE``): the file holds the sonar hold and the trap escape too, reads
+``state`` and answers ``state_out``, which the caller feeds back next period.
 """
 
 from __future__ import annotations
@@ -43,13 +45,32 @@ S_C_MARGIN = 0.999
 
 CONTRACT_V1 = "fnn_torch.controller/1"
 CONTRACT_V2 = "fnn_torch.controller/2"  # adds the altimeter and the altitude floor
-CONTRACT = CONTRACT_V2  # what the export writes
+CONTRACT_V3 = "fnn_torch.controller/3"  # adds the state: the sonar hold and the trap escape inside the file
+CONTRACT = CONTRACT_V3  # what the export writes
+
+#: contract 3's state per vehicle, in order (float32 [N, len(STATE)]), and the value that starts a mission:
+#: each beam's held echo (m, -1 = nothing held; ``runtime.SonarHold``), the periods it has been held and the
+#: periods in a row with an echo; the escape's mode (0 cruise, 1 follow), side (+1 the wall on the right),
+#: count of the turn from the goal (deg), periods hemmed in, stopped and without the wall, net turn while
+#: cruising (deg; ``runtime.TrapEscape``); and whether the vehicle may turn (0 for a flight held in its
+#: vertical plane, which never follows a wall)
+STATE = (*(f"hold_echo_{b}" for b in ("S1", "S2", "S3", "S4", "S5")),
+         *(f"hold_age_{b}" for b in ("S1", "S2", "S3", "S4", "S5")),
+         *(f"hold_streak_{b}" for b in ("S1", "S2", "S3", "S4", "S5")),
+         "escape_mode", "escape_side", "escape_turned", "escape_hemmed", "escape_stuck", "escape_lost",
+         "escape_circling", "can_turn")
+STATE_INITIAL = (-1.0,) * 5 + (0.0,) * 10 + (0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+NOTHING_HELD = -1.0  # a held echo below 0 m: no echo held
+
 #: the ONNX inputs (name, width) of each contract, float32 [N, width]
 INPUTS = {
     CONTRACT_V1: (("sonar", 5), ("target_angle", 2), ("speed", 1)),
     CONTRACT_V2: (("sonar", 5), ("target_angle", 2), ("speed", 1), ("altitude", 1)),
+    CONTRACT_V3: (("sonar", 5), ("target_angle", 2), ("speed", 1), ("altitude", 1), ("state", len(STATE))),
 }
 OUTPUT = ("command", 3)
+#: the ONNX outputs (name, width) of each contract
+OUTPUTS = {CONTRACT_V1: (OUTPUT,), CONTRACT_V2: (OUTPUT,), CONTRACT_V3: (OUTPUT, ("state_out", len(STATE)))}
 
 
 def _xp(x):

@@ -153,7 +153,7 @@ def main(argv=None) -> None:
 
     from fnn_torch.background import Background
     from fnn_torch.io import new_run_dir
-    from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
+    from fnn_torch.runtime import OnnxController, flown
     from fnn_torch.sim.scenarios import make_scenarios
 
     ap = argparse.ArgumentParser(description="Fly an ONNX controller through scenarios next to the baselines.")
@@ -207,9 +207,10 @@ def main(argv=None) -> None:
     sonar = SonarConfig(range_m=m.sonar_range_m, side_angle_deg=m.sonar_side_angle_deg,
                         noise_without_echo=args.noise_every_reading)
     raw = {"controller": ctrl} | ({"expert": expert} if expert else {})
-    controllers = {name: HeldController.wrap(c, args.hold) for name, c in raw.items()}
-    if args.escape:
-        controllers = {name: TrapEscape.wrap(c) for name, c in controllers.items()}
+    try:  # a contract-3 file holds its own hold: another --hold is refused in one line
+        controllers = {name: flown(c, args.hold, args.escape) for name, c in raw.items()}
+    except ValueError as err:
+        ap.exit(2, f"{ap.prog}: error: {err}\n")
     scenarios = make_scenarios(args.scenario)  # a bad name fails here, before any folder is made
     out = new_run_dir(args.out)
     with Background(enabled=not args.one_process) as background:
@@ -221,7 +222,7 @@ def main(argv=None) -> None:
             vehicle_figures(controllers["controller"], vehicle, sonar, out, guidance)
         if args.faults:
             from fnn_torch.faults import PLANTS, fault_sweep, write_report
-            unheld = {"controller, no hold": ctrl} if args.hold else {}
+            unheld = {"controller, no hold": ctrl} if args.hold and not ctrl.stateful else {}  # /3: inside
             references = {k: c for k, c in reference_controllers(vehicle, sonar).items() if k != "straight"}
             rows = fault_sweep(controllers | unheld | references, vehicle=vehicle,
                                sonar=sonar, seed=args.seed, repeats=args.repeats, guidance=guidance,

@@ -66,7 +66,7 @@ from hydra.core.global_hydra import GlobalHydra
 from hydra.errors import ConfigCompositionException
 from onnx import TensorProto, helper
 
-from fnn_torch.contract import CONTRACT_V1
+from fnn_torch.contract import CONTRACT_V1, CONTRACT_V2
 from fnn_torch.data.store import Dataset, load_or_generate
 from fnn_torch.export.onnx import export_controller
 from fnn_torch.models.auv import AUVController, AUVNetConfig
@@ -102,7 +102,7 @@ def model(rules) -> AUVController:
 @pytest.fixture(scope="module")
 def onnx_file(tmp_path_factory, model) -> Path:
     path = tmp_path_factory.mktemp("onnx") / "controller.onnx"
-    export_controller(model, path, run="bad-input")
+    export_controller(model, path, run="bad-input", contract=CONTRACT_V2)
     return path
 
 
@@ -318,11 +318,11 @@ def test_unreadable_onnx_is_a_contract_error_naming_the_file(tmp_path, onnx_file
 
 @pytest.mark.parametrize(("make", "match"), [
     (lambda p, f: tiny_onnx(p), r"plain\.onnx: contract is None, expected one of \['fnn_torch\.controller/1', "
-                                r"'fnn_torch\.controller/2'\]"),
+                                r"'fnn_torch\.controller/2', 'fnn_torch\.controller/3'\]"),
     (lambda p, f: tiny_onnx(p, contract="fnn_torch.controller/1"),
      r"plain\.onnx: inputs are \['x'\], expected \['sonar', 'target_angle', 'speed'\]"),
-    (lambda p, f: edited(f, p, contract="fnn_torch.controller/3"),
-     r"plain\.onnx: contract is 'fnn_torch\.controller/3', expected one of"),
+    (lambda p, f: edited(f, p, contract="fnn_torch.controller/4"),
+     r"plain\.onnx: contract is 'fnn_torch\.controller/4', expected one of"),
     (lambda p, f: edited(f, p, contract="fnn_torch.controller/1"),  # a version-2 graph labelled version 1
      r"plain\.onnx: inputs are \['sonar', 'target_angle', 'speed', 'altitude'\], expected \['sonar', "
      r"'target_angle', 'speed'\]"),

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from fnn_torch import contract
+from fnn_torch.contract import CONTRACT_V2
 from fnn_torch.export.graph import CompactController
 from fnn_torch.export.onnx import export_controller
 from fnn_torch.export.reference import NumpyGraph
@@ -159,7 +160,7 @@ def test_the_envelopes_speed_stays_within_zero_and_the_limit_in_float32(accel, d
     model = AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), vehicle)
     with torch.no_grad():
         model.nets["speed"].w.mul_(2.0)  # every speed rule asks for more than the limit: the ceiling binds
-    ctrl = OnnxController.load(export_controller(model, tmp_path / "c.onnx")["path"])
+    ctrl = OnnxController.load(export_controller(model, tmp_path / "c.onnx", contract=CONTRACT_V2)["path"])
     sonar = np.array([[0.0] * 5, [D] * 5, [np.nan] * 5], dtype=np.float32)
     v = ctrl.step(sonar, np.zeros((3, 2)), np.full((3, 1), 4.0), np.full((3, 1), 30.0))[:, 2]
     assert v[0] == 0.0 and v[2] == 0.0 and v[1] == np.float32(vehicle.max_speed_mps)
@@ -222,7 +223,7 @@ def three(tmp_path_factory):
         for p in model.parameters():
             p.add_(0.1 * torch.randn(p.shape, generator=g) * p.abs().mean())
     path = tmp_path_factory.mktemp("contract") / "controller.onnx"
-    export_controller(model, path, run="test-contract")
+    export_controller(model, path, run="test-contract", contract=CONTRACT_V2)  # the networks' graph, stateless
     return model.eval(), OnnxController.load(path), NumpyGraph(CompactController(model))
 
 

@@ -9,7 +9,8 @@ import pytest
 import yaml
 
 from fnn_torch import contract
-from fnn_torch.runtime import HeldController, OnnxController, SonarHold, TrapEscape
+from fnn_torch.contract import CONTRACT_V2
+from fnn_torch.runtime import HeldController, OnnxController, SonarHold, TrapEscape, flown
 
 D = 50.0
 STOP = {"max_speed_mps": 4.0, "accel_mps2": 0.5, "margin_m": 3.0}  # the kinematic vehicle's envelope
@@ -191,7 +192,7 @@ def enveloped(tmp_path_factory) -> Path:
     rules = yaml.safe_load((Path(__file__).parents[1] / "configs/rule_base/expert.yaml").read_text())
     model = AUVController(parse_rule_bases(rules, ("heading", "pitch", "speed")), VehicleParams(stop_envelope=True))
     path = tmp_path_factory.mktemp("escape") / "expert.onnx"
-    export_controller(model, path, run="test-escape")
+    export_controller(model, path, run="test-escape", contract=CONTRACT_V2)  # the networks alone: the numpy stages
     return path
 
 
@@ -270,9 +271,9 @@ def test_the_shipped_controller_escapes_both_traps_in_a_cross_current(default_ru
     from fnn_torch.sim.scenarios import dead_end, u_trap
 
     flights = [s.with_disturbance() for s in (dead_end(), u_trap())] * 5
-    held = HeldController.wrap(OnnxController.load(default_run / "controller.onnx"))
-    alone = run_episodes(flights, held, path_ratio=False).metrics
-    escaping = run_episodes(flights, TrapEscape.wrap(held), path_ratio=False).metrics
+    shipped = OnnxController.load(default_run / "controller.onnx")  # contract 3: the hold and the escape inside
+    alone = run_episodes(flights, flown(shipped, escape=False), path_ratio=False).metrics
+    escaping = run_episodes(flights, flown(shipped), path_ratio=False).metrics
     assert alone["collided"].any()
     assert not escaping["collided"].any()
     assert escaping["reached"].sum() > alone["reached"].sum()
@@ -291,10 +292,10 @@ def test_the_shipped_controller_escapes_traps_it_was_not_tuned_on(default_run):
     from fnn_torch.sim.episode import run_episodes
     from fnn_torch.sim.scenarios import trap_set
 
-    held = HeldController.wrap(OnnxController.load(default_run / "controller.onnx"))
+    shipped = OnnxController.load(default_run / "controller.onnx")  # contract 3: the hold and the escape inside
     flights = trap_set() * 4
-    alone = run_episodes(flights, held, path_ratio=False, seed=3).metrics
-    escaping = run_episodes(flights, TrapEscape.wrap(held), path_ratio=False, seed=3).metrics
+    alone = run_episodes(flights, flown(shipped, escape=False), path_ratio=False, seed=3).metrics
+    escaping = run_episodes(flights, flown(shipped), path_ratio=False, seed=3).metrics
     k = bound(len(flights), 0.02)
     assert k == 11 and 1.0 - binomial_sf(k, len(flights), 0.10) < 1e-3
     assert escaping["collided"].sum() <= k

@@ -92,7 +92,7 @@ def test_all_three_inputs_stay_in_the_graph_even_if_unused(tmp_path):
     m = IgnoresTarget(parse_rule_bases(RULES, ("heading", "pitch", "speed")),
                       net=AUVNetConfig(order=1, monotone_speed=False))
     with pytest.raises(RuntimeError, match="inputs"):
-        export_controller(m, tmp_path / "c.onnx")
+        export_controller(m, tmp_path / "c.onnx", contract=CONTRACT_V2)
     assert not (tmp_path / "c.onnx").exists()
 
 
@@ -203,7 +203,7 @@ def test_export_never_overwrites(tmp_path):
     path = tmp_path / "controller.onnx"
     path.write_bytes(b"user's file")
     with pytest.raises(FileExistsError):
-        export_controller(expert(), path)
+        export_controller(expert(), path, contract=CONTRACT_V2)
     assert path.read_bytes() == b"user's file"
 
 
@@ -247,7 +247,7 @@ def test_scalar_sonar_is_a_clear_error(ctrl):
 @pytest.fixture(scope="module")
 def v2_file(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("onnx2") / "controller.onnx"
-    export_controller(expert(stop_envelope=False), path, run="test-run")  # the default contract, no envelope
+    export_controller(expert(stop_envelope=False), path, run="test-run", contract=CONTRACT_V2)  # no envelope
     return path
 
 
@@ -336,7 +336,7 @@ def test_the_altitude_law_over_seabed_scenarios(v2_file, peak, plane, start_alt,
 @pytest.fixture(scope="module")
 def stop_file(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("onnx_stop") / "controller.onnx"
-    export_controller(expert(stop_envelope=True, stop_margin_m=4.0), path, run="test-run")
+    export_controller(expert(stop_envelope=True, stop_margin_m=4.0), path, run="test-run", contract=CONTRACT_V2)
     return path
 
 
@@ -383,7 +383,8 @@ def test_files_and_checkpoints_from_before_the_envelopes_rule_keep_their_meaning
     from fnn_torch.runtime.controller import ControllerMetadata
     from fnn_torch.training.checkpoint import build_model, model_spec
 
-    props = {p.key: p.value for p in onnx.load(export_controller(expert(), tmp_path / "c.onnx")["path"]).metadata_props}
+    props = {p.key: p.value for p in onnx.load(export_controller(expert(), tmp_path / "c.onnx",
+                                                                 contract=CONTRACT_V2)["path"]).metadata_props}
     old = {k: v for k, v in props.items() if k not in ("stop_beams", "stop_width_m")}
     meta = ControllerMetadata.from_props(old, "old.onnx")
     assert (meta.stop_margin_m, meta.stop_beams, meta.stop_width_m) == (3.0, "forward", 0.0)

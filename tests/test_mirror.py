@@ -13,6 +13,7 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from fnn_torch.contract import CONTRACT_V2
 from fnn_torch.export.graph import CompactController
 from fnn_torch.export.onnx import export_controller
 from fnn_torch.export.reference import NumpyGraph
@@ -198,7 +199,7 @@ def test_dead_astern_turns_as_the_learned_network_chooses():
 def test_the_onnx_file_is_as_symmetric_as_the_expert(tmp_path, expert_sums):
     planes = ("horizontal", "vertical")
     m = perturbed(planes, 7)
-    export_controller(m, tmp_path / "c.onnx")
+    export_controller(m, tmp_path / "c.onnx", contract=CONTRACT_V2)
     onnx_file = OnnxController.load(tmp_path / "c.onnx")
     check_law(onnx_file, planes, expert_sums)
     astern = np.full((4, 5), 30.0, np.float32), np.float32([[180.0, 0.0], [-180.0, 0.0], [540.0, 180.0], [0.0, -180.0]])

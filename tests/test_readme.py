@@ -79,23 +79,44 @@ def test_every_python_block_runs_as_written(index, smoke_run, tmp_path, monkeypa
 
 def test_the_embedding_snippet_flies_the_fail_safe(smoke_run, tmp_path, monkeypatch, capsys):
     """The snippet's NaN on S5 is read as an obstacle at 0 m: the same command as S5 = 0 m, and never
-    faster than with S5 open."""
+    faster than with S5 open (each from a new mission's state)."""
     import numpy as np
 
-    code = next(b for b in blocks("python") if "HeldController" in b).replace(RUN, str(smoke_run))
+    code = next(b for b in blocks("python") if "ctrl.reset()" in b).replace(RUN, str(smoke_run))
     monkeypatch.chdir(tmp_path)
     scope: dict = {}
     exec(compile(code, "README.md embedding", "exec"), scope)
-    onnx, sonar, angles, speed = scope["onnx"], scope["sonar"], np.array([12.0, -3.0]), np.array([3.2])
+    ctrl, sonar, angles, speed = scope["ctrl"], scope["sonar"], np.array([12.0, -3.0]), np.array([3.2])
+    assert ctrl.stateful  # what train.py writes: contract 3
     alt = scope["altitude"]
-    as_nan = onnx.step(sonar, angles, speed, alt)
-    at_zero = onnx.step(np.where(np.isnan(sonar), 0.0, sonar), angles, speed, alt)
-    open_below = onnx.step(np.where(np.isnan(sonar), 50.0, sonar), angles, speed, alt)
+    commands = []
+    for s5 in (sonar, np.where(np.isnan(sonar), 0.0, sonar), np.where(np.isnan(sonar), 50.0, sonar)):
+        ctrl.reset()
+        commands.append(ctrl.step(s5, angles, speed, alt))
+    as_nan, at_zero, open_below = commands
     assert np.array_equal(as_nan, at_zero) and as_nan[2] <= open_below[2]
-    assert np.allclose([scope["h_deg"], scope["p_deg"], scope["v_mps"]], as_nan)  # the hold's first call
-    assert scope["commands"].shape == (64, 3)
+    assert np.allclose([scope["h_deg"], scope["p_deg"], scope["v_mps"]], as_nan)  # a mission's first period
+    assert scope["commands"].shape == (64, 3) and scope["fleet"].state.shape == (64, 23)
     assert abs(scope["pitch"]) <= scope["max_pitch"]
     assert capsys.readouterr().out.startswith("H ")
+
+
+def test_the_plain_onnxruntime_loop_flies_what_the_runtime_flies(smoke_run, tmp_path, monkeypatch, capsys):
+    """The README's loop without fnn_torch feeds ``state_out`` back: its commands are OnnxController's."""
+    import numpy as np
+
+    from fnn_torch.runtime import OnnxController
+
+    code = next(b for b in blocks("python") if "state_out" in b).replace(RUN, str(smoke_run))
+    assert "fnn_torch" not in code
+    monkeypatch.chdir(tmp_path)
+    scope: dict = {}
+    exec(compile(code, "README.md plain onnxruntime", "exec"), scope)
+    ctrl = OnnxController.load(smoke_run / "controller.onnx")
+    for period in range(3):
+        want = ctrl.step(np.array([50.0, 50.0, 30.0 - 3.0 * period, 50.0, 50.0], np.float32),
+                         np.array([12.0, -3.0], np.float32), np.array([3.0], np.float32), np.array([35.0], np.float32))
+    assert np.array_equal(scope["command"][0], want) and np.array_equal(scope["state"], ctrl.state)
 
 
 def hydra_overrides(line: str, smoke_run: Path) -> list[str]:

@@ -1,5 +1,5 @@
 """What ships, judged with a statistical basis: the default run's controller.onnx flown exactly as ``evaluate``
-flies it by default (``TrapEscape.wrap(HeldController.wrap(OnnxController))``), on many independent draws,
+flies it by default (the contract-3 file, its hold and escape inside), on many independent draws,
 with bounds derived from a stated rate and paired comparisons against its own expert.onnx on the same draws.
 
 Each bound is one-sided and exact (binomial tails computed here): a claim "rate <= p0" passes when the count
@@ -17,7 +17,7 @@ from binomial import ALPHA, binomial_sf, bound, sign_test_worse
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
+from fnn_torch.runtime import OnnxController, flown
 from fnn_torch.sim.episode import run_episodes
 
 pytestmark = pytest.mark.slow
@@ -32,8 +32,9 @@ def test_the_bounds_by_hand():
 
 
 def stack(path):
-    """A controller file as ``evaluate`` and ``train.py`` fly it: behind the 2-period hold and the escape."""
-    return TrapEscape.wrap(HeldController.wrap(OnnxController.load(path)))
+    """A controller file as ``evaluate`` and ``train.py`` fly it: with the 2-period hold and the escape (a
+    contract-3 file holds both)."""
+    return flown(OnnxController.load(path))
 
 
 @pytest.fixture(scope="module")
@@ -145,7 +146,9 @@ def test_the_shipped_file_is_no_less_mirror_symmetric_than_its_expert(default_ru
     sums = {}
     for name in ("controller", "expert"):
         f = OnnxController.load(default_run / f"{name}.onnx")
-        a, b = f.step(sonar, target, speed, alt), f.step(mirrored_sonar, mirrored_target, speed, alt)
+        a = f.step(sonar, target, speed, alt)
+        f.reset()  # each batch a mission's first period: the law of the networks, nothing held
+        b = f.step(mirrored_sonar, mirrored_target, speed, alt)
         assert np.abs(a[:, 1:] - b[:, 1:]).max() <= 1e-4
         sums[name] = np.abs(a[:, 0] + b[:, 0])
     assert (sums["controller"] <= sums["expert"] + 1e-4).all()

@@ -62,14 +62,14 @@ def outcomes(batch, reached_by_both=None, range_m: float = 50.0) -> dict:
 def compare_run(run_dir: str | Path, worlds: int, families=None, draws: int = 1) -> dict:
     """Per family: the run's shipped controller and its expert rules on the same flights and seeds."""
     from fnn_torch.evaluate import metadata_vehicle
-    from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
+    from fnn_torch.runtime import OnnxController, flown
     from fnn_torch.sim.episode import run_episodes
     from fnn_torch.sim.families import FAMILIES
     from fnn_torch.sim.sonar import SonarConfig
 
     run_dir = Path(run_dir)
     files = {name: OnnxController.load(run_dir / f"{name}.onnx") for name in ("controller", "expert")}
-    stacks = {name: TrapEscape.wrap(HeldController.wrap(f)) for name, f in files.items()}
+    stacks = {name: flown(f) for name, f in files.items()}
     meta = files["controller"].metadata  # the kinematic vehicle with the limits and the sonar the file states
     vehicle, sonar = metadata_vehicle(meta), SonarConfig(range_m=meta.sonar_range_m)
     out = {}

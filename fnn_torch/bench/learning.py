@@ -36,14 +36,15 @@ def compare(run_dir: str | Path, repeats: int = 3, escape: bool = True, draws: i
     (a ``fnn_torch.background.Background``) flies the expert's meanwhile.
     ``noise_every_reading`` flies the sonar noise on beams without an echo too (as training draws it)."""
     from fnn_torch.faults import fault_sweep, missed
-    from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
+    from fnn_torch.runtime import OnnxController, flown
     from fnn_torch.sim.scenarios import edge_set, suite, validation_set
     from fnn_torch.sim.sonar import SonarConfig
 
     run_dir = Path(run_dir)
-    held = {k: HeldController.wrap(OnnxController.load(run_dir / f"{f}.onnx"))
-            for k, f in (("trained", "controller"), ("expert", "expert"))}
-    ctrls = {k: TrapEscape.wrap(c) for k, c in held.items()} if escape else held
+    files = {k: OnnxController.load(run_dir / f"{f}.onnx")
+             for k, f in (("trained", "controller"), ("expert", "expert"))}
+    held = {k: flown(c, escape=False) for k, c in files.items()}  # the hold alone
+    ctrls = {k: flown(c) for k, c in files.items()} if escape else held
     sonar = SonarConfig(noise_without_echo=noise_every_reading)
     out = {"run": str(run_dir), "escape": escape, "draws": draws, "noise_every_reading": noise_every_reading}
     for set_name, scenarios in (("validation", validation_set()), ("suite", suite()), ("edge", edge_set())):

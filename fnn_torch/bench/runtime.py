@@ -2,12 +2,15 @@
 
     python -m fnn_torch.bench.runtime [controller.onnx]
 
-- latency at batch 1: ``OnnxController.step`` vs a one-node ONNX model (Identity on the same inputs, so
-  the same feeds are bound) run by the same onnxruntime in the same process, vs torch eager;
-- throughput at batch 1, 64, 1024, 16384: onnxruntime (one intra-op thread per core) vs a numpy
-  implementation of the same math (numpy's BLAS uses every core too).
+- latency at batch 1: ``OnnxController.step`` of the contract-3 file (the whole controller, its state fed
+  back) and of the contract-2 file of the same networks, alone and behind the numpy stack (``SonarHold`` and
+  ``TrapEscape``), vs a one-node ONNX model (Identity on the same inputs, so the same feeds are bound) run by
+  the same onnxruntime in the same process, vs torch eager;
+- throughput at batch 1, 64, 1024, 16384: onnxruntime (one intra-op thread per core) for each file, the
+  numpy stack, and a numpy implementation of the networks' math (numpy's BLAS uses every core too).
 Without a path it exports the untrained expert controller of ``python train.py``'s defaults (its network
-structure, mirror blocks included) to a temporary file first.
+structure, mirror blocks included) to temporary files first; given a contract-3 file, the contract-2 file
+comes from the ``model.pt`` beside it.
 """
 
 from __future__ import annotations
@@ -65,7 +68,9 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
     import torch
 
     from fnn_torch.bench.sim import machine
+    from fnn_torch.contract import CONTRACT_V2
     from fnn_torch.export.graph import CompactController
+    from fnn_torch.export.onnx import export_controller
     from fnn_torch.export.reference import NumpyGraph
     from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
     from fnn_torch.training.checkpoint import build_model, model_spec
@@ -73,7 +78,6 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
     tmp = Path(tempfile.mkdtemp(prefix="fnn_bench_"))
     if onnx_path is None:
         from fnn_torch.bench.leave_out import default_job
-        from fnn_torch.export.onnx import export_controller
 
         job = default_job()  # python train.py's vehicle, sonar, rules and network structure (net.mirror included)
         model = build_model(model_spec(job.vehicle, job.sonar, job.net, job.rule_base))
@@ -84,29 +88,46 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
         ckpt = Path(onnx_path).with_name("model.pt")
         model = load_checkpoint(ckpt)[0] if ckpt.is_file() else None
     ctrl = OnnxController.load(onnx_path)
+    stateful = ctrl if ctrl.stateful else None
+    if stateful is not None:  # today's numpy stack flies the stateless file of the same networks
+        ctrl = OnnxController.load(export_controller(model, tmp / "stateless.onnx", contract=CONTRACT_V2)["path"]) \
+            if model is not None else None
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = 1
-    floor = ort.InferenceSession(str(_one_node_model(tmp / "floor.onnx", ctrl.inputs)), opts,
-                                 providers=["CPUExecutionProvider"])
     one = (np.full(5, 30.0, np.float32), np.zeros(2, np.float32), np.array([3.0], np.float32),
-           np.array([40.0], np.float32))[: len(ctrl.inputs)]  # the altitude only for a contract-2 file
-    feeds1 = {name: a[None] for (name, _), a in zip(ctrl.inputs, one, strict=True)}
-    held = HeldController.wrap(ctrl)  # behind the 2-period SonarHold
-    escaping = TrapEscape.wrap(held)  # as python train.py's evaluation flies it: the hold and the escape
-    lat = {f"{k}_us": 1e6 * t for k, t in best_interleaved({
-        "onnx_controller_step": lambda: ctrl.step(*one),
-        "one_node_onnx": lambda: floor.run(["command"], feeds1),
-        "held_step": lambda: held.step(*one),
-        "escape_step": lambda: escaping.step(*one),
-    }, 1000).items()}
+           np.array([40.0], np.float32))
+    lat_fns = {}
+    if ctrl is not None:
+        one = one[: len(ctrl.inputs)]  # the altitude only for a contract-2 file
+        held = HeldController.wrap(ctrl)  # behind the 2-period SonarHold
+        escaping = TrapEscape.wrap(held)  # the numpy stack: the hold and the escape
+        lat_fns |= {"onnx_controller_step": lambda: ctrl.step(*one), "held_step": lambda: held.step(*one),
+                    "escape_step": lambda: escaping.step(*one)}
+    if stateful is not None:
+        lat_fns["stateful_step"] = lambda: stateful.step(*one)
+    inputs = (stateful or ctrl).session.get_inputs()  # the floor binds the same feeds (the state too)
+    floor = ort.InferenceSession(str(_one_node_model(tmp / "floor.onnx", [(i.name, i.shape[1]) for i in inputs])),
+                                 opts, providers=["CPUExecutionProvider"])
+    feeds1 = {i.name: (a[None] if k < len(one) else np.zeros((1, i.shape[1]), np.float32))
+              for k, (i, a) in enumerate(zip(inputs, [*one, None], strict=False))}
+    lat_fns["one_node_onnx"] = lambda: floor.run(["command"], feeds1)
+    lat = {f"{k}_us": 1e6 * t for k, t in best_interleaved(lat_fns, 1000).items()}
     if model is not None:
         torch.set_num_threads(1)
         ts = [torch.from_numpy(a[None]) for a in one]
         with torch.no_grad():
             lat["torch_eager_us"] = 1e6 * best_per_call(lambda: model(*ts), 300)
-    lat["ratio_step_to_one_node"] = lat["onnx_controller_step_us"] / lat["one_node_onnx_us"]
+    if ctrl is not None:
+        lat["ratio_step_to_one_node"] = lat["onnx_controller_step_us"] / lat["one_node_onnx_us"]
+    if stateful is not None:
+        lat["ratio_stateful_to_one_node"] = lat["stateful_step_us"] / lat["one_node_onnx_us"]
+        if ctrl is not None:
+            lat["ratio_stateful_to_stack"] = lat["stateful_step_us"] / lat["escape_step_us"]
     ref = NumpyGraph(CompactController(model), dtype=np.float32) if model is not None else None
-    batched = OnnxController.load(onnx_path, threads=os.cpu_count() or 1)  # throughput: every core
+    threads = os.cpu_count() or 1  # throughput: every core
+    batched = OnnxController.load(ctrl.path, threads=threads) if ctrl is not None else None
+    stack = TrapEscape.wrap(HeldController.wrap(batched)) if batched is not None else None
+    whole = OnnxController.load(stateful.path, threads=threads) if stateful is not None else None
     rng = np.random.default_rng(0)
     tput = {}
     for n in BATCHES:
@@ -114,15 +135,21 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
         t = rng.uniform(-180, 180, (n, 2)).astype(np.float32)
         v = rng.uniform(0, 4, (n, 1)).astype(np.float32)
         a = rng.uniform(0, 10, (n, 1)).astype(np.float32)  # around the floor
-        args = (s, t, v, a)[: len(ctrl.inputs)]
+        args = (s, t, v, a)[: len(one)]
         calls = min(max(20, 200_000 // n), 5000)  # a long enough loop for a warm onnxruntime thread pool
-        for _ in range(10):
-            batched.step(*args)
-        row = {"ort_per_s": n / best_per_call(lambda args=args: batched.step(*args), calls, 5)}
-        if ref is not None:
+        row = {}
+        for key, c in (("ort", batched), ("stack", stack), ("stateful", whole)):
+            if c is None:
+                continue
+            for _ in range(10):
+                c.step(*args)
+            row[f"{key}_per_s"] = n / best_per_call(lambda c=c, args=args: c.step(*args), calls, 5)
+        if ref is not None and batched is not None:
             row["numpy_per_s"] = n / best_per_call(lambda args=args: ref(*args), calls, 5)
             row["ratio"] = row["ort_per_s"] / row["numpy_per_s"]
             row["max_abs_diff"] = float(np.abs(batched.step(*args) - ref(*args)).max())
+        if "stateful_per_s" in row and "stack_per_s" in row:
+            row["stateful_to_stack"] = row["stateful_per_s"] / row["stack_per_s"]
         tput[str(n)] = row
     return {"machine": machine(), "onnx": str(onnx_path), "latency": lat, "throughput": tput}
 
@@ -133,15 +160,18 @@ def main(argv=None) -> dict:
     r = bench_runtime(ap.parse_args(argv).onnx)
     lat = r["latency"]
     print(f"machine: {r['machine']}")
-    print(f"latency, batch 1: OnnxController.step {lat['onnx_controller_step_us']:.1f} us, one-node ONNX "
-          f"{lat['one_node_onnx_us']:.1f} us (ratio {lat['ratio_step_to_one_node']:.2f}, target <= 3)"
-          + (f", torch eager {lat['torch_eager_us']:.1f} us" if "torch_eager_us" in lat else ""))
-    print(f"behind SonarHold {lat['held_step_us']:.1f} us, behind SonarHold and TrapEscape "
-          f"{lat['escape_step_us']:.1f} us ({lat['escape_step_us'] / lat['onnx_controller_step_us']:.2f}x "
-          f"OnnxController.step)")
+    if "onnx_controller_step_us" in lat:
+        print(f"latency, batch 1: OnnxController.step (contract 2) {lat['onnx_controller_step_us']:.1f} us, one-node "
+              f"ONNX {lat['one_node_onnx_us']:.1f} us (ratio {lat['ratio_step_to_one_node']:.2f}, target <= 3)"
+              + (f", torch eager {lat['torch_eager_us']:.1f} us" if "torch_eager_us" in lat else ""))
+        print(f"behind SonarHold {lat['held_step_us']:.1f} us, behind SonarHold and TrapEscape (the numpy stack) "
+              f"{lat['escape_step_us']:.1f} us ({lat['escape_step_us'] / lat['one_node_onnx_us']:.1f}x the one-node)")
+    if "stateful_step_us" in lat:
+        print(f"contract 3 (the stack in the file): {lat['stateful_step_us']:.1f} us "
+              f"({lat['ratio_stateful_to_one_node']:.1f}x the one-node ONNX, target <= 4)")
     for n, row in r["throughput"].items():
-        extra = f", numpy {row['numpy_per_s']:,.0f}/s (ORT/numpy {row['ratio']:.2f})" if "numpy_per_s" in row else ""
-        print(f"batch {n:>5}: ORT {row['ort_per_s']:,.0f} decisions/s{extra}")
+        parts = [f"{k[:-6]} {v:,.0f}/s" for k, v in row.items() if k.endswith("_per_s")]
+        print(f"batch {n:>5}: " + ", ".join(parts))
     return r
 
 

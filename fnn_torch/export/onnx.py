@@ -1,9 +1,12 @@
 """Export an ``AUVController`` to one ONNX file holding the three networks and all preprocessing.
 
-The contract ``fnn_torch.controller/2`` (README): inputs ``sonar`` [N, 5] m, ``target_angle`` [N, 2] deg,
-``speed`` [N, 1] m/s, ``altitude`` [N, 1] m, output ``command`` [N, 3] (H deg, P deg, V m/s), float32,
-dynamic batch N, and metadata_props describing the vehicle and sonar it was trained for.
-``contract=CONTRACT_V1`` writes the first version, without the altimeter, for vehicles that have none.
+The contract ``fnn_torch.controller/3`` (README): inputs ``sonar`` [N, 5] m, ``target_angle`` [N, 2] deg,
+``speed`` [N, 1] m/s, ``altitude`` [N, 1] m and ``state`` [N, 23], outputs ``command`` [N, 3] (H deg, P deg,
+V m/s) and ``state_out`` [N, 23], float32, dynamic batch N, and metadata_props describing the vehicle and
+sonar it was trained for, the state's layout and initial value, and the settings of the sonar hold and the
+trap escape that the file holds (``export.stages``). ``contract=CONTRACT_V2`` writes the stateless file of
+the networks alone (the hold and the escape are then the runtime's numpy stages), ``CONTRACT_V1`` that
+without the altimeter, for vehicles that have none.
 """
 
 from __future__ import annotations
@@ -16,13 +19,16 @@ import numpy as np
 import torch
 
 import fnn_torch
-from fnn_torch.contract import CONTRACT, CONTRACT_V1, INPUTS
+from fnn_torch.contract import CONTRACT, CONTRACT_V1, CONTRACT_V2, CONTRACT_V3, INPUTS, OUTPUTS, STATE_INITIAL
 from fnn_torch.export.graph import CompactController
+from fnn_torch.export.stages import StatefulGraph, stages_metadata
 from fnn_torch.io import atomic_write_bytes
 from fnn_torch.models.auv import AUVController
 
 OUTPUT = "command"
 OPSET = 17
+#: the sonar hold's periods that python train.py flies (``job.sonar_hold``) and a contract-3 file holds by default
+HOLD_PERIODS = 2
 PARITY_BATCHES = (1, 7, 1024)
 PARITY_TOL = 1e-5
 REFORMULATION_TOL = 1e-4
@@ -53,21 +59,50 @@ def metadata(model: AUVController, run: str = "", contract: str = CONTRACT) -> d
     }
 
 
-def to_onnx_bytes(model: AUVController, run: str = "", contract: str = CONTRACT):
-    """The ONNX ModelProto of ``model`` (checked) for ``contract``, metadata attached."""
+def stages(model: AUVController, hold_periods: int = HOLD_PERIODS, escape: dict | None = None):
+    """(SonarHold, TrapEscape) of a contract-3 file of ``model``: the numpy stages it holds, made from its own
+    metadata as ``TrapEscape.wrap`` makes them from a file's (``escape``: ``TrapEscape`` settings)."""
+    from fnn_torch.runtime.controller import ControllerMetadata
+    from fnn_torch.runtime.escape import TrapEscape
+    from fnn_torch.runtime.hold import SonarHold
+
+    meta = ControllerMetadata.from_props(metadata(model, contract=CONTRACT_V2), "the model")
+    return (SonarHold(meta.sonar_range_m, meta.control_period_s, hold_periods),
+            TrapEscape.for_metadata(None, meta, **(escape or {})))
+
+
+def exported_graph(model: AUVController, contract: str = CONTRACT, hold_periods: int = HOLD_PERIODS,
+                   escape: dict | None = None):
+    """The torch module that ``contract``'s file computes: the compact graph, inside the stages for contract 3."""
+    graph = CompactController(model) if model.net_config.order == 0 else model
+    if contract != CONTRACT_V3:
+        return graph
+    if model.net_config.order != 0:
+        raise ValueError(f"{CONTRACT_V3} holds the compact graph of zero-order networks; export contract 2")
+    return StatefulGraph(graph, *stages(model, hold_periods, escape))
+
+
+def to_onnx_bytes(model: AUVController, run: str = "", contract: str = CONTRACT, hold_periods: int = HOLD_PERIODS,
+                  escape: dict | None = None):
+    """The ONNX ModelProto of ``model`` (checked) for ``contract``, metadata attached; contract 3 holds a sonar
+    hold of ``hold_periods`` and a trap escape of ``escape``'s settings (``runtime.TrapEscape``; its defaults)."""
     import onnx
 
     if contract not in INPUTS:
         raise ValueError(f"unknown contract {contract!r}; one of {sorted(INPUTS)}")
     model = model.eval()
-    graph = CompactController(model) if model.net_config.order == 0 else model
+    graph = exported_graph(model, contract, hold_periods, escape)
     args = tuple(torch.zeros(2, width) for _, width in INPUTS[contract])
+    if contract == CONTRACT_V3:
+        args = (*args[:-1], torch.tensor([STATE_INITIAL] * 2))
     buf = io.BytesIO()
     names = [n for n, _ in INPUTS[contract]]
+    outputs = [n for n, _ in OUTPUTS[contract]]
     with warnings.catch_warnings():  # the TorchScript exporter is deprecated but gives the smallest graph here
         warnings.simplefilter("ignore", DeprecationWarning)
-        torch.onnx.export(graph, args, buf, input_names=names, output_names=[OUTPUT], opset_version=OPSET,
-                          dynamic_axes={n: {0: "N"} for n in [*names, OUTPUT]}, dynamo=False, do_constant_folding=True)
+        torch.onnx.export(graph, args, buf, input_names=names, output_names=outputs, opset_version=OPSET,
+                          dynamic_axes={n: {0: "N"} for n in [*names, *outputs]}, dynamo=False,
+                          do_constant_folding=True)
     proto = onnx.load_from_string(buf.getvalue())
     present = [i.name for i in proto.graph.input]
     if present != names:
@@ -75,59 +110,89 @@ def to_onnx_bytes(model: AUVController, run: str = "", contract: str = CONTRACT)
         raise RuntimeError(f"exported graph has inputs {present}; the contract needs {names} (a configuration "
                            f"that ignores an input must still consume it)")
     del proto.metadata_props[:]
-    for k, v in metadata(model, run, contract).items():
+    props = metadata(model, run, contract)
+    if contract == CONTRACT_V3:
+        props |= stages_metadata(*stages(model, hold_periods, escape))
+    for k, v in props.items():
         proto.metadata_props.add(key=k, value=v)
     onnx.checker.check_model(proto)
     return proto
 
 
 def parity_check(model: AUVController, onnx_bytes: bytes, batches=PARITY_BATCHES, tol: float = PARITY_TOL,
-                 seed: int = 0) -> dict:
+                 seed: int = 0, steps: int = 40) -> dict:
     """Max |ORT - torch| over random inputs (invalid readings included) at each batch size; raises if > tol.
 
     Two comparisons: ORT against the torch module that was exported (``CompactController``: the same
     float32 operations, so ``tol``), and that module against the training module (the same math arranged
     differently, which float32 rounding alone moves by ~2e-5 on outputs of +-10: ``REFORMULATION_TOL``).
+    A contract-3 file flies ``steps`` periods per batch, its ``state_out`` fed back to both, and its state is
+    compared too (within ``tol`` times the size of each value, at least 1: the escape's turn counts grow).
     """
     import onnxruntime as ort
 
     sess = ort.InferenceSession(onnx_bytes, providers=["CPUExecutionProvider"])
-    with_altitude = len(sess.get_inputs()) == 4
+    names = [i.name for i in sess.get_inputs()]
+    stateful = "state" in names
     graph = CompactController(model) if model.net_config.order == 0 else model
+    props = sess.get_modelmeta().custom_metadata_map
+    outer = StatefulGraph(graph, *stages(model, int(props["hold_periods"]), _settings(props["escape"]))) \
+        if stateful else None
     rng = np.random.default_rng(seed)
     worst = {"ort_vs_exported": 0.0, "exported_vs_training": 0.0}
     d = model.sonar.range_m
     for n in batches:
-        sonar = rng.uniform(0.0, 1.2 * d, (n, 5)).astype(np.float32)
-        sonar[rng.random((n, 5)) < 0.05] = d
-        target = rng.uniform(-400.0, 400.0, (n, 2)).astype(np.float32)
-        speed = rng.uniform(-1.0, 1.2 * model.vehicle.max_speed_mps, (n, 1)).astype(np.float32)
-        speed[rng.random((n, 1)) < 0.05] = rng.choice([np.nan, np.inf, -np.inf])  # non-finite speeds too
-        feeds = {"sonar": sonar, "target_angle": target, "speed": speed}
-        if with_altitude:  # around the floor, with invalid readings
-            altitude = rng.uniform(-1.0, 4.0 * model.vehicle.min_altitude_m + 1.0, (n, 1)).astype(np.float32)
-            altitude[rng.random((n, 1)) < 0.05] = rng.choice([np.nan, np.inf, -np.inf])
-            feeds["altitude"] = altitude
-        got = sess.run([OUTPUT], feeds)[0]
-        args = tuple(torch.from_numpy(a) for a in feeds.values())
-        with torch.no_grad():
-            exported, training = graph(*args).numpy(), model(*args).numpy()
-        for key, err, limit in (("ort_vs_exported", np.max(np.abs(got - exported)), tol),
-                                ("exported_vs_training", np.max(np.abs(exported - training)), REFORMULATION_TOL)):
-            if not err <= limit:
-                raise RuntimeError(f"ONNX parity check failed at batch {n}: {key} max abs error {err:.3g} > {limit:g}")
-            worst[key] = max(worst[key], float(err))
+        state = np.tile(np.asarray(STATE_INITIAL, dtype=np.float32), (n, 1))
+        for _ in range(steps if stateful else 1):
+            sonar = rng.uniform(0.0, 1.2 * d, (n, 5)).astype(np.float32)
+            sonar[rng.random((n, 5)) < 0.05] = d
+            target = rng.uniform(-400.0, 400.0, (n, 2)).astype(np.float32)
+            speed = rng.uniform(-1.0, 1.2 * model.vehicle.max_speed_mps, (n, 1)).astype(np.float32)
+            speed[rng.random((n, 1)) < 0.05] = rng.choice([np.nan, np.inf, -np.inf])  # non-finite speeds too
+            feeds = {"sonar": sonar, "target_angle": target, "speed": speed}
+            if "altitude" in names:  # around the floor, with invalid readings
+                altitude = rng.uniform(-1.0, 4.0 * model.vehicle.min_altitude_m + 1.0, (n, 1)).astype(np.float32)
+                altitude[rng.random((n, 1)) < 0.05] = rng.choice([np.nan, np.inf, -np.inf])
+                feeds["altitude"] = altitude
+            args = tuple(torch.from_numpy(a) for a in feeds.values())
+            with torch.no_grad():
+                exported, training = graph(*args).numpy(), model(*args).numpy()
+            errors = [("exported_vs_training", np.max(np.abs(exported - training)), REFORMULATION_TOL)]
+            if stateful:
+                got, state_out = sess.run(None, feeds | {"state": state})
+                with torch.no_grad():
+                    want, want_state = (t.numpy() for t in outer(*args, torch.from_numpy(state)))
+                size = np.maximum(np.abs(want_state), 1.0)
+                errors.append(("ort_vs_exported", max(np.max(np.abs(got - want)),
+                                                      np.max(np.abs(state_out - want_state) / size)), tol))
+                state = state_out
+            else:
+                got = sess.run([OUTPUT], feeds)[0]
+                errors.append(("ort_vs_exported", np.max(np.abs(got - exported)), tol))
+            for key, err, limit in errors:
+                if not err <= limit:
+                    raise RuntimeError(f"ONNX parity check failed at batch {n}: {key} max abs error {err:.3g} > "
+                                       f"{limit:g}")
+                worst[key] = max(worst[key], float(err))
     return worst
 
 
+def _settings(text: str) -> dict:
+    """The escape's settings from contract 3's metadata ``escape`` ("hemmed_m=25.0,...")."""
+    from fnn_torch.runtime.escape import PERIODS
+
+    pairs = (item.split("=", 1) for item in text.split(",") if item)
+    return {k: (int(v) if k in PERIODS else float(v)) for k, v in pairs}
+
+
 def export_controller(model: AUVController, path: str | Path, run: str = "", overwrite: bool = False,
-                      contract: str = CONTRACT) -> dict:
+                      contract: str = CONTRACT, hold_periods: int = HOLD_PERIODS, escape: dict | None = None) -> dict:
     """Write ``path`` (atomically) after the parity check; returns {path, parity, nodes, compute_nodes, opset}
-    (``nodes`` counts the graph's constants too)."""
+    (``nodes`` counts the graph's constants too). ``hold_periods`` and ``escape``: contract 3's stages."""
     path = Path(path)
     if path.exists() and not overwrite:
         raise FileExistsError(f"{path} exists; choose another output path (nothing was overwritten)")
-    proto = to_onnx_bytes(model, run, contract)
+    proto = to_onnx_bytes(model, run, contract, hold_periods, escape)
     data = proto.SerializeToString()
     err = parity_check(model, data)
     atomic_write_bytes(path, data)

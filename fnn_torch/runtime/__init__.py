@@ -3,7 +3,8 @@
 from fnn_torch.runtime.controller import CONTRACTS, ContractError, ControllerMetadata, OnnxController
 from fnn_torch.runtime.escape import TrapEscape
 from fnn_torch.runtime.hold import HeldController, SonarHold
+from fnn_torch.runtime.stack import flown
 from fnn_torch.track import Track  # the simulator's own guidance: T_H, T_V from a program's waypoints
 
 __all__ = ["CONTRACTS", "ContractError", "ControllerMetadata", "HeldController", "OnnxController", "SonarHold",
-           "Track", "TrapEscape"]
+           "Track", "TrapEscape", "flown"]

@@ -1,8 +1,10 @@
-"""``OnnxController``: load a ``controller.onnx`` (contract ``fnn_torch.controller/2`` or ``/1``) and run it.
+"""``OnnxController``: load a ``controller.onnx`` (contract ``fnn_torch.controller/3``, ``/2`` or ``/1``) and run it.
 
 Numpy and onnxruntime only. ``step`` takes one vehicle's readings (1-D arrays) or a batch (2-D arrays);
 the single-vehicle path reuses preallocated input buffers so a control loop allocates nothing per call.
-A contract-2 file also reads the altimeter (``step(..., altitude)``); a contract-1 file has no such input.
+A contract-2 or -3 file also reads the altimeter (``step(..., altitude)``); a contract-1 file has no such
+input. A contract-3 file holds the sonar hold and the trap escape: the controller keeps the file's state for
+the batch it flies (``state``), feeds it back each call, and ``reset()`` starts a new mission.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fnn_torch.contract import CONTRACT_V1, CONTRACT_V2, INPUTS, LEGACY_STOP_RULE, OUTPUT
+from fnn_torch.contract import CONTRACT_V1, CONTRACT_V3, INPUTS, LEGACY_STOP_RULE, OUTPUT, OUTPUTS, STATE
 
 CONTRACTS = tuple(INPUTS)
 
@@ -41,13 +43,20 @@ class ControllerMetadata:
     stop_margin_m: float | None = None  # the stop envelope, if the file has one (contract.stop_speed)
     stop_beams: str | None = None  # the echoes it reads: "path", "all" five or "forward" (contract.nearest_echo)
     stop_width_m: float | None = None  # the half-width of the path (stop_beams "path")
+    state_layout: str | None = None  # contract 3: the names of the state's columns, comma-separated
+    state_initial: str | None = None  # contract 3: the state that starts a mission, comma-separated
+    hold_periods: float | None = None  # contract 3: the sonar hold in the file (runtime.SonarHold)
+    hold_confirm: float | None = None
+    escape: str | None = None  # contract 3: the trap escape's settings in the file ("hemmed_m=25.0,...")
 
     @classmethod
     def from_props(cls, props: dict[str, str], path) -> ControllerMetadata:
         contract = props.get("contract")
         required = [f.name for f in fields(cls) if f.default is MISSING]
-        if contract == CONTRACT_V2:
+        if contract != CONTRACT_V1:
             required.append("min_altitude_m")
+        if contract == CONTRACT_V3:
+            required += ["state_layout", "state_initial", "hold_periods", "hold_confirm", "escape"]
         if "stop_margin_m" in props:  # a file with the stop envelope states its margin (and its rule, but one
             required.append("stop_margin_m")  # written before the rule was a key read S3 alone)
             props = {k: str(v) for k, v in LEGACY_STOP_RULE.items()} | props
@@ -67,7 +76,23 @@ class ControllerMetadata:
                     raise ContractError(f"{path}: metadata {f.name}={raw!r} is not a number") from None
             else:
                 values[f.name] = raw
-        return cls(**values)
+        meta = cls(**values)
+        if contract == CONTRACT_V3 and tuple(meta.state_layout.split(",")) != STATE:
+            raise ContractError(f"{path}: state_layout is {meta.state_layout!r}, expected {','.join(STATE)!r}")
+        return meta
+
+    def initial_state(self) -> np.ndarray:
+        """Contract 3: the state (S,) float32 that starts a mission."""
+        if self.state_initial is None:
+            raise ValueError(f"a {self.contract} file has no state")
+        return np.array([float(x) for x in self.state_initial.split(",")], dtype=np.float32)
+
+    def escape_settings(self) -> dict:
+        """Contract 3: the trap escape's settings in the file (``runtime.TrapEscape``'s keywords)."""
+        from fnn_torch.runtime.escape import PERIODS
+
+        pairs = (item.split("=", 1) for item in (self.escape or "").split(",") if item)
+        return {k: (int(v) if k in PERIODS else float(v)) for k, v in pairs}
 
 
 class OnnxController:
@@ -84,12 +109,14 @@ class OnnxController:
     """
 
     def __init__(self, session, metadata: ControllerMetadata, path: str = "", model: bytes | None = None,
-                 threads: int = 1) -> None:
+                 threads: int = 1, escape: bool = True) -> None:
         self.session, self.metadata, self.path = session, metadata, path
         self._model, self._threads = model, threads  # what a pickled copy loads (another process's)
-        self.inputs = INPUTS[metadata.contract]
+        self.stateful = metadata.contract == CONTRACT_V3
+        self.inputs = INPUTS[metadata.contract][:4 if self.stateful else None]  # what step takes: no state
         self.reads_altitude = metadata.contract != CONTRACT_V1
-        self._out = [OUTPUT[0]]
+        self.escape = bool(escape)  # contract 3: False starts every mission with the escape off (can_turn 0)
+        self._out = [name for name, _ in OUTPUTS[metadata.contract]]
         # one vehicle: the inputs are bound once (IO binding) to views of one preallocated row, so a control
         # loop copies its readings in and allocates nothing but the returned command
         row, start = np.zeros(sum(width for _, width in self.inputs), dtype=np.float32), 0
@@ -103,21 +130,32 @@ class OnnxController:
         self._binding.bind_output(OUTPUT[0], "cpu", 0, np.float32, list(self._one_out.shape),
                                   self._one_out.ctypes.data)
         self._one_command = self._one_out[0]
+        self.state = None  # contract 3: the state (N, S) of the batch being flown; None: a new mission
+        self._initial = None
+        if self.stateful:  # one vehicle's state in and out, bound once too: each call copies out to in
+            self._initial = metadata.initial_state()
+            if not self.escape:
+                self._initial[STATE.index("can_turn")] = 0.0
+            self._one_state, self._one_state_out = (np.zeros((1, len(STATE)), np.float32) for _ in range(2))
+            self._binding.bind_cpu_input("state", self._one_state)
+            self._binding.bind_output("state_out", "cpu", 0, np.float32, list(self._one_state.shape),
+                                      self._one_state_out.ctypes.data)
         import onnxruntime as ort  # loaded with the session; imported here, as in load, to keep the module light
 
         self._run_options = ort.RunOptions()
         self._run_bound = _bound_runner(session, self._binding, self._run_options)
 
     @classmethod
-    def load(cls, path: str | Path, threads: int = 1) -> OnnxController:
-        """Open and validate ``path``; ``threads`` = onnxruntime intra-op threads (1 suits a control loop)."""
+    def load(cls, path: str | Path, threads: int = 1, escape: bool = True) -> OnnxController:
+        """Open and validate ``path``; ``threads`` = onnxruntime intra-op threads (1 suits a control loop);
+        ``escape=False``: a contract-3 file flies with its trap escape off (its sonar hold still on)."""
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"controller file not found: {path}")
-        return cls._from_bytes(path.read_bytes(), str(path), threads)
+        return cls._from_bytes(path.read_bytes(), str(path), threads, escape)
 
     @classmethod
-    def _from_bytes(cls, model: bytes, path: str, threads: int) -> OnnxController:
+    def _from_bytes(cls, model: bytes, path: str, threads: int, escape: bool = True) -> OnnxController:
         import onnxruntime as ort
 
         opts = ort.SessionOptions()
@@ -131,15 +169,33 @@ class OnnxController:
         props = session.get_modelmeta().custom_metadata_map
         if props.get("contract") not in CONTRACTS:
             raise ContractError(f"{path}: contract is {props.get('contract')!r}, expected one of {list(CONTRACTS)}")
-        _check_io(session, path, INPUTS[props["contract"]])
-        return cls(session, ControllerMetadata.from_props(props, path), path, model, threads)
+        _check_io(session, path, INPUTS[props["contract"]], OUTPUTS[props["contract"]])
+        return cls(session, ControllerMetadata.from_props(props, path), path, model, threads, escape)
 
     def __reduce__(self):
         """A pickled controller is its file's bytes, loaded again where it is unpickled (a session is not
-        picklable); a controller built around a session of one's own cannot travel."""
+        picklable), with a new mission's state; a controller built around a session of one's own cannot travel."""
         if self._model is None:
             raise TypeError("an OnnxController not made by OnnxController.load cannot be pickled")
-        return OnnxController._from_bytes, (self._model, self.path, self._threads)
+        return OnnxController._from_bytes, (self._model, self.path, self._threads, self.escape)
+
+    resets_alone = True  # ``reset()`` needs no simulator context (a wrapping stage may call it)
+
+    def reset(self, ctx=None) -> None:
+        """A new mission (contract 3: the state back to the file's initial one; a stateless file has nothing to
+        reset). Given the simulator's ``ctx``, the state is made for its batch, with the escape off for the
+        flights that the simulator holds in their vertical plane (they cannot turn)."""
+        self.state = None
+        if self.stateful and ctx is not None:
+            state = np.tile(self._initial, (len(ctx.scenarios), 1))
+            state[:, STATE.index("can_turn")] *= [s.plane != "vertical" for s in ctx.scenarios]
+            self.state = state
+
+    def _state_for(self, n: int) -> np.ndarray:
+        """The state of a batch of ``n``: the one flown so far, or a new mission's for a batch of another size."""
+        if self.state is None or self.state.shape[0] != n:
+            self.state = np.tile(self._initial, (n, 1))
+        return self.state
 
     def __call__(self, sonar, target_angle, speed, altitude=None) -> np.ndarray:
         return self.step(sonar, target_angle, speed, altitude)
@@ -183,10 +239,22 @@ class OnnxController:
                                  f"got {value.shape}")
             _check_dtype(name, value)
             feeds[name] = np.ascontiguousarray(value, dtype=np.float32)
-        return self.session.run(self._out, feeds, self._run_options)[0]
+        if not self.stateful:
+            return self.session.run(self._out, feeds, self._run_options)[0]
+        feeds["state"] = self._state_for(len(sonar))
+        command, self.state = self.session.run(self._out, feeds, self._run_options)
+        return command
 
     def _run_one(self) -> np.ndarray:
         """Run the graph on the bound row; a copy of the command, so the caller's array outlives the next call."""
+        if self.stateful:
+            state = self._state_for(1)
+            if state is not self._one_state:  # a new mission, or a state set from outside: into the bound row
+                self._one_state[...] = state
+                self.state = self._one_state
+            self._run_bound()
+            self._one_state[...] = self._one_state_out
+            return self._one_command.copy()
         self._run_bound()
         return self._one_command.copy()
 
@@ -223,7 +291,7 @@ def _check_dtype(name: str, value: np.ndarray) -> None:
         raise ValueError(f"{name} must hold real numbers (float32 preferred), got dtype {value.dtype}")
 
 
-def _check_io(session, path, inputs) -> None:
+def _check_io(session, path, inputs, outputs) -> None:
     got_in = [(i.name, i.type, i.shape) for i in session.get_inputs()]
     want = [name for name, _ in inputs]
     if [g[0] for g in got_in] != want:
@@ -232,6 +300,6 @@ def _check_io(session, path, inputs) -> None:
         if typ != "tensor(float)" or len(shape) != 2 or shape[1] != width:
             raise ContractError(f"{path}: input {name} is {typ} {shape}, expected float32 [N, {width}]")
     outs = session.get_outputs()
-    if len(outs) != 1 or outs[0].name != OUTPUT[0] or outs[0].shape[1:] != [OUTPUT[1]]:
-        raise ContractError(f"{path}: output must be one float32 'command' [N, 3], got "
-                            f"{[(o.name, o.shape) for o in outs]}")
+    if [(o.name, o.shape[1:]) for o in outs] != [(name, [width]) for name, width in outputs]:
+        raise ContractError(f"{path}: outputs must be {', '.join(f'float32 {n!r} [N, {w}]' for n, w in outputs)}, "
+                            f"got {[(o.name, o.shape) for o in outs]}")

@@ -112,7 +112,13 @@ class TrapEscape:
             h = controller.hold
             hold = SonarHold(h.range_m, h.period_s, h.hold_periods, h.confirm)
             return HeldController(cls.wrap(controller.controller, **settings), hold)
-        m = controller.metadata
+        return cls.for_metadata(controller, controller.metadata, **settings)
+
+    @classmethod
+    def for_metadata(cls, controller, m, **settings):
+        """An escape around ``controller`` with the limits and stop envelope of metadata ``m`` (a
+        ``ControllerMetadata``; a file without the envelope gets its rule with the vehicle's length as the
+        margin)."""
         margin = m.stop_margin_m if m.stop_margin_m is not None else m.vehicle_length_m
         way = {"beams": m.stop_beams or "path", "side_angle_deg": m.sonar_side_angle_deg,
                "width_m": m.stop_width_m if m.stop_width_m is not None else 2.0}

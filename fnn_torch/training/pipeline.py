@@ -247,7 +247,8 @@ class _Run:
         with bar(2, "export", unit="file") as files:
             exported = {}
             for name, m in (("controller", self.model), ("expert", self.expert)):
-                exported[name] = export_controller(m, out / f"{name}.onnx", run=run_id(out), overwrite=overwrite)
+                exported[name] = export_controller(m, out / f"{name}.onnx", run=run_id(out), overwrite=overwrite,
+                                                   hold_periods=job.sonar_hold)
                 files.update(1)
         info = exported["controller"]
         self.log(f"exported {info['path']} ({info['compute_nodes']} compute nodes, parity {info['parity']})")
@@ -447,13 +448,11 @@ def held(job: TrainJob, controller):
 
 
 def evaluated(job: TrainJob, controller):
-    """``controller`` as the evaluation flies it: behind the job's ``SonarHold`` and, with ``trap_escape``, a
-    ``TrapEscape`` behind the hold."""
-    if not job.trap_escape:
-        return held(job, controller)
-    from fnn_torch.runtime import TrapEscape
+    """An ``OnnxController`` as the evaluation flies it (``runtime.flown``): with the job's sonar hold and, with
+    ``trap_escape``, the trap escape (a contract-3 file holds both; another flies behind the numpy stages)."""
+    from fnn_torch.runtime import flown
 
-    return TrapEscape.wrap(held(job, controller))
+    return flown(controller, job.sonar_hold, job.trap_escape)
 
 
 PROGRESS = "progress.pt"

@@ -1,0 +1,121 @@
+"""Contract 3's graph: the sonar hold, the networks and the trap escape in one module, with state in and out.
+
+``StatefulGraph(compact, hold, escape)`` computes, per vehicle and period, what the numpy stack
+``HeldController(TrapEscape(controller))`` computes (``runtime.hold``, ``runtime.escape``: the reference
+implementation, and the runtime of contract 1 and 2 files), from the same readings and the state
+``contract.STATE`` that the previous period answered:
+
+    held, hold state  = the hold of ``sonar`` (each lost echo kept up to ``hold_periods`` periods, closed by
+                        the travel |speed| period; -1 m where nothing is held)
+    command           = the compact graph's command for the held sonar (the networks, the floor, the envelope)
+    command, escape   = the escape's rules on the held sonar, the target angle, |speed| and that command
+
+Every rule is elementwise (Where, comparisons, one ReduceMin for the echo in the way), so the file needs no
+loop and no control flow: a vehicle's state moves only its own row. Counts are float32, exact up to 2^24
+periods; the streak of echoes stops counting at ``confirm``, where it has done its work.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from fnn_torch import contract
+from fnn_torch.runtime.escape import CRUISE, FOLLOW, PERIODS, TrapEscape
+from fnn_torch.runtime.hold import SonarHold
+
+
+class StatefulGraph(nn.Module):
+    """forward(sonar, target_angle, speed, altitude, state) -> (command (N, 3), state_out (N, 23))."""
+
+    def __init__(self, compact: nn.Module, hold: SonarHold, escape: TrapEscape) -> None:
+        super().__init__()
+        if escape.range_m != hold.range_m or escape.range_m != compact.range_m:
+            raise ValueError(f"StatefulGraph: the hold ({hold.range_m} m), the escape ({escape.range_m} m) and the "
+                             f"networks ({compact.range_m} m) must read one sonar range")
+        self.compact = compact
+        self.range_m, self.period_s = float(hold.range_m), float(hold.period_s)
+        self.hold_periods, self.confirm = float(hold.hold_periods), float(hold.confirm)
+        self.max_turn, self.max_speed = escape.max_turn, escape.max_speed
+        self.accel, self.margin, self.way = escape.accel, escape.margin, escape.way
+        self.settings, self.abeam_range = dict(escape.settings), escape.abeam_range
+
+    def forward(self, sonar, target_angle, speed, altitude, state):
+        v = torch.where(torch.abs(speed) < math.inf, torch.abs(speed), math.inf)  # NaN and +-inf: inf, never slow
+        parts = torch.split(state, [5, 5, 5] + [1] * 8, dim=1)  # one Split node: contract.STATE's columns
+        held, hold_state = self._hold(sonar, v, *parts[:3])
+        command = self.compact(held, target_angle, speed, altitude)
+        command, escape_state = self._escape(held, target_angle, v, command, *parts[3:])
+        return command, torch.cat([*hold_state, *escape_state], dim=1)
+
+    # ---- runtime.SonarHold ---------------------------------------------------------------------------------
+
+    def _hold(self, x, v, last, age, streak):
+        invalid = torch.isnan(x)
+        silent = x >= self.range_m  # no return; NaN compares False
+        held = torch.clamp(last - v * self.period_s, min=0.0)
+        hold = (silent | invalid) & (last >= 0.0) & (age < self.hold_periods)
+        out = torch.where(hold & ~invalid, held, x)  # NaN stays NaN (0 m to the networks)
+        echo = ~(silent | invalid)
+        streak = torch.where(echo, torch.clamp(streak + 1.0, max=self.confirm), 0.0)
+        confirmed = echo & (streak >= self.confirm)
+        last = torch.where(hold, held, torch.where(confirmed, torch.clamp(x, min=0.0), contract.NOTHING_HELD))
+        return out, (last, torch.where(hold, age + 1.0, 0.0), streak)
+
+    # ---- runtime.TrapEscape --------------------------------------------------------------------------------
+
+    def _escape(self, sonar, target_angle, v, command, mode, side, turned, hemmed, stuck, lost, circling, can_turn):
+        s = self.settings
+        d = contract.clean_sonar(sonar, self.range_m)
+        ahead = contract.nearest_echo(d, self.range_m, *self.way)  # (N, 1)
+        t_h = contract.clean_angle(target_angle[:, :1])
+        h_cmd, p_cmd, v_cmd = torch.split(command, 1, dim=1)
+        d1, d2, d3 = torch.split(d[:, :3], 1, dim=1)
+        # a follower goes back to cruise: nothing in the way and turned back, or the wall long lost
+        following = mode == FOLLOW
+        clear = ahead >= self.range_m
+        wall = torch.where(side > 0.0, d2, d1)
+        lost = torch.where(following & clear & (wall >= self.range_m), lost + 1.0, 0.0)
+        back = (side * turned <= 0.0) & clear
+        mode = torch.where(following & (back | (lost >= s["lost_periods"])), float(CRUISE), mode)
+        # a cruiser starts to follow: hemmed in, stopped in front of an echo, or circling
+        cruising = mode == CRUISE
+        slow = (v_cmd <= s["slow_mps"]) & (v <= s["slow_mps"])
+        closed = torch.maximum(torch.maximum(d1, d2), d3) < s["hemmed_m"]
+        stopped = (v_cmd <= s["stuck_mps"]) & (v <= s["stuck_mps"]) & (ahead < self.range_m)
+        hemmed = torch.where(cruising & slow & closed, hemmed + 1.0, 0.0)
+        stuck = torch.where(cruising & stopped, stuck + 1.0, 0.0)
+        circling = circling + torch.where(cruising & (torch.abs(h_cmd) < math.inf), h_cmd, 0.0)
+        circled = torch.abs(circling) >= 360.0
+        start = ((hemmed >= s["hemmed_periods"]) | (stuck >= s["stuck_periods"]) | circled) & (can_turn > 0.5)
+        farther = torch.where(d1 >= d2, 1.0, -1.0)
+        new_side = torch.where(torch.abs(t_h) > s["tried_deg"], torch.sign(t_h), farther)
+        new_side = torch.where(circled, torch.sign(circling), new_side)
+        side = torch.where(start, new_side, side)
+        turned = torch.where(start, -t_h, turned)
+        mode = torch.where(start, float(FOLLOW), mode)
+        hemmed, stuck = torch.where(start, 0.0, hemmed), torch.where(start, 0.0, stuck)
+        circling = torch.where(start, 0.0, circling)
+        # a follower keeps the wall on its side (TrapEscape._follow)
+        following = mode == FOLLOW
+        wall = torch.where(side > 0.0, d2, d1)
+        h = torch.clamp(side * s["gain"] * (self.abeam_range - wall), -self.max_turn, self.max_turn)
+        h = torch.where(wall >= self.range_m, -0.5 * self.max_turn * side, h)
+        blocked = ahead < s["front_m"]
+        h = torch.where(blocked, self.max_turn * side, h)
+        cap = contract.stop_speed(ahead, self.accel, self.period_s, self.margin)
+        cap = torch.clamp(torch.minimum(cap, torch.where(blocked, s["turn_mps"], s["follow_mps"])), 0.0,
+                          self.max_speed)
+        command = torch.cat([torch.where(following, h, h_cmd), p_cmd, torch.where(following, cap, v_cmd)], dim=1)
+        turned = torch.where(following, turned + h, turned)
+        return command, (mode, side, turned, hemmed, stuck, lost, circling, can_turn)
+
+
+def stages_metadata(hold: SonarHold, escape: TrapEscape) -> dict[str, str]:
+    """Contract 3's metadata_props of the stages: the state's layout and initial value, the hold's and the escape's
+    settings (all strings)."""
+    settings = ",".join(f"{k}={(int(v) if k in PERIODS else v)!r}" for k, v in escape.settings.items())
+    return {"state_layout": ",".join(contract.STATE), "state_initial": ",".join(map(repr, contract.STATE_INITIAL)),
+            "hold_periods": repr(hold.hold_periods), "hold_confirm": repr(hold.confirm), "escape": settings}

@@ -1,0 +1,160 @@
+"""Contract 3: the sonar hold and the trap escape inside the ONNX file, with state in and state out.
+
+The numpy stages (``runtime.hold``, ``runtime.escape``) are the reference: the file must give their commands on
+any sequence of readings, and fly the same flights."""
+
+import pickle
+
+import numpy as np
+import onnx
+import pytest
+import torch
+import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from fnn_torch.contract import CONTRACT_V2, CONTRACT_V3, STATE, STATE_INITIAL
+from fnn_torch.export.onnx import export_controller
+from fnn_torch.models.auv import AUVController
+from fnn_torch.rules import parse_rule_bases
+from fnn_torch.runtime import ContractError, HeldController, OnnxController, TrapEscape, flown
+from fnn_torch.sim.episode import run_episodes
+from fnn_torch.sim.scenarios import edge_set, suite, trap_set
+from fnn_torch.sim.vehicle import VehicleParams
+from tests.test_export_runtime import ROOT
+
+RULES = yaml.safe_load((ROOT / "configs/rule_base/expert.yaml").read_text())
+
+
+def moved() -> AUVController:
+    """The expert rules with every parameter moved a little: parity off the expert's special points."""
+    m = AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), VehicleParams())
+    g = torch.Generator().manual_seed(1)
+    with torch.no_grad():
+        for p in m.parameters():
+            p.add_(0.05 * torch.randn(p.shape, generator=g) * p.abs().mean())
+    return m
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    """(contract-2 file, contract-3 file) of the same networks."""
+    folder, model = tmp_path_factory.mktemp("stateful"), moved()
+    return (export_controller(model, folder / "c2.onnx", contract=CONTRACT_V2)["path"],
+            export_controller(model, folder / "c3.onnx", contract=CONTRACT_V3)["path"])
+
+
+def readings(rng, n: int, steps: int, dropout: float, nan: float, slow_share: float):
+    """A random walk of sonar echoes that drift, vanish (no return, +inf), turn invalid (NaN) or too close (-inf),
+    with target angles all round, speeds slow for stretches (so the escape starts) and NaN speeds."""
+    sonar = rng.uniform(0.0, 50.0, (n, 5))
+    for t in range(steps):
+        sonar = np.clip(sonar + rng.normal(0.0, 2.0, (n, 5)), 0.0, 60.0)
+        raw = sonar.copy()
+        raw[rng.random((n, 5)) < dropout] = 50.0
+        raw[rng.random((n, 5)) < dropout / 3] = np.inf
+        raw[rng.random((n, 5)) < nan] = np.nan
+        raw[rng.random((n, 5)) < nan / 2] = -np.inf
+        slow = (t % 200) < 200 * slow_share
+        speed = rng.uniform(0.0, 0.5 if slow else 4.0, (n, 1))
+        speed[rng.random((n, 1)) < nan] = np.nan
+        yield tuple(a.astype(np.float32) for a in (raw, rng.uniform(-400.0, 400.0, (n, 2)), speed,
+                                                    rng.uniform(-1.0, 20.0, (n, 1))))
+
+
+@pytest.mark.parametrize("batch", [1, 64])
+@settings(max_examples=1, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**31 - 1), dropout=st.floats(0.0, 0.4), nan=st.floats(0.0, 0.05),
+       slow_share=st.floats(0.2, 0.8), reset_every=st.integers(500, 5000))
+def test_the_file_gives_the_numpy_stacks_commands_on_any_sequence(files, batch, seed, dropout, nan, slow_share,
+                                                                  reset_every):
+    """10,000 periods of readings with dropouts, NaN, +-inf, echoes appearing and vanishing and resets in the
+    middle: the contract-3 file through onnxruntime commands what ``TrapEscape.wrap(HeldController.wrap(file/2))``
+    commands, to 1e-4 in every component, and the escape did follow walls along the way."""
+    stack = TrapEscape.wrap(HeldController.wrap(OnnxController.load(files[0])))
+    whole = OnnxController.load(files[1])
+    rng, worst, followed = np.random.default_rng(seed), 0.0, 0
+    for t, (sonar, target, speed, altitude) in enumerate(readings(rng, batch, 10_000, dropout, nan, slow_share)):
+        if t and t % reset_every == 0:
+            stack.reset()
+            whole.reset()
+        args = (sonar, target, speed, altitude) if batch > 1 else (sonar[0], target[0], speed[0], altitude[0])
+        worst = max(worst, float(np.abs(np.asarray(stack(*args)) - whole.step(*args)).max()))
+        followed += int((stack.controller.mode == 1).sum())
+    assert worst <= 1e-4
+    assert followed > 100 * batch  # the escape's rules were exercised, not only the cruise
+
+
+def test_the_file_states_its_state_and_its_stages(files):
+    proto = onnx.load(files[1])
+    assert [i.name for i in proto.graph.input] == ["sonar", "target_angle", "speed", "altitude", "state"]
+    assert [o.name for o in proto.graph.output] == ["command", "state_out"]
+    dims = [[d.dim_param or d.dim_value for d in i.type.tensor_type.shape.dim] for i in proto.graph.input]
+    assert dims[4] == ["N", len(STATE)] == ["N", 23]
+    m = OnnxController.load(files[1]).metadata
+    assert m.contract == CONTRACT_V3 and m.state_layout.split(",") == list(STATE)
+    assert m.initial_state().tolist() == list(STATE_INITIAL)
+    assert (m.hold_periods, m.hold_confirm) == (2, 1)
+    assert m.escape_settings() == TrapEscape.wrap(OnnxController.load(files[0])).settings
+
+
+def test_reset_starts_a_new_mission_and_a_batch_keeps_each_vehicles_state(files):
+    whole = OnnxController.load(files[1])
+    echo, lost = np.array([20.0, 50, 50, 50, 50], np.float32), np.full(5, 50.0, np.float32)
+    target, speed, altitude = np.zeros(2, np.float32), np.array([2.0], np.float32), np.array([30.0], np.float32)
+    whole.step(echo, target, speed, altitude)
+    assert whole.state[0, 0] == 20.0  # S1's echo is held
+    held = whole.step(lost, target, speed, altitude)  # lost: held at 20 - 2 m, an obstacle on the left still
+    whole.reset()
+    fresh = whole.step(lost, target, speed, altitude)  # a new mission: open water
+    assert whole.state[0, :5].tolist() == [-1.0] * 5
+    assert held[0] < fresh[0] - 1.0  # turning away from the held echo on the left (right is negative H)
+    # a batch: each vehicle its own state; vehicle 1 saw no echo, so its lost reading is open water
+    two = np.stack([echo, lost])
+    whole.step(two, np.zeros((2, 2), np.float32), np.full((2, 1), 2.0, np.float32), np.full((2, 1), 30.0, np.float32))
+    out = whole.step(np.stack([lost, lost]), np.zeros((2, 2), np.float32), np.full((2, 1), 2.0, np.float32),
+                     np.full((2, 1), 30.0, np.float32))
+    assert out[0] == pytest.approx(held, abs=1e-5) and out[1] == pytest.approx(fresh, abs=1e-5)
+    copy = pickle.loads(pickle.dumps(whole))  # the file's bytes travel, with a new mission's state
+    assert copy.stateful and copy.state is None
+
+
+def test_a_file_flown_with_its_escape_off_never_follows_a_wall_and_flown_refuses_another_hold(files):
+    whole = OnnxController.load(files[1])
+    assert flown(whole) is whole
+    with pytest.raises(ValueError, match="holds a sonar hold of 2 periods, not 3"):
+        flown(whole, hold_periods=3)
+    off = flown(whole, escape=False)
+    hemmed = np.array([10.0, 10.0, 8.0, 50.0, 50.0], np.float32)  # closing ahead and on both sides, slow
+    for _ in range(10):
+        cmd = off.step(hemmed, np.zeros(2, np.float32), np.array([0.1], np.float32), np.array([30.0], np.float32))
+    assert off.state[0, STATE.index("escape_mode")] == 0.0 and off.state[0, STATE.index("can_turn")] == 0.0
+    for _ in range(10):
+        on = whole.step(hemmed, np.zeros(2, np.float32), np.array([0.1], np.float32), np.array([30.0], np.float32))
+    assert whole.state[0, STATE.index("escape_mode")] == 1.0  # hemmed in: it follows a wall
+    assert abs(on[0]) == pytest.approx(10.0) and abs(cmd[0]) < 10.0
+
+
+def test_a_file_whose_state_layout_is_not_the_contracts_is_refused(files, tmp_path):
+    proto = onnx.load(files[1])
+    for p in proto.metadata_props:
+        if p.key == "state_layout":
+            p.value = p.value.replace("escape_mode", "mode")
+    bad = tmp_path / "bad.onnx"
+    onnx.save(proto, bad)
+    with pytest.raises(ContractError, match="state_layout"):
+        OnnxController.load(bad)
+
+
+@pytest.mark.parametrize("name, scenarios", [("suite", suite), ("edge", edge_set), ("traps", trap_set)])
+def test_the_raw_file_flies_the_same_flights_as_the_numpy_stack(files, name, scenarios):
+    """The simulator flies the contract-3 file alone (it resets the file's state per batch, and tells it which
+    flights are held in their vertical plane) and the contract-2 file behind the numpy stages: same outcomes,
+    same times, the same closest approach."""
+    flights = scenarios()
+    a = run_episodes(flights, flown(OnnxController.load(files[0])), path_ratio=False).metrics
+    b = run_episodes(flights, OnnxController.load(files[1]), path_ratio=False).metrics
+    for key in ("reached", "collided", "timeout"):
+        assert a[key].tolist() == b[key].tolist(), key
+    assert np.allclose(a["time_s"], b["time_s"], equal_nan=True)
+    assert np.allclose(a["min_clearance_m"], b["min_clearance_m"], atol=0.05)
