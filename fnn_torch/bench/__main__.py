@@ -144,8 +144,14 @@ def table(r: dict) -> str:
             *([f"| the same behind SonarHold and TrapEscape (as train.py flies it), batch 1 | "
                f"{lat['escape_step_us']:.1f} us | OnnxController.step | "
                f"{lat['escape_step_us'] / lat['onnx_controller_step_us']:.2f} | |"] if "escape_step_us" in lat else []),
+            *([f"| contract 3, the stack in the file, batch 1 | {lat['stateful_step_us']:.1f} us | one-node ONNX | "
+               f"{lat['ratio_stateful_to_one_node']:.2f} | <= 4 |"] if "stateful_step_us" in lat else []),
             f"| torch eager, batch 1 | {lat.get('torch_eager_us', float('nan')):.1f} us | OnnxController.step | "
             f"{lat.get('torch_eager_us', float('nan')) / lat['onnx_controller_step_us']:.1f}x slower | |"]
+    for n, row in tput.items():
+        if "stateful_to_stack" in row:
+            rows.append(f"| contract 3 decisions/s, batch {n} | {row['stateful_per_s']:,.0f} | the numpy stack: "
+                        f"{row['stack_per_s']:,.0f} | {row['stateful_to_stack']:.2f} | > 1 at 64 and above |")
     for n, row in tput.items():
         rows.append(f"| ORT decisions/s, batch {n} | {row['ort_per_s']:,.0f} | numpy: {row['numpy_per_s']:,.0f} | "
                     f"{row['ratio']:.2f} | ORT >= numpy" + ("; >= 2M/s |" if n == "1024" else " |"))
