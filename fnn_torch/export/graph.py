@@ -267,17 +267,28 @@ class CompactController(nn.Module):
         """(q, beyond, g): the clipped quotients (N, 13), and with the stop envelope each beam's 2^100 (d - reach)
         of its clean range d and its g (N, 5) (else None, None). ``q @ readout`` is the contract's features
         [u - 1, T, 1]."""
+        return self._features(sonar, target_angle, speed)[:3]
+
+    def _features(self, sonar, target_angle, speed):
+        """``features`` and (d, T): the clean ranges (N, 5) and the wrapped target angles (N, 2), numerators of
+        the quotients, which the contract-3 stages read (``export.stages``)."""
         turns = torch.ceil((target_angle - 180.0) / 360.0)
         x = torch.cat([sonar, target_angle, speed, turns], dim=1)
         x = torch.where(x > -math.inf, x, self.fill)  # NaN and -inf
         x = torch.maximum(torch.minimum(x, self.x_hi), self.x_lo)  # +inf, and the clamps
         parts = torch.addmm(self.offset, x, self.mix).split([QUOTIENTS] * 2 + [5, 5] * (self.stop is not None), dim=1)
         q = torch.clamp(parts[0] / parts[1], -1.0, 1.0)
-        return (q, *parts[2:]) if self.stop is not None else (q, None, None)
+        envelope = tuple(parts[2:]) if self.stop is not None else (None, None)
+        return q, *envelope, x[:, :5], parts[0][:, 10:12]
 
     def forward(self, sonar: torch.Tensor, target_angle: torch.Tensor, speed: torch.Tensor,
                 altitude: torch.Tensor | None = None) -> torch.Tensor:
-        q, beyond, g = self.features(sonar, target_angle, speed)
+        return self.run(sonar, target_angle, speed, altitude)[0]
+
+    def run(self, sonar, target_angle, speed, altitude=None):
+        """(command, d, T, V_stop): the command, and for the stages the clean ranges (N, 5), the wrapped target
+        angles (N, 2) and the stop envelope's speed (N, 1) (None without the envelope)."""
+        q, beyond, g, d, angles = self._features(sonar, target_angle, speed)
         z = q @ self.p_graph  # (N, K)
         firing = torch.exp(torch.clamp((z * z) @ self.neg_incidence, min=LOG_FIRING_FLOOR))  # (N, R)
         num, den = (firing @ self.w).split(self.n_blocks, dim=1)
@@ -286,10 +297,11 @@ class CompactController(nn.Module):
             command = command @ self.out_mix
         floor = self.lo if altitude is None else contract.command_floor(self.lo, self.lift, altitude,
                                                                         self.min_altitude_m)
-        ceiling = self.hi
+        ceiling, stop = self.hi, None
         if g is not None:  # sqrt(g) - a dt of the nearest echo in the path: the stop speed (contract.stop_speed)
             nearest = torch.maximum(g, beyond).amin(dim=1, keepdim=True)
             root = torch.sqrt(torch.clamp(nearest, self.g_min, self.g_max))
             ceiling = torch.addmm(self.ceiling_offset, root, self.ceiling_of_root)
-        return torch.minimum(torch.maximum(command, floor), ceiling)
+            stop = ceiling[:, 2:]
+        return torch.minimum(torch.maximum(command, floor), ceiling), d, angles, stop
 

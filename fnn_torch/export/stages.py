@@ -41,13 +41,16 @@ class StatefulGraph(nn.Module):
         self.max_turn, self.max_speed = escape.max_turn, escape.max_speed
         self.accel, self.margin, self.way = escape.accel, escape.margin, escape.way
         self.settings, self.abeam_range = dict(escape.settings), escape.abeam_range
+        cos, within = contract.stop_beams(*self.way)
+        self.register_buffer("path_cos", torch.tensor([cos]))
+        self.register_buffer("path_within", torch.tensor([within]))
 
     def forward(self, sonar, target_angle, speed, altitude, state):
         v = torch.where(torch.abs(speed) < math.inf, torch.abs(speed), math.inf)  # NaN and +-inf: inf, never slow
         parts = torch.split(state, [5, 5, 5] + [1] * 8, dim=1)  # one Split node: contract.STATE's columns
         held, hold_state = self._hold(sonar, v, *parts[:3])
-        command = self.compact(held, target_angle, speed, altitude)
-        command, escape_state = self._escape(held, target_angle, v, command, *parts[3:])
+        command, d, angles, stop = self.compact.run(held, target_angle, speed, altitude)
+        command, escape_state = self._escape(d, angles[:, :1], v, command, stop, *parts[3:])
         return command, torch.cat([*hold_state, *escape_state], dim=1)
 
     # ---- runtime.SonarHold ---------------------------------------------------------------------------------
@@ -66,11 +69,11 @@ class StatefulGraph(nn.Module):
 
     # ---- runtime.TrapEscape --------------------------------------------------------------------------------
 
-    def _escape(self, sonar, target_angle, v, command, mode, side, turned, hemmed, stuck, lost, circling, can_turn):
+    def _escape(self, d, t_h, v, command, stop, mode, side, turned, hemmed, stuck, lost, circling, can_turn):
+        """The escape on the clean ranges ``d`` and the wrapped T_H ``t_h`` that the compact graph computed (and
+        with the stop envelope its speed ``stop``, the escape's cap: one rule, computed once)."""
         s = self.settings
-        d = contract.clean_sonar(sonar, self.range_m)
-        ahead = contract.nearest_echo(d, self.range_m, *self.way)  # (N, 1)
-        t_h = contract.clean_angle(target_angle[:, :1])
+        ahead = self._ahead(d)  # (N, 1)
         h_cmd, p_cmd, v_cmd = torch.split(command, 1, dim=1)
         d1, d2, d3 = torch.split(d[:, :3], 1, dim=1)
         # a follower goes back to cruise: nothing in the way and turned back, or the wall long lost
@@ -105,12 +108,22 @@ class StatefulGraph(nn.Module):
         h = torch.where(wall >= self.range_m, -0.5 * self.max_turn * side, h)
         blocked = ahead < s["front_m"]
         h = torch.where(blocked, self.max_turn * side, h)
-        cap = contract.stop_speed(ahead, self.accel, self.period_s, self.margin)
-        cap = torch.clamp(torch.minimum(cap, torch.where(blocked, s["turn_mps"], s["follow_mps"])), 0.0,
+        if stop is None or tuple(self.compact.stop) != (self.accel, self.period_s, self.margin, *self.way):
+            stop = contract.stop_speed(ahead, self.accel, self.period_s, self.margin)
+        cap = torch.clamp(torch.minimum(stop, torch.where(blocked, s["turn_mps"], s["follow_mps"])), 0.0,
                           self.max_speed)
         command = torch.cat([torch.where(following, h, h_cmd), p_cmd, torch.where(following, cap, v_cmd)], dim=1)
         turned = torch.where(following, turned + h, turned)
         return command, (mode, side, turned, hemmed, stuck, lost, circling, can_turn)
+
+
+    def _ahead(self, d):
+        """``contract.nearest_echo`` of clean ranges (N, 1), without cleaning them again."""
+        if self.way[0] == "forward":
+            return d[:, 2:3]
+        if self.way[0] == "path":
+            d = torch.where(d <= self.path_within, d * self.path_cos, self.range_m)
+        return d.amin(dim=1, keepdim=True)
 
 
 def stages_metadata(hold: SonarHold, escape: TrapEscape) -> dict[str, str]:
