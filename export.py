@@ -23,6 +23,12 @@ def main(argv=None) -> int:
                     help="3 (default): the whole controller, the sonar hold and the trap escape included, with "
                          "state in and out; 2: the networks alone, inputs sonar, target_angle, speed, altitude "
                          "with the altitude floor; 1: without the altimeter")
+    ap.add_argument("--brake", type=float, metavar="A",
+                    help="the deceleration the vehicle can count on, m/s^2 (default: the run's vehicle): the file's "
+                         "stop envelope and trap escape brake with it, for a vehicle that slows by drag alone")
+    ap.add_argument("--steerage", type=float, metavar="V",
+                    help="the speed below which the vehicle cannot turn, m/s (default: the run's vehicle): the "
+                         "escape gains way before it turns")
     ap.add_argument("--hold", type=int, default=2, metavar="N",
                     help="contract 3: the sonar hold in the file, in control periods (default 2, as python "
                          "train.py flies it; 0 = off)")
@@ -38,6 +44,9 @@ def main(argv=None) -> int:
     ckpt = src / "model.pt" if src.is_dir() else src
     try:
         model, _ = load_checkpoint(ckpt)
+        changes = {k: v for k, v in (("brake_mps2", args.brake), ("min_steerage_mps", args.steerage)) if v is not None}
+        if changes:  # the file states, and its envelope and escape fly, the vehicle it is for
+            model.vehicle = model.vehicle.replace(**changes)
         out = Path(args.output) if args.output else _free(ckpt.parent, "exported", ".onnx")
         targets = [out] + ([out.parent / f"{n}.onnx" for n in model.nets] if args.per_network else [])
         taken = [str(t) for t in targets if t.exists()]

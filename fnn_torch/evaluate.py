@@ -133,6 +133,7 @@ def vehicle_figures(controller, vehicle: VehicleParams, sonar: SonarConfig, out_
 def metadata_vehicle(m, dynamics: str = "kinematic") -> VehicleParams:
     """The vehicle a controller file states (its ``ControllerMetadata``), flown as ``dynamics``."""
     return VehicleParams(max_speed_mps=m.max_speed_mps, max_accel_mps2=m.max_accel_mps2,
+                         brake_mps2=m.max_brake_mps2, min_steerage_mps=m.steerage_mps,
                          max_heading_rate_dps=m.max_heading_change_deg / m.control_period_s,
                          max_pitch_rate_dps=m.max_pitch_change_deg / m.control_period_s,
                          max_pitch_deg=m.max_pitch_deg, length_m=m.vehicle_length_m, dt_s=m.control_period_s,

@@ -60,6 +60,10 @@ class VehicleParams:
     min_speed_mps: float = 0.0
     # the rest are assumptions (the paper gives no value): README "Where each value comes from"
     max_accel_mps2: float = 0.5  # |dV/dt|
+    # the deceleration the vehicle can count on (a reversed shaft, or drag alone; None: max_accel_mps2): the
+    # kinematic plant slows at most this fast, and the stop envelope brakes with it
+    brake_mps2: float | None = None
+    min_steerage_mps: float = 0.0  # below this speed the vehicle cannot turn or pitch (fins); 0: it turns at rest
     max_heading_rate_dps: float = 10.0  # |H| per second; omega_max of R(V) = V / omega_max
     max_pitch_rate_dps: float = 10.0  # |P| per second
     max_pitch_deg: float = 30.0  # |pitch|
@@ -81,13 +85,18 @@ class VehicleParams:
         ``sonar``'s layout (``contract.command_ceiling``), or None when it is off."""
         if not self.stop_envelope:
             return None
-        return (float(self.max_accel_mps2), float(self.dt_s), float(self.stop_margin_m), self.stop_beams,
+        return (float(self.braking_mps2), float(self.dt_s), float(self.stop_margin_m), self.stop_beams,
                 float(sonar.side_angle_deg), float(self.stop_width_m))
 
     def __post_init__(self) -> None:
         checks.positive(self, "max_speed_mps", "max_accel_mps2", "max_heading_rate_dps", "max_pitch_rate_dps",
                         "max_pitch_deg", "length_m", "radius_m", "dt_s")
-        checks.non_negative(self, "min_altitude_m", "stop_margin_m", "stop_width_m")
+        checks.non_negative(self, "min_altitude_m", "stop_margin_m", "stop_width_m", "min_steerage_mps")
+        if self.brake_mps2 is not None:
+            checks.positive(self, "brake_mps2")
+        if not self.min_steerage_mps < self.max_speed_mps:
+            raise ValueError(f"VehicleParams: min_steerage_mps must be below max_speed_mps ({self.max_speed_mps}), "
+                             f"got {self.min_steerage_mps}")
         if self.stop_beams not in contract.STOP_BEAMS:
             raise ValueError(f"VehicleParams.stop_beams must be one of {contract.STOP_BEAMS}, got {self.stop_beams!r}")
         checks.one_of(self, "dynamics", DYNAMICS)
@@ -105,6 +114,11 @@ class VehicleParams:
             )
         if self.max_pitch_deg >= 90:
             raise ValueError(f"VehicleParams.max_pitch_deg must be < 90, got {self.max_pitch_deg}")
+
+    @property
+    def braking_mps2(self) -> float:
+        """The deceleration the vehicle counts on: ``brake_mps2``, or ``max_accel_mps2`` when it is not given."""
+        return float(self.max_accel_mps2 if self.brake_mps2 is None else self.brake_mps2)
 
     @property
     def model_hull(self) -> Remus100:

@@ -237,10 +237,10 @@ def test_the_simulator_tells_it_which_flights_cannot_turn(enveloped):
     class Spy(TrapEscape):
         followed = None
 
-        def _follow(self, d, ahead):
+        def _follow(self, d, ahead, v):
             now = self.mode == 1
             Spy.followed = now if Spy.followed is None else Spy.followed | now
-            return super()._follow(d, ahead)
+            return super()._follow(d, ahead, v)
 
     flights = run_episodes([tall_face(), u_trap()], Spy.wrap(HeldController.wrap(OnnxController.load(enveloped))),
                            path_ratio=False)

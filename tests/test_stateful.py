@@ -26,9 +26,9 @@ from tests.test_export_runtime import ROOT
 RULES = yaml.safe_load((ROOT / "configs/rule_base/expert.yaml").read_text())
 
 
-def moved() -> AUVController:
+def moved(vehicle: VehicleParams | None = None) -> AUVController:
     """The expert rules with every parameter moved a little: parity off the expert's special points."""
-    m = AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), VehicleParams())
+    m = AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), vehicle or VehicleParams())
     g = torch.Generator().manual_seed(1)
     with torch.no_grad():
         for p in m.parameters():
@@ -36,12 +36,22 @@ def moved() -> AUVController:
     return m
 
 
-@pytest.fixture(scope="module")
-def files(tmp_path_factory):
+def pair(folder, vehicle=None):
     """(contract-2 file, contract-3 file) of the same networks."""
-    folder, model = tmp_path_factory.mktemp("stateful"), moved()
+    model = moved(vehicle)
     return (export_controller(model, folder / "c2.onnx", contract=CONTRACT_V2)["path"],
             export_controller(model, folder / "c3.onnx", contract=CONTRACT_V3)["path"])
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    return pair(tmp_path_factory.mktemp("stateful"))
+
+
+@pytest.fixture(scope="module")
+def finned_files(tmp_path_factory):
+    """The pair for a vehicle that brakes at 0.2 m/s^2 and cannot turn below 0.5 m/s (its escape's own rules)."""
+    return pair(tmp_path_factory.mktemp("finned"), VehicleParams(brake_mps2=0.2, min_steerage_mps=0.5))
 
 
 def readings(rng, n: int, steps: int, dropout: float, nan: float, slow_share: float):
@@ -62,15 +72,17 @@ def readings(rng, n: int, steps: int, dropout: float, nan: float, slow_share: fl
                                                     rng.uniform(-1.0, 20.0, (n, 1))))
 
 
-@pytest.mark.parametrize("batch", [1, 64])
+@pytest.mark.parametrize("batch, vehicle", [(1, "files"), (64, "files"), (64, "finned_files")])
 @settings(max_examples=1, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(seed=st.integers(0, 2**31 - 1), dropout=st.floats(0.0, 0.4), nan=st.floats(0.0, 0.05),
        slow_share=st.floats(0.2, 0.8), reset_every=st.integers(500, 5000))
-def test_the_file_gives_the_numpy_stacks_commands_on_any_sequence(files, batch, seed, dropout, nan, slow_share,
-                                                                  reset_every):
+def test_the_file_gives_the_numpy_stacks_commands_on_any_sequence(request, batch, vehicle, seed, dropout, nan,
+                                                                  slow_share, reset_every):
     """10,000 periods of readings with dropouts, NaN, +-inf, echoes appearing and vanishing and resets in the
     middle: the contract-3 file through onnxruntime commands what ``TrapEscape.wrap(HeldController.wrap(file/2))``
-    commands, to 1e-4 in every component, and the escape did follow walls along the way."""
+    commands, to 1e-4 in every component, and the escape did follow walls along the way (for the fin-steered
+    vehicle too, whose escape does not turn at rest and picks its side by its braking)."""
+    files = request.getfixturevalue(vehicle)
     stack = TrapEscape.wrap(HeldController.wrap(OnnxController.load(files[0])))
     whole = OnnxController.load(files[1])
     rng, worst, followed = np.random.default_rng(seed), 0.0, 0

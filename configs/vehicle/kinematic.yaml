@@ -3,6 +3,8 @@
 max_speed_mps: 4.0
 min_speed_mps: 0.0
 max_accel_mps2: 0.5
+brake_mps2: null       # the deceleration it can count on (the plant and the stop envelope); null: max_accel_mps2
+min_steerage_mps: 0.0  # below this speed no turn and no pitch (a fin-steered vehicle); 0: it turns at rest
 max_heading_rate_dps: 10.0
 max_pitch_rate_dps: 10.0
 max_pitch_deg: 30.0

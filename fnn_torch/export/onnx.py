@@ -53,6 +53,8 @@ def metadata(model: AUVController, run: str = "", contract: str = CONTRACT) -> d
         "max_pitch_deg": repr(v.max_pitch_deg),
         "max_speed_mps": repr(v.max_speed_mps),
         "max_accel_mps2": repr(v.max_accel_mps2),
+        "max_brake_mps2": repr(v.braking_mps2),
+        "min_steerage_mps": repr(v.min_steerage_mps),
         **floor,
         "package_version": fnn_torch.__version__,
         "run": str(run),

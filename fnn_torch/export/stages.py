@@ -41,6 +41,7 @@ class StatefulGraph(nn.Module):
         self.max_turn, self.max_speed = escape.max_turn, escape.max_speed
         self.accel, self.margin, self.way = escape.accel, escape.margin, escape.way
         self.settings, self.abeam_range = dict(escape.settings), escape.abeam_range
+        self.steerage = escape.steerage
         cos, within = contract.stop_beams(*self.way)
         self.register_buffer("path_cos", torch.tensor([cos]))
         self.register_buffer("path_within", torch.tensor([within]))
@@ -96,6 +97,9 @@ class StatefulGraph(nn.Module):
         farther = torch.where(d1 >= d2, 1.0, -1.0)
         new_side = torch.where(torch.abs(t_h) > s["tried_deg"], torch.sign(t_h), farther)
         new_side = torch.where(circled, torch.sign(circling), new_side)
+        if self.steerage > 0:  # no turn at rest: never towards a side beam's echo nearer than it can stop
+            reach = v * self.period_s + v * v / (2.0 * self.accel) + self.margin
+            new_side = torch.where(torch.where(new_side > 0.0, d1, d2) < reach, farther, new_side)
         side = torch.where(start, new_side, side)
         turned = torch.where(start, -t_h, turned)
         mode = torch.where(start, float(FOLLOW), mode)
@@ -108,6 +112,8 @@ class StatefulGraph(nn.Module):
         h = torch.where(wall >= self.range_m, -0.5 * self.max_turn * side, h)
         blocked = ahead < s["front_m"]
         h = torch.where(blocked, self.max_turn * side, h)
+        if self.steerage > 0:  # no steerage way: it gains way before it turns
+            h = torch.where(v < self.steerage, 0.0, h)
         if stop is None or tuple(self.compact.stop) != (self.accel, self.period_s, self.margin, *self.way):
             stop = contract.stop_speed(ahead, self.accel, self.period_s, self.margin)
         cap = torch.clamp(torch.minimum(stop, torch.where(blocked, s["turn_mps"], s["follow_mps"])), 0.0,

@@ -43,6 +43,8 @@ class ControllerMetadata:
     stop_margin_m: float | None = None  # the stop envelope, if the file has one (contract.stop_speed)
     stop_beams: str | None = None  # the echoes it reads: "path", "all" five or "forward" (contract.nearest_echo)
     stop_width_m: float | None = None  # the half-width of the path (stop_beams "path")
+    max_brake_mps2: float | None = None  # the deceleration the envelope brakes with (absent: max_accel_mps2)
+    min_steerage_mps: float | None = None  # below this speed the vehicle cannot turn (absent: 0, it turns at rest)
     state_layout: str | None = None  # contract 3: the names of the state's columns, comma-separated
     state_initial: str | None = None  # contract 3: the state that starts a mission, comma-separated
     hold_periods: float | None = None  # contract 3: the sonar hold in the file (runtime.SonarHold)
@@ -53,6 +55,7 @@ class ControllerMetadata:
     def from_props(cls, props: dict[str, str], path) -> ControllerMetadata:
         contract = props.get("contract")
         required = [f.name for f in fields(cls) if f.default is MISSING]
+        required += [k for k in ("max_brake_mps2", "min_steerage_mps") if k in props]  # written since contract 3
         if contract != CONTRACT_V1:
             required.append("min_altitude_m")
         if contract == CONTRACT_V3:
@@ -80,6 +83,16 @@ class ControllerMetadata:
         if contract == CONTRACT_V3 and tuple(meta.state_layout.split(",")) != STATE:
             raise ContractError(f"{path}: state_layout is {meta.state_layout!r}, expected {','.join(STATE)!r}")
         return meta
+
+    @property
+    def braking_mps2(self) -> float:
+        """The deceleration the file's envelope and escape brake with."""
+        return self.max_accel_mps2 if self.max_brake_mps2 is None else self.max_brake_mps2
+
+    @property
+    def steerage_mps(self) -> float:
+        """The speed below which the vehicle cannot turn (0 for a file that does not say)."""
+        return self.min_steerage_mps or 0.0
 
     def initial_state(self) -> np.ndarray:
         """Contract 3: the state (S,) float32 that starts a mission."""

@@ -19,11 +19,15 @@ does not see. ``TrapEscape`` wraps such a controller with a small state machine 
             - the side: a circling vehicle follows on the way it circles (turning right, the wall on its left);
               a vehicle that has already turned more than ``tried_deg`` away from the goal (|T_H|) has tried that
               side and found it closing, so it follows the wall the other way; otherwise it turns towards the
-              side beam (S1 left, S2 right) that reads the farther echo;
+              side beam (S1 left, S2 right) that reads the farther echo. A vehicle that cannot turn at rest
+              (``steerage_mps`` > 0) never turns towards a side beam's echo nearer than it needs to stop
+              (this period at its speed, braking at ``accel_mps2``, and the margin): it turns to the farther;
             - H: the full rate away from the wall while an echo in the way is within ``front_m``; half the rate
               towards the wall while its side beam reads no echo (rounding the wall's end); otherwise the wall
               beam's range is steered to ``follow_m / sin(side angle)`` (an echo at range r on a beam 30 degrees
               off the nose lies r sin 30 = r / 2 abeam: 20 m for 10 m), ``gain`` degrees per metre;
+            - below the steerage speed (``steerage_mps``, the file's ``min_steerage_mps``: a fin-steered vehicle
+              has no steerage at rest) H is 0: it gains way before it turns, never turning at rest;
             - V: at most ``follow_mps``, ``turn_mps`` while turning away, and within the stop envelope
               (``contract.stop_speed`` of the echo in the way, with the file's margin and deceleration): the
               vehicle keeps steerage and outruns a current instead of waiting in it;
@@ -69,7 +73,8 @@ class TrapEscape:
 
     def __init__(self, controller, max_heading_change_deg: float, range_m: float, period_s: float,
                  max_speed_mps: float, accel_mps2: float, margin_m: float, beams: str = "path",
-                 side_angle_deg: float = 30.0, width_m: float = 2.0, **settings) -> None:
+                 side_angle_deg: float = 30.0, width_m: float = 2.0, steerage_mps: float = 0.0,
+                 **settings) -> None:
         unknown = sorted(set(settings) - set(SETTINGS) - set(PERIODS))
         if unknown:
             raise ValueError(f"TrapEscape: unknown settings {unknown}; known: {sorted(SETTINGS | PERIODS)}")
@@ -87,6 +92,8 @@ class TrapEscape:
                              f"{beams!r}, {width_m!r}")
         if not (np.isfinite(margin_m) and margin_m >= 0):
             raise ValueError(f"TrapEscape: margin_m must be a number >= 0, got {margin_m!r}")
+        if isinstance(steerage_mps, bool) or not (np.isfinite(steerage_mps) and 0 <= steerage_mps < max_speed_mps):
+            raise ValueError(f"TrapEscape: steerage_mps must be a speed >= 0 below max_speed_mps, got {steerage_mps!r}")
         for name in ("hemmed_m", "front_m"):  # an echo beyond the sonar's range is never read
             if values[name] > range_m:
                 raise ValueError(f"TrapEscape: {name} must not exceed the sonar range {range_m!r} m, got "
@@ -96,6 +103,7 @@ class TrapEscape:
         self.controller = controller
         self.max_turn, self.range_m, self.period_s = float(max_heading_change_deg), float(range_m), float(period_s)
         self.max_speed, self.accel, self.margin = float(max_speed_mps), float(accel_mps2), float(margin_m)
+        self.steerage = float(steerage_mps)
         self.way = (beams, float(side_angle_deg), float(width_m))
         self.settings = {k: (int(v) if k in PERIODS else float(v)) for k, v in values.items()}
         # the side beam's range with the wall follow_m abeam (rounded: 1 / sin 30 deg is 2 only to 1e-16)
@@ -116,14 +124,14 @@ class TrapEscape:
 
     @classmethod
     def for_metadata(cls, controller, m, **settings):
-        """An escape around ``controller`` with the limits and stop envelope of metadata ``m`` (a
-        ``ControllerMetadata``; a file without the envelope gets its rule with the vehicle's length as the
+        """An escape around ``controller`` with the limits, braking, steerage and stop envelope of metadata ``m``
+        (a ``ControllerMetadata``; a file without the envelope gets its rule with the vehicle's length as the
         margin)."""
         margin = m.stop_margin_m if m.stop_margin_m is not None else m.vehicle_length_m
         way = {"beams": m.stop_beams or "path", "side_angle_deg": m.sonar_side_angle_deg,
                "width_m": m.stop_width_m if m.stop_width_m is not None else 2.0}
         return cls(controller, m.max_heading_change_deg, m.sonar_range_m, m.control_period_s, m.max_speed_mps,
-                   m.max_accel_mps2, margin, **way, **settings)
+                   m.braking_mps2, margin, **way, steerage_mps=m.steerage_mps, **settings)
 
     @property
     def reads_altitude(self) -> bool:
@@ -172,7 +180,7 @@ class TrapEscape:
         self._start_following(command, v, d, ahead, t_h)
         following = self.mode == FOLLOW
         if following.any():
-            h, speed_cap = self._follow(d, ahead)
+            h, speed_cap = self._follow(d, ahead, v)
             command[following, 0] = h[following]
             command[following, 2] = speed_cap[following]
             self.turned = np.where(following, self.turned + h, self.turned)
@@ -210,6 +218,9 @@ class TrapEscape:
         farther = np.where(d[:, 0] >= d[:, 1], 1.0, -1.0)  # +1: turn left, the wall on the right
         side = np.where(np.abs(t_h) > s["tried_deg"], np.sign(t_h), farther)  # T_H < 0: it turned left
         side = np.where(circled, np.sign(self.circling), side)  # circling: on the way it circles
+        if self.steerage > 0:  # no turn at rest: never towards a side beam's echo nearer than it can stop
+            toward = np.where(side > 0, d[:, 0], d[:, 1])
+            side = np.where(toward < self._reach(v), farther, side)
         self.side = np.where(start, side, self.side)
         self.turned = np.where(start, -t_h, self.turned)
         self.mode = np.where(start, FOLLOW, self.mode)
@@ -217,13 +228,19 @@ class TrapEscape:
         self.stuck = np.where(start, 0, self.stuck)
         self.circling = np.where(start, 0.0, self.circling)
 
-    def _follow(self, d, ahead) -> tuple[np.ndarray, np.ndarray]:
+    def _reach(self, v):
+        """How far a vehicle at speed ``v`` travels before it stops short by the margin: this period at v, then
+        braking at ``accel``."""
+        return v * self.period_s + v * v / (2.0 * self.accel) + self.margin
+
+    def _follow(self, d, ahead, v) -> tuple[np.ndarray, np.ndarray]:
         s = self.settings
         wall = self._wall(d)
         h = np.minimum(np.maximum(self.side * s["gain"] * (self.abeam_range - wall), -self.max_turn), self.max_turn)
         h = np.where(wall >= self.range_m, -0.5 * self.side * self.max_turn, h)
         blocked = ahead < s["front_m"]
         h = np.where(blocked, self.side * self.max_turn, h)
+        h = np.where(v < self.steerage, 0.0, h)  # no steerage way: it gains way before it turns
         cap = contract.stop_speed(ahead[:, None], self.accel, self.period_s, self.margin)[:, 0]
         cap = np.minimum(cap, np.where(blocked, s["turn_mps"], s["follow_mps"]))
         return h, np.minimum(np.maximum(cap, 0.0), self.max_speed)

@@ -136,6 +136,9 @@ def step(state: VehicleState, command, params: VehicleParams, current=None, plan
 
     dh = np.deg2rad(np.clip(h_cmd, -params.max_heading_change_deg, params.max_heading_change_deg))
     dp = np.deg2rad(np.clip(p_cmd, -params.max_pitch_change_deg, params.max_pitch_change_deg))
+    if params.min_steerage_mps > 0:  # no steerage way: below the speed the fins need, no turn and no pitch
+        way = state.speed >= params.min_steerage_mps
+        dh, dp = np.where(way, dh, 0.0), np.where(way, dp, 0.0)
     max_pitch = np.deg2rad(params.max_pitch_deg)
     codes = plane_codes(plane, n)
     held = state.heading if hold_heading is None else np.broadcast_to(np.asarray(hold_heading, float), (n,))
@@ -144,7 +147,7 @@ def step(state: VehicleState, command, params: VehicleParams, current=None, plan
                      np.clip(state.pitch + dp, -max_pitch, max_pitch))
     dv_max = params.max_accel_mps2 * params.dt_s
     v_target = np.clip(v_cmd, params.min_speed_mps, params.max_speed_mps)
-    speed = np.clip(v_target, state.speed - dv_max, state.speed + dv_max)
+    speed = np.clip(v_target, state.speed - params.braking_mps2 * params.dt_s, state.speed + dv_max)
     speed = np.clip(speed, params.min_speed_mps, params.max_speed_mps)
 
     velocity = speed[:, None] * direction(heading, pitch)  # (N, 3) m/s
