@@ -111,7 +111,7 @@ def build(cfg) -> tuple[VehicleParams, SonarConfig, list]:
 
 #: the limits a REMUS 100's model measures (``remus.measured_limits``); a config cannot set them
 MEASURED = ("max_speed_mps", "min_speed_mps", "max_accel_mps2", "max_heading_rate_dps", "max_pitch_rate_dps",
-            "max_pitch_deg")
+            "max_pitch_deg", "min_steerage_mps", "brake_mps2")
 
 
 def vehicle_params(values: dict) -> VehicleParams:

@@ -334,7 +334,21 @@ def _limits(hull: Remus100) -> dict:
     turn = turn_table(hull, [v_max])
     speeds = np.linspace(0.25, 1.0, 4) * v_max
     decel = float(np.min(speeds ** 2 / (2 * stopping_distance(hull, speeds))))  # 0 if one never stops
-    return {"max_speed_mps": round(v_max, 3), "min_speed_mps": 0.0,
-            "max_heading_rate_dps": round(float(abs(turn["rate_dps"][0])), 2),
+    rate = round(float(abs(turn["rate_dps"][0])), 2)
+    return {"max_speed_mps": round(v_max, 3), "min_speed_mps": 0.0, "max_heading_rate_dps": rate,
             "max_pitch_rate_dps": round(pitch_rate(hull, v_max), 2), "max_pitch_deg": hull.max_pitch_deg,
-            "max_accel_mps2": round(decel, 3)}
+            "max_accel_mps2": round(decel, 3), "min_steerage_mps": steerage_speed(hull, rate)}
+
+
+#: the share of the top turn rate that counts as steerage: below the speed whose full-rudder turn reaches it, the
+#: fins' forces (which grow with u^2) turn the vehicle too slowly for the escape to count on a turn
+STEERAGE_SHARE = 0.25
+
+
+def steerage_speed(hull: Remus100, top_rate_dps: float) -> float:
+    """The lowest speed (m/s, 0.05 m/s steps) whose steady full-rudder turn under the autopilot reaches
+    ``STEERAGE_SHARE`` of the top turn rate: the vehicle's minimum steerage speed."""
+    speeds = np.arange(0.05, 1.55, 0.05)
+    rates = np.abs(turn_table(hull, speeds)["rate_dps"])
+    fast = np.flatnonzero(rates >= STEERAGE_SHARE * top_rate_dps)
+    return round(float(speeds[fast[0]]), 2) if len(fast) else round(float(speeds[-1]), 2)
