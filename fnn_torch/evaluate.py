@@ -158,7 +158,7 @@ def main(argv=None) -> None:
     from fnn_torch.sim.scenarios import make_scenarios
 
     ap = argparse.ArgumentParser(description="Fly an ONNX controller through scenarios next to the baselines.")
-    ap.add_argument("onnx", help="a controller.onnx (contract fnn_torch.controller/2 or /1)")
+    ap.add_argument("onnx", help="a controller.onnx (contract fnn_torch.controller/3, /2 or /1)")
     ap.add_argument("--expert", help="another ONNX controller to fly alongside (e.g. the run's expert.onnx)")
     add_scenario_argument(ap, "suite")
     ap.add_argument("--out", default="runs/eval", help="parent folder; a new dated folder is made inside "
@@ -180,6 +180,11 @@ def main(argv=None) -> None:
     ap.add_argument("--vehicle", choices=DYNAMICS, default="kinematic",
                     help="what flies the commands: kinematic (the rate-limited point, default) or remus100 (a 6-DOF "
                     "REMUS 100 with autopilots); the controller keeps the limits of its metadata")
+    ap.add_argument("--brake", type=float, metavar="A",
+                    help="fly a vehicle that brakes at A m/s^2 (default: the braking the file states): a file made for "
+                    "another vehicle's braking, flown on this one")
+    ap.add_argument("--steerage", type=float, metavar="V",
+                    help="fly a vehicle that cannot turn or pitch below V m/s (default: the file's steerage speed)")
     ap.add_argument("--no-plots", action="store_true")
     ap.add_argument("--one-process", action="store_true",
                     help="fly everything in this process (default: the baselines, every second trajectory figure "
@@ -205,6 +210,15 @@ def main(argv=None) -> None:
         ap.exit(2, f"{ap.prog}: error: {err}\n")
     m = ctrl.metadata
     vehicle = metadata_vehicle(m, args.vehicle)
+    changes = {k: v for k, v in (("brake_mps2", args.brake), ("min_steerage_mps", args.steerage)) if v is not None}
+    if changes:  # another vehicle than the file's: plant mismatch in its braking or its steerage
+        if args.vehicle != "kinematic":
+            ap.error("--brake and --steerage change the kinematic vehicle; the remus100 brakes and steers as its "
+                     "model does")
+        try:
+            vehicle = vehicle.replace(**changes)
+        except ValueError as err:
+            ap.error(str(err))
     sonar = SonarConfig(range_m=m.sonar_range_m, side_angle_deg=m.sonar_side_angle_deg,
                         noise_without_echo=args.noise_every_reading)
     raw = {"controller": ctrl} | ({"expert": expert} if expert else {})
