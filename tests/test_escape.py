@@ -300,3 +300,29 @@ def test_the_shipped_controller_escapes_traps_it_was_not_tuned_on(default_run):
     assert k == 11 and 1.0 - binomial_sf(k, len(flights), 0.10) < 1e-3
     assert escaping["collided"].sum() <= k
     assert sign_test_worse(alone["collided"], escaping["collided"]) < ALPHA
+
+
+def test_a_stopped_vehicle_that_cannot_turn_creeps_past_an_echo_off_its_nose_and_only_then():
+    """Held in its vertical plane at the pitch limit over a sphere, S5 reads the sphere 3.2 m off (1.6 m abeam of the
+    line of travel, inside the 2 m path) and the envelope stops it for good. After ``stuck_periods`` stopped, the
+    escape lets it creep at ``creep_mps``; not with the forward beam short of ``front_m``, not with the echo nearer
+    than ``creep_abeam_m`` abeam, not in a plane where it can turn (it follows a wall there)."""
+
+    def stopped(_sonar, _target, speed, *_):
+        return np.zeros((len(speed), 3))
+
+    def fly(sonar, plane="vertical", periods=8):
+        escape = TrapEscape(stopped, 10.0, 50.0, 1.0, 4.0, 0.5, 3.0)
+        escape.reset(SimpleNamespace(scenarios=[SimpleNamespace(plane=plane)]))
+        speeds = []
+        for _ in range(periods):
+            speeds.append(escape(np.array([sonar]), np.zeros((1, 2)), np.array([[0.0]]))[0, 2])
+        return speeds, escape.mode[0]
+
+    over_sphere = [50.0, 50.0, 50.0, 50.0, 3.2]
+    speeds, mode = fly(over_sphere)
+    assert speeds[:4] == [0.0] * 4 and speeds[4:] == [0.25] * 4 and mode == 0  # the 5th stopped period creeps
+    assert fly([50.0, 50.0, 19.0, 50.0, 3.2])[0] == [0.0] * 8  # something on the nose within 20 m
+    assert fly([50.0, 50.0, 50.0, 50.0, 2.8])[0] == [0.0] * 8  # 1.4 m abeam: too close to pass
+    speeds, mode = fly(over_sphere, plane="free")
+    assert mode == 1  # where it can turn, it follows a wall instead

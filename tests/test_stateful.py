@@ -4,6 +4,7 @@ The numpy stages (``runtime.hold``, ``runtime.escape``) are the reference: the f
 any sequence of readings, and fly the same flights."""
 
 import pickle
+from types import SimpleNamespace
 
 import numpy as np
 import onnx
@@ -72,7 +73,7 @@ def readings(rng, n: int, steps: int, dropout: float, nan: float, slow_share: fl
                                                     rng.uniform(-1.0, 20.0, (n, 1))))
 
 
-@pytest.mark.parametrize("batch, vehicle", [(1, "files"), (64, "files"), (64, "finned_files")])
+@pytest.mark.parametrize("batch, vehicle", [(1, "files"), (64, "files"), (64, "finned_files"), (64, "vertical")])
 @settings(max_examples=1, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(seed=st.integers(0, 2**31 - 1), dropout=st.floats(0.0, 0.4), nan=st.floats(0.0, 0.05),
        slow_share=st.floats(0.2, 0.8), reset_every=st.integers(500, 5000))
@@ -82,14 +83,19 @@ def test_the_file_gives_the_numpy_stacks_commands_on_any_sequence(request, batch
     middle: the contract-3 file through onnxruntime commands what ``TrapEscape.wrap(HeldController.wrap(file/2))``
     commands, to 1e-4 in every component, and the escape did follow walls along the way (for the fin-steered
     vehicle too, whose escape does not turn at rest and picks its side by its braking)."""
-    files = request.getfixturevalue(vehicle)
+    files = request.getfixturevalue("files" if vehicle == "vertical" else vehicle)
     stack = TrapEscape.wrap(HeldController.wrap(OnnxController.load(files[0])))
     whole = OnnxController.load(files[1])
+    # "vertical": every second vehicle held in its vertical plane, as the simulator tells it (no escape, a creep)
+    ctx = SimpleNamespace(scenarios=[SimpleNamespace(plane="vertical" if k % 2 else "free") for k in range(batch)]) \
+        if vehicle == "vertical" else None
+    stack.reset(ctx)
+    whole.reset(ctx)
     rng, worst, followed = np.random.default_rng(seed), 0.0, 0
     for t, (sonar, target, speed, altitude) in enumerate(readings(rng, batch, 10_000, dropout, nan, slow_share)):
         if t and t % reset_every == 0:
-            stack.reset()
-            whole.reset()
+            stack.reset(ctx)
+            whole.reset(ctx)
         args = (sonar, target, speed, altitude) if batch > 1 else (sonar[0], target[0], speed[0], altitude[0])
         worst = max(worst, float(np.abs(np.asarray(stack(*args)) - whole.step(*args)).max()))
         followed += int((stack.controller.mode == 1).sum())
@@ -170,3 +176,22 @@ def test_the_raw_file_flies_the_same_flights_as_the_numpy_stack(files, name, sce
         assert a[key].tolist() == b[key].tolist(), key
     assert np.allclose(a["time_s"], b["time_s"], equal_nan=True)
     assert np.allclose(a["min_clearance_m"], b["min_clearance_m"], atol=0.05)
+
+
+def test_a_vehicle_held_in_its_plane_creeps_in_the_file_as_in_the_numpy_stack(files):
+    """Over the top of a sphere at its pitch limit (S5 3.2 m away, nothing on the nose), held in its vertical plane:
+    the file and the numpy stack stop it, count it stuck, and let it creep at 0.25 m/s, period by period alike."""
+    ctx = SimpleNamespace(scenarios=[SimpleNamespace(plane="vertical")])
+    stack = TrapEscape.wrap(HeldController.wrap(OnnxController.load(files[0])))
+    whole = OnnxController.load(files[1])
+    stack.reset(ctx)
+    whole.reset(ctx)
+    sonar, target = np.array([50.0, 50.0, 50.0, 50.0, 3.2], np.float32), np.array([0.0, -34.0], np.float32)
+    speed, speeds = 0.0, []
+    for _ in range(12):
+        args = (sonar, target, np.array([speed], np.float32), np.array([3.2], np.float32))
+        a, b = np.asarray(stack(*args)), whole.step(*args)
+        assert np.abs(a - b).max() <= 1e-4
+        speed = float(b[2])  # the vehicle flies what it was told (within the period)
+        speeds.append(round(speed, 4))
+    assert speeds[0] == 0.0 and speeds[-1] == 0.25 and whole.state[0, STATE.index("can_turn")] == 0.0

@@ -76,7 +76,7 @@ class StatefulGraph(nn.Module):
         s = self.settings
         ahead = self._ahead(d)  # (N, 1)
         h_cmd, p_cmd, v_cmd = torch.split(command, 1, dim=1)
-        d1, d2, d3 = torch.split(d[:, :3], 1, dim=1)
+        d1, d2, d3, d4, d5 = torch.split(d, 1, dim=1)
         # a follower goes back to cruise: nothing in the way and turned back, or the wall long lost
         following = mode == FOLLOW
         clear = ahead >= self.range_m
@@ -105,6 +105,11 @@ class StatefulGraph(nn.Module):
         mode = torch.where(start, float(FOLLOW), mode)
         hemmed, stuck = torch.where(start, 0.0, hemmed), torch.where(start, 0.0, stuck)
         circling = torch.where(start, 0.0, circling)
+        # a stopped vehicle that cannot turn creeps past an echo off its nose (TrapEscape._creep)
+        abeam = torch.minimum(torch.minimum(d1, d2), torch.minimum(d4, d5)) * math.sin(math.radians(self.way[1]))
+        creep = ((can_turn < 0.5) & (mode == CRUISE) & (stuck >= s["stuck_periods"]) & (d3 >= s["front_m"])
+                 & (abeam >= s["creep_abeam_m"]))
+        v_cmd = torch.where(creep, torch.clamp(v_cmd, min=s["creep_mps"]), v_cmd)
         # a follower keeps the wall on its side (TrapEscape._follow)
         following = mode == FOLLOW
         wall = torch.where(side > 0.0, d2, d1)

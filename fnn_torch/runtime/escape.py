@@ -44,8 +44,13 @@ Every command it gives is within the contract's limits: 0 <= V <= the file's top
 envelope, |H| at most the file's largest heading change. The escape decides on the readings it is given:
 ``TrapEscape.wrap(held)`` of a ``HeldController`` places it behind the hold, so that a lost echo is not an open
 way for it either. A flight that the simulator holds in its vertical plane (``Scenario.plane == "vertical"``,
-told by ``reset(ctx)``) cannot turn, and never starts to follow. State per vehicle: call ``reset()`` between
-episodes.
+told by ``reset(ctx)``) cannot turn, and never starts to follow. It **creeps** instead where it would have
+started for being stopped: with the forward beam S3 clear to ``front_m`` and every other beam's echo at least
+``creep_abeam_m`` abeam of the line of travel (r sin 30 deg; the path's half-width is 2 m: an echo off the nose
+in the path, not on it), it flies at ``creep_mps``, within ``stuck_mps`` so that it stays stopped in the
+count. (At its pitch limit over the top of a sphere, the echo of S5 3.2 m away stops it, pitching can lift it
+no further, and it waits out the mission; creeping, it passes 1.6 m from that echo and goes over.) State per
+vehicle: call ``reset()`` between episodes.
 """
 
 from __future__ import annotations
@@ -61,7 +66,8 @@ CRUISE, FOLLOW = 0, 1
 
 #: the settings and their defaults (``TrapEscape(..., **settings)``); each must be a positive number
 SETTINGS = {"hemmed_m": 25.0, "slow_mps": 2.5, "stuck_mps": 0.25, "follow_m": 10.0, "front_m": 20.0,
-            "gain": 0.5, "follow_mps": 2.0, "turn_mps": 1.0, "tried_deg": 10.0}
+            "gain": 0.5, "follow_mps": 2.0, "turn_mps": 1.0, "tried_deg": 10.0, "creep_mps": 0.25,
+            "creep_abeam_m": 1.5}
 #: the counts of periods and their defaults; each must be an integer >= 1
 PERIODS = {"hemmed_periods": 2, "stuck_periods": 5, "lost_periods": 5}
 
@@ -178,6 +184,7 @@ class TrapEscape:
         t_h = contract.wrap_deg(np.where(np.isfinite(t_h), t_h, 0.0))
         self._stop_following(d, ahead)
         self._start_following(command, v, d, ahead, t_h)
+        self._creep(command, d)
         following = self.mode == FOLLOW
         if following.any():
             h, speed_cap = self._follow(d, ahead, v)
@@ -227,6 +234,16 @@ class TrapEscape:
         self.hemmed = np.where(start, 0, self.hemmed)
         self.stuck = np.where(start, 0, self.stuck)
         self.circling = np.where(start, 0.0, self.circling)
+
+    def _creep(self, command, d) -> None:
+        """A stopped vehicle that cannot turn creeps past an echo off its nose (the module's docstring)."""
+        if self.planes_can_turn is None or len(self.planes_can_turn) != len(command):
+            return
+        s = self.settings
+        abeam = np.delete(d, 2, axis=1).min(axis=1) * math.sin(math.radians(self.way[1]))
+        creep = (~self.planes_can_turn & (self.mode == CRUISE) & (self.stuck >= s["stuck_periods"])
+                 & (d[:, 2] >= s["front_m"]) & (abeam >= s["creep_abeam_m"]))
+        command[:, 2] = np.where(creep, np.maximum(command[:, 2], s["creep_mps"]), command[:, 2])
 
     def _reach(self, v):
         """How far a vehicle at speed ``v`` travels before it stops short by the margin: this period at v, then
