@@ -19,11 +19,12 @@ per node on one vehicle, so the graph is arranged to have few nodes (29 with the
                                             from q to those, ``p_graph`` = readout @ p the graph's)
     firing = exp(z^2 @ -A)        (N, R)    every rule of the three networks side by side (layers 2-3)
     [num, den] = firing @ W       (N, 6)    the consequents and the firing sums of each network (layers 4-5)
-    (num / den) @ mix             (N, 3)    with ``net.mirror`` only: the blocks of rules are B > 3 (each
-                                            network, its mirror images, which read swapped beams and a negated
-                                            angle with the network's own parameters, and the expert's
-                                            tie-breaks, ``models.mirror``), W is (R, 2B), and one MatMul
-                                            weighs their outputs into the command
+    with ``net.mirror``           (N, 3)    the blocks of rules are B > 3 (each network, its mirror images,
+                                            which read swapped beams and a negated angle with the network's
+                                            own parameters, and the expert's tie-breaks, ``models.mirror``):
+                                            z, the firing and [num, den] are computed block by block, (B, N, .)
+                                            with batched MatMuls (a sixth of the dense incidence's work), and a
+                                            Mul and a ReduceSum weigh the blocks' outputs into the command
     ceiling = [H_max, P_max, r - a dt]  (N, 3)  the stop envelope: the nearest echo in the path is the
                                             least max(g, 2^100 (d - reach)) of the beams (a beam off the path
                                             reads far above any g: one Max, no comparison and no Where); one
@@ -227,15 +228,14 @@ class CompactController(nn.Module):
     def _network_buffers(self) -> None:
         """P (8, K) on the contract's features f = [u - 1, T, 1]: each unit's sign / sigma at its feature and
         -(c - 1) / sigma or -c / sigma at the constant 1;
-        -A (K, R): the rules' incidence; W (R, 2B): each block's consequents and ones; with mirror images, the
-        mix (B, 3) of the B blocks' outputs into the command."""
+        -A (K, R): the rules' incidence; W (R, 2B): each block's consequents and ones; with mirror images, the same
+        block by block (``_block_buffers``)."""
         blocks = list(self.blocks())
         n_blocks = len(blocks)
         k_all, r_all = sum(len(b[0]) for b in blocks), sum(b[4].shape[1] for b in blocks)
         p, neg_inc, w = torch.zeros(8, k_all), torch.zeros(k_all, r_all), torch.zeros(r_all, 2 * n_blocks)
-        mix = torch.zeros(n_blocks, 3)
         unit = rule = 0
-        for b, (select, sign, scale, centre, inc, wk, network, coef) in enumerate(blocks):
+        for b, (select, sign, scale, centre, inc, wk, _, _) in enumerate(blocks):
             n_units, n_rules = inc.shape
             for s, (col, sg, g, cg) in enumerate(zip(select, sign, scale, centre, strict=True)):
                 if sg < 0 and col < 5:
@@ -245,11 +245,8 @@ class CompactController(nn.Module):
                 p[7, unit + s] = -(cg - (g if col < 5 else 0.0))
             neg_inc[unit:unit + n_units, rule:rule + n_rules] = -inc  # the sign makes log mu = -z^2
             w[rule:rule + n_rules, b], w[rule:rule + n_rules, n_blocks + b] = wk, 1.0
-            mix[b, network] = coef
             unit, rule = unit + n_units, rule + n_rules
         self.n_blocks = n_blocks
-        if self.extra:
-            self.register_buffer("out_mix", mix)
         self.register_buffer("p", p)
         readout = torch.zeros(QUOTIENTS, 8)  # f = q @ readout: [u - 1, T, 1] from the clipped quotients
         for i in range(5):
@@ -260,6 +257,29 @@ class CompactController(nn.Module):
         self.register_buffer("p_graph", readout @ p)  # (13, K): P on the quotients, as the graph computes z
         self.register_buffer("neg_incidence", neg_inc)
         self.register_buffer("w", w)
+        if self.extra:
+            self._block_buffers(blocks)
+
+    def _block_buffers(self, blocks) -> None:
+        """With mirror blocks, the firing block by block: P (B, 13, K_max) gives each block's z (B, N, K_max), -A
+        (B, K_max, R_max) its log firing, W (B, R_max, 2) its consequents and ones, and the mix (B, 1, 3) weighs the
+        blocks' outputs into the command. Eight small MatMuls side by side do a sixth of the dense one's work; a
+        padded unit reads 0 and no rule uses it, a padded rule fires exp(0) = 1 and weighs 0 in both sums."""
+        k_max, r_max = max(len(b[0]) for b in blocks), max(b[4].shape[1] for b in blocks)
+        p3, inc3 = torch.zeros(len(blocks), QUOTIENTS, k_max), torch.zeros(len(blocks), k_max, r_max)
+        w3, mix3 = torch.zeros(len(blocks), r_max, 2), torch.zeros(len(blocks), 1, 3)
+        unit = 0
+        for b, (_, _, _, _, inc, wk, network, coef) in enumerate(blocks):
+            n_units, n_rules = inc.shape
+            p3[b, :, :n_units] = self.p_graph[:, unit:unit + n_units]
+            inc3[b, :n_units, :n_rules] = -inc
+            w3[b, :n_rules, 0], w3[b, :n_rules, 1] = wk, 1.0
+            mix3[b, 0, network] = coef
+            unit += n_units
+        self.register_buffer("p_blocks", p3)
+        self.register_buffer("neg_incidence_blocks", inc3)
+        self.register_buffer("w_blocks", w3)
+        self.register_buffer("mix_blocks", mix3)
 
     # ---- the graph ---------------------------------------------------------------------------------------
 
@@ -289,12 +309,16 @@ class CompactController(nn.Module):
         """(command, d, T, V_stop): the command, and for the stages the clean ranges (N, 5), the wrapped target
         angles (N, 2) and the stop envelope's speed (N, 1) (None without the envelope)."""
         q, beyond, g, d, angles = self._features(sonar, target_angle, speed)
-        z = q @ self.p_graph  # (N, K)
-        firing = torch.exp(torch.clamp((z * z) @ self.neg_incidence, min=LOG_FIRING_FLOOR))  # (N, R)
-        num, den = (firing @ self.w).split(self.n_blocks, dim=1)
-        command = num / den
-        if self.extra:  # the networks' mirror images and the expert's tie-breaks (``models.mirror``)
-            command = command @ self.out_mix
+        if self.extra:  # the networks' mirror images and the expert's tie-breaks (``models.mirror``), block by block
+            z = torch.matmul(q, self.p_blocks)  # (B, N, K_max)
+            firing = torch.exp(torch.clamp(torch.matmul(z * z, self.neg_incidence_blocks), min=LOG_FIRING_FLOOR))
+            num, den = torch.matmul(firing, self.w_blocks).split(1, dim=2)  # (B, N, 1) each
+            command = (num / den * self.mix_blocks).sum(dim=0)  # (N, 3)
+        else:
+            z = q @ self.p_graph  # (N, K)
+            firing = torch.exp(torch.clamp((z * z) @ self.neg_incidence, min=LOG_FIRING_FLOOR))  # (N, R)
+            num, den = (firing @ self.w).split(self.n_blocks, dim=1)
+            command = num / den
         floor = self.lo if altitude is None else contract.command_floor(self.lo, self.lift, altitude,
                                                                         self.min_altitude_m)
         ceiling, stop = self.hi, None
