@@ -195,3 +195,34 @@ def test_a_vehicle_held_in_its_plane_creeps_in_the_file_as_in_the_numpy_stack(fi
         speed = float(b[2])  # the vehicle flies what it was told (within the period)
         speeds.append(round(speed, 4))
     assert speeds[0] == 0.0 and speeds[-1] == 0.25 and whole.state[0, STATE.index("can_turn")] == 0.0
+
+
+def test_the_control_surfaces_of_a_stateful_file_start_each_panel_from_a_new_mission(files, tmp_path):
+    """A contract-3 file flown before (an echo held on every beam) draws the same surfaces as a new one: the
+    figure resets the file before each panel, so no held echo or escape count leaks into it."""
+    pytest.importorskip("matplotlib")
+    from fnn_torch.viz.paper import plot_control_surfaces
+
+    calls = []
+
+    class Recorder:
+        resets_alone, reads_altitude = True, True
+
+        def __init__(self, ctrl):
+            self.ctrl = ctrl
+
+        def reset(self, ctx=None):
+            self.ctrl.reset(ctx)
+
+        def __call__(self, *args):
+            out = self.ctrl.step(*args)
+            calls.append(out)
+            return out
+
+    used = OnnxController.load(files[1])
+    for _ in range(3):  # every beam echoes at 12 m: held, should the next readings lose it
+        used.step(np.full((3660, 5), 12.0, np.float32), np.zeros((3660, 2), np.float32),
+                  np.full((3660, 1), 4.0, np.float32), np.full((3660, 1), 50.0, np.float32))
+    plot_control_surfaces(Recorder(used), tmp_path / "used.png")
+    plot_control_surfaces(Recorder(OnnxController.load(files[1])), tmp_path / "new.png")
+    assert len(calls) == 6 and all(np.array_equal(a, b) for a, b in zip(calls[:3], calls[3:], strict=True))

@@ -118,6 +118,8 @@ def plot_control_surfaces(controller, path: str | Path, range_m: float = 50.0, s
         else:
             target[:, which] = g_a.ravel()
         extra = (np.full((n, 1), range_m, dtype=np.float32),) if reads_altitude(controller) else ()
+        if getattr(controller, "resets_alone", False):  # a stateful controller (a contract-3 file, a hold): each
+            controller.reset()  # panel is a mission's first period, whatever an earlier panel left in its state
         out = np.asarray(controller(sonar, target, np.full((n, 1), speed_mps, dtype=np.float32), *extra))[:, col]
         panels.append((label, out.reshape(g_s.shape), "T_H (deg)" if which == 0 else "T_V (deg)" if which == 1
                        else "S1 (m)"))
