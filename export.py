@@ -19,22 +19,26 @@ def main(argv=None) -> int:
     ap.add_argument("-o", "--output", help="output path (default: the first free exported[-k].onnx beside the "
                                            "checkpoint)")
     ap.add_argument("--per-network", action="store_true", help="also write heading.onnx, pitch.onnx, speed.onnx")
-    ap.add_argument("--contract", type=int, choices=(1, 2, 3), default=3,
-                    help="3 (default): the whole controller, the sonar hold and the trap escape included, with "
-                         "state in and out; 2: the networks alone, inputs sonar, target_angle, speed, altitude "
-                         "with the altitude floor; 1: without the altimeter")
+    ap.add_argument("--contract", type=int, choices=(1, 2, 3),
+                    help="3 (the default for zero-order networks): the whole controller, the sonar hold and the "
+                         "trap escape included, with state in and out; 2 (the default for first-order networks): "
+                         "the networks alone, inputs sonar, target_angle, speed, altitude with the altitude floor; "
+                         "1: without the altimeter")
     ap.add_argument("--brake", type=float, metavar="A",
                     help="the deceleration the vehicle can count on, m/s^2 (default: the run's vehicle): the file's "
                          "stop envelope and trap escape brake with it, for a vehicle that slows by drag alone")
     ap.add_argument("--steerage", type=float, metavar="V",
                     help="the speed below which the vehicle cannot turn, m/s (default: the run's vehicle): the "
                          "escape gains way before it turns")
-    ap.add_argument("--hold", type=int, default=2, metavar="N",
+    ap.add_argument("--hold", type=int, metavar="N",
                     help="contract 3: the sonar hold in the file, in control periods (default 2, as python "
                          "train.py flies it; 0 = off)")
     args = ap.parse_args(argv)
-    if args.hold < 0:
+    if args.hold is not None and args.hold < 0:
         ap.error(f"--hold must be >= 0 control periods, got {args.hold}")
+    if args.hold is not None and args.contract in (1, 2):
+        ap.error(f"--hold sets the hold inside a contract-3 file; a contract-{args.contract} file has none (the "
+                 "runtime's numpy SonarHold holds for it)")
     from fnn_torch.contract import CONTRACT_V1, CONTRACT_V2, CONTRACT_V3
     from fnn_torch.export.onnx import export_controller, export_networks
     from fnn_torch.training.checkpoint import load_checkpoint
@@ -54,8 +58,8 @@ def main(argv=None) -> int:
             raise FileExistsError(f"{', '.join(taken)} already exist(s); pass -o with a new path (nothing was "
                                   f"written)")
         info = export_controller(model, out, run=run_id(ckpt.parent),
-                                 contract=(CONTRACT_V1, CONTRACT_V2, CONTRACT_V3)[args.contract - 1],
-                                 hold_periods=args.hold)
+                                 contract=(None, CONTRACT_V1, CONTRACT_V2, CONTRACT_V3)[args.contract or 0],
+                                 hold_periods=2 if args.hold is None else args.hold)
         print(f"wrote {info['path']} ({info['compute_nodes']} compute nodes, opset {info['opset']}, "
               f"parity {info['parity']})")
         if args.per_network:

@@ -52,14 +52,14 @@ CONTRACT = CONTRACT_V3  # what the export writes
 #: each beam's held echo (m, -1 = nothing held; ``runtime.SonarHold``), the periods it has been held and the
 #: periods in a row with an echo; the escape's mode (0 cruise, 1 follow), side (+1 the wall on the right),
 #: count of the turn from the goal (deg), periods hemmed in, stopped and without the wall, net turn while
-#: cruising (deg; ``runtime.TrapEscape``); and whether the vehicle may turn (0 for a flight held in its
-#: vertical plane, which never follows a wall)
+#: cruising (deg; ``runtime.TrapEscape``); whether the vehicle may turn (0 for a flight held in its vertical
+#: plane, which never follows a wall and creeps instead); and whether the escape is on (0: the hold alone)
 STATE = (*(f"hold_echo_{b}" for b in ("S1", "S2", "S3", "S4", "S5")),
          *(f"hold_age_{b}" for b in ("S1", "S2", "S3", "S4", "S5")),
          *(f"hold_streak_{b}" for b in ("S1", "S2", "S3", "S4", "S5")),
          "escape_mode", "escape_side", "escape_turned", "escape_hemmed", "escape_stuck", "escape_lost",
-         "escape_circling", "can_turn")
-STATE_INITIAL = (-1.0,) * 5 + (0.0,) * 10 + (0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+         "escape_circling", "can_turn", "escape_on")
+STATE_INITIAL = (-1.0,) * 5 + (0.0,) * 10 + (0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0)
 NOTHING_HELD = -1.0  # a held echo below 0 m: no echo held
 
 #: the ONNX inputs (name, width) of each contract, float32 [N, width]

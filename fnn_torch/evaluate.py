@@ -166,9 +166,9 @@ def main(argv=None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--repeats", type=int, default=3, metavar="K",
                     help="with --faults: fly each scenario K times per fault level, each with its own draws")
-    ap.add_argument("--hold", type=int, default=2, metavar="N",
-                    help="hold a lost sonar echo for up to N control periods (runtime.SonarHold; 0 = off; "
-                    "default 2, as python train.py flies it)")
+    ap.add_argument("--hold", type=int, metavar="N",
+                    help="hold a lost sonar echo for up to N control periods (runtime.SonarHold; 0 = off; default: "
+                    "a contract-3 file's own hold, 2 for another file, as python train.py flies it)")
     ap.add_argument("--guidance", choices=GUIDANCE, default="point",
                     help="target angles: point (the paper's eq. 2-6 towards the next waypoint, default) or los "
                     "(line of sight along each scenario's track)")
@@ -195,7 +195,7 @@ def main(argv=None) -> None:
                     help="sonar noise moves every reading, a beam without an echo too, as training draws it "
                     "(default: echoes only; a beam without a return reads the range: sonar.noise_without_echo)")
     args = ap.parse_args(argv)
-    if args.hold < 0:
+    if args.hold is not None and args.hold < 0:
         ap.error(f"--hold must be >= 0 control periods, got {args.hold}")
     if args.repeats < 1:
         ap.error(f"--repeats must be >= 1, got {args.repeats}")
@@ -237,7 +237,7 @@ def main(argv=None) -> None:
             vehicle_figures(controllers["controller"], vehicle, sonar, out, guidance)
         if args.faults:
             from fnn_torch.faults import PLANTS, fault_sweep, write_report
-            unheld = {"controller, no hold": ctrl} if args.hold and not ctrl.stateful else {}  # /3: inside
+            unheld = {"controller, no hold": ctrl} if args.hold != 0 and not ctrl.stateful else {}  # /3: inside
             references = {k: c for k, c in reference_controllers(vehicle, sonar).items() if k != "straight"}
             rows = fault_sweep(controllers | unheld | references, vehicle=vehicle,
                                sonar=sonar, seed=args.seed, repeats=args.repeats, guidance=guidance,

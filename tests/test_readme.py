@@ -96,7 +96,7 @@ def test_the_embedding_snippet_flies_the_fail_safe(smoke_run, tmp_path, monkeypa
     as_nan, at_zero, open_below = commands
     assert np.array_equal(as_nan, at_zero) and as_nan[2] <= open_below[2]
     assert np.allclose([scope["h_deg"], scope["p_deg"], scope["v_mps"]], as_nan)  # a mission's first period
-    assert scope["commands"].shape == (64, 3) and scope["fleet"].state.shape == (64, 23)
+    assert scope["commands"].shape == (64, 3) and scope["fleet"].state.shape == (64, 24)
     assert abs(scope["pitch"]) <= scope["max_pitch"]
     assert capsys.readouterr().out.startswith("H ")
 

@@ -108,7 +108,7 @@ def test_the_file_states_its_state_and_its_stages(files):
     assert [i.name for i in proto.graph.input] == ["sonar", "target_angle", "speed", "altitude", "state"]
     assert [o.name for o in proto.graph.output] == ["command", "state_out"]
     dims = [[d.dim_param or d.dim_value for d in i.type.tensor_type.shape.dim] for i in proto.graph.input]
-    assert dims[4] == ["N", len(STATE)] == ["N", 23]
+    assert dims[4] == ["N", len(STATE)] == ["N", 24]
     m = OnnxController.load(files[1]).metadata
     assert m.contract == CONTRACT_V3 and m.state_layout.split(",") == list(STATE)
     assert m.initial_state().tolist() == list(STATE_INITIAL)
@@ -146,7 +146,7 @@ def test_a_file_flown_with_its_escape_off_never_follows_a_wall_and_flown_refuses
     hemmed = np.array([10.0, 10.0, 8.0, 50.0, 50.0], np.float32)  # closing ahead and on both sides, slow
     for _ in range(10):
         cmd = off.step(hemmed, np.zeros(2, np.float32), np.array([0.1], np.float32), np.array([30.0], np.float32))
-    assert off.state[0, STATE.index("escape_mode")] == 0.0 and off.state[0, STATE.index("can_turn")] == 0.0
+    assert off.state[0, STATE.index("escape_mode")] == 0.0 and off.state[0, STATE.index("escape_on")] == 0.0
     for _ in range(10):
         on = whole.step(hemmed, np.zeros(2, np.float32), np.array([0.1], np.float32), np.array([30.0], np.float32))
     assert whole.state[0, STATE.index("escape_mode")] == 1.0  # hemmed in: it follows a wall
@@ -226,3 +226,26 @@ def test_the_control_surfaces_of_a_stateful_file_start_each_panel_from_a_new_mis
     plot_control_surfaces(Recorder(used), tmp_path / "used.png")
     plot_control_surfaces(Recorder(OnnxController.load(files[1])), tmp_path / "new.png")
     assert len(calls) == 6 and all(np.array_equal(a, b) for a, b in zip(calls[:3], calls[3:], strict=True))
+
+
+def test_a_file_flown_without_its_escape_never_creeps_either(files):
+    """``escape=False`` is the hold alone, as ``flown(file/2, escape=False)``: a vehicle held in its plane and stopped
+    over an echo off its nose does not creep."""
+    ctx = SimpleNamespace(scenarios=[SimpleNamespace(plane="vertical")])
+    alone = flown(OnnxController.load(files[1]), escape=False)
+    numpy_alone = flown(OnnxController.load(files[0]), escape=False)
+    alone.reset(ctx)
+    numpy_alone.reset(ctx)
+    sonar, target = np.array([50.0, 50.0, 50.0, 50.0, 3.2], np.float32), np.array([0.0, -34.0], np.float32)
+    for _ in range(10):
+        args = (sonar, target, np.array([0.0], np.float32), np.array([3.2], np.float32))
+        a, b = alone.step(*args), np.asarray(numpy_alone(*args))
+        assert np.abs(a - b).max() <= 1e-4 and a[2] == 0.0
+
+
+def test_first_order_networks_export_to_contract_2_by_default(tmp_path):
+    from fnn_torch.models.auv import AUVNetConfig
+
+    m = AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), VehicleParams(),
+                      net=AUVNetConfig(order=1, monotone_speed=False))
+    assert OnnxController.load(export_controller(m, tmp_path / "c.onnx")["path"]).metadata.contract == CONTRACT_V2

@@ -73,6 +73,12 @@ def stages(model: AUVController, hold_periods: int = HOLD_PERIODS, escape: dict 
             TrapEscape.for_metadata(None, meta, **(escape or {})))
 
 
+def default_contract(model: AUVController) -> str:
+    """The newest contract ``model`` can be written to: contract 3 holds the compact graph of zero-order networks;
+    first-order networks go to contract 2 (the stages are then the runtime's numpy ones)."""
+    return CONTRACT if model.net_config.order == 0 else CONTRACT_V2
+
+
 def exported_graph(model: AUVController, contract: str = CONTRACT, hold_periods: int = HOLD_PERIODS,
                    escape: dict | None = None):
     """The torch module that ``contract``'s file computes: the compact graph, inside the stages for contract 3."""
@@ -84,12 +90,14 @@ def exported_graph(model: AUVController, contract: str = CONTRACT, hold_periods:
     return StatefulGraph(graph, *stages(model, hold_periods, escape))
 
 
-def to_onnx_bytes(model: AUVController, run: str = "", contract: str = CONTRACT, hold_periods: int = HOLD_PERIODS,
-                  escape: dict | None = None):
-    """The ONNX ModelProto of ``model`` (checked) for ``contract``, metadata attached; contract 3 holds a sonar
-    hold of ``hold_periods`` and a trap escape of ``escape``'s settings (``runtime.TrapEscape``; its defaults)."""
+def to_onnx_bytes(model: AUVController, run: str = "", contract: str | None = None,
+                  hold_periods: int = HOLD_PERIODS, escape: dict | None = None):
+    """The ONNX ModelProto of ``model`` (checked) for ``contract`` (default: ``default_contract``), metadata
+    attached; contract 3 holds a sonar hold of ``hold_periods`` and a trap escape of ``escape``'s settings
+    (``runtime.TrapEscape``; its defaults)."""
     import onnx
 
+    contract = contract or default_contract(model)
     if contract not in INPUTS:
         raise ValueError(f"unknown contract {contract!r}; one of {sorted(INPUTS)}")
     model = model.eval()
@@ -188,9 +196,11 @@ def _settings(text: str) -> dict:
 
 
 def export_controller(model: AUVController, path: str | Path, run: str = "", overwrite: bool = False,
-                      contract: str = CONTRACT, hold_periods: int = HOLD_PERIODS, escape: dict | None = None) -> dict:
+                      contract: str | None = None, hold_periods: int = HOLD_PERIODS,
+                      escape: dict | None = None) -> dict:
     """Write ``path`` (atomically) after the parity check; returns {path, parity, nodes, compute_nodes, opset}
-    (``nodes`` counts the graph's constants too). ``hold_periods`` and ``escape``: contract 3's stages."""
+    (``nodes`` counts the graph's constants too). ``contract``: ``default_contract`` of the model when None;
+    ``hold_periods`` and ``escape``: contract 3's stages."""
     path = Path(path)
     if path.exists() and not overwrite:
         raise FileExistsError(f"{path} exists; choose another output path (nothing was overwritten)")

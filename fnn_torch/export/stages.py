@@ -28,7 +28,7 @@ from fnn_torch.runtime.hold import SonarHold
 
 
 class StatefulGraph(nn.Module):
-    """forward(sonar, target_angle, speed, altitude, state) -> (command (N, 3), state_out (N, 23))."""
+    """forward(sonar, target_angle, speed, altitude, state) -> (command (N, 3), state_out (N, 24))."""
 
     def __init__(self, compact: nn.Module, hold: SonarHold, escape: TrapEscape) -> None:
         super().__init__()
@@ -48,10 +48,11 @@ class StatefulGraph(nn.Module):
 
     def forward(self, sonar, target_angle, speed, altitude, state):
         v = torch.where(torch.abs(speed) < math.inf, torch.abs(speed), math.inf)  # NaN and +-inf: inf, never slow
-        parts = torch.split(state, [5, 5, 5] + [1] * 8, dim=1)  # one Split node: contract.STATE's columns
+        parts = torch.split(state, [5, 5, 5] + [1] * 9, dim=1)  # one Split node: contract.STATE's columns
         held, hold_state = self._hold(sonar, v, *parts[:3])
         command, d, angles, stop = self.compact.run(held, target_angle, speed, altitude)
-        command, escape_state = self._escape(d, angles[:, :1], v, command, stop, *parts[3:])
+        t_h = torch.clamp(angles[:, :1], -180.0, 180.0)  # the networks' wrap (beyond 1.3e8 deg, float32's own)
+        command, escape_state = self._escape(d, t_h, v, command, stop, *parts[3:])
         return command, torch.cat([*hold_state, *escape_state], dim=1)
 
     # ---- runtime.SonarHold ---------------------------------------------------------------------------------
@@ -70,7 +71,7 @@ class StatefulGraph(nn.Module):
 
     # ---- runtime.TrapEscape --------------------------------------------------------------------------------
 
-    def _escape(self, d, t_h, v, command, stop, mode, side, turned, hemmed, stuck, lost, circling, can_turn):
+    def _escape(self, d, t_h, v, command, stop, mode, side, turned, hemmed, stuck, lost, circling, can_turn, on):
         """The escape on the clean ranges ``d`` and the wrapped T_H ``t_h`` that the compact graph computed (and
         with the stop envelope its speed ``stop``, the escape's cap: one rule, computed once)."""
         s = self.settings
@@ -93,7 +94,8 @@ class StatefulGraph(nn.Module):
         stuck = torch.where(cruising & stopped, stuck + 1.0, 0.0)
         circling = circling + torch.where(cruising & (torch.abs(h_cmd) < math.inf), h_cmd, 0.0)
         circled = torch.abs(circling) >= 360.0
-        start = ((hemmed >= s["hemmed_periods"]) | (stuck >= s["stuck_periods"]) | circled) & (can_turn > 0.5)
+        start = (((hemmed >= s["hemmed_periods"]) | (stuck >= s["stuck_periods"]) | circled) & (can_turn > 0.5)
+                 & (on > 0.5))
         farther = torch.where(d1 >= d2, 1.0, -1.0)
         new_side = torch.where(torch.abs(t_h) > s["tried_deg"], torch.sign(t_h), farther)
         new_side = torch.where(circled, torch.sign(circling), new_side)
@@ -107,7 +109,7 @@ class StatefulGraph(nn.Module):
         circling = torch.where(start, 0.0, circling)
         # a stopped vehicle that cannot turn creeps past an echo off its nose (TrapEscape._creep)
         abeam = torch.minimum(torch.minimum(d1, d2), torch.minimum(d4, d5)) * math.sin(math.radians(self.way[1]))
-        creep = ((can_turn < 0.5) & (mode == CRUISE) & (stuck >= s["stuck_periods"]) & (d3 >= s["front_m"])
+        creep = ((can_turn < 0.5) & (on > 0.5) & (mode == CRUISE) & (stuck >= s["stuck_periods"]) & (d3 >= s["front_m"])
                  & (abeam >= s["creep_abeam_m"]))
         v_cmd = torch.where(creep, torch.clamp(v_cmd, min=s["creep_mps"]), v_cmd)
         # a follower keeps the wall on its side (TrapEscape._follow)
@@ -125,7 +127,7 @@ class StatefulGraph(nn.Module):
                           self.max_speed)
         command = torch.cat([torch.where(following, h, h_cmd), p_cmd, torch.where(following, cap, v_cmd)], dim=1)
         turned = torch.where(following, turned + h, turned)
-        return command, (mode, side, turned, hemmed, stuck, lost, circling, can_turn)
+        return command, (mode, side, turned, hemmed, stuck, lost, circling, can_turn, on)
 
 
     def _ahead(self, d):

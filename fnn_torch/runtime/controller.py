@@ -128,7 +128,7 @@ class OnnxController:
         self.stateful = metadata.contract == CONTRACT_V3
         self.inputs = INPUTS[metadata.contract][:4 if self.stateful else None]  # what step takes: no state
         self.reads_altitude = metadata.contract != CONTRACT_V1
-        self.escape = bool(escape)  # contract 3: False starts every mission with the escape off (can_turn 0)
+        self.escape = bool(escape)  # contract 3: False starts every mission with the escape off (escape_on 0)
         self._out = [name for name, _ in OUTPUTS[metadata.contract]]
         # one vehicle: the inputs are bound once (IO binding) to views of one preallocated row, so a control
         # loop copies its readings in and allocates nothing but the returned command
@@ -148,7 +148,7 @@ class OnnxController:
         if self.stateful:  # one vehicle's state in and out, bound once too: each call copies out to in
             self._initial = metadata.initial_state()
             if not self.escape:
-                self._initial[STATE.index("can_turn")] = 0.0
+                self._initial[STATE.index("escape_on")] = 0.0
             self._one_state, self._one_state_out = (np.zeros((1, len(STATE)), np.float32) for _ in range(2))
             self._binding.bind_cpu_input("state", self._one_state)
             self._binding.bind_output("state_out", "cpu", 0, np.float32, list(self._one_state.shape),

@@ -41,7 +41,8 @@ does not see. ``TrapEscape`` wraps such a controller with a small state machine 
             echo for ``lost_periods`` periods (the wall is behind it, or it was a phantom).
 
 Every command it gives is within the contract's limits: 0 <= V <= the file's top speed and within its stop
-envelope, |H| at most the file's largest heading change. The escape decides on the readings it is given:
+envelope (but for the creep below, which passes an echo off the nose that the envelope counts), |H| at most the
+file's largest heading change. The escape decides on the readings it is given:
 ``TrapEscape.wrap(held)`` of a ``HeldController`` places it behind the hold, so that a lost echo is not an open
 way for it either. A flight that the simulator holds in its vertical plane (``Scenario.plane == "vertical"``,
 told by ``reset(ctx)``) cannot turn, and never starts to follow. It **creeps** instead where it would have
