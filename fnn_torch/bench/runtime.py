@@ -108,8 +108,8 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
     inputs = (stateful or ctrl).session.get_inputs()  # the floor binds the same feeds (the state too)
     floor = ort.InferenceSession(str(_one_node_model(tmp / "floor.onnx", [(i.name, i.shape[1]) for i in inputs])),
                                  opts, providers=["CPUExecutionProvider"])
-    feeds1 = {i.name: (a[None] if k < len(one) else np.zeros((1, i.shape[1]), np.float32))
-              for k, (i, a) in enumerate(zip(inputs, [*one, None], strict=False))}
+    feeds1 = {i.name: np.zeros((1, i.shape[1]), np.float32) for i in inputs}  # the state: zeros, bound the same
+    feeds1 |= {i.name: a[None] for i, a in zip(inputs, one, strict=False)}  # the readings
     lat_fns["one_node_onnx"] = lambda: floor.run(["command"], feeds1)
     lat = {f"{k}_us": 1e6 * t for k, t in best_interleaved(lat_fns, 1000).items()}
     if model is not None:

@@ -61,16 +61,22 @@ def metadata(model: AUVController, run: str = "", contract: str = CONTRACT) -> d
     }
 
 
-def stages(model: AUVController, hold_periods: int = HOLD_PERIODS, escape: dict | None = None):
-    """(SonarHold, TrapEscape) of a contract-3 file of ``model``: the numpy stages it holds, made from its own
-    metadata as ``TrapEscape.wrap`` makes them from a file's (``escape``: ``TrapEscape`` settings)."""
-    from fnn_torch.runtime.controller import ControllerMetadata
+def stages(meta, hold_periods: int, escape: dict | None = None):
+    """(SonarHold, TrapEscape) of a file's ``ControllerMetadata``, made as the runtime makes its numpy stages from
+    a file's metadata (``TrapEscape.wrap``): a hold of ``hold_periods``, an escape of ``escape``'s settings."""
     from fnn_torch.runtime.escape import TrapEscape
     from fnn_torch.runtime.hold import SonarHold
 
-    meta = ControllerMetadata.from_props(metadata(model, contract=CONTRACT_V2), "the model")
     return (SonarHold(meta.sonar_range_m, meta.control_period_s, hold_periods),
             TrapEscape.for_metadata(None, meta, **(escape or {})))
+
+
+def model_stages(model: AUVController, hold_periods: int = HOLD_PERIODS, escape: dict | None = None):
+    """``stages`` of a contract-3 file of ``model``, from the metadata the export writes for it."""
+    from fnn_torch.runtime.controller import ControllerMetadata
+
+    return stages(ControllerMetadata.from_props(metadata(model, contract=CONTRACT_V2), "the model"), hold_periods,
+                  escape)
 
 
 def default_contract(model: AUVController) -> str:
@@ -79,15 +85,15 @@ def default_contract(model: AUVController) -> str:
     return CONTRACT if model.net_config.order == 0 else CONTRACT_V2
 
 
-def exported_graph(model: AUVController, contract: str = CONTRACT, hold_periods: int = HOLD_PERIODS,
-                   escape: dict | None = None):
-    """The torch module that ``contract``'s file computes: the compact graph, inside the stages for contract 3."""
+def exported_graph(model: AUVController, held=None):
+    """The torch module a file of ``model`` computes: the compact graph, inside the stages ``held`` (a
+    ``stages`` pair) for contract 3."""
     graph = CompactController(model) if model.net_config.order == 0 else model
-    if contract != CONTRACT_V3:
+    if held is None:
         return graph
     if model.net_config.order != 0:
         raise ValueError(f"{CONTRACT_V3} holds the compact graph of zero-order networks; export contract 2")
-    return StatefulGraph(graph, *stages(model, hold_periods, escape))
+    return StatefulGraph(graph, *held)
 
 
 def to_onnx_bytes(model: AUVController, run: str = "", contract: str | None = None,
@@ -101,7 +107,8 @@ def to_onnx_bytes(model: AUVController, run: str = "", contract: str | None = No
     if contract not in INPUTS:
         raise ValueError(f"unknown contract {contract!r}; one of {sorted(INPUTS)}")
     model = model.eval()
-    graph = exported_graph(model, contract, hold_periods, escape)
+    held = model_stages(model, hold_periods, escape) if contract == CONTRACT_V3 else None
+    graph = exported_graph(model, held)
     args = tuple(torch.zeros(2, width) for _, width in INPUTS[contract])
     if contract == CONTRACT_V3:
         args = (*args[:-1], torch.tensor([STATE_INITIAL] * 2))
@@ -122,7 +129,7 @@ def to_onnx_bytes(model: AUVController, run: str = "", contract: str | None = No
     del proto.metadata_props[:]
     props = metadata(model, run, contract)
     if contract == CONTRACT_V3:
-        props |= stages_metadata(*stages(model, hold_periods, escape))
+        props |= stages_metadata(*held)
     for k, v in props.items():
         proto.metadata_props.add(key=k, value=v)
     onnx.checker.check_model(proto)
@@ -144,10 +151,13 @@ def parity_check(model: AUVController, onnx_bytes: bytes, batches=PARITY_BATCHES
     sess = ort.InferenceSession(onnx_bytes, providers=["CPUExecutionProvider"])
     names = [i.name for i in sess.get_inputs()]
     stateful = "state" in names
-    graph = CompactController(model) if model.net_config.order == 0 else model
-    props = sess.get_modelmeta().custom_metadata_map
-    outer = StatefulGraph(graph, *stages(model, int(props["hold_periods"]), _settings(props["escape"]))) \
-        if stateful else None
+    graph = exported_graph(model)
+    outer = None
+    if stateful:  # the stages as the file's metadata states them, read as the runtime reads them
+        from fnn_torch.runtime.controller import ControllerMetadata
+
+        meta = ControllerMetadata.from_props(sess.get_modelmeta().custom_metadata_map, "the exported file")
+        outer = exported_graph(model, stages(meta, int(meta.hold_periods), meta.escape_settings()))
     rng = np.random.default_rng(seed)
     worst = {"ort_vs_exported": 0.0, "exported_vs_training": 0.0}
     d = model.sonar.range_m
@@ -185,14 +195,6 @@ def parity_check(model: AUVController, onnx_bytes: bytes, batches=PARITY_BATCHES
                                        f"{limit:g}")
                 worst[key] = max(worst[key], float(err))
     return worst
-
-
-def _settings(text: str) -> dict:
-    """The escape's settings from contract 3's metadata ``escape`` ("hemmed_m=25.0,...")."""
-    from fnn_torch.runtime.escape import PERIODS
-
-    pairs = (item.split("=", 1) for item in text.split(",") if item)
-    return {k: (int(v) if k in PERIODS else float(v)) for k, v in pairs}
 
 
 def export_controller(model: AUVController, path: str | Path, run: str = "", overwrite: bool = False,

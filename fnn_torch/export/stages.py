@@ -45,6 +45,9 @@ class StatefulGraph(nn.Module):
         cos, within = contract.stop_beams(*self.way)
         self.register_buffer("path_cos", torch.tensor([cos]))
         self.register_buffer("path_within", torch.tensor([within]))
+        # the compact graph's envelope is the escape's cap when both brake, keep the margin and read the way alike
+        self.shares_stop = compact.stop is not None and tuple(compact.stop) == (self.accel, self.period_s,
+                                                                                self.margin, *self.way)
 
     def forward(self, sonar, target_angle, speed, altitude, state):
         v = torch.where(torch.abs(speed) < math.inf, torch.abs(speed), math.inf)  # NaN and +-inf: inf, never slow
@@ -121,7 +124,7 @@ class StatefulGraph(nn.Module):
         h = torch.where(blocked, self.max_turn * side, h)
         if self.steerage > 0:  # no steerage way: it gains way before it turns
             h = torch.where(v < self.steerage, 0.0, h)
-        if stop is None or tuple(self.compact.stop) != (self.accel, self.period_s, self.margin, *self.way):
+        if not self.shares_stop:
             stop = contract.stop_speed(ahead, self.accel, self.period_s, self.margin)
         cap = torch.clamp(torch.minimum(stop, torch.where(blocked, s["turn_mps"], s["follow_mps"])), 0.0,
                           self.max_speed)

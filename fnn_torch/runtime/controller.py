@@ -192,6 +192,12 @@ class OnnxController:
             raise TypeError("an OnnxController not made by OnnxController.load cannot be pickled")
         return OnnxController._from_bytes, (self._model, self.path, self._threads, self.escape)
 
+    def with_escape(self, escape: bool) -> OnnxController:
+        """This controller with its trap escape on or off (contract 3), sharing the session; itself if unchanged."""
+        if escape == self.escape:
+            return self
+        return OnnxController(self.session, self.metadata, self.path, self._model, self._threads, escape)
+
     resets_alone = True  # ``reset()`` needs no simulator context (a wrapping stage may call it)
 
     def reset(self, ctx=None) -> None:

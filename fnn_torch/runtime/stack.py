@@ -24,7 +24,4 @@ def flown(controller: OnnxController, hold_periods: int | None = None, escape: b
         raise ValueError(f"{controller.path or 'this controller'} holds a sonar hold of {own} periods, not "
                          f"{hold_periods}; fly it with {own}, or export the run again with the hold you want "
                          f"(python export.py <run> --hold {hold_periods}, or --contract 2 for the numpy stages)")
-    if escape == controller.escape:
-        return controller
-    return OnnxController(controller.session, controller.metadata, controller.path, controller._model,
-                          controller._threads, escape)
+    return controller.with_escape(escape)
