@@ -95,3 +95,32 @@ def test_the_mean_over_runs_misses_a_level_only_where_the_runs_lose_goals_on_ave
     runs[0] |= run("runs/a", 60, 60)
     assert "| fault sweep: mean goals over the runs not lower at any level | yes | |" in table(runs)
     assert "mean goals over the runs" not in table([{**r, "faults_level_goals": []} for r in runs])
+
+
+def _run(root, name: str, seed: int, overrides=("seed=0",)):
+    run = root / name / ".hydra"
+    run.mkdir(parents=True)
+    (run / "config.yaml").write_text(f"seed: {seed}\nplots: true\n")
+    (run / "overrides.yaml").write_text("".join(f"- {o}\n" for o in overrides))
+    return str(root / name)
+
+
+def test_a_comparison_over_seeds_refuses_one_seed_twice(tmp_path):
+    from fnn_torch.bench import learning, report
+
+    a, b = _run(tmp_path, "a", 0), _run(tmp_path, "b", 0)
+    with pytest.raises(ValueError, match=r"both seed 0"):
+        report.check_runs([a, b])
+    with pytest.raises(ValueError, match=r"given twice"):
+        report.check_runs([a, a + "/"])
+    with pytest.raises(SystemExit) as exit_:  # before any flight: the runs hold no controller at all
+        learning.main([a, b, "-o", str(tmp_path / "out")])
+    assert exit_.value.code == 2 and not (tmp_path / "out").exists()
+
+
+def test_a_smoke_run_is_named_in_a_warning_and_a_default_run_is_not(tmp_path):
+    from fnn_torch.bench import report
+
+    runs = [_run(tmp_path, "a", 0), _run(tmp_path, "b", 1, ("experiment=smoke",)), _run(tmp_path, "c", 2)]
+    assert report.check_runs(runs) == [f"warning: {runs[1]} is a smoke run (experiment=smoke): its numbers say "
+                                       "little about the default"]

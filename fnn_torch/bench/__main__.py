@@ -14,6 +14,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from fnn_torch.bench.report import provenance
 from fnn_torch.bench.runtime import bench_runtime
 from fnn_torch.bench.sim import bench_against, bench_dynamics, bench_sim, machine
 from fnn_torch.bench.stage import bench_stage
@@ -87,10 +88,11 @@ def bench_training(max_epochs: int = 40) -> dict:
 
 def bench_main_job() -> dict:
     """Wall time and peak memory of ``python train.py`` with its defaults, cold: its data generated into a
-    fresh ``data.root`` (removed after)."""
-    with tempfile.TemporaryDirectory(prefix="fnn_torch-bench-data-") as data_root:
+    fresh ``data.root`` and its run folder in a temporary one (both removed after: no run is left in runs/)."""
+    with tempfile.TemporaryDirectory(prefix="fnn_torch-bench-main-job-") as tmp:
         t0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, "train.py", f"data.root={data_root}"], capture_output=True, text=True)
+        proc = subprocess.run([sys.executable, "train.py", f"data.root={tmp}/data", f"hydra.run.dir={tmp}/run"],
+                              capture_output=True, text=True)
         wall = time.perf_counter() - t0
     peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     return {"returncode": proc.returncode, "wall_s": wall, "peak_rss_mb": peak_kb / 1024}
@@ -104,30 +106,38 @@ def main(argv=None) -> dict:
     args = ap.parse_args(argv)
     if args.out and (Path(args.out) / "bench.json").exists():
         raise SystemExit(f"{Path(args.out) / 'bench.json'} exists; choose another --out (nothing was overwritten)")
-    r = {"machine": machine(), "sim": bench_sim(), "dynamics": bench_dynamics(), "stage": bench_stage(),
-         "runtime": bench_runtime(), "training": bench_training()}
+    r = {"machine": machine(), "provenance": provenance(), "sim": bench_sim(), "dynamics": bench_dynamics(),
+         "stage": bench_stage(), "runtime": bench_runtime(), "training": bench_training()}
     if args.against:
         r["sim_against"] = bench_against(args.against)
     if args.main_job:
         r["main_job"] = bench_main_job()
     out = Path(args.out) if args.out else new_run_dir("runs/bench")
     atomic_write_json(out / "bench.json", r)
-    atomic_write_text(out / "bench.md", table(r) + "\n")
+    atomic_write_text(out / "bench.md", f"Machine: {r['machine']}\n\n{table(r)}\n")
+    print(f"machine: {r['machine']}")
     print(table(r))
     print(f"wrote {out}/bench.json")
     return r
 
 
+def judged(goal: str, met: bool | None) -> str:
+    """A goal cell: the goal and whether this run met it (``**missed**`` in bold)."""
+    return goal if met is None else f"{goal}: {'met' if met else '**missed**'}"
+
+
 def table(r: dict) -> str:
     s, lat, tput, tr = r["sim"], r["runtime"]["latency"], r["runtime"]["throughput"], r["training"]
-    rows = [f"Machine: {r['machine']}", "", "| benchmark | measured | reference (same process) | ratio | goal |",
+    rows = ["| benchmark | measured | reference (same process) | ratio | goal |",
             "|---|---:|---:|---:|---|",
             f"| simulator, batched closed loop ({s['vehicles']} vehicles, 10 obstacles) | "
             f"{s['batched_vehicle_steps_per_s']:,.0f} vehicle-steps/s | one at a time: "
-            f"{s['loop_vehicle_steps_per_s']:,.0f}/s | {s['ratio']:.0f}x | >= 50x, >= 300k/s |",
+            f"{s['loop_vehicle_steps_per_s']:,.0f}/s | {s['ratio']:.0f}x | "
+            f"{judged('>= 50x, >= 300k/s', s['ratio'] >= 50 and s['batched_vehicle_steps_per_s'] >= 3e5)} |",
             *([f"| the same, against commit {a['rev']} (in turns, best of 8 runs each) | "
                f"{a['this_vehicle_steps_per_s']:,.0f} vehicle-steps/s | "
-               f"{a['rev']}: {a['rev_vehicle_steps_per_s']:,.0f}/s | {a['ratio']:.2f} | >= 2 |"]
+               f"{a['rev']}: {a['rev_vehicle_steps_per_s']:,.0f}/s | {a['ratio']:.2f} | "
+               f"{judged('>= 2', a['ratio'] >= 2)} |"]
               if (a := r.get("sim_against")) else []),
             *([f"| the closed loop on the REMUS 100 ({d['vehicles']} vehicles, {d['substep_s']:g} s RK4 sub-steps) | "
                f"{d['remus100_vehicle_steps_per_s']:,.0f} vehicle-steps/s | kinematic, in turns: "
@@ -135,26 +145,33 @@ def table(r: dict) -> str:
               if (d := r.get("dynamics")) else []),
             *([f"| the closed-loop stage ({g['vehicles']} vehicles a generation, {g['generations']} generations) | "
                f"{g['stage_vehicle_steps_per_s']:,.0f} vehicle-steps/s | the same flights replayed by a fixed "
-               f"controller: {g['bare_vehicle_steps_per_s']:,.0f}/s | {g['ratio']:.2f} | >= 0.5 |"]
+               f"controller: {g['bare_vehicle_steps_per_s']:,.0f}/s | {g['ratio']:.2f} | "
+               f"{judged('>= 0.5', g['ratio'] >= 0.5)} |"]
               if (g := r.get("stage")) else []),
             f"| OnnxController.step, batch 1 | {lat['onnx_controller_step_us']:.1f} us | one-node ONNX: "
-            f"{lat['one_node_onnx_us']:.1f} us | {lat['ratio_step_to_one_node']:.2f} | <= 3 |",
+            f"{lat['one_node_onnx_us']:.1f} us | {lat['ratio_step_to_one_node']:.2f} | "
+            f"{judged('<= 3', lat['ratio_step_to_one_node'] <= 3)} |",
             f"| the same behind SonarHold (2 periods), batch 1 | {lat['held_step_us']:.1f} us | OnnxController.step | "
             f"{lat['held_step_us'] / lat['onnx_controller_step_us']:.2f} | |",
             *([f"| the same behind SonarHold and TrapEscape (as train.py flies it), batch 1 | "
                f"{lat['escape_step_us']:.1f} us | OnnxController.step | "
                f"{lat['escape_step_us'] / lat['onnx_controller_step_us']:.2f} | |"] if "escape_step_us" in lat else []),
             *([f"| contract 3, the stack in the file, batch 1 | {lat['stateful_step_us']:.1f} us | one-node ONNX | "
-               f"{lat['ratio_stateful_to_one_node']:.2f} | <= 4 |"] if "stateful_step_us" in lat else []),
+               f"{lat['ratio_stateful_to_one_node']:.2f} | {judged('<= 4', lat['ratio_stateful_to_one_node'] <= 4)} |"]
+              if "stateful_step_us" in lat else []),
             f"| torch eager, batch 1 | {lat.get('torch_eager_us', float('nan')):.1f} us | OnnxController.step | "
             f"{lat.get('torch_eager_us', float('nan')) / lat['onnx_controller_step_us']:.1f}x slower | |"]
     for n, row in tput.items():
         if "stateful_to_stack" in row:
             rows.append(f"| contract 3 decisions/s, batch {n} | {row['stateful_per_s']:,.0f} | the numpy stack: "
-                        f"{row['stack_per_s']:,.0f} | {row['stateful_to_stack']:.2f} | > 1 at 64 and above |")
+                        f"{row['stack_per_s']:,.0f} | {row['stateful_to_stack']:.2f} | "
+                        f"{judged('> 1', row['stateful_to_stack'] > 1 if int(n) >= 64 else None)} |")
     for n, row in tput.items():
+        goal = judged("ORT >= numpy", row["ratio"] >= 1)
+        if n == "1024":
+            goal += "; " + judged(">= 2M/s", row["ort_per_s"] >= 2e6)
         rows.append(f"| ORT decisions/s, batch {n} | {row['ort_per_s']:,.0f} | numpy: {row['numpy_per_s']:,.0f} | "
-                    f"{row['ratio']:.2f} | ORT >= numpy" + ("; >= 2M/s |" if n == "1024" else " |"))
+                    f"{row['ratio']:.2f} | {goal} |")
     for name in ("heading", "pitch", "speed"):
         n, ref = tr[name], tr[name]["hybrid"]
         for method in OPTIMS:
@@ -168,7 +185,7 @@ def table(r: dict) -> str:
     if "main_job" in r:
         m = r["main_job"]
         rows.append(f"| `python train.py` end to end | {m['wall_s']:.0f} s, peak {m['peak_rss_mb']:.0f} MB | | | "
-                    f"<= 120 s |")
+                    f"{judged('<= 120 s', m['wall_s'] <= 120 and m['returncode'] == 0)} |")
     return "\n".join(rows)
 
 

@@ -25,12 +25,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 from fnn_torch.bench import leave_out, report
+from fnn_torch.io import new_run_dir
 
 SEED = 31_000_007  # the families' worlds here: apart from every training, validation and suite seed
 
@@ -129,7 +131,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--override", action="append", default=[], help="a train.py override for the leave-out runs "
                                                                     "(repeatable)")
     ap.add_argument("--sweep", default=None, help="judge this finished leave-out sweep directory instead")
-    ap.add_argument("-o", "--out", default=None, help="where to write generalise.json / .md (default: the first run)")
+    ap.add_argument("-o", "--out", default=None, help="where to write generalise.json / .md (default: a new folder "
+                                                         "runs/generalise/<date>_<time>)")
     args = ap.parse_args(argv)
     from fnn_torch.sim.families import FAMILIES
 
@@ -146,8 +149,13 @@ def main(argv=None) -> dict:
                if not (Path(r) / f).is_file()]
     if missing:
         ap.error(f"not a train.py run (missing {', '.join(missing)})")
+    try:
+        for warning in report.check_runs(args.runs):
+            print(warning, file=sys.stderr)
+    except ValueError as err:
+        ap.error(str(err))
     t0 = time.perf_counter()
-    out = Path(args.out or args.sweep or args.runs[0])
+    out = Path(args.out or args.sweep or new_run_dir("runs/generalise"))
     payload, text = {"worlds": args.worlds, "draws": args.draws, "seed": SEED}, []
     if args.runs:
         results = [compare_run(r, args.worlds, args.families, args.draws) for r in args.runs]

@@ -18,6 +18,7 @@ flights that both reach. Writes ``learning.json`` and ``learning.md``.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -26,6 +27,7 @@ import numpy as np
 
 from fnn_torch.background import Background, offloads
 from fnn_torch.bench import report
+from fnn_torch.io import new_run_dir
 from fnn_torch.sim.scenarios import Scenario
 
 
@@ -157,19 +159,26 @@ def table(results: list[dict]) -> str:
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", help="train.py run directories (one per seed)")
-    ap.add_argument("-o", "--out", default=None, help="where to write learning.json / .md (default: the first run)")
+    ap.add_argument("-o", "--out", default=None,
+                    help="where to write learning.json / .md (default: a new folder runs/learning/<date>_<time>)")
     ap.add_argument("--escape", action=argparse.BooleanOptionalAction, default=True,
                     help="fly behind runtime.TrapEscape, as python train.py flies it (default; --no-escape: without)")
     ap.add_argument("--draws", type=int, default=3, help="flights of each disturbed scenario (default 3)")
     ap.add_argument("--noise-every-reading", action="store_true",
                     help="sonar noise on beams without an echo too, as training draws it (default: echoes only)")
     args = ap.parse_args(argv)
+    try:
+        for warning in report.check_runs(args.runs):
+            print(warning, file=sys.stderr)
+    except ValueError as err:
+        ap.error(str(err))
+    out = Path(args.out) if args.out else new_run_dir("runs/learning")
 
     t0 = time.perf_counter()
     with Background() as background:  # the expert's flights on the second core
         results = [compare(r, escape=args.escape, draws=args.draws, noise_every_reading=args.noise_every_reading,
                            background=background) for r in args.runs]
-    report.write(Path(args.out or args.runs[0]), "learning", {"results": results}, table(results), t0)
+    report.write(out, "learning", {"results": results}, table(results), t0)
     return {"results": results}
 
 

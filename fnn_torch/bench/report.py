@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import shlex
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -18,13 +21,66 @@ def spread(values) -> str:
     return f"{np.mean(values):.1f} ({min(values):g}-{max(values):g})" if len(values) > 1 else f"{values[0]:g}"
 
 
+def command_line(argv: list[str] | None = None) -> str:
+    """This process's command as a user types it: ``python -m <module> ...`` for a module run with ``-m``."""
+    argv = list(sys.argv if argv is None else argv)
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    program = ["-m", spec.name.removesuffix(".__main__")] if spec is not None else [argv[0]]
+    return shlex.join(["python", *program, *argv[1:]])
+
+
+def provenance(command: str | None = None) -> dict:
+    """What produced a result: the command line, the commit it ran on (``dirty``: with uncommitted changes to
+    tracked files; both None outside a git checkout) and the UTC date."""
+    root = Path(__file__).resolve().parents[2]
+
+    def git(*args: str) -> str | None:
+        try:
+            proc = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=30)
+        except (OSError, subprocess.TimeoutExpired):
+            return None
+        return proc.stdout.strip() if proc.returncode == 0 else None
+
+    commit = git("rev-parse", "HEAD")
+    status = git("status", "--porcelain", "--untracked-files=no") if commit else None
+    return {"command": command or command_line(), "commit": commit, "dirty": bool(status) if commit else None,
+            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
+
+
 def write(out: Path, stem: str, payload: dict, text: str, t0: float) -> None:
-    """``out/<stem>.json`` (``payload`` with the machine and the seconds since ``t0``) and ``out/<stem>.md``
-    (``text``), then the table and where it went on the console."""
+    """``out/<stem>.json`` (``payload`` with the machine, the ``provenance`` and the seconds since ``t0``) and
+    ``out/<stem>.md`` (``text``), then the table and where it went on the console."""
     from fnn_torch.bench.sim import machine
 
-    atomic_write_json(out / f"{stem}.json", {"machine": machine(), **payload, "seconds": time.perf_counter() - t0})
+    atomic_write_json(out / f"{stem}.json", {"machine": machine(), "provenance": provenance(), **payload,
+                                             "seconds": time.perf_counter() - t0})
     atomic_write_text(out / f"{stem}.md", text + "\n")
     print(f"machine: {machine()}")
     print(text)
     print(f"wrote {out / f'{stem}.md'} ({time.perf_counter() - t0:.0f} s)")
+
+
+def check_runs(runs) -> list[str]:
+    """Refuse a comparison over seeds that is not one: the same run folder twice, or two runs of one seed
+    (read from each run's ``.hydra/config.yaml``). Returns a warning line for each smoke run
+    (``experiment=smoke`` or ``data=tiny`` among its overrides), whose numbers say little."""
+    import re
+
+    seen, seeds, warnings = {}, {}, []
+    for run in map(Path, runs):
+        key = run.resolve()
+        if key in seen:
+            raise ValueError(f"{run} is given twice ({seen[key]} and {run}); give one run per seed")
+        seen[key] = run
+        config, overrides = run / ".hydra" / "config.yaml", run / ".hydra" / "overrides.yaml"
+        seed = re.search(r"^seed: *(\S+)", config.read_text(), re.M) if config.is_file() else None
+        if seed:
+            if seed[1] in seeds:
+                raise ValueError(f"{seeds[seed[1]]} and {run} are both seed {seed[1]}: the spread is over seeds; "
+                                 "give one run per seed")
+            seeds[seed[1]] = run
+        said = overrides.read_text() if overrides.is_file() else ""
+        smoke = re.search(r"^- *((?:\+?experiment=smoke)|(?:data=tiny))\s*$", said, re.M)
+        if smoke:
+            warnings.append(f"warning: {run} is a smoke run ({smoke[1]}): its numbers say little about the default")
+    return warnings

@@ -46,7 +46,27 @@ print(json.dumps(best))
 
 
 def machine() -> str:
-    return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    """The machine a number was measured on: CPU, cores, memory and the versions that set the speed."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    cpu, mem = platform.processor() or platform.machine(), ""
+    try:
+        info = Path("/proc/cpuinfo").read_text()
+        model = next((line.split(":", 1)[1].strip() for line in info.splitlines() if line.startswith("model name")),
+                     None)
+        cpu = f"{platform.machine()} {model}" if model else cpu
+        kib = next(int(line.split()[1]) for line in Path("/proc/meminfo").read_text().splitlines()
+                   if line.startswith("MemTotal"))
+        mem = f", {kib / 2**20:.0f} GiB"
+    except (OSError, StopIteration, ValueError):
+        pass
+    libs = []
+    for lib in ("numpy", "onnxruntime", "torch"):
+        try:
+            libs.append(f"{lib} {version(lib)}")
+        except PackageNotFoundError:
+            continue
+    return ", ".join([f"{cpu}, {os.cpu_count()} cores{mem}", f"Python {platform.python_version()}", *libs])
 
 
 def _rate(scenarios, steps: int, repeats: int = 1) -> tuple[float, int]:
