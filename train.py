@@ -94,6 +94,14 @@ def cli(argv: list[str] | None = None) -> int:
     if argv is not None:
         sys.argv = [saved[0], *argv]
     try:
+        args = [a for a in sys.argv[1:] if a not in ("-m", "--multirun")]
+        if not any(a.startswith("-") for a in args):  # --help, --cfg, ...: Hydra's own
+            from fnn_torch.config import override_error
+
+            line = override_error(args)
+            if line:
+                print(f"train.py: {line}", file=sys.stderr)
+                return 2
         main()
     except SystemExit as stop:  # Hydra has printed its one-line message: a bad override is bad input
         if isinstance(stop.code, str):  # a message instead of a code: say it, and fail as Python would

@@ -9,8 +9,10 @@ before any work starts. Values are validated again by the dataclasses themselves
 from __future__ import annotations
 
 import dataclasses
+import re
 import typing
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from fnn_torch.data.typical import TypicalConfig
@@ -239,3 +241,69 @@ def _closed_loop(d: dict, slowness: float = 1.0) -> ClosedLoopConfig:
     objective = Objective(**_options("closed_loop.objective", d["objective"], Objective))
     faults = FlightFaults(**_options("closed_loop.faults", d["faults"], FlightFaults))
     return ClosedLoopConfig(**{**d, "objective": objective, "faults": faults, "hold_out": tuple(d["hold_out"])})
+
+
+def override_error(overrides: list[str], config_dir: str | Path | None = None) -> str | None:
+    """One line for the likeliest typos on the command line, before Hydra composes the job: an unknown key
+    (``optim.lr_ww=1``), a value of the wrong type (``optim.epochs=abc``) or an unknown option of a group
+    (``scenario=paper_vertikal``), each naming the closest valid keys or options. None when the overrides
+    compose, or fail in a way Hydra's own message says better. A sweep's comma lists count by their first
+    value; a sweep function (``range(...)``) is left to Hydra."""
+    import difflib
+
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.errors import ConfigCompositionException, MissingConfigException
+    from omegaconf import OmegaConf
+
+    config_dir = str(config_dir or Path(__file__).resolve().parents[1] / "configs")
+    plain = [o.split("=", 1)[0] + "=" + o.split("=", 1)[1].split(",")[0] if "=" in o else o for o in overrides
+             if "(" not in o]
+
+    def composed(given):
+        GlobalHydra.instance().clear()
+        try:
+            with initialize_config_dir(config_dir=config_dir, version_base="1.3"):
+                return compose("train", overrides=given, return_hydra_config=True)
+        finally:
+            GlobalHydra.instance().clear()
+
+    def closest(word, words) -> str:
+        near = difflib.get_close_matches(word, list(words), n=3, cutoff=0.6)
+        return f"the closest: {', '.join(near)}" if near else f"the choices: {', '.join(sorted(words))}"
+
+    try:
+        composed(plain)
+        return None
+    except MissingConfigException as err:
+        found = re.search(r"Could not find '(.+)/([^/']+)'", str(err))
+        if not found or not err.options:
+            return None
+        group, option = found.groups()
+        return f"{group}={option}: no option {option!r} in {group}; {closest(option, err.options)}"
+    except ConfigCompositionException as err:
+        said = f"{err}\n{err.__cause__}"
+        key = re.search(r"Could not override '([^']+)'", said)
+        kind = re.search(r"Error merging override ([^=\s]+)=(.*)\n", said)
+        if key and "not in" in said:  # an unknown key
+            parent, _, leaf = key[1].rpartition(".")
+            rest = [o for o in plain if o.split("=", 1)[0] != key[1]]
+            try:
+                node = OmegaConf.select(composed(rest), parent) if parent else composed(rest)
+            except ConfigCompositionException:
+                return None
+            keys = [k for k in node if k != "hydra"]
+            where = parent or "train.py's config"
+            return f"{key[1]}: {where} has no key {leaf!r}; {closest(leaf, keys)}"
+        if kind:  # a value of the wrong type
+            wanted = re.search(r"could not be converted to (\w+)", said)
+            if not wanted:
+                return None
+            rest = [o for o in plain if o.split("=", 1)[0] != kind[1]]
+            try:
+                default = f" (default: {OmegaConf.select(composed(rest), kind[1])})"
+            except ConfigCompositionException:
+                default = ""
+            return f"{kind[1]}={kind[2]}: {kind[1]} takes {'an' if wanted[1][0] in 'AEIOU' else 'a'} " \
+                   f"{wanted[1].lower()}, got {kind[2]!r}{default}"
+        return None

@@ -43,8 +43,9 @@ or onnxruntime. Entry -> answer:
 12. python export.py <missing checkpoint> -> exit 2, one line "checkpoint not found", no traceback;
     python -m fnn_torch.evaluate <missing onnx> -> exit 2, one line naming the file, no traceback;
     --scenario <not a name> of evaluate and demo -> exit 2, argparse's line listing the names
-13. python train.py: a typo (optim.lr_ww=1, Hydra's message), a forced unknown key (+optim.lr_ww=1), a bad
-    value (optim.lr_c=-1), an unknown option (scenario=nope), resume= a folder that is not a run, resume= a
+13. python train.py: a typo (optim.lr_ww=1), a wrong type (optim.epochs=abc) or an unknown option (scenario=nope):
+    one line naming the key or option and the closest valid ones; a forced unknown key (+optim.lr_ww=1), a bad
+    value (optim.lr_c=-1), resume= a folder that is not a run, resume= a
     finished run -> exit 2, the error on stderr without a traceback, and no run directory left behind
 """
 
@@ -587,11 +588,11 @@ def finished_run(folder: Path) -> Path:
 
 
 @pytest.mark.parametrize(("override", "message"), [
-    ("optim.lr_ww=1", r"Could not override 'optim\.lr_ww'"),
+    ("optim.lr_ww=1", r"train\.py: optim\.lr_ww: optim has no key 'lr_ww'; the closest: lr_w, lr_c\n"),
     ("+optim.lr_ww=1", r"train\.py: optim\.lr_ww: no such option; the options of optim are method, lr_w, .*\n"),
     ("optim.lr_c=-1", r"train\.py: FitConfig\.lr_c must be a finite number > 0, got -1\.0\n"),
     ("closed_loop.method=sgd", r"train\.py: ClosedLoopConfig\.method must be one of .*\n"),
-    ("scenario=nope", r"Could not find 'scenario/nope'"),
+    ("scenario=nope", r"train\.py: scenario=nope: no option 'nope' in scenario; the closest: open\n"),
     ("resume={tmp}/nope", r"train\.py: cannot resume .*nope: .*config\.yaml not found .*\n"),
     ("resume={tmp}/done", r"train\.py: .*done has finished \(result\.json exists\): nothing to resume\n"),
 ], ids=["typo", "forced-key", "bad-value", "bad-method", "unknown-option", "resume-not-a-run", "resume-finished"])
@@ -618,8 +619,26 @@ def test_train_bad_input_exits_2_from_the_command_line(tmp_path):
     r = run_cli("train.py", "experiment=smoke", "optim.lr_ww=1", f"hydra.run.dir={run_dir}",
                 f"data.root={tmp_path / 'data'}")
     assert r.returncode == 2, r.stderr
-    assert "Could not override 'optim.lr_ww'" in r.stderr and "Traceback" not in r.stderr
+    assert r.stderr == "train.py: optim.lr_ww: optim has no key 'lr_ww'; the closest: lr_w, lr_c\n", r.stderr
     assert not run_dir.exists()
+
+
+@pytest.mark.parametrize(("overrides", "line"), [
+    (["optim.lr=abc"], "optim.lr: optim has no key 'lr'; the closest: lr_w, lr_c"),  # not Hydra's "+optim.lr"
+    (["scenario=paper_vertikal"],
+     "scenario=paper_vertikal: no option 'paper_vertikal' in scenario; the closest: paper_vertical, paper_horizontal"),
+    (["optim.epochs=abc"], "optim.epochs=abc: optim.epochs takes an integer, got 'abc' (default: 10)"),
+    (["sedd=1"], "sedd: train.py's config has no key 'sedd'; the closest: seed"),
+    (["vehicle=remus100", "vehicle.hull.fin_max_dg=20"],  # a key of an option chosen on the same line
+     "vehicle.hull.fin_max_dg: vehicle.hull has no key 'fin_max_dg'; the closest: fin_max_deg, fin_rate_dps, "
+     "fin_lag_s"),
+    (["-m", "optim.lr_c=0.001,0.01", "optim=adamm"], "optim=adamm: no option 'adamm' in optim; the closest: adam"),
+    (["optim.lr_c=0.001,0.01", "vehicle=remus100", "vehicle.hull.fin_max_deg=20"], None),  # a sweep's first point
+], ids=["lr=abc", "scenario-typo", "type", "top-level", "nested-after-option", "option-in-a-sweep", "fine"])
+def test_a_typo_is_one_line_naming_the_key_and_the_closest(overrides, line):
+    from fnn_torch.config import override_error
+
+    assert override_error([o for o in overrides if o != "-m"]) == line
 
 
 def train_cli(argv: list[str]) -> int:
