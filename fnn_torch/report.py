@@ -44,7 +44,8 @@ def provenance_line(d: dict) -> str:
     else:
         commit = "commit not recorded"
     command = f"`{p['command']}`" if p.get("command") else "command not recorded"
-    return (f"*Source:* {command}; {commit}; {p.get('date') or 'date not recorded'}; "
+    runs = "".join(f"; `{run}` from `{made}`" for run, made in (p.get("runs") or {}).items())
+    return (f"*Source:* {command}{runs}; {commit}; {p.get('date') or 'date not recorded'}; "
             f"machine: {d.get('machine') or 'not recorded'}.")
 
 

@@ -59,10 +59,10 @@ def test_every_world_starts_and_ends_clear_and_blocks_the_straight_line(name):
 
 
 def test_the_readme_lists_every_family_as_registered():
-    """The README's table of world families is the registry's: name, plane, demands and summary."""
+    """The table of world families (docs/scenarios.md) is the registry's: name, plane, demands and summary."""
     from pathlib import Path
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = (Path(__file__).resolve().parents[1] / "docs" / "scenarios.md").read_text()
     for f in FAMILIES.values():
         row = f"| `{f.name}` | {f.plane} | {', '.join(f.demands)} | {f.doc} |"
         assert row in readme, row

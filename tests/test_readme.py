@@ -1,5 +1,6 @@
-"""The README's code works as written: every Python block runs, and every shell command either runs (the
-cheap ones, in a temporary folder) or is checked against the program it calls (the long ones).
+"""The README's code works as written, and so does that of the pages in docs/: every Python block runs, and
+every shell command either runs (the cheap ones, in a temporary folder) or is checked against the program it
+calls (the long ones).
 
 ``runs/<date>/<time>`` in the README stands for a run folder: here it is the folder of the README's own
 ``python train.py experiment=smoke``, run once for this module.
@@ -20,20 +21,22 @@ from hydra.core.global_hydra import GlobalHydra
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
+DOCS = "".join(p.read_text() for p in sorted((ROOT / "docs").glob("*.md")) if p.name != "results.md")
 RUN = "runs/<date>/<time>"
 # run as written (with their outputs sent to a temporary folder); everything else is checked, not run
 CHEAP_MODULES = {"fnn_torch.explain", "fnn_torch.demo", "export.py"}
 LONG_FLAGS = {"--faults"}  # an evaluate line with these is only checked against --help
 
 
-def blocks(lang: str) -> list[str]:
-    return re.findall(rf"```{lang}\n(.*?)```", README, flags=re.S)
+def blocks(lang: str, docs: bool = False) -> list[str]:
+    """The README's ``lang`` blocks (then those of docs/*.md with ``docs``)."""
+    return re.findall(rf"```{lang}\n(.*?)```", README + (DOCS if docs else ""), flags=re.S)
 
 
 def commands() -> list[str]:
-    """Every ``python ...`` line of the README's bash blocks, comments removed (the set-up block aside)."""
+    """Every ``python ...`` line of the bash blocks of the README and docs/, comments removed."""
     out = []
-    for block in blocks("bash"):
+    for block in blocks("bash", docs=True):
         for line in block.splitlines():
             line = re.sub(r"\s+#.*$", "", line).strip()
             if line.startswith("python "):
@@ -70,32 +73,37 @@ def test_the_two_set_up_commands_are_what_ci_runs():
     assert setup[1] in ci  # the test command, exactly
 
 
-@pytest.mark.parametrize("index", range(len(blocks("python"))))
+@pytest.mark.parametrize("index", range(len(blocks("python", docs=True))))
 def test_every_python_block_runs_as_written(index, smoke_run, tmp_path, monkeypatch):
-    code = blocks("python")[index].replace(RUN, str(smoke_run))
+    code = blocks("python", docs=True)[index].replace(RUN, str(smoke_run))
     monkeypatch.chdir(tmp_path)
     exec(compile(code, f"README.md python block {index}", "exec"), {"__name__": "readme"})
 
 
-def test_the_embedding_snippet_flies_the_fail_safe(smoke_run, tmp_path, monkeypatch, capsys):
-    """The snippet's NaN on S5 is read as an obstacle at 0 m: the same command as S5 = 0 m, and never
-    faster than with S5 open (each from a new mission's state)."""
+def test_the_embedding_snippet_shows_a_normal_command_and_its_comment_on_nan_holds(smoke_run, tmp_path, monkeypatch,
+                                                                                    capsys):
+    """The snippet's readings give a moving vehicle's command; its comment holds: a NaN on any beam is read as an
+    obstacle at 0 m (the same command as 0 m) and stops the vehicle (each from a new mission's state)."""
     import numpy as np
 
     code = next(b for b in blocks("python") if "ctrl.reset()" in b).replace(RUN, str(smoke_run))
+    assert "NaN on any beam stops the vehicle (V = 0)" in code
     monkeypatch.chdir(tmp_path)
     scope: dict = {}
     exec(compile(code, "README.md embedding", "exec"), scope)
     ctrl, sonar, angles, speed = scope["ctrl"], scope["sonar"], np.array([12.0, -3.0]), np.array([3.2])
     assert ctrl.stateful  # what train.py writes: contract 3
     alt = scope["altitude"]
-    commands = []
-    for s5 in (sonar, np.where(np.isnan(sonar), 0.0, sonar), np.where(np.isnan(sonar), 50.0, sonar)):
+    assert not np.isnan(sonar).any() and scope["v_mps"] > 0.5  # a normal command
+    ctrl.reset()
+    assert np.allclose([scope["h_deg"], scope["p_deg"], scope["v_mps"]], ctrl.step(sonar, angles, speed, alt))
+    for beam in range(5):
+        blind, at_zero = sonar.copy(), sonar.copy()
+        blind[beam], at_zero[beam] = np.nan, 0.0
         ctrl.reset()
-        commands.append(ctrl.step(s5, angles, speed, alt))
-    as_nan, at_zero, open_below = commands
-    assert np.array_equal(as_nan, at_zero) and as_nan[2] <= open_below[2]
-    assert np.allclose([scope["h_deg"], scope["p_deg"], scope["v_mps"]], as_nan)  # a mission's first period
+        as_nan = ctrl.step(blind, angles, speed, alt)
+        ctrl.reset()
+        assert np.array_equal(as_nan, ctrl.step(at_zero, angles, speed, alt)) and as_nan[2] == 0.0, beam
     assert scope["commands"].shape == (64, 3) and scope["fleet"].state.shape == (64, 24)
     assert abs(scope["pitch"]) <= scope["max_pitch"]
     assert capsys.readouterr().out.startswith("H ")

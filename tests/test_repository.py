@@ -51,14 +51,14 @@ def test_imports_flow_downward(room):
 
 
 def _provenance_rows() -> list[list[str]]:
-    text = (ROOT / "README.md").read_text()
+    text = (ROOT / "docs" / "paper.md").read_text()
     section = text.split("## Where each value comes from", 1)[1].split("\n#", 1)[0]
     return [[c.strip() for c in line.strip("|").split("|")] for line in section.splitlines()
             if line.startswith("| `")]
 
 
 def test_the_provenance_table_states_the_configs_defaults():
-    """Every README row that names a config key gives that key's default, and every key of the vehicle and
+    """Every row of docs/paper.md that names a config key gives that key's default, and every key of the vehicle and
     the sonar geometry has a row, so an assumption cannot change without the table saying so."""
     import yaml
 

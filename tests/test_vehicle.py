@@ -319,5 +319,5 @@ def test_params_speed_range_and_pitch_limit():
 
 def test_default_speed_range_is_the_papers():
     """Section 4: "speed range ... [0 m/s, 4 m/s]". The other defaults are assumptions, listed with their
-    reasons in the README's provenance table (checked against configs/ by test_repository)."""
+    reasons in the provenance table of docs/paper.md (checked against configs/ by test_repository)."""
     assert (P.min_speed_mps, P.max_speed_mps) == (0.0, 4.0)

@@ -127,7 +127,7 @@ def judged(goal: str, met: bool | None) -> str:
 
 
 def table(r: dict) -> str:
-    s, lat, tput, tr = r["sim"], r["runtime"]["latency"], r["runtime"]["throughput"], r["training"]
+    s, lat, tput, tr = r["sim"], r["runtime"]["latency"], r["runtime"]["throughput"], r.get("training")
     rows = ["| benchmark | measured | reference (same process) | ratio | goal |",
             "|---|---:|---:|---:|---|",
             f"| simulator, batched closed loop ({s['vehicles']} vehicles, 10 obstacles) | "
@@ -165,14 +165,14 @@ def table(r: dict) -> str:
         if "stateful_to_stack" in row:
             rows.append(f"| contract 3 decisions/s, batch {n} | {row['stateful_per_s']:,.0f} | the numpy stack: "
                         f"{row['stack_per_s']:,.0f} | {row['stateful_to_stack']:.2f} | "
-                        f"{judged('> 1', row['stateful_to_stack'] > 1 if int(n) >= 64 else None)} |")
+                        f"{judged('> 1', row['stateful_to_stack'] > 1) if int(n) >= 64 else ''} |")
     for n, row in tput.items():
         goal = judged("ORT >= numpy", row["ratio"] >= 1)
         if n == "1024":
             goal += "; " + judged(">= 2M/s", row["ort_per_s"] >= 2e6)
         rows.append(f"| ORT decisions/s, batch {n} | {row['ort_per_s']:,.0f} | numpy: {row['numpy_per_s']:,.0f} | "
                     f"{row['ratio']:.2f} | {goal} |")
-    for name in ("heading", "pitch", "speed"):
+    for name in ("heading", "pitch", "speed") if tr else ():
         n, ref = tr[name], tr[name]["hybrid"]
         for method in OPTIMS:
             m = n[method]

@@ -43,8 +43,25 @@ def provenance(command: str | None = None) -> dict:
 
     commit = git("rev-parse", "HEAD")
     status = git("status", "--porcelain", "--untracked-files=no") if commit else None
-    return {"command": command or command_line(), "commit": commit, "dirty": bool(status) if commit else None,
-            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
+    command = command or command_line()
+    return {"command": command, "commit": commit, "dirty": bool(status) if commit else None,
+            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "runs": train_commands(shlex.split(command))}
+
+
+def train_commands(args) -> dict[str, str]:
+    """The ``python train.py ...`` line that made each run folder named in ``args`` (a folder or a file in
+    one), from the run's ``.hydra/overrides.yaml``."""
+    import re
+
+    out = {}
+    for arg in args:
+        path = Path(arg)
+        run = next((p for p in (path, path.parent) if (p / ".hydra" / "overrides.yaml").is_file()), None)
+        if run is not None:
+            said = (run / ".hydra" / "overrides.yaml").read_text()
+            overrides = re.findall(r"^- *(.+?)\s*$", said, re.M)
+            out[str(run)] = shlex.join(["python", "train.py", *[o.strip("'\"") for o in overrides]])
+    return out
 
 
 def write(out: Path, stem: str, payload: dict, text: str, t0: float) -> None:
