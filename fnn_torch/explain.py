@@ -25,9 +25,9 @@ def _metres(u: float, s_c: float, d: float) -> float:
 
 
 def _level(rb, value: float) -> str:
-    """The output label nearest to ``value``, and the value when it is not exactly that level."""
+    """``value`` with the output label it is (``TLL (+10.00)``) or is nearest to (``+7.00 (near TLL)``)."""
     name = min(rb.levels, key=lambda k: abs(rb.levels[k] - value))
-    return name if abs(rb.levels[name] - value) < 0.05 else f"{value:+.2f} (near {name})"
+    return f"{name} ({value:+.2f})" if abs(rb.levels[name] - value) < 0.05 else f"{value:+.2f} (near {name})"
 
 
 def explain(run_dir: str | Path, top: int = 5) -> str:
@@ -82,7 +82,9 @@ def explain(run_dir: str | Path, top: int = 5) -> str:
             ante = " and ".join(f"{inp} is {rb.labels[i][table[r, i]]}" for i, inp in enumerate(inputs)
                                 if table[r, i] >= 0)
             lo, hi = float(new.lo[NETWORKS[net][1]]), float(new.hi[NETWORKS[net][1]])
-            beyond = "" if lo - 1e-6 <= wb[r] <= hi + 1e-6 else f", beyond the limits [{lo:g}, {hi:g}]: clipped there"
+            flies = float(np.clip(wb[r], lo, hi))
+            beyond = "" if lo - 1e-6 <= wb[r] <= hi + 1e-6 else \
+                f", beyond the limits [{lo:g}, {hi:g}]: it flies as {flies:+g} (clipped)"
             lines.append(f"  {ante} -> {_level(rb, wa[r])} became {_level(rb, wb[r])}{beyond}")
     return "\n".join(lines)
 

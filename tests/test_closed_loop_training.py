@@ -539,7 +539,7 @@ def test_explain_names_the_moved_mfs_and_changed_rules_linguistically(tmp_path):
     first = " and ".join(f"{i} is {rb[t]}" for i, rb, t in zip(("S1", "S2", "S3", "T_H"),
                                                                   model.rule_bases["heading"].labels,
                                                                   heading.rule_table[0].tolist(), strict=True))
-    assert f"{first} -> " in text and "became TRR" in text
+    assert f"{first} -> TLL (+10.00) became TRR (-10.00)\n" in text  # the old consequent and the new
     assert "pitch network: membership functions that moved most\n  (none moved)" in text
     with pytest.raises(SystemExit) as exit_info:
         main([str(tmp_path / "nope")])
@@ -563,11 +563,12 @@ def test_explain_gives_a_mirrored_networks_rules_as_the_mean_over_their_mirror_i
     save_checkpoint(tmp_path / "model.pt", model, spec)
     text = explain(tmp_path, top=1)
     assert "heading network: mirror-symmetric by construction (horizontal)" in text
-    assert "-> TLL became +7.00 (near" in text and "clipped" not in text
+    assert "-> TLL (+10.00) became +7.00 (near TL)\n" in text and "clipped" not in text
     with torch.no_grad():  # beyond the 10 deg limit: said, with the limits
         heading.w[0, 0] = 36.0  # (36 - w_m) / 2 + (10 + w_m) / 2 = 23
     save_checkpoint(tmp_path / "model.pt", model, spec)
-    assert "-> TLL became +23.00 (near TLL), beyond the limits [-10, 10]: clipped there" in explain(tmp_path, top=1)
+    assert ("-> TLL (+10.00) became +23.00 (near TLL), beyond the limits [-10, 10]: it flies as +10 (clipped)"
+            in explain(tmp_path, top=1))
 
 
 def test_traps_close_the_track_ahead_in_their_own_stream_and_never_the_suites():
