@@ -50,6 +50,8 @@ def main(cfg: DictConfig) -> float:
     except BAD_INPUT as err:
         _discard(fresh)  # nothing was done: no directory is left behind
         _fail(err)
+    if resume:
+        _log_into(Path(out), fresh)
     try:
         result = run(job, out, log=log.info, resume=resume)
     except (*BAD_INPUT, FloatingPointError) as err:
@@ -72,6 +74,19 @@ def tag_job_lines(num: int) -> None:
 def _fail(err: Exception):
     print(f"train.py: {err}", file=sys.stderr)
     raise SystemExit(2)
+
+
+def _log_into(run_dir: Path, fresh: Path) -> None:
+    """A resumed run's story goes on in its own ``train.log``: the log file Hydra opened in this invocation's
+    fresh folder moves there (appending), and the fresh folder, which then holds nothing else, is removed."""
+    root = logging.getLogger()
+    for handler in list(root.handlers):
+        if isinstance(handler, logging.FileHandler) and Path(handler.baseFilename).parent == fresh.resolve():
+            moved = logging.FileHandler(run_dir / "train.log", mode="a")
+            moved.setFormatter(handler.formatter)
+            moved.setLevel(handler.level)
+            root.addHandler(moved)
+    _discard(fresh)
 
 
 def _discard(run_dir: Path) -> None:

@@ -175,3 +175,30 @@ def test_a_run_stopped_at_any_step_resumes_to_the_same_result(tmp_path, data_roo
     assert_same_run(whole_dir, tmp_path)
     assert again["selection"] == whole["selection"]
     assert (tmp_path / "metrics.csv").read_text().count("\n") == (whole_dir / "metrics.csv").read_text().count("\n")
+
+
+def test_a_resumed_runs_story_goes_on_in_its_own_train_log(tmp_path):
+    """``python train.py resume=<run>``: the log Hydra opens in the invocation's fresh folder moves to the
+    resumed run's ``train.log`` (appended), and the fresh folder, which holds nothing else, goes."""
+    import logging
+
+    from scripts import load_script
+
+    run, fresh = tmp_path / "run", tmp_path / "fresh"
+    run.mkdir()
+    (run / "train.log").write_text("the first part\n")
+    (fresh / ".hydra").mkdir(parents=True)
+    opened = logging.FileHandler(fresh / "train.log")  # as Hydra's job logging opens it
+    opened.setFormatter(logging.Formatter("%(message)s"))
+    root = logging.getLogger()
+    root.addHandler(opened)
+    try:
+        load_script("train")._log_into(run, fresh)
+        logging.getLogger("fnn_torch.train").warning("the resumed part")
+    finally:
+        for h in [h for h in root.handlers if isinstance(h, logging.FileHandler)
+                  and Path(h.baseFilename).parent in (run.resolve(), fresh.resolve())]:
+            root.removeHandler(h)
+            h.close()
+    assert (run / "train.log").read_text() == "the first part\nthe resumed part\n"
+    assert not fresh.exists()
