@@ -416,7 +416,8 @@ def _closed_loop_stage(model: AUVController, job: TrainJob, out: Path, log, back
     if job.plots:
         from fnn_torch.viz.learning import plot_closed_loop
 
-        plot_closed_loop(closed["history"], closed["validation"], out / "closed_loop.png")
+        plot_closed_loop(closed["history"], closed["validation"], out / "closed_loop.png",
+                         chosen=closed["chosen_generation"])
     return closed
 
 

@@ -32,7 +32,8 @@ def plot_learning_curves(rows: list[dict], path: str | Path, title: str = "Learn
         ax.semilogy(xs, [r["val_loss"] for r in mine], "-", label="validation")
         ax.semilogy(xs, [r["train_loss"] for r in mine], "--", label="training")
         ax.set_title(f"{net}")
-        ax.set_xlabel("epoch (DAgger rounds separated)")
+        rounds = len({r["round"] for r in mine})
+        ax.set_xlabel(f"epoch ({rounds} DAgger rounds, separated)" if rounds > 1 else "epoch")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_ylabel("E = 1/2 (t - y)^2")
         ax.legend(fontsize=8)
@@ -76,12 +77,13 @@ def plot_memberships(before, after, input_names, path: str | Path, title: str = 
 
 
 def plot_closed_loop(history: list[dict], validation: list[dict], path: str | Path,
-                     title: str = "Closed-loop training") -> Path:
+                     title: str = "Closed-loop training", chosen: int | None = None) -> Path:
     """The closed-loop learning curve and the score against budget.
 
     Left: the estimate's objective minus the start's (expert or imitation) against generation, on each
     generation's fresh training worlds (the same worlds and fault draws for both) and on the validation set;
     the start's level is the line at 0. Right: the validation objective against the vehicle-steps flown.
+    ``chosen``: the generation that ships (0: the start), ringed in both panels.
     """
     plt = require_matplotlib()
     import numpy as np
@@ -107,6 +109,13 @@ def plot_closed_loop(history: list[dict], validation: list[dict], path: str | Pa
     bx.plot([steps.get(g, 0) for g in vg], [r["val_score"] for r in validation], "o-", color="C3", label="estimate")
     if validation:
         bx.axhline(validation[0]["val_start"], color="k", lw=1, ls="--", label="start (expert)")
+    shipped = [r for r in validation if r["generation"] == chosen]
+    if shipped:
+        r = shipped[-1]
+        ring = {"marker": "o", "ms": 12, "mfc": "none", "mec": "k", "mew": 1.5, "ls": "none", "zorder": 6}
+        ax.plot(r["generation"], r["val_score"] - r["val_start"], label=f"ships: generation {chosen}", **ring)
+        bx.plot(steps.get(chosen, 0), r["val_score"], label=f"ships: generation {chosen}", **ring)
+        ax.legend(fontsize=7)
     bx.set_xlabel("vehicle-steps flown")
     bx.set_ylabel("validation objective (higher is better)")
     bx.legend(fontsize=7)

@@ -123,14 +123,14 @@ def plot_control_surfaces(controller, path: str | Path, range_m: float = 50.0, s
         out = np.asarray(controller(sonar, target, np.full((n, 1), speed_mps, dtype=np.float32), *extra))[:, col]
         panels.append((label, out.reshape(g_s.shape), "T_H (deg)" if which == 0 else "T_V (deg)" if which == 1
                        else "S1 (m)"))
+    turn_top = max(max(float(np.abs(z).max()) for label, z, _ in panels if not label.startswith("V")), 1e-6)
     fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
     for ax, (label, z, ylab) in zip(axes, panels, strict=True):
         extent_y = (0, range_m) if ylab == "S1 (m)" else (-90, 90)
         if label.startswith("V"):  # a speed: sequential, from 0
             colours = {"cmap": "viridis", "vmin": 0.0}
-        else:  # a turn: diverging, white at 0, the same scale either way
-            top = max(float(np.abs(z).max()), 1e-6)
-            colours = {"cmap": "coolwarm", "vmin": -top, "vmax": top}
+        else:  # a turn: diverging, white at 0, one scale either way and for H and P alike (both degrees)
+            colours = {"cmap": "coolwarm", "vmin": -turn_top, "vmax": turn_top}
         im = ax.imshow(z.T, origin="lower", aspect="auto", extent=(0, range_m, *extent_y), **colours)
         fig.colorbar(im, ax=ax, label=label)
         ax.set_xlabel("S3 forward range (m)")

@@ -38,8 +38,12 @@ def plot_trajectories(runs: dict, index: int, path: str | Path, title: str | Non
     """Save one figure: episode ``index`` of every run (``{label: EpisodeBatch}``) in both projections.
 
     Dots mark each control period, so their spacing shows the speed as in the paper's Fig. 7. The end of
-    each trajectory is marked by its outcome (o goal, X collision, square timeout), also in the legend.
+    each trajectory is marked by its outcome (o goal, X collision, square timeout), also in the legend, which
+    serves both panels. A projection in which every trajectory stays on one line (the horizontal view of a
+    flight held in the vertical plane) says so: the lines there lie on top of each other.
     """
+    from matplotlib.lines import Line2D
+
     plt = require_matplotlib()
     first = next(iter(runs.values()))
     scenario = first.scenarios[index]
@@ -51,21 +55,33 @@ def plot_trajectories(runs: dict, index: int, path: str | Path, title: str | Non
         draw_obstacles(ax, scenario.env, plane, scenario.start[1])
         line = np.array(scenario.track)
         ax.plot(line[:, 0], line[:, j], "--", color="0.45", lw=0.9, label="planned line", zorder=1)
+        handles, spans = [], []
         for k, name in enumerate(drawing_order(runs)):
             batch, st = runs[name], style(name, k)
             traj, end = batch.trajectory(index), batch.outcome(index)
-            ax.plot(traj[:, 0], traj[:, j], ".-", ms=2.5, label=f"{name}: {end}", **st)
-            ax.plot(traj[-1, 0], traj[-1, j], OUTCOME_MARKERS[end.split(",")[0]], ms=7, mec="k", mew=0.6,
-                    color=st["color"], zorder=st["zorder"] + 1)
+            marker = OUTCOME_MARKERS[end.split(",")[0]]
+            ax.plot(traj[:, 0], traj[:, j], ".-", ms=2.5, **st)
+            ax.plot(traj[-1, 0], traj[-1, j], marker, ms=7, mec="k", mew=0.6, color=st["color"],
+                    zorder=st["zorder"] + 1)
+            handles.append(Line2D([], [], color=st["color"], lw=st["lw"], marker=marker, ms=7, mec="k", mew=0.6,
+                                  label=f"{name}: {end}"))
+            spans.append(float(np.ptp(traj[:, j])))
+        if spans and max(spans) < 1e-6:
+            ax.text(0.5, 0.04, f"every trajectory on {label.split()[0]} = {traj[0, j]:g} m: the lines lie on top of "
+                    "each other", transform=ax.transAxes, ha="center", fontsize=8, color="0.3")
+        if plane == "horizontal":
+            legend = [Line2D([], [], ls="--", color="0.45", lw=0.9, label="planned line"), *handles,
+                      Line2D([], [], ls="none", marker="^", color="k", ms=7, label="start"),
+                      Line2D([], [], ls="none", marker="*", color="k", ms=10, label="goal")]
         ax.plot(scenario.start[0], scenario.start[j], "k^", ms=7, label="start", zorder=7)
         ax.plot(scenario.goal[0], scenario.goal[j], "k*", ms=10, label="goal", zorder=7)
         ax.set_xlabel("x (m)")
         ax.set_ylabel(label)
         ax.set_title(f"{plane} projection")
         ax.set_aspect("equal", adjustable="box")
-    axes[0].legend(loc="upper left", fontsize=8)
     fig.suptitle(title or scenario.name)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    fig.legend(handles=legend, loc="lower center", ncol=min(len(legend), 5), fontsize=8, frameon=False)
     return save_figure(fig, path)
 
 
