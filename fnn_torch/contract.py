@@ -26,11 +26,18 @@ stop envelope       (optional, metadata ``stop_margin_m``, ``stop_beams``, ``sto
                     (``nearest_echo``; ``path``: the echoes within ``stop_width_m`` of the line of travel, at
                     their distance along it): the vehicle flies V dt this period and can still stop d0 short
                     of the echo (a the deceleration limit, dt the control period)
+drift correction    (contract 4) the velocity over ground in the body frame (forward, left, up) m/s, as a
+                    Doppler velocity log measures it: T_H -= atan2(left, forward), T_V -= atan2(up, forward),
+                    each clipped to +-``DRIFT_MAX_DEG``, so that the course over ground, not the nose, points
+                    at the goal (a cross current no longer carries the vehicle off its line). Where a component
+                    is not finite (NaN: no bottom lock) or the forward speed over ground is below
+                    ``DRIFT_MIN_MPS``, no correction: the contract-3 command
 ==================  =====================================================================================
 
-Three versions of the ONNX file's inputs exist; every loader accepts each (``INPUTS``). Contract 3 carries
+Four versions of the ONNX file's inputs exist; every loader accepts each (``INPUTS``). Contract 3 carries
 the runtime stages' state (``STATE``): the file holds the sonar hold and the trap escape too, reads
-``state`` and answers ``state_out``, which the caller feeds back next period.
+``state`` and answers ``state_out``, which the caller feeds back next period. Contract 4 adds ``velocity``,
+the velocity over ground, NaN where it is unknown (the contract-3 command).
 """
 
 from __future__ import annotations
@@ -46,7 +53,14 @@ S_C_MARGIN = 0.999
 CONTRACT_V1 = "fnn_torch.controller/1"
 CONTRACT_V2 = "fnn_torch.controller/2"  # adds the altimeter and the altitude floor
 CONTRACT_V3 = "fnn_torch.controller/3"  # adds the state: the sonar hold and the trap escape inside the file
-CONTRACT = CONTRACT_V3  # what the export writes
+CONTRACT_V4 = "fnn_torch.controller/4"  # adds the velocity over ground: the drift correction
+CONTRACT = CONTRACT_V4  # what the export writes
+STATEFUL = (CONTRACT_V3, CONTRACT_V4)  # the contracts whose file holds the hold and the escape, with state
+
+#: the drift correction's forward speed over ground below which it corrects nothing (m/s; a vehicle at rest in
+#: a current has no course to correct) and its largest correction of each angle (deg)
+DRIFT_MIN_MPS = 0.5
+DRIFT_MAX_DEG = 30.0
 
 #: contract 3's state per vehicle, in order (float32 [N, len(STATE)]), and the value that starts a mission:
 #: each beam's held echo (m, -1 = nothing held; ``runtime.SonarHold``), the periods it has been held and the
@@ -67,10 +81,13 @@ INPUTS = {
     CONTRACT_V1: (("sonar", 5), ("target_angle", 2), ("speed", 1)),
     CONTRACT_V2: (("sonar", 5), ("target_angle", 2), ("speed", 1), ("altitude", 1)),
     CONTRACT_V3: (("sonar", 5), ("target_angle", 2), ("speed", 1), ("altitude", 1), ("state", len(STATE))),
+    CONTRACT_V4: (("sonar", 5), ("target_angle", 2), ("speed", 1), ("altitude", 1), ("state", len(STATE)),
+                  ("velocity", 3)),
 }
 OUTPUT = ("command", 3)
 #: the ONNX outputs (name, width) of each contract
-OUTPUTS = {CONTRACT_V1: (OUTPUT,), CONTRACT_V2: (OUTPUT,), CONTRACT_V3: (OUTPUT, ("state_out", len(STATE)))}
+OUTPUTS = {CONTRACT_V1: (OUTPUT,), CONTRACT_V2: (OUTPUT,), CONTRACT_V3: (OUTPUT, ("state_out", len(STATE))),
+           CONTRACT_V4: (OUTPUT, ("state_out", len(STATE)))}
 
 
 def _xp(x):
@@ -138,6 +155,24 @@ def clean_angle(a):
     """Target angles (..., 2) deg as the contract reads them: wrapped into (-180, 180], non-finite -> 0."""
     xp = _xp(a)
     return wrap_deg(xp.where(_finite(a), a, 0.0))
+
+
+def drift_angles(velocity, min_mps: float = DRIFT_MIN_MPS, max_deg: float = DRIFT_MAX_DEG):
+    """The course over ground's angles (..., 2) deg off the nose, to the left and up, of the velocity over
+    ground (..., 3) m/s in the body frame (forward, left, up): atan2(left, forward) and atan2(up, forward),
+    clipped to +-``max_deg``; 0 where a component is not finite or the forward speed is below ``min_mps``."""
+    xp = _xp(velocity)
+    forward, across = velocity[..., :1], velocity[..., 1:]
+    known = (forward >= min_mps) & _finite(velocity[..., 1:2]) & _finite(velocity[..., 2:3]) & (forward < math.inf)
+    # atan2 of a forward speed > 0: atan of the ratio (one Div and one Atan in ONNX, as in torch and numpy)
+    angles = xp.arctan(xp.where(known, across, 0.0) / xp.where(known, forward, 1.0)) * (180.0 / math.pi)
+    return xp.clip(angles, -max_deg, max_deg)
+
+
+def correct_target(target_angle, velocity, min_mps: float = DRIFT_MIN_MPS, max_deg: float = DRIFT_MAX_DEG):
+    """Target angles (..., 2) deg towards which the course over ground, not the nose, points: ``target_angle``
+    less ``drift_angles`` (not wrapped; ``clean_angle`` wraps)."""
+    return target_angle - drift_angles(velocity, min_mps, max_deg)
 
 
 def features(sonar, target_angle, speed, range_m: float, min_speed_mps: float, max_speed_mps: float,

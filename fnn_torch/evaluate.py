@@ -158,7 +158,7 @@ def main(argv=None) -> None:
     from fnn_torch.sim.scenarios import make_scenarios
 
     ap = argparse.ArgumentParser(description="Fly an ONNX controller through scenarios next to the baselines.")
-    ap.add_argument("onnx", help="a controller.onnx (contract fnn_torch.controller/3, /2 or /1)")
+    ap.add_argument("onnx", help="a controller.onnx (contract fnn_torch.controller/4, /3, /2 or /1)")
     ap.add_argument("--expert", help="another ONNX controller to fly alongside (e.g. the run's expert.onnx)")
     add_scenario_argument(ap, "suite")
     ap.add_argument("--out", default="runs/eval", help="parent folder; a new dated folder is made inside "
@@ -177,6 +177,10 @@ def main(argv=None) -> None:
     ap.add_argument("--escape", action=argparse.BooleanOptionalAction, default=True,
                     help="fly behind runtime.TrapEscape, as python train.py flies it (default): a vehicle hemmed in "
                     "or stopped in front of an obstacle follows its wall out; --no-escape flies without it")
+    ap.add_argument("--velocity", action=argparse.BooleanOptionalAction, default=False,
+                    help="give the controllers the Doppler log's velocity over ground: the drift correction "
+                    "points the course, not the nose, at the goal (in a contract-4 file; numpy's DriftCorrection "
+                    "in front of another). Default --no-velocity: as python train.py trains and flies them")
     ap.add_argument("--vehicle", choices=DYNAMICS, default="kinematic",
                     help="what flies the commands: kinematic (the rate-limited point, default) or remus100 (a 6-DOF "
                     "REMUS 100 with autopilots); the controller keeps the limits of its metadata")
@@ -223,7 +227,7 @@ def main(argv=None) -> None:
                         noise_without_echo=args.noise_every_reading)
     raw = {"controller": ctrl} | ({"expert": expert} if expert else {})
     try:  # a contract-3 file holds its own hold: another --hold is refused in one line
-        controllers = {name: flown(c, args.hold, args.escape) for name, c in raw.items()}
+        controllers = {name: flown(c, args.hold, args.escape, args.velocity) for name, c in raw.items()}
     except ValueError as err:
         ap.exit(2, f"{ap.prog}: error: {err}\n")
     scenarios = make_scenarios(args.scenario)  # a bad name fails here, before any folder is made

@@ -1,9 +1,10 @@
 """Fault sweeps: success and collision rates of controllers against one fault at a time, and combined.
 
 Faults: sonar noise sigma, dropouts, spurious short echoes, ocean current across the track (head-on in the
-vertical plane, where the heading is held), one period of control latency, and (with ``plants``) plant
-mismatch: another vehicle flies the controller's commands while the controller keeps its own limits. Flown
-on the suite's calm non-trap scenarios.
+vertical plane, where the heading is held; the Doppler log reads the velocity over ground without fault), one
+period of control latency, the combination (with the log's noise and losses of bottom lock, ``DVL_FAULTS``),
+and (with ``plants``) plant mismatch: another vehicle flies the controller's commands while the controller
+keeps its own limits. Flown on the suite's calm non-trap scenarios.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from fnn_torch.io import atomic_write_json, atomic_write_text
 from fnn_torch.progress import Stepped, bar, max_periods
 from fnn_torch.sim.episode import run_episodes
 from fnn_torch.sim.plant import Kinematic, Lagged, make_plant
-from fnn_torch.sim.scenarios import Disturbance, Scenario, suite
+from fnn_torch.sim.scenarios import DVL_FAULTS, Disturbance, Scenario, suite
 from fnn_torch.sim.sonar import SonarConfig
 from fnn_torch.sim.vehicle import VehicleParams
 
@@ -29,7 +30,7 @@ LEVELS = {
     "current_mps": (0.0, 0.1, 0.3, 0.5),
     "latency_steps": (0, 1),
 }
-COMBINED = {"noise_std_m": 1.0, "dropout_prob": 0.1, "current_mps": 0.3}  # the robustness target
+COMBINED = {"noise_std_m": 1.0, "dropout_prob": 0.1, "current_mps": 0.3, **DVL_FAULTS}  # the robustness target
 #: plant mismatch: a REMUS 100 (fnn_torch.sim.remus), a first-order lag on the turn and pitch rates, half the
 #: acceleration the controller's envelope assumes
 PLANTS = ("remus100", "lag 0.5 s", "lag 1 s", "lag 2 s", "accel x0.5")
@@ -46,10 +47,12 @@ def mismatched_plant(label: str, vehicle: VehicleParams):
     raise ValueError(f"unknown plant mismatch {label!r}; known: {', '.join(PLANTS)}")
 
 
-def disturbance(s: Scenario, noise_std_m=0.0, dropout_prob=0.0, spurious_prob=0.0, current_mps=0.0) -> Disturbance:
+def disturbance(s: Scenario, noise_std_m=0.0, dropout_prob=0.0, spurious_prob=0.0, current_mps=0.0,
+                velocity_noise_mps=0.0, bottom_lock_loss_prob=0.0) -> Disturbance:
     current = (-current_mps, 0.0, 0.0) if s.plane == "vertical" else (0.0, current_mps, 0.0)
     return Disturbance(noise_std_m=noise_std_m, dropout_prob=dropout_prob, spurious_prob=spurious_prob,
-                       current_mps=current)
+                       current_mps=current, velocity_noise_mps=velocity_noise_mps,
+                       bottom_lock_loss_prob=bottom_lock_loss_prob)
 
 
 def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehicle: VehicleParams | None = None,
@@ -71,7 +74,7 @@ def fault_sweep(controllers: dict, scenarios: list[Scenario] | None = None, vehi
     base = [s for s in (scenarios or [s for s in suite(disturbed=False) if not s.trap]) for _ in range(repeats)]
     levels = levels or LEVELS
     settings = [(f, lv) for f, lvs in levels.items() if f != "latency_steps" for lv in lvs]
-    settings.append(("combined", "noise 1 m + 10 % dropout + 0.3 m/s"))
+    settings.append(("combined", "noise 1 m + 10 % dropout + 0.3 m/s + log 0.05 m/s, 10 % unlocked"))
     batch, tags = [], []
     for fault, level in settings:
         kw = COMBINED if fault == "combined" else {fault: level}

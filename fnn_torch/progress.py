@@ -62,8 +62,8 @@ class Stepped(PassesAltitude):
         if hasattr(self.controller, "observe"):
             self.controller.observe(state, t_s)
 
-    def __call__(self, sonar, target_angle, speed, *altitude):
-        command = self.controller(sonar, target_angle, speed, *altitude)
+    def __call__(self, sonar, target_angle, speed, *altitude, **velocity):
+        command = self.controller(sonar, target_angle, speed, *altitude, **velocity)
         self.progress.update(1)
         return command
 

@@ -71,7 +71,8 @@ def test_a_file_states_the_braking_and_the_steerage_it_was_made_for(tmp_path):
 
 def test_the_escape_never_turns_without_steerage_way_and_the_file_does_as_the_numpy_stack(tmp_path):
     """The trap set on the fin-steered vehicle: wherever the numpy escape follows a wall at a measured speed below
-    the steerage speed its H is 0; and the contract-3 file of the same networks flies the same flights."""
+    the steerage speed its H is 0; and the file of the same networks (its stages inside, fed no velocity) flies the same
+    flights."""
 
     log = []
 
@@ -91,6 +92,6 @@ def test_the_escape_never_turns_without_steerage_way_and_the_file_does_as_the_nu
     assert (following & slow).sum() > 20  # the rule was put to the test
     assert (turn[following & slow] == 0.0).all() and (np.abs(turn[following & ~slow]) > 0).any()
     whole = OnnxController.load(export_controller(model, tmp_path / "c3.onnx")["path"])
-    b = run_episodes(flights, flown(whole), vehicle=FINNED, path_ratio=False).metrics
+    b = run_episodes(flights, flown(whole, velocity=False), vehicle=FINNED, path_ratio=False).metrics
     for key in ("reached", "collided", "timeout"):
         assert a[key].tolist() == b[key].tolist(), key

@@ -17,13 +17,14 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def trained(default_run):
-    """The shipped controller.onnx of the default run, behind the default 2-period SonarHold."""
-    return HeldController.wrap(OnnxController.load(default_run / "controller.onnx"))
+    """The shipped controller.onnx of the default run, behind the default 2-period SonarHold, fed no velocity over
+    ground (as it was trained)."""
+    return HeldController.wrap(OnnxController.load(default_run / "controller.onnx", velocity=False))
 
 
 @pytest.fixture(scope="module")
 def expert(default_run):
-    return HeldController.wrap(OnnxController.load(default_run / "expert.onnx"))
+    return HeldController.wrap(OnnxController.load(default_run / "expert.onnx", velocity=False))
 
 
 @pytest.fixture(scope="module")

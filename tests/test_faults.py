@@ -19,7 +19,8 @@ def test_total_dropout_blinds_the_controller_and_none_does_not(tmp_path):
     by = {(r["fault"], r["level"]): r for r in rows}
     assert by[("dropout_prob", "0.0")]["success"] == 1.0
     assert by[("dropout_prob", "1.0")]["collision"] == 1.0  # every reading lost reads D: it flies straight in
-    assert ("combined", "noise 1 m + 10 % dropout + 0.3 m/s") in by and ("latency_steps", "1") in by
+    combined = "noise 1 m + 10 % dropout + 0.3 m/s + log 0.05 m/s, 10 % unlocked"
+    assert ("combined", combined) in by and ("latency_steps", "1") in by
     assert by[("latency_steps", "0")]["success"] == by[("dropout_prob", "0.0")]["success"]  # the same clean run
     assert all(r["episodes"] == 1 for r in rows)
     name = paper("horizontal").name

@@ -92,11 +92,12 @@ def test_the_embedding_snippet_shows_a_normal_command_and_its_comment_on_nan_hol
     scope: dict = {}
     exec(compile(code, "README.md embedding", "exec"), scope)
     ctrl, sonar, angles, speed = scope["ctrl"], scope["sonar"], np.array([12.0, -3.0]), np.array([3.2])
-    assert ctrl.stateful  # what train.py writes: contract 3
+    assert ctrl.stateful and ctrl.reads_velocity  # what train.py writes: contract 4
     alt = scope["altitude"]
     assert not np.isnan(sonar).any() and scope["v_mps"] > 0.5  # a normal command
     ctrl.reset()
-    assert np.allclose([scope["h_deg"], scope["p_deg"], scope["v_mps"]], ctrl.step(sonar, angles, speed, alt))
+    assert np.allclose([scope["h_deg"], scope["p_deg"], scope["v_mps"]],
+                       ctrl.step(sonar, angles, speed, alt, scope["velocity"]))
     for beam in range(5):
         blind, at_zero = sonar.copy(), sonar.copy()
         blind[beam], at_zero[beam] = np.nan, 0.0

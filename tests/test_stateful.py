@@ -139,10 +139,10 @@ def test_reset_starts_a_new_mission_and_a_batch_keeps_each_vehicles_state(files)
 
 def test_a_file_flown_with_its_escape_off_never_follows_a_wall_and_flown_refuses_another_hold(files):
     whole = OnnxController.load(files[1])
-    assert flown(whole) is whole
+    assert flown(whole, velocity=False) is whole
     with pytest.raises(ValueError, match="holds a sonar hold of 2 periods, not 3"):
         flown(whole, hold_periods=3)
-    off = flown(whole, escape=False)
+    off = flown(whole, escape=False, velocity=False)
     hemmed = np.array([10.0, 10.0, 8.0, 50.0, 50.0], np.float32)  # closing ahead and on both sides, slow
     for _ in range(10):
         cmd = off.step(hemmed, np.zeros(2, np.float32), np.array([0.1], np.float32), np.array([30.0], np.float32))
@@ -167,10 +167,11 @@ def test_a_file_whose_state_layout_is_not_the_contracts_is_refused(files, tmp_pa
 @pytest.mark.parametrize("name, scenarios", [("suite", suite), ("edge", edge_set), ("traps", trap_set)])
 def test_the_raw_file_flies_the_same_flights_as_the_numpy_stack(files, name, scenarios):
     """The simulator flies the contract-3 file alone (it resets the file's state per batch, and tells it which
-    flights are held in their vertical plane) and the contract-2 file behind the numpy stages: same outcomes,
-    same times, the same closest approach."""
+    flights are held in their vertical plane) and the contract-2 file behind the numpy stages (without the
+    velocity over ground, which a contract-3 file does not read): same outcomes, same times, the same closest
+    approach."""
     flights = scenarios()
-    a = run_episodes(flights, flown(OnnxController.load(files[0])), path_ratio=False).metrics
+    a = run_episodes(flights, flown(OnnxController.load(files[0]), velocity=False), path_ratio=False).metrics
     b = run_episodes(flights, OnnxController.load(files[1]), path_ratio=False).metrics
     for key in ("reached", "collided", "timeout"):
         assert a[key].tolist() == b[key].tolist(), key

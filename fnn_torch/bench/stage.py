@@ -31,7 +31,7 @@ class Replay(PassesAltitude):
     def reset(self, ctx=None) -> None:
         self.t = 0
 
-    def __call__(self, sonar, target_angle, speed, *altitude) -> np.ndarray:
+    def __call__(self, sonar, target_angle, speed, *altitude, **velocity) -> np.ndarray:
         self.t += 1
         return self.commands[self.t - 1]
 

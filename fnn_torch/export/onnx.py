@@ -1,12 +1,13 @@
 """Export an ``AUVController`` to one ONNX file holding the three networks and all preprocessing.
 
-The contract ``fnn_torch.controller/3`` (README): inputs ``sonar`` [N, 5] m, ``target_angle`` [N, 2] deg,
-``speed`` [N, 1] m/s, ``altitude`` [N, 1] m and ``state`` [N, 23], outputs ``command`` [N, 3] (H deg, P deg,
-V m/s) and ``state_out`` [N, 23], float32, dynamic batch N, and metadata_props describing the vehicle and
-sonar it was trained for, the state's layout and initial value, and the settings of the sonar hold and the
-trap escape that the file holds (``export.stages``). ``contract=CONTRACT_V2`` writes the stateless file of
-the networks alone (the hold and the escape are then the runtime's numpy stages), ``CONTRACT_V1`` that
-without the altimeter, for vehicles that have none.
+The contract ``fnn_torch.controller/4`` (README): inputs ``sonar`` [N, 5] m, ``target_angle`` [N, 2] deg,
+``speed`` [N, 1] m/s, ``altitude`` [N, 1] m, ``state`` [N, 24] and ``velocity`` [N, 3] m/s (over ground, body
+frame; NaN: unknown), outputs ``command`` [N, 3] (H deg, P deg, V m/s) and ``state_out`` [N, 24], float32,
+dynamic batch N, and metadata_props describing the vehicle and sonar it was trained for, the state's layout
+and initial value, and the settings of the drift correction, the sonar hold and the trap escape that the
+file holds (``export.stages``). ``contract=CONTRACT_V3`` writes the file without the velocity input,
+``CONTRACT_V2`` the stateless file of the networks alone (the hold and the escape are then the runtime's
+numpy stages), ``CONTRACT_V1`` that without the altimeter, for vehicles that have none.
 """
 
 from __future__ import annotations
@@ -19,7 +20,8 @@ import numpy as np
 import torch
 
 import fnn_torch
-from fnn_torch.contract import CONTRACT, CONTRACT_V1, CONTRACT_V2, CONTRACT_V3, INPUTS, OUTPUTS, STATE_INITIAL
+from fnn_torch import contract as rules
+from fnn_torch.contract import CONTRACT, CONTRACT_V1, CONTRACT_V2, CONTRACT_V4, INPUTS, OUTPUTS, STATE_INITIAL, STATEFUL
 from fnn_torch.export.graph import CompactController
 from fnn_torch.export.stages import StatefulGraph, stages_metadata
 from fnn_torch.io import atomic_write_bytes
@@ -80,38 +82,39 @@ def model_stages(model: AUVController, hold_periods: int = HOLD_PERIODS, escape:
 
 
 def default_contract(model: AUVController) -> str:
-    """The newest contract ``model`` can be written to: contract 3 holds the compact graph of zero-order networks;
-    first-order networks go to contract 2 (the stages are then the runtime's numpy ones)."""
+    """The newest contract ``model`` can be written to: contracts 3 and 4 hold the compact graph of zero-order
+    networks; first-order networks go to contract 2 (the stages are then the runtime's numpy ones)."""
     return CONTRACT if model.net_config.order == 0 else CONTRACT_V2
 
 
-def exported_graph(model: AUVController, held=None):
+def exported_graph(model: AUVController, held=None, drift: bool = False):
     """The torch module a file of ``model`` computes: the compact graph, inside the stages ``held`` (a
-    ``stages`` pair) for contract 3."""
+    ``stages`` pair) for contracts 3 and 4 (``drift``: with contract 4's drift correction in front)."""
     graph = CompactController(model) if model.net_config.order == 0 else model
     if held is None:
         return graph
     if model.net_config.order != 0:
-        raise ValueError(f"{CONTRACT_V3} holds the compact graph of zero-order networks; export contract 2")
-    return StatefulGraph(graph, *held)
+        raise ValueError(f"{' and '.join(STATEFUL)} hold the compact graph of zero-order networks; export "
+                         f"contract 2")
+    return StatefulGraph(graph, *held, drift=drift)
 
 
 def to_onnx_bytes(model: AUVController, run: str = "", contract: str | None = None,
                   hold_periods: int = HOLD_PERIODS, escape: dict | None = None):
     """The ONNX ModelProto of ``model`` (checked) for ``contract`` (default: ``default_contract``), metadata
-    attached; contract 3 holds a sonar hold of ``hold_periods`` and a trap escape of ``escape``'s settings
-    (``runtime.TrapEscape``; its defaults)."""
+    attached; contracts 3 and 4 hold a sonar hold of ``hold_periods`` and a trap escape of ``escape``'s settings
+    (``runtime.TrapEscape``; its defaults), contract 4 the drift correction too."""
     import onnx
 
     contract = contract or default_contract(model)
     if contract not in INPUTS:
         raise ValueError(f"unknown contract {contract!r}; one of {sorted(INPUTS)}")
     model = model.eval()
-    held = model_stages(model, hold_periods, escape) if contract == CONTRACT_V3 else None
-    graph = exported_graph(model, held)
+    held = model_stages(model, hold_periods, escape) if contract in STATEFUL else None
+    graph = exported_graph(model, held, drift=contract == CONTRACT_V4)
     args = tuple(torch.zeros(2, width) for _, width in INPUTS[contract])
-    if contract == CONTRACT_V3:
-        args = (*args[:-1], torch.tensor([STATE_INITIAL] * 2))
+    if contract in STATEFUL:
+        args = (*args[:4], torch.tensor([STATE_INITIAL] * 2), *args[5:])
     buf = io.BytesIO()
     names = [n for n, _ in INPUTS[contract]]
     outputs = [n for n, _ in OUTPUTS[contract]]
@@ -128,8 +131,10 @@ def to_onnx_bytes(model: AUVController, run: str = "", contract: str | None = No
                            f"that ignores an input must still consume it)")
     del proto.metadata_props[:]
     props = metadata(model, run, contract)
-    if contract == CONTRACT_V3:
+    if contract in STATEFUL:
         props |= stages_metadata(*held)
+    if contract == CONTRACT_V4:
+        props |= {"drift_min_mps": repr(rules.DRIFT_MIN_MPS), "drift_max_deg": repr(rules.DRIFT_MAX_DEG)}
     for k, v in props.items():
         proto.metadata_props.add(key=k, value=v)
     onnx.checker.check_model(proto)
@@ -143,22 +148,29 @@ def parity_check(model: AUVController, onnx_bytes: bytes, batches=PARITY_BATCHES
     Two comparisons: ORT against the torch module that was exported (``CompactController``: the same
     float32 operations, so ``tol``), and that module against the training module (the same math arranged
     differently, which float32 rounding alone moves by ~2e-5 on outputs of +-10: ``REFORMULATION_TOL``).
-    A contract-3 file flies ``steps`` periods per batch, its ``state_out`` fed back to both, and its state is
-    compared too (within ``tol`` times the size of each value, at least 1: the escape's turn counts grow).
+    A contract-3 or -4 file flies ``steps`` periods per batch, its ``state_out`` fed back to both, and its state
+    is compared too (within ``tol`` times the size of each value, at least 1: the escape's turn counts grow); a
+    contract-4 file is fed velocities over ground around the drift correction's limits, NaN among them, and is
+    held to ``REFORMULATION_TOL``: onnxruntime's Atan and torch's differ by an ulp of the drift angle, which a
+    target angle of 400 deg rounds to 3e-5 deg before the networks read it.
     """
     import onnxruntime as ort
 
     sess = ort.InferenceSession(onnx_bytes, providers=["CPUExecutionProvider"])
     names = [i.name for i in sess.get_inputs()]
     stateful = "state" in names
+    if "velocity" in names:
+        tol = max(tol, REFORMULATION_TOL)
     graph = exported_graph(model)
     outer = None
     if stateful:  # the stages as the file's metadata states them, read as the runtime reads them
         from fnn_torch.runtime.controller import ControllerMetadata
 
         meta = ControllerMetadata.from_props(sess.get_modelmeta().custom_metadata_map, "the exported file")
-        outer = exported_graph(model, stages(meta, int(meta.hold_periods), meta.escape_settings()))
+        outer = exported_graph(model, stages(meta, int(meta.hold_periods), meta.escape_settings()),
+                               drift="velocity" in names)
     rng = np.random.default_rng(seed)
+    velocity_rng = np.random.default_rng([seed, 4])  # its own draws: the other inputs are contract 3's
     worst = {"ort_vs_exported": 0.0, "exported_vs_training": 0.0}
     d = model.sonar.range_m
     for n in batches:
@@ -177,11 +189,17 @@ def parity_check(model: AUVController, onnx_bytes: bytes, batches=PARITY_BATCHES
             args = tuple(torch.from_numpy(a) for a in feeds.values())
             with torch.no_grad():
                 exported, training = graph(*args).numpy(), model(*args).numpy()
+            extra = {}
+            if "velocity" in names:  # over ground: forward around the correction's floor, across up to its limit
+                velocity = velocity_rng.uniform([-1.0, -3.0, -1.0], [5.0, 3.0, 1.0], (n, 3)).astype(np.float32)
+                velocity[velocity_rng.random((n, 3)) < 0.05] = np.nan
+                extra["velocity"] = velocity
             errors = [("exported_vs_training", np.max(np.abs(exported - training)), REFORMULATION_TOL)]
             if stateful:
-                got, state_out = sess.run(None, feeds | {"state": state})
+                got, state_out = sess.run(None, feeds | {"state": state} | extra)
                 with torch.no_grad():
-                    want, want_state = (t.numpy() for t in outer(*args, torch.from_numpy(state)))
+                    want, want_state = (t.numpy() for t in outer(*args, torch.from_numpy(state),
+                                                                 *map(torch.from_numpy, extra.values())))
                 size = np.maximum(np.abs(want_state), 1.0)
                 errors.append(("ort_vs_exported", max(np.max(np.abs(got - want)),
                                                       np.max(np.abs(state_out - want_state) / size)), tol))

@@ -1,4 +1,5 @@
-"""Contract 3's graph: the sonar hold, the networks and the trap escape in one module, with state in and out.
+"""Contract 3's and 4's graph: the sonar hold, the networks and the trap escape in one module, with state in
+and out (and for contract 4 the drift correction in front, ``contract.correct_target``).
 
 ``StatefulGraph(compact, hold, escape)`` computes, per vehicle and period, what the numpy stack
 ``HeldController(TrapEscape(controller))`` computes (``runtime.hold``, ``runtime.escape``: the reference
@@ -28,10 +29,12 @@ from fnn_torch.runtime.hold import SonarHold
 
 
 class StatefulGraph(nn.Module):
-    """forward(sonar, target_angle, speed, altitude, state) -> (command (N, 3), state_out (N, 24))."""
+    """forward(sonar, target_angle, speed, altitude, state[, velocity]) -> (command (N, 3), state_out (N, 24));
+    ``velocity`` (contract 4, ``drift=True``) corrects the target angles for the drift first."""
 
-    def __init__(self, compact: nn.Module, hold: SonarHold, escape: TrapEscape) -> None:
+    def __init__(self, compact: nn.Module, hold: SonarHold, escape: TrapEscape, drift: bool = False) -> None:
         super().__init__()
+        self.drift = bool(drift)
         if escape.range_m != hold.range_m or escape.range_m != compact.range_m:
             raise ValueError(f"StatefulGraph: the hold ({hold.range_m} m), the escape ({escape.range_m} m) and the "
                              f"networks ({compact.range_m} m) must read one sonar range")
@@ -49,7 +52,9 @@ class StatefulGraph(nn.Module):
         self.shares_stop = compact.stop is not None and tuple(compact.stop) == (self.accel, self.period_s,
                                                                                 self.margin, *self.way)
 
-    def forward(self, sonar, target_angle, speed, altitude, state):
+    def forward(self, sonar, target_angle, speed, altitude, state, velocity=None):
+        if self.drift:
+            target_angle = contract.correct_target(target_angle, velocity)
         v = torch.where(torch.abs(speed) < math.inf, torch.abs(speed), math.inf)  # NaN and +-inf: inf, never slow
         parts = torch.split(state, [5, 5, 5] + [1] * 9, dim=1)  # one Split node: contract.STATE's columns
         held, hold_state = self._hold(sonar, v, *parts[:3])

@@ -1,10 +1,12 @@
-"""``OnnxController``: load a ``controller.onnx`` (contract ``fnn_torch.controller/3``, ``/2`` or ``/1``) and run it.
+"""``OnnxController``: load a ``controller.onnx`` (contract ``fnn_torch.controller/4``, ``/3``, ``/2`` or ``/1``) and
+run it.
 
 Numpy and onnxruntime only. ``step`` takes one vehicle's readings (1-D arrays) or a batch (2-D arrays);
 the single-vehicle path reuses preallocated input buffers so a control loop allocates nothing per call.
 A contract-2 or -3 file also reads the altimeter (``step(..., altitude)``); a contract-1 file has no such
 input. A contract-3 file holds the sonar hold and the trap escape: the controller keeps the file's state for
-the batch it flies (``state``), feeds it back each call, and ``reset()`` starts a new mission.
+the batch it flies (``state``), feeds it back each call, and ``reset()`` starts a new mission. A contract-4
+file also reads the velocity over ground (``step(..., velocity=...)``; NaN, or none given: unknown).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fnn_torch.contract import CONTRACT_V1, CONTRACT_V3, INPUTS, LEGACY_STOP_RULE, OUTPUT, OUTPUTS, STATE
+from fnn_torch.contract import CONTRACT_V1, CONTRACT_V4, INPUTS, LEGACY_STOP_RULE, OUTPUT, OUTPUTS, STATE, STATEFUL
 
 CONTRACTS = tuple(INPUTS)
 
@@ -50,6 +52,8 @@ class ControllerMetadata:
     hold_periods: float | None = None  # contract 3: the sonar hold in the file (runtime.SonarHold)
     hold_confirm: float | None = None
     escape: str | None = None  # contract 3: the trap escape's settings in the file ("hemmed_m=25.0,...")
+    drift_min_mps: float | None = None  # contract 4: the drift correction's floor and limit (contract.drift_angles)
+    drift_max_deg: float | None = None
 
     @classmethod
     def from_props(cls, props: dict[str, str], path) -> ControllerMetadata:
@@ -58,8 +62,10 @@ class ControllerMetadata:
         required += [k for k in ("max_brake_mps2", "min_steerage_mps") if k in props]  # written since contract 3
         if contract != CONTRACT_V1:
             required.append("min_altitude_m")
-        if contract == CONTRACT_V3:
+        if contract in STATEFUL:
             required += ["state_layout", "state_initial", "hold_periods", "hold_confirm", "escape"]
+        if contract == CONTRACT_V4:
+            required += ["drift_min_mps", "drift_max_deg"]
         if "stop_margin_m" in props:  # a file with the stop envelope states its margin (and its rule, but one
             required.append("stop_margin_m")  # written before the rule was a key read S3 alone)
             props = {k: str(v) for k, v in LEGACY_STOP_RULE.items()} | props
@@ -80,7 +86,7 @@ class ControllerMetadata:
             else:
                 values[f.name] = raw
         meta = cls(**values)
-        if contract == CONTRACT_V3 and tuple(meta.state_layout.split(",")) != STATE:
+        if contract in STATEFUL and tuple(meta.state_layout.split(",")) != STATE:
             raise ContractError(f"{path}: state_layout is {meta.state_layout!r}, expected {','.join(STATE)!r}")
         return meta
 
@@ -115,19 +121,24 @@ class OnnxController:
     forward, S4 forward-up, S5 forward-down; +inf = no return, -inf = too close, NaN = invalid, taken as
     an obstacle at 0 m), target angles T_H, T_V in degrees, speed in m/s, and for a contract-2 file the
     altimeter's range in metres (NaN = invalid, taken as 0 m: no nose-down); the command is H deg, P deg,
-    V m/s. ``reads_altitude`` says whether the file takes the altitude.
+    V m/s. ``reads_altitude`` says whether the file takes the altitude; ``reads_velocity`` whether it takes the
+    velocity over ground (contract 4: (forward, left, up) m/s in the body frame, NaN where the log has no
+    bottom lock; without it, or with ``velocity=False``, the file is fed NaN: the contract-3 command).
 
     One controller per thread: a call copies its vehicle's readings into buffers that the controller keeps
     bound to onnxruntime, so two threads stepping one controller at once can mix their readings.
     """
 
     def __init__(self, session, metadata: ControllerMetadata, path: str = "", model: bytes | None = None,
-                 threads: int = 1, escape: bool = True) -> None:
+                 threads: int = 1, escape: bool = True, velocity: bool = True) -> None:
         self.session, self.metadata, self.path = session, metadata, path
         self._model, self._threads = model, threads  # what a pickled copy loads (another process's)
-        self.stateful = metadata.contract == CONTRACT_V3
+        self.stateful = metadata.contract in STATEFUL
         self.inputs = INPUTS[metadata.contract][:4 if self.stateful else None]  # what step takes: no state
         self.reads_altitude = metadata.contract != CONTRACT_V1
+        self.has_velocity = metadata.contract == CONTRACT_V4
+        self.velocity = bool(velocity)  # False: the file is fed NaN (unknown) whatever the caller gives
+        self.reads_velocity = self.has_velocity and self.velocity
         self.escape = bool(escape)  # contract 3: False starts every mission with the escape off (escape_on 0)
         self._out = [name for name, _ in OUTPUTS[metadata.contract]]
         # one vehicle: the inputs are bound once (IO binding) to views of one preallocated row, so a control
@@ -153,22 +164,27 @@ class OnnxController:
             self._binding.bind_cpu_input("state", self._one_state)
             self._binding.bind_output("state_out", "cpu", 0, np.float32, list(self._one_state.shape),
                                       self._one_state_out.ctypes.data)
+        if self.has_velocity:  # one vehicle's velocity, bound once: NaN (unknown) unless a call gives it
+            self._one_velocity = np.full((1, 3), np.nan, np.float32)
+            self._binding.bind_cpu_input("velocity", self._one_velocity)
         import onnxruntime as ort  # loaded with the session; imported here, as in load, to keep the module light
 
         self._run_options = ort.RunOptions()
         self._run_bound = _bound_runner(session, self._binding, self._run_options)
 
     @classmethod
-    def load(cls, path: str | Path, threads: int = 1, escape: bool = True) -> OnnxController:
+    def load(cls, path: str | Path, threads: int = 1, escape: bool = True, velocity: bool = True) -> OnnxController:
         """Open and validate ``path``; ``threads`` = onnxruntime intra-op threads (1 suits a control loop);
-        ``escape=False``: a contract-3 file flies with its trap escape off (its sonar hold still on)."""
+        ``escape=False``: a contract-3 or -4 file flies with its trap escape off (its sonar hold still on);
+        ``velocity=False``: a contract-4 file is fed no velocity over ground (NaN, as with no bottom lock)."""
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"controller file not found: {path}")
-        return cls._from_bytes(path.read_bytes(), str(path), threads, escape)
+        return cls._from_bytes(path.read_bytes(), str(path), threads, escape, velocity)
 
     @classmethod
-    def _from_bytes(cls, model: bytes, path: str, threads: int, escape: bool = True) -> OnnxController:
+    def _from_bytes(cls, model: bytes, path: str, threads: int, escape: bool = True,
+                    velocity: bool = True) -> OnnxController:
         import onnxruntime as ort
 
         opts = ort.SessionOptions()
@@ -183,20 +199,27 @@ class OnnxController:
         if props.get("contract") not in CONTRACTS:
             raise ContractError(f"{path}: contract is {props.get('contract')!r}, expected one of {list(CONTRACTS)}")
         _check_io(session, path, INPUTS[props["contract"]], OUTPUTS[props["contract"]])
-        return cls(session, ControllerMetadata.from_props(props, path), path, model, threads, escape)
+        return cls(session, ControllerMetadata.from_props(props, path), path, model, threads, escape, velocity)
 
     def __reduce__(self):
         """A pickled controller is its file's bytes, loaded again where it is unpickled (a session is not
         picklable), with a new mission's state; a controller built around a session of one's own cannot travel."""
         if self._model is None:
             raise TypeError("an OnnxController not made by OnnxController.load cannot be pickled")
-        return OnnxController._from_bytes, (self._model, self.path, self._threads, self.escape)
+        return OnnxController._from_bytes, (self._model, self.path, self._threads, self.escape, self.velocity)
 
     def with_escape(self, escape: bool) -> OnnxController:
-        """This controller with its trap escape on or off (contract 3), sharing the session; itself if unchanged."""
-        if escape == self.escape:
+        """This controller with its trap escape on or off (contract 3 and 4), sharing the session; itself if
+        unchanged."""
+        return self.with_stages(escape, self.velocity)
+
+    def with_stages(self, escape: bool, velocity: bool) -> OnnxController:
+        """This controller with its trap escape and its velocity input on or off, sharing the session; itself if
+        unchanged (a file without the velocity input ignores ``velocity``)."""
+        velocity = bool(velocity) if self.has_velocity else self.velocity
+        if (bool(escape), velocity) == (self.escape, self.velocity):
             return self
-        return OnnxController(self.session, self.metadata, self.path, self._model, self._threads, escape)
+        return OnnxController(self.session, self.metadata, self.path, self._model, self._threads, escape, velocity)
 
     resets_alone = True  # ``reset()`` needs no simulator context (a wrapping stage may call it)
 
@@ -216,19 +239,26 @@ class OnnxController:
             self.state = np.tile(self._initial, (n, 1))
         return self.state
 
-    def __call__(self, sonar, target_angle, speed, altitude=None) -> np.ndarray:
-        return self.step(sonar, target_angle, speed, altitude)
+    def __call__(self, sonar, target_angle, speed, altitude=None, velocity=None) -> np.ndarray:
+        return self.step(sonar, target_angle, speed, altitude, velocity)
 
-    def step(self, sonar, target_angle, speed, altitude=None) -> np.ndarray:
+    def step(self, sonar, target_angle, speed, altitude=None, velocity=None) -> np.ndarray:
         """Command(s) for one vehicle (1-D inputs -> (3,)) or a batch ((N, 5), (N, 2), (N, 1) [, (N, 1)] ->
-        (N, 3)). ``altitude`` is required by a contract-2 file and refused by a contract-1 file."""
+        (N, 3)). ``altitude`` is required by a contract-2, -3 or -4 file and refused by a contract-1 file;
+        ``velocity`` ((3,) or (N, 3) m/s) is read by a contract-4 file and refused by another."""
         values = (sonar, target_angle, speed) if altitude is None else (sonar, target_angle, speed, altitude)
         if len(values) != len(self._one_in):
             raise self._altitude_error()
         for view, value in zip(self._one_in, values, strict=True):  # one vehicle, float32 arrays: copied in
             if type(value) is not np.ndarray or value.dtype is not _FLOAT32 or value.shape != view.shape:
-                return self._step_checked(values)
+                return self._step_checked(values, velocity)
             view[...] = value
+        if velocity is not None or self.has_velocity:
+            if not self.has_velocity or not (velocity is None or (type(velocity) is np.ndarray
+                                                                  and velocity.dtype is _FLOAT32
+                                                                  and velocity.shape == (3,))):
+                return self._step_checked(values, velocity)
+            self._one_velocity[0] = np.nan if velocity is None or not self.velocity else velocity
         return self._run_one()
 
     def _altitude_error(self) -> ValueError:
@@ -238,15 +268,27 @@ class OnnxController:
         return ValueError(f"{self.path or 'this controller'} is a {CONTRACT_V1} file, which has no altitude "
                           "input; call it without altitude")
 
-    def _step_checked(self, values: tuple) -> np.ndarray:
-        """``step`` for anything but one vehicle's float32 arrays: each input checked, with its name."""
+    def _step_checked(self, values: tuple, velocity=None) -> np.ndarray:
+        """``step`` for anything but one vehicle's float32 arrays without a velocity: each input checked, with its
+        name."""
+        if velocity is not None and not self.has_velocity:
+            raise ValueError(f"{self.path or 'this controller'} is a {self.metadata.contract} file, which has no "
+                             f"velocity input (a {CONTRACT_V4} file has); call it without velocity")
         values = tuple(map(np.asarray, values))
         sonar = values[0]
+        if velocity is not None and not self.velocity:
+            velocity = None  # flown without its velocity input: unknown
         if sonar.ndim == 1:  # one vehicle, as other arrays or numbers: checked, with its name, and copied in
             for (name, width), value in zip(self.inputs, values, strict=True):
                 _check_one(name, width, value)
             for view, value in zip(self._one_in, values, strict=True):
                 view[...] = value.reshape(-1)
+            if self.has_velocity:
+                self._one_velocity[...] = np.nan
+                if velocity is not None:
+                    velocity = np.asarray(velocity)
+                    _check_one("velocity", 3, velocity)
+                    self._one_velocity[0] = velocity
             return self._run_one()
         if sonar.ndim != 2:
             raise ValueError(f"sonar must have shape (5,) for one vehicle or (N, 5) for a batch, got {sonar.shape}")
@@ -261,6 +303,16 @@ class OnnxController:
         if not self.stateful:
             return self.session.run(self._out, feeds, self._run_options)[0]
         feeds["state"] = self._state_for(len(sonar))
+        if self.has_velocity:
+            if velocity is None:
+                feeds["velocity"] = np.full((len(sonar), 3), np.nan, np.float32)
+            else:
+                velocity = np.asarray(velocity)
+                if velocity.shape != (len(sonar), 3):
+                    raise ValueError(f"velocity must have shape ({len(sonar)}, 3) for a batch of {len(sonar)}, got "
+                                     f"{velocity.shape}")
+                _check_dtype("velocity", velocity)
+                feeds["velocity"] = np.ascontiguousarray(velocity, dtype=np.float32)
         command, self.state = self.session.run(self._out, feeds, self._run_options)
         return command
 

@@ -165,15 +165,16 @@ class TrapEscape:
             self.hemmed, self.stuck, self.lost = (np.zeros(n, dtype=int) for _ in range(3))
             self.circling = np.zeros(n)  # the net turn in cruise since the mission's start or the last escape
 
-    def __call__(self, sonar, target_angle, speed, *altitude) -> np.ndarray:
+    def __call__(self, sonar, target_angle, speed, *altitude, **velocity) -> np.ndarray:
         """Commands (N, 3) for N vehicles, or (3,) for one vehicle's sonar (5,) (then each input is one
         vehicle's: target_angle (2,), speed (1,) or a number, altitude (1,)); the wrapped controller is called
-        with the inputs as given."""
+        with the inputs as given (``velocity`` only reaches a wrapped controller that reads it: the escape's own
+        rules read the target angles as given, so ``DriftCorrection`` goes in front of the escape)."""
         raw = np.asarray(sonar)
         one = raw.shape == (5,)
         if not one and (raw.ndim != 2 or raw.shape[1] != 5):
             raise ValueError(f"TrapEscape: sonar must have shape (N, 5) or (5,), got {raw.shape}")
-        command = np.array(self.controller(sonar, target_angle, speed, *altitude), dtype=float)
+        command = np.array(self.controller(sonar, target_angle, speed, *altitude, **velocity), dtype=float)
         raw = raw.reshape(-1, 5).astype(float)
         command = command.reshape(len(raw), 3)
         self._state(len(raw))

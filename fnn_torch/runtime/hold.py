@@ -151,12 +151,13 @@ class HeldController:
         self.hold.reset()
         reset_wrapped(self.controller, ctx)
 
-    def __call__(self, sonar, target_angle, speed, *altitude) -> np.ndarray:
-        return self.step(sonar, target_angle, speed, *altitude)
+    def __call__(self, sonar, target_angle, speed, *altitude, **velocity) -> np.ndarray:
+        return self.step(sonar, target_angle, speed, *altitude, **velocity)
 
-    def step(self, sonar, target_angle, speed, *altitude) -> np.ndarray:
-        """The wrapped controller's command for the held sonar; ``altitude`` passes through unchanged."""
-        return self.controller(self.hold(sonar, speed), target_angle, speed, *altitude)
+    def step(self, sonar, target_angle, speed, *altitude, **velocity) -> np.ndarray:
+        """The wrapped controller's command for the held sonar; ``altitude`` (and ``velocity``, to a wrapped
+        controller that reads it) passes through unchanged."""
+        return self.controller(self.hold(sonar, speed), target_angle, speed, *altitude, **velocity)
 
     def __getattr__(self, name):  # metadata, path, session, reads_altitude: those of the wrapped controller
         try:

@@ -13,7 +13,12 @@ command        (N, 3)   deg,    H heading change, P pitch change over the next p
 =============  =======  ======  ======================================================================
 
 A controller whose ``reads_altitude`` is True is called ``controller(sonar, target_angle, speed, altitude)``
-with the altimeter's range (N, 1) m as well (a contract-2 ONNX controller).
+with the altimeter's range (N, 1) m as well (a contract-2 ONNX controller). One whose ``reads_velocity`` is
+True is also given ``velocity=`` (N, 3) m/s, the velocity over ground in the body frame (forward, left, up)
+that a Doppler velocity log measures: the displacement over the last period, with each flight's log faults
+(``Disturbance.velocity_noise_mps``, ``bottom_lock_loss_prob``: NaN without bottom lock); NaN in the first
+period, before the log has a fix. Its draws come from a generator of their own, so a controller that reads
+the velocity meets the same sonar faults as one that does not.
 
 Optional hooks: ``controller.reset(ctx: SimContext)`` before the first step and
 ``controller.observe(state: VehicleState, t_s: float)`` before each call (privileged controllers only).
@@ -49,13 +54,23 @@ def reads_altitude(controller) -> bool:
     return bool(getattr(controller, "reads_altitude", False))
 
 
+def reads_velocity(controller) -> bool:
+    """Whether ``controller`` is called with ``velocity=`` too (its ``reads_velocity``, False if it has none)."""
+    return bool(getattr(controller, "reads_velocity", False))
+
+
 class PassesAltitude:
     """Mixin of a controller that wraps ``self.controller`` (faults, latency, recording, progress): it reads
-    the altimeter exactly when the wrapped controller does, and passes it on."""
+    the altimeter and the velocity exactly when the wrapped controller does, and passes them on (its
+    ``__call__`` takes ``**velocity``)."""
 
     @property
     def reads_altitude(self) -> bool:
         return reads_altitude(self.controller)
+
+    @property
+    def reads_velocity(self) -> bool:
+        return reads_velocity(self.controller)
 
 
 @dataclass(frozen=True)
@@ -192,11 +207,13 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     if hasattr(controller, "reset"):
         controller.reset(SimContext(scenarios, world, vehicle, sonar, guidance))
     with_altitude = reads_altitude(controller)
+    log = _VelocityLog(batch, seed) if reads_velocity(controller) else None
     for t in range(batch.max_steps):
         target = batch.track(state.pos, state.heading, state.pitch)
         if hasattr(controller, "observe"):
             controller.observe(state, t * vehicle.dt_s)
-        command = _command(controller, ranges, target, state.speed, altitude if with_altitude else None)
+        velocity = {} if log is None else {"velocity": log.read(state, None if t == 0 else rec.pos[t - 1])}
+        command = _command(controller, ranges, target, state.speed, altitude if with_altitude else None, velocity)
         rec.put_obs(t, ranges, altitude, target, command)
         new = plant.step(state, delayed(command), current=batch.current_at(t), plane=batch.planes,
                          hold_heading=batch.hold_heading)
@@ -321,10 +338,36 @@ class _Delay:
         return self.pending.pop(0)
 
 
-def _command(controller, ranges, target, speed, altitude) -> np.ndarray:
-    """The controller's (N, 3) command, the altimeter passed when it reads it; a wrong shape is refused."""
+class _VelocityLog:
+    """The Doppler velocity log: the velocity over ground (N, 3) m/s in the body frame (forward, left, up),
+    from the displacement over the last period, with each flight's noise and losses of bottom lock."""
+
+    def __init__(self, batch: _Batch, seed: int) -> None:
+        self.dt = batch.vehicle.dt_s
+        dist = [s.disturbance for s in batch.scenarios]
+        self.noise = np.array([d.velocity_noise_mps for d in dist])[:, None]
+        self.loss = np.array([d.bottom_lock_loss_prob for d in dist])[:, None]
+        self.faulty = bool(self.noise.any() or self.loss.any())
+        self.rng = np.random.default_rng([seed, 0x0D71])  # its own draws: the sonar's stay as they were
+
+    def read(self, state: VehicleState, before: np.ndarray | None) -> np.ndarray:
+        if before is None:  # the first period: no fix yet
+            return np.full((len(state.pos), 3), np.nan)
+        vx, vy, vz = ((state.pos - before) / self.dt).T
+        ch, sh, cp, sp = np.cos(state.heading), np.sin(state.heading), np.cos(state.pitch), np.sin(state.pitch)
+        level = ch * vx + sh * vy  # forward in the horizontal plane
+        body = np.stack([cp * level + sp * vz, -sh * vx + ch * vy, -sp * level + cp * vz], axis=1)
+        if self.faulty:
+            body = body + self.noise * self.rng.standard_normal(body.shape)
+            body = np.where(self.rng.random((len(body), 1)) < self.loss, np.nan, body)
+        return body
+
+
+def _command(controller, ranges, target, speed, altitude, velocity=None) -> np.ndarray:
+    """The controller's (N, 3) command, the altimeter passed when it reads it (and ``velocity``, a keyword
+    dict, empty unless it reads the velocity); a wrong shape is refused."""
     extra = () if altitude is None else (altitude[:, None],)
-    command = np.asarray(controller(ranges, target, speed[:, None], *extra), dtype=float)
+    command = np.asarray(controller(ranges, target, speed[:, None], *extra, **(velocity or {})), dtype=float)
     n = len(ranges)
     if command.shape != (n, 3):
         raise ValueError(f"controller returned shape {command.shape}; expected ({n}, 3) (H deg, P deg, V m/s)")

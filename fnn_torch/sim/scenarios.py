@@ -36,10 +36,12 @@ class Disturbance:
     current_swing_mps: float = 0.0  # amplitude of a slowly rotating horizontal component
     current_period_s: float = 300.0
     current_swing_ccw: bool = True  # sense of rotation of the swing (a mirrored world turns it clockwise)
+    velocity_noise_mps: float = 0.0  # Gaussian noise of each component of the Doppler log's velocity over ground
+    bottom_lock_loss_prob: float = 0.0  # periods in which the log has no bottom lock (its velocity reads NaN)
 
     def __post_init__(self) -> None:
-        checks.non_negative(self, "noise_std_m")
-        checks.probability(self, "dropout_prob", "spurious_prob")
+        checks.non_negative(self, "noise_std_m", "velocity_noise_mps")
+        checks.probability(self, "dropout_prob", "spurious_prob", "bottom_lock_loss_prob")
         checks.finite(self, "current_swing_mps")
         checks.positive(self, "current_period_s")
         if len(self.current_mps) != 3 or not np.all(np.isfinite(self.current_mps)):
@@ -58,11 +60,16 @@ class Disturbance:
                     or self.current_swing_mps)
 
 
-#: the disturbance of the suite's "+disturbed" variants: 1 m noise, 10 % dropouts, 0.3 m/s across the track
-STANDARD_DISTURBANCE = Disturbance(noise_std_m=1.0, dropout_prob=0.1, current_mps=(0.0, 0.3, 0.0))
+#: the Doppler log's faults of the standard disturbance: 0.05 m/s of noise (a 1.2 MHz log over a rough bottom)
+#: and one period in ten without bottom lock
+DVL_FAULTS = {"velocity_noise_mps": 0.05, "bottom_lock_loss_prob": 0.1}
+#: the disturbance of the suite's "+disturbed" variants: 1 m noise, 10 % dropouts, 0.3 m/s across the track,
+#: and the Doppler log's faults
+STANDARD_DISTURBANCE = Disturbance(noise_std_m=1.0, dropout_prob=0.1, current_mps=(0.0, 0.3, 0.0), **DVL_FAULTS)
 #: in the vertical plane the heading is held, so a cross current would carry the vehicle out of its plane
 #: for good: there the 0.3 m/s current comes head-on instead
-STANDARD_DISTURBANCE_VERTICAL = Disturbance(noise_std_m=1.0, dropout_prob=0.1, current_mps=(-0.3, 0.0, 0.0))
+STANDARD_DISTURBANCE_VERTICAL = Disturbance(noise_std_m=1.0, dropout_prob=0.1, current_mps=(-0.3, 0.0, 0.0),
+                                            **DVL_FAULTS)
 
 
 @dataclass(frozen=True)

@@ -143,8 +143,8 @@ class Lagged(PassesAltitude):
         if hasattr(self.controller, "reset"):
             self.controller.reset(ctx)
 
-    def __call__(self, sonar, target_angle, speed, *altitude) -> np.ndarray:
-        command = np.asarray(self.controller(sonar, target_angle, speed, *altitude), dtype=float)
+    def __call__(self, sonar, target_angle, speed, *altitude, **velocity) -> np.ndarray:
+        command = np.asarray(self.controller(sonar, target_angle, speed, *altitude, **velocity), dtype=float)
         if self.pending is None:
             self.pending = np.column_stack([np.zeros((len(command), 2)), np.asarray(speed, float)[:, 0]])
         out = np.where(self.lagged[:, None], self.pending, command)
@@ -172,12 +172,12 @@ class CommonFaults(PassesAltitude):
         if hasattr(self.controller, "reset"):
             self.controller.reset(ctx)
 
-    def __call__(self, sonar, target_angle, speed, *altitude) -> np.ndarray:
+    def __call__(self, sonar, target_angle, speed, *altitude, **velocity) -> np.ndarray:
         draws = _SharedDraws(np.random.default_rng((self.seed, self.t)), self.members)
         self.t += 1
         out = apply_faults(sonar, self.sonar.range_m, draws, *self.levels, self.sonar.spurious_max_m,
                            self.sonar.noise_without_echo)
-        return self.controller(out, target_angle, speed, *altitude)
+        return self.controller(out, target_angle, speed, *altitude, **velocity)
 
 
 class _SharedDraws:
@@ -228,7 +228,9 @@ def fly_controller(controller, members: int, scenarios: list[Scenario], vehicle:
 def stage_stack(controller, members: int, scenarios: list[Scenario], vehicle: VehicleParams, sonar: SonarConfig,
                 hold_periods: int, seed: int, lagged=None) -> tuple:
     """What ``fly_controller`` hands the simulator: the controller behind the hold, the common faults and the
-    lag; the members x S flights with their currents only; the sonar without faults of its own."""
+    lag; the members x S flights with their currents only; the sonar without faults of its own. The stage
+    flies without the drift correction (no velocity over ground): trained through it, seeds 0-2 lost goals and
+    gained collisions in the fault sweep and on the edge set (docs/training.md)."""
     ctrl = HeldController(controller, SonarHold(sonar.range_m, vehicle.dt_s, hold_periods))
     ctrl = _with_common_faults(ctrl, scenarios, members, sonar, seed)
     if lagged is not None:
@@ -378,8 +380,8 @@ class _Recording(PassesAltitude):
     def reset(self, ctx=None) -> None:
         self.recorder.steps.clear()
 
-    def __call__(self, sonar, target_angle, speed, *altitude) -> np.ndarray:
-        command = self.controller(sonar, target_angle, speed, *altitude)
+    def __call__(self, sonar, target_angle, speed, *altitude, **velocity) -> np.ndarray:
+        command = self.controller(sonar, target_angle, speed, *altitude, **velocity)
         self.recorder.steps.append((np.asarray(sonar, float), np.asarray(target_angle, float),
                                     np.asarray(speed, float), np.asarray(command, float)))
         return command
