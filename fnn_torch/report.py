@@ -168,6 +168,9 @@ SECTIONS = (
     Section("traps", "Traps the escape was not tuned on",
             "U-traps and dead ends of other sizes, off the track, calm and in cross currents, behind the trap "
             "escape.", evaluation("traps")),
+    Section("traps_velocity", "The same traps with the Doppler log",
+            "The trap set flown with `evaluate --velocity`: the simulator's log gives the velocity over ground, "
+            "and the file's drift correction points the course, not the nose, at the goal.", evaluation("traps")),
     Section("bench", "Speed",
             "Every benchmark in one process, each next to its reference in the same process: compare ratios, "
             "not absolute numbers, across machines. A goal this run did not reach reads **missed**.",

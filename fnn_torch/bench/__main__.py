@@ -128,6 +128,7 @@ def judged(goal: str, met: bool | None) -> str:
 
 def table(r: dict) -> str:
     s, lat, tput, tr = r["sim"], r["runtime"]["latency"], r["runtime"]["throughput"], r.get("training")
+    contract = r["runtime"].get("contract") or "contract 3"  # the file the stateful rows fly
     rows = ["| benchmark | measured | reference (same process) | ratio | goal |",
             "|---|---:|---:|---:|---|",
             f"| simulator, batched closed loop ({s['vehicles']} vehicles, 10 obstacles) | "
@@ -156,14 +157,14 @@ def table(r: dict) -> str:
             *([f"| the same behind SonarHold and TrapEscape (as train.py flies it), batch 1 | "
                f"{lat['escape_step_us']:.1f} us | OnnxController.step | "
                f"{lat['escape_step_us'] / lat['onnx_controller_step_us']:.2f} | |"] if "escape_step_us" in lat else []),
-            *([f"| contract 3, the stack in the file, batch 1 | {lat['stateful_step_us']:.1f} us | one-node ONNX | "
+            *([f"| {contract}, the stack in the file, batch 1 | {lat['stateful_step_us']:.1f} us | one-node ONNX | "
                f"{lat['ratio_stateful_to_one_node']:.2f} | {judged('<= 4', lat['ratio_stateful_to_one_node'] <= 4)} |"]
               if "stateful_step_us" in lat else []),
             f"| torch eager, batch 1 | {lat.get('torch_eager_us', float('nan')):.1f} us | OnnxController.step | "
             f"{lat.get('torch_eager_us', float('nan')) / lat['onnx_controller_step_us']:.1f}x slower | |"]
     for n, row in tput.items():
         if "stateful_to_stack" in row:
-            rows.append(f"| contract 3 decisions/s, batch {n} | {row['stateful_per_s']:,.0f} | the numpy stack: "
+            rows.append(f"| {contract} decisions/s, batch {n} | {row['stateful_per_s']:,.0f} | the numpy stack: "
                         f"{row['stack_per_s']:,.0f} | {row['stateful_to_stack']:.2f} | "
                         f"{judged('> 1', row['stateful_to_stack'] > 1) if int(n) >= 64 else ''} |")
     for n, row in tput.items():

@@ -72,7 +72,7 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
     from fnn_torch.export.graph import CompactController
     from fnn_torch.export.onnx import export_controller
     from fnn_torch.export.reference import NumpyGraph
-    from fnn_torch.runtime import HeldController, OnnxController, TrapEscape
+    from fnn_torch.runtime import DriftCorrection, HeldController, OnnxController, TrapEscape
     from fnn_torch.training.checkpoint import build_model, model_spec
 
     tmp = Path(tempfile.mkdtemp(prefix="fnn_bench_"))
@@ -97,14 +97,20 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
     one = (np.full(5, 30.0, np.float32), np.zeros(2, np.float32), np.array([3.0], np.float32),
            np.array([40.0], np.float32))
     lat_fns = {}
+    # a contract-4 file and its numpy stack are fed the velocity over ground (in a cross current)
+    drift = stateful is not None and stateful.has_velocity
+    kw1 = {"velocity": np.array([3.0, 0.3, 0.0], np.float32)} if drift else {}
     if ctrl is not None:
         one = one[: len(ctrl.inputs)]  # the altitude only for a contract-2 file
         held = HeldController.wrap(ctrl)  # behind the 2-period SonarHold
-        escaping = TrapEscape.wrap(held)  # the numpy stack: the hold and the escape
+        escaping = TrapEscape.wrap(held)  # the numpy stack: the hold and the escape (and the drift correction)
         lat_fns |= {"onnx_controller_step": lambda: ctrl.step(*one), "held_step": lambda: held.step(*one),
                     "escape_step": lambda: escaping.step(*one)}
+        if drift:
+            drifting = DriftCorrection(escaping)
+            lat_fns["drift_step"] = lambda: drifting(*one, **kw1)
     if stateful is not None:
-        lat_fns["stateful_step"] = lambda: stateful.step(*one)
+        lat_fns["stateful_step"] = lambda: stateful.step(*one, **kw1)
     inputs = (stateful or ctrl).session.get_inputs()  # the floor binds the same feeds (the state too)
     floor = ort.InferenceSession(str(_one_node_model(tmp / "floor.onnx", [(i.name, i.shape[1]) for i in inputs])),
                                  opts, providers=["CPUExecutionProvider"])
@@ -122,11 +128,13 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
     if stateful is not None:
         lat["ratio_stateful_to_one_node"] = lat["stateful_step_us"] / lat["one_node_onnx_us"]
         if ctrl is not None:
-            lat["ratio_stateful_to_stack"] = lat["stateful_step_us"] / lat["escape_step_us"]
+            stack_us = lat["drift_step_us" if drift else "escape_step_us"]
+            lat["ratio_stateful_to_stack"] = lat["stateful_step_us"] / stack_us
     ref = NumpyGraph(CompactController(model), dtype=np.float32) if model is not None else None
     threads = os.cpu_count() or 1  # throughput: every core
     batched = OnnxController.load(ctrl.path, threads=threads) if ctrl is not None else None
     stack = TrapEscape.wrap(HeldController.wrap(batched)) if batched is not None else None
+    stack = DriftCorrection(stack) if drift and stack is not None else stack
     whole = OnnxController.load(stateful.path, threads=threads) if stateful is not None else None
     rng = np.random.default_rng(0)
     tput = {}
@@ -136,14 +144,16 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
         v = rng.uniform(0, 4, (n, 1)).astype(np.float32)
         a = rng.uniform(0, 10, (n, 1)).astype(np.float32)  # around the floor
         args = (s, t, v, a)[: len(one)]
+        over_ground = np.column_stack([v[:, 0], rng.uniform(-0.5, 0.5, (n, 2))]).astype(np.float32)
+        kw = {"velocity": over_ground} if drift else {}
         calls = min(max(20, 200_000 // n), 5000)  # a long enough loop for a warm onnxruntime thread pool
         row = {}
-        for key, c in (("ort", batched), ("stack", stack), ("stateful", whole)):
+        for key, c, k in (("ort", batched, {}), ("stack", stack, kw), ("stateful", whole, kw)):
             if c is None:
                 continue
             for _ in range(10):
-                c.step(*args)
-            row[f"{key}_per_s"] = n / best_per_call(lambda c=c, args=args: c.step(*args), calls, 5)
+                c(*args, **k)
+            row[f"{key}_per_s"] = n / best_per_call(lambda c=c, args=args, k=k: c(*args, **k), calls, 5)
         if ref is not None and batched is not None:
             row["numpy_per_s"] = n / best_per_call(lambda args=args: ref(*args), calls, 5)
             row["ratio"] = row["ort_per_s"] / row["numpy_per_s"]
@@ -151,7 +161,8 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
         if "stateful_per_s" in row and "stack_per_s" in row:
             row["stateful_to_stack"] = row["stateful_per_s"] / row["stack_per_s"]
         tput[str(n)] = row
-    return {"machine": machine(), "onnx": str(onnx_path), "latency": lat, "throughput": tput}
+    contract = (stateful or ctrl).metadata.contract if (stateful or ctrl) is not None else ""
+    return {"machine": machine(), "onnx": str(onnx_path), "contract": contract, "latency": lat, "throughput": tput}
 
 
 def main(argv=None) -> dict:
@@ -166,8 +177,10 @@ def main(argv=None) -> dict:
               + (f", torch eager {lat['torch_eager_us']:.1f} us" if "torch_eager_us" in lat else ""))
         print(f"behind SonarHold {lat['held_step_us']:.1f} us, behind SonarHold and TrapEscape (the numpy stack) "
               f"{lat['escape_step_us']:.1f} us ({lat['escape_step_us'] / lat['one_node_onnx_us']:.1f}x the one-node)")
+    if "drift_step_us" in lat:
+        print(f"behind the drift correction too (the numpy stack of contract 4) {lat['drift_step_us']:.1f} us")
     if "stateful_step_us" in lat:
-        print(f"contract 3 (the stack in the file): {lat['stateful_step_us']:.1f} us "
+        print(f"{r['contract']} (the stack in the file): {lat['stateful_step_us']:.1f} us "
               f"({lat['ratio_stateful_to_one_node']:.1f}x the one-node ONNX, target <= 4)")
     for n, row in r["throughput"].items():
         parts = [f"{k[:-6]} {v:,.0f}/s" for k, v in row.items() if k.endswith("_per_s")]
