@@ -127,6 +127,9 @@ def test_velocity_given_to_a_file_without_the_input_or_in_the_wrong_shape_is_ref
         c4.step(*one, velocity=np.zeros(2, np.float32))
     with pytest.raises(ValueError, match=r"velocity must have shape \(2, 3\)"):
         c4.step(*(np.stack([a, a]) for a in one), velocity=np.zeros((2, 2), np.float32))
+    blind = c4.with_stages(True, False)  # flown without the input: a wrong shape is still refused
+    with pytest.raises(ValueError, match=r"velocity must have shape \(3,\)"):
+        blind.step(*one, velocity=np.zeros(7, np.float32))
 
 
 def test_flown_puts_the_numpy_correction_in_front_of_a_file_that_lacks_it(files):
@@ -165,6 +168,31 @@ def test_the_simulators_log_reads_the_velocity_over_ground_in_the_body_frame(hea
     run_episodes([s], log, path_ratio=False)
     assert np.isnan(log.seen[0]).all()
     assert log.seen[5][0] == pytest.approx(want, abs=1e-9)
+
+
+class Turning(Logged):
+    """Turns left at 8 deg a period at 2 m/s."""
+
+    def __call__(self, sonar, target_angle, speed, velocity=None):
+        self.seen.append(velocity.copy())
+        return np.tile([8.0, 0.0, 2.0], (len(sonar), 1))
+
+
+@pytest.mark.parametrize("plant", ["kinematic", "lag 1 s", "remus100"])
+def test_a_turning_vehicle_in_still_water_reads_no_drift(plant):
+    """In still water the course over ground is the nose's, turning or not, on every plant (a log that read the
+    chord of the last period would read part of the turn as drift on a lagged plant or the REMUS, and feed the
+    turn with it); on the REMUS only its sideslip in the turn, which a log does measure (2.2 deg at 8 deg a
+    period and 2 m/s)."""
+    from fnn_torch.faults import mismatched_plant
+    from fnn_torch.sim.vehicle import VehicleParams
+
+    s = Scenario(name="open", env=Environment(), speed_mps=2.0, plane="horizontal", max_time_s=30.0)
+    log = Turning()
+    run_episodes([s], log, path_ratio=False, plant=None if plant == "kinematic" else mismatched_plant(
+        plant, VehicleParams()))
+    drift = contract.drift_angles(np.stack(log.seen[10:])[:, 0])[:, 0]
+    assert np.abs(drift).max() < (3.0 if plant == "remus100" else 1e-9)
 
 
 def test_the_logs_faults_are_drawn_apart_from_the_sonars():

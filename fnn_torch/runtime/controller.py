@@ -276,8 +276,6 @@ class OnnxController:
                              f"velocity input (a {CONTRACT_V4} file has); call it without velocity")
         values = tuple(map(np.asarray, values))
         sonar = values[0]
-        if velocity is not None and not self.velocity:
-            velocity = None  # flown without its velocity input: unknown
         if sonar.ndim == 1:  # one vehicle, as other arrays or numbers: checked, with its name, and copied in
             for (name, width), value in zip(self.inputs, values, strict=True):
                 _check_one(name, width, value)
@@ -288,7 +286,8 @@ class OnnxController:
                 if velocity is not None:
                     velocity = np.asarray(velocity)
                     _check_one("velocity", 3, velocity)
-                    self._one_velocity[0] = velocity
+                    if self.velocity:  # flown without its velocity input: unknown, whatever is given
+                        self._one_velocity[0] = velocity
             return self._run_one()
         if sonar.ndim != 2:
             raise ValueError(f"sonar must have shape (5,) for one vehicle or (N, 5) for a batch, got {sonar.shape}")
@@ -304,14 +303,15 @@ class OnnxController:
             return self.session.run(self._out, feeds, self._run_options)[0]
         feeds["state"] = self._state_for(len(sonar))
         if self.has_velocity:
-            if velocity is None:
-                feeds["velocity"] = np.full((len(sonar), 3), np.nan, np.float32)
-            else:
+            if velocity is not None:
                 velocity = np.asarray(velocity)
                 if velocity.shape != (len(sonar), 3):
                     raise ValueError(f"velocity must have shape ({len(sonar)}, 3) for a batch of {len(sonar)}, got "
                                      f"{velocity.shape}")
                 _check_dtype("velocity", velocity)
+            if velocity is None or not self.velocity:  # none, or flown without its velocity input: unknown
+                feeds["velocity"] = np.full((len(sonar), 3), np.nan, np.float32)
+            else:
                 feeds["velocity"] = np.ascontiguousarray(velocity, dtype=np.float32)
         command, self.state = self.session.run(self._out, feeds, self._run_options)
         return command

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from fnn_torch import contract
+from fnn_torch.runtime.hold import reset_wrapped
 
 
 class DriftCorrection:
@@ -38,11 +39,12 @@ class DriftCorrection:
     def unwrapped(self):
         return getattr(self.controller, "unwrapped", self.controller)
 
-    resets_alone = True
+    @property
+    def resets_alone(self) -> bool:  # as the wrapped controller: the stage itself keeps no state
+        return bool(getattr(self.controller, "resets_alone", False))
 
     def reset(self, ctx=None) -> None:
-        if hasattr(self.controller, "reset"):
-            self.controller.reset(ctx)
+        reset_wrapped(self.controller, ctx)
 
     def __call__(self, sonar, target_angle, speed, *altitude, velocity=None) -> np.ndarray:
         if velocity is not None:

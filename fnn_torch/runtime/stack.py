@@ -1,10 +1,11 @@
 """``flown``: a controller file as ``python train.py``'s evaluation flies it, whatever its contract.
 
 A contract-4 file holds the drift correction, the sonar hold and the trap escape itself: it flies as it is
-(with its escape off for ``escape=False``, fed the velocity over ground for ``velocity=True``). A contract-3 file holds
-the hold and the escape, and flies behind the numpy drift correction; a contract-1 or -2 file flies behind
-all three numpy stages, ``DriftCorrection(TrapEscape.wrap(HeldController.wrap(file)))``, which compute the
-same commands (``tests/test_stateful.py``, ``tests/test_velocity.py``).
+(with its escape off for ``escape=False``, fed the velocity over ground for ``velocity=True``). A contract-3
+file holds the hold and the escape (and flies behind the numpy drift correction for ``velocity=True``); a
+contract-1 or -2 file flies behind the numpy stages, ``TrapEscape.wrap(HeldController.wrap(file))`` (in
+``DriftCorrection`` for ``velocity=True``), which compute the same commands (``tests/test_stateful.py``,
+``tests/test_velocity.py``).
 """
 
 from __future__ import annotations

@@ -15,10 +15,11 @@ command        (N, 3)   deg,    H heading change, P pitch change over the next p
 A controller whose ``reads_altitude`` is True is called ``controller(sonar, target_angle, speed, altitude)``
 with the altimeter's range (N, 1) m as well (a contract-2 ONNX controller). One whose ``reads_velocity`` is
 True is also given ``velocity=`` (N, 3) m/s, the velocity over ground in the body frame (forward, left, up)
-that a Doppler velocity log measures: the displacement over the last period, with each flight's log faults
-(``Disturbance.velocity_noise_mps``, ``bottom_lock_loss_prob``: NaN without bottom lock); NaN in the first
-period, before the log has a fix. Its draws come from a generator of their own, so a controller that reads
-the velocity meets the same sonar faults as one that does not.
+that a Doppler velocity log measures at the end of the last period (the plant's velocity through the water
+along the vehicle's axes, plus the current), with each flight's log faults (``Disturbance.velocity_noise_mps``,
+``bottom_lock_loss_prob``: NaN without bottom lock); NaN in the first period, before the log has a fix. Its
+draws come from a generator of their own, so a controller that reads the velocity meets the same sonar faults
+as one that does not.
 
 Optional hooks: ``controller.reset(ctx: SimContext)`` before the first step and
 ``controller.observe(state: VehicleState, t_s: float)`` before each call (privileged controllers only).
@@ -212,7 +213,7 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
         target = batch.track(state.pos, state.heading, state.pitch)
         if hasattr(controller, "observe"):
             controller.observe(state, t * vehicle.dt_s)
-        velocity = {} if log is None else {"velocity": log.read(state, None if t == 0 else rec.pos[t - 1])}
+        velocity = {} if log is None else {"velocity": log.read(state, t, plant)}
         command = _command(controller, ranges, target, state.speed, altitude if with_altitude else None, velocity)
         rec.put_obs(t, ranges, altitude, target, command)
         new = plant.step(state, delayed(command), current=batch.current_at(t), plane=batch.planes,
@@ -339,28 +340,41 @@ class _Delay:
 
 
 class _VelocityLog:
-    """The Doppler velocity log: the velocity over ground (N, 3) m/s in the body frame (forward, left, up),
-    from the displacement over the last period, with each flight's noise and losses of bottom lock."""
+    """The Doppler velocity log: the velocity over ground (N, 3) m/s in the body frame (forward, left, up) at the
+    end of the last period, with each flight's noise and losses of bottom lock. Through the water a kinematic
+    vehicle moves along its nose at its speed; a plant with body velocities (``nu``: u, v, w along the forward,
+    starboard and down axes, the REMUS 100's) moves as they say; the current adds to either."""
 
     def __init__(self, batch: _Batch, seed: int) -> None:
-        self.dt = batch.vehicle.dt_s
+        self.batch = batch
         dist = [s.disturbance for s in batch.scenarios]
         self.noise = np.array([d.velocity_noise_mps for d in dist])[:, None]
         self.loss = np.array([d.bottom_lock_loss_prob for d in dist])[:, None]
         self.faulty = bool(self.noise.any() or self.loss.any())
         self.rng = np.random.default_rng([seed, 0x0D71])  # its own draws: the sonar's stay as they were
 
-    def read(self, state: VehicleState, before: np.ndarray | None) -> np.ndarray:
-        if before is None:  # the first period: no fix yet
-            return np.full((len(state.pos), 3), np.nan)
-        vx, vy, vz = ((state.pos - before) / self.dt).T
-        ch, sh, cp, sp = np.cos(state.heading), np.sin(state.heading), np.cos(state.pitch), np.sin(state.pitch)
-        level = ch * vx + sh * vy  # forward in the horizontal plane
-        body = np.stack([cp * level + sp * vz, -sh * vx + ch * vy, -sp * level + cp * vz], axis=1)
+    def read(self, state: VehicleState, t: int, plant) -> np.ndarray:
+        """The reading at the start of period ``t`` (the state the plant reached in period t - 1)."""
+        n = len(state.pos)
+        if t == 0:  # the first period: no fix yet
+            return np.full((n, 3), np.nan)
+        nu = getattr(plant, "nu", None)
+        water = (np.column_stack([nu[:, 0], -nu[:, 1], -nu[:, 2]]) if nu is not None and len(nu) == n
+                 else np.column_stack([state.speed, np.zeros(n), np.zeros(n)]))
+        current = self.batch.current_at(t - 1)
+        body = water if current is None else water + _into_body(current, state.heading, state.pitch)
         if self.faulty:
             body = body + self.noise * self.rng.standard_normal(body.shape)
             body = np.where(self.rng.random((len(body), 1)) < self.loss, np.nan, body)
         return body
+
+
+def _into_body(v: np.ndarray, heading: np.ndarray, pitch: np.ndarray) -> np.ndarray:
+    """World vectors (N, 3) (x, y, z up) in the body frame (forward, left, up) of the headings and pitches (rad)."""
+    vx, vy, vz = np.asarray(v, dtype=float).T
+    ch, sh, cp, sp = np.cos(heading), np.sin(heading), np.cos(pitch), np.sin(pitch)
+    level = ch * vx + sh * vy  # forward in the horizontal plane
+    return np.stack([cp * level + sp * vz, -sh * vx + ch * vy, -sp * level + cp * vz], axis=1)
 
 
 def _command(controller, ranges, target, speed, altitude, velocity=None) -> np.ndarray:

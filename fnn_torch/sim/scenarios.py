@@ -57,7 +57,7 @@ class Disturbance:
     @property
     def active(self) -> bool:
         return bool(self.noise_std_m or self.dropout_prob or self.spurious_prob or any(self.current_mps)
-                    or self.current_swing_mps)
+                    or self.current_swing_mps or self.velocity_noise_mps or self.bottom_lock_loss_prob)
 
 
 #: the Doppler log's faults of the standard disturbance: 0.05 m/s of noise (a 1.2 MHz log over a rough bottom)
