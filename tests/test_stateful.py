@@ -55,6 +55,13 @@ def finned_files(tmp_path_factory):
     return pair(tmp_path_factory.mktemp("finned"), VehicleParams(brake_mps2=0.2, min_steerage_mps=0.5))
 
 
+def assert_same_flights(a: dict, b: dict) -> None:
+    """Two runs' metrics: the same outcome of every flight, at the same time."""
+    for key in ("reached", "collided", "timeout"):
+        assert a[key].tolist() == b[key].tolist(), key
+    assert np.allclose(a["time_s"], b["time_s"], equal_nan=True)
+
+
 def readings(rng, n: int, steps: int, dropout: float, nan: float, slow_share: float):
     """A random walk of sonar echoes that drift, vanish (no return, +inf), turn invalid (NaN) or too close (-inf),
     with target angles all round, speeds slow for stretches (so the escape starts) and NaN speeds."""
@@ -173,9 +180,7 @@ def test_the_raw_file_flies_the_same_flights_as_the_numpy_stack(files, name, sce
     flights = scenarios()
     a = run_episodes(flights, flown(OnnxController.load(files[0]), velocity=False), path_ratio=False).metrics
     b = run_episodes(flights, OnnxController.load(files[1]), path_ratio=False).metrics
-    for key in ("reached", "collided", "timeout"):
-        assert a[key].tolist() == b[key].tolist(), key
-    assert np.allclose(a["time_s"], b["time_s"], equal_nan=True)
+    assert_same_flights(a, b)
     assert np.allclose(a["min_clearance_m"], b["min_clearance_m"], atol=0.05)
 
 

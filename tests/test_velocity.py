@@ -22,7 +22,7 @@ from fnn_torch.runtime import DriftCorrection, HeldController, OnnxController, T
 from fnn_torch.sim.episode import run_episodes
 from fnn_torch.sim.scenarios import Disturbance, Scenario, dead_end, trap_set
 from fnn_torch.sim.world import Environment
-from tests.test_stateful import RULES, moved, readings
+from tests.test_stateful import RULES, assert_same_flights, moved, readings
 
 
 @pytest.fixture(scope="module")
@@ -252,6 +252,4 @@ def test_the_file_flies_the_same_flights_as_the_numpy_stack_with_the_log(files):
     flights = trap_set()
     a = run_episodes(flights, flown(OnnxController.load(files[0]), velocity=True), path_ratio=False).metrics
     b = run_episodes(flights, OnnxController.load(files[2]), path_ratio=False).metrics
-    for key in ("reached", "collided", "timeout"):
-        assert a[key].tolist() == b[key].tolist(), key
-    assert np.allclose(a["time_s"], b["time_s"], equal_nan=True)
+    assert_same_flights(a, b)

@@ -138,7 +138,6 @@ class OnnxController:
         self.reads_altitude = metadata.contract != CONTRACT_V1
         self.has_velocity = metadata.contract == CONTRACT_V4
         self.velocity = bool(velocity)  # False: the file is fed NaN (unknown) whatever the caller gives
-        self.reads_velocity = self.has_velocity and self.velocity
         self.escape = bool(escape)  # contract 3: False starts every mission with the escape off (escape_on 0)
         self._out = [name for name, _ in OUTPUTS[metadata.contract]]
         # one vehicle: the inputs are bound once (IO binding) to views of one preallocated row, so a control
@@ -171,6 +170,11 @@ class OnnxController:
 
         self._run_options = ort.RunOptions()
         self._run_bound = _bound_runner(session, self._binding, self._run_options)
+
+    @property
+    def reads_velocity(self) -> bool:
+        """Whether a simulator should pass the velocity over ground (a contract-4 file flown with it)."""
+        return self.has_velocity and self.velocity
 
     @classmethod
     def load(cls, path: str | Path, threads: int = 1, escape: bool = True, velocity: bool = True) -> OnnxController:
@@ -253,12 +257,14 @@ class OnnxController:
             if type(value) is not np.ndarray or value.dtype is not _FLOAT32 or value.shape != view.shape:
                 return self._step_checked(values, velocity)
             view[...] = value
-        if velocity is not None or self.has_velocity:
-            if not self.has_velocity or not (velocity is None or (type(velocity) is np.ndarray
-                                                                  and velocity.dtype is _FLOAT32
-                                                                  and velocity.shape == (3,))):
-                return self._step_checked(values, velocity)
-            self._one_velocity[0] = np.nan if velocity is None or not self.velocity else velocity
+        if velocity is None:
+            if self.has_velocity:
+                self._one_velocity[0] = np.nan
+        elif (self.has_velocity and type(velocity) is np.ndarray and velocity.dtype is _FLOAT32
+              and velocity.shape == (3,)):
+            self._one_velocity[0] = velocity if self.velocity else np.nan
+        else:
+            return self._step_checked(values, velocity)
         return self._run_one()
 
     def _altitude_error(self) -> ValueError:

@@ -14,10 +14,10 @@ from __future__ import annotations
 import numpy as np
 
 from fnn_torch import contract
-from fnn_torch.runtime.hold import reset_wrapped
+from fnn_torch.runtime.hold import Stage, reset_wrapped
 
 
-class DriftCorrection:
+class DriftCorrection(Stage):
     """``command = stage(sonar, target_angle, speed[, altitude], velocity=None)``: the wrapped controller's
     command for the target angles less the drift (``velocity`` (N, 3) or (3,) m/s, body frame forward, left,
     up; None: unknown, the wrapped controller's own command)."""
@@ -30,14 +30,6 @@ class DriftCorrection:
             if isinstance(value, bool) or not (np.isfinite(value) and value > 0):
                 raise ValueError(f"DriftCorrection: {name} must be a positive number, got {value!r}")
         self.controller, self.min_mps, self.max_deg = controller, float(min_mps), float(max_deg)
-
-    @property
-    def reads_altitude(self) -> bool:
-        return bool(getattr(self.controller, "reads_altitude", False))
-
-    @property
-    def unwrapped(self):
-        return getattr(self.controller, "unwrapped", self.controller)
 
     @property
     def resets_alone(self) -> bool:  # as the wrapped controller: the stage itself keeps no state
@@ -56,10 +48,3 @@ class DriftCorrection:
                                  f"angles of shape {target.shape}, got {v.shape}")
             target_angle = contract.correct_target(target, v, self.min_mps, self.max_deg)
         return self.controller(sonar, target_angle, speed, *altitude)
-
-    def __getattr__(self, name):  # metadata, path, session, stateful: those of the wrapped controller
-        try:
-            inner = self.__dict__["controller"]
-        except KeyError:
-            raise AttributeError(name) from None
-        return getattr(inner, name)

@@ -61,7 +61,7 @@ import math
 import numpy as np
 
 from fnn_torch import contract
-from fnn_torch.runtime.hold import HeldController, SonarHold, reset_wrapped
+from fnn_torch.runtime.hold import HeldController, SonarHold, Stage, reset_wrapped
 
 CRUISE, FOLLOW = 0, 1
 
@@ -73,7 +73,7 @@ SETTINGS = {"hemmed_m": 25.0, "slow_mps": 2.5, "stuck_mps": 0.25, "follow_m": 10
 PERIODS = {"hemmed_periods": 2, "stuck_periods": 5, "lost_periods": 5}
 
 
-class TrapEscape:
+class TrapEscape(Stage):
     """``command = escape(sonar, target_angle, speed[, altitude])``, the wrapped controller's signature."""
 
     resets_alone = True  # ``reset()`` needs no simulator context
@@ -139,15 +139,6 @@ class TrapEscape:
                "width_m": m.stop_width_m if m.stop_width_m is not None else 2.0}
         return cls(controller, m.max_heading_change_deg, m.sonar_range_m, m.control_period_s, m.max_speed_mps,
                    m.braking_mps2, margin, **way, steerage_mps=m.steerage_mps, **settings)
-
-    @property
-    def reads_altitude(self) -> bool:
-        return bool(getattr(self.controller, "reads_altitude", False))
-
-    @property
-    def unwrapped(self):
-        """The stateless controller inside (e.g. the ``OnnxController``), for plots of its control surfaces."""
-        return getattr(self.controller, "unwrapped", self.controller)
 
     def reset(self, ctx=None) -> None:
         """Every vehicle back to ``cruise``, and the wrapped controller reset: with the simulator's ``ctx`` when
@@ -263,10 +254,3 @@ class TrapEscape:
         cap = contract.stop_speed(ahead[:, None], self.accel, self.period_s, self.margin)[:, 0]
         cap = np.minimum(cap, np.where(blocked, s["turn_mps"], s["follow_mps"]))
         return h, np.minimum(np.maximum(cap, 0.0), self.max_speed)
-
-    def __getattr__(self, name):  # metadata, path, session: those of the wrapped controller
-        try:
-            inner = self.__dict__["controller"]
-        except KeyError:
-            raise AttributeError(name) from None
-        return getattr(inner, name)

@@ -125,7 +125,27 @@ def reset_wrapped(controller, ctx=None) -> None:
         inner()
 
 
-class HeldController:
+class Stage:
+    """A runtime stage around ``self.controller``: what the stage does not define itself (metadata, path,
+    session, ...) is the wrapped controller's; ``unwrapped`` is the stateless controller inside every stage."""
+
+    @property
+    def unwrapped(self):
+        return getattr(self.controller, "unwrapped", self.controller)
+
+    @property
+    def reads_altitude(self) -> bool:
+        return bool(getattr(self.controller, "reads_altitude", False))
+
+    def __getattr__(self, name):
+        try:
+            inner = self.__dict__["controller"]
+        except KeyError:  # not initialised yet (copy, pickle): no recursion, a plain AttributeError
+            raise AttributeError(name) from None
+        return getattr(inner, name)
+
+
+class HeldController(Stage):
     """A controller whose sonar readings pass through a ``SonarHold`` first (same call signature).
 
     ``reset(ctx=None)`` clears the hold; given the simulator's ``ctx`` (it calls ``reset(ctx)`` before each
@@ -142,11 +162,6 @@ class HeldController:
     def wrap(cls, controller, hold_periods: int = 2) -> HeldController:
         return cls(controller, SonarHold.for_controller(controller, hold_periods))
 
-    @property
-    def unwrapped(self):
-        """The stateless controller behind the hold (behind an escape inside it too)."""
-        return getattr(self.controller, "unwrapped", self.controller)
-
     def reset(self, ctx=None) -> None:
         self.hold.reset()
         reset_wrapped(self.controller, ctx)
@@ -158,10 +173,3 @@ class HeldController:
         """The wrapped controller's command for the held sonar; ``altitude`` (and ``velocity``, to a wrapped
         controller that reads it) passes through unchanged."""
         return self.controller(self.hold(sonar, speed), target_angle, speed, *altitude, **velocity)
-
-    def __getattr__(self, name):  # metadata, path, session, reads_altitude: those of the wrapped controller
-        try:
-            inner = self.__dict__["controller"]
-        except KeyError:  # not initialised yet (copy, pickle): no recursion, a plain AttributeError
-            raise AttributeError(name) from None
-        return getattr(inner, name)

@@ -38,7 +38,7 @@ from threadpoolctl import threadpool_limits
 from fnn_torch.sim import planner
 from fnn_torch.sim.plant import make_plant
 from fnn_torch.sim.scenarios import Scenario
-from fnn_torch.sim.sonar import Shape, SonarConfig, apply_faults, plane_shape, read_sonars, shape_name
+from fnn_torch.sim.sonar import Shape, SonarConfig, apply_faults, body_axes, plane_shape, read_sonars, shape_name
 from fnn_torch.sim.vehicle import PLANES, VehicleParams, VehicleState, limit_distance, wrap_angle
 from fnn_torch.sim.world import World
 from fnn_torch.track import Guidance
@@ -362,19 +362,15 @@ class _VelocityLog:
         water = (np.column_stack([nu[:, 0], -nu[:, 1], -nu[:, 2]]) if nu is not None and len(nu) == n
                  else np.column_stack([state.speed, np.zeros(n), np.zeros(n)]))
         current = self.batch.current_at(t - 1)
-        body = water if current is None else water + _into_body(current, state.heading, state.pitch)
+        if current is None:
+            body = water
+        else:  # the current along the body's axes (sim.sonar.body_axes)
+            body = water + np.stack([(current * axis).sum(axis=1) for axis in body_axes(state.heading, state.pitch)],
+                                    axis=1)
         if self.faulty:
             body = body + self.noise * self.rng.standard_normal(body.shape)
             body = np.where(self.rng.random((len(body), 1)) < self.loss, np.nan, body)
         return body
-
-
-def _into_body(v: np.ndarray, heading: np.ndarray, pitch: np.ndarray) -> np.ndarray:
-    """World vectors (N, 3) (x, y, z up) in the body frame (forward, left, up) of the headings and pitches (rad)."""
-    vx, vy, vz = np.asarray(v, dtype=float).T
-    ch, sh, cp, sp = np.cos(heading), np.sin(heading), np.cos(pitch), np.sin(pitch)
-    level = ch * vx + sh * vy  # forward in the horizontal plane
-    return np.stack([cp * level + sp * vz, -sh * vx + ch * vy, -sp * level + cp * vz], axis=1)
 
 
 def _command(controller, ranges, target, speed, altitude, velocity=None) -> np.ndarray:
