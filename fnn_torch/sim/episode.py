@@ -192,47 +192,207 @@ def run_episodes(scenarios: Sequence[Scenario], controller, vehicle: VehiclePara
     scenarios = tuple(scenarios)
     if not scenarios:
         raise ValueError("run_episodes needs at least one scenario")
-    vehicle = vehicle or VehicleParams()
-    sonar = sonar or SonarConfig()
-    world = world or World.from_environments([s.env for s in scenarios])
-    guidance = guidance or Guidance()
-    batch = _Batch(scenarios, world, vehicle, sonar, max_time_s, seed, guidance)
-    state = batch.initial_state()
-    plant = plant or make_plant(vehicle)
-    plant.reset(state)
-    rec = _Recorder(batch.max_steps, batch.n, hasattr(plant, "actuators"))
-    ranges, altitude, clearance = batch.sense(state)
-    rec.put_state(0, state, clearance, plant)
-    ends = _Ends(batch.n, clearance)
-    delayed = _Delay(latency_steps, state.speed)
+    flight = Flight(scenarios, vehicle, sonar, seed, max_time_s, latency_steps, world, guidance, plant,
+                    velocity=reads_velocity(controller))
     if hasattr(controller, "reset"):
-        controller.reset(SimContext(scenarios, world, vehicle, sonar, guidance))
+        controller.reset(flight.context)
     with_altitude = reads_altitude(controller)
-    log = _VelocityLog(batch, seed) if reads_velocity(controller) else None
-    for t in range(batch.max_steps):
-        target = batch.track(state.pos, state.heading, state.pitch)
+    for t in range(flight.max_steps):
+        r = flight.readings()
         if hasattr(controller, "observe"):
-            controller.observe(state, t * vehicle.dt_s)
-        velocity = {} if log is None else {"velocity": log.read(state, t, plant)}
-        command = _command(controller, ranges, target, state.speed, altitude if with_altitude else None, velocity)
-        rec.put_obs(t, ranges, altitude, target, command)
-        new = plant.step(state, delayed(command), current=batch.current_at(t), plane=batch.planes,
-                         hold_heading=batch.hold_heading)
+            controller.observe(flight.state, t * flight.vehicle.dt_s)
+        velocity = {} if r.velocity is None else {"velocity": r.velocity}
+        flight.advance(_command(controller, r.sonar, r.target_angle, r.speed,
+                                r.altitude if with_altitude else None, velocity))
+        if flight.done.all():
+            break
+    return flight.result(path_ratio)
+
+
+@dataclass(frozen=True)
+class Readings:
+    """What the vehicles read at the start of a control period (``Flight.readings``), the controller's inputs."""
+
+    sonar: np.ndarray  # (N, 5) m, with each flight's faults
+    target_angle: np.ndarray  # (N, 2) deg, T_H and T_V
+    speed: np.ndarray  # (N,) m/s
+    altitude: np.ndarray  # (N,) m, the altimeter's range
+    velocity: np.ndarray | None  # (N, 3) m/s over ground in the body frame; None unless the flight keeps a log
+
+
+class Flight:
+    """``run_episodes``' closed loop one control period at a time, for a caller that computes the commands
+    itself (a ``gymnasium`` environment): ``readings()`` once per period, then ``advance(command)``, until every
+    vehicle is ``done``; ``result()`` is the ``EpisodeBatch`` with its metrics.
+
+    ``velocity``: keep the Doppler log (``Readings.velocity``). ``record=False`` keeps no trajectories (no
+    ``result()``) and allows ``restart``, which starts new flights on some vehicles while the others fly on.
+    The arguments are ``run_episodes``'.
+    """
+
+    def __init__(self, scenarios: Sequence[Scenario], vehicle: VehicleParams | None = None,
+                 sonar: SonarConfig | None = None, seed: int = 0, max_time_s: float | None = None,
+                 latency_steps: int = 0, world: World | None = None, guidance: Guidance | None = None, plant=None,
+                 velocity: bool = False, record: bool = True) -> None:
+        scenarios = tuple(scenarios)
+        if not scenarios:
+            raise ValueError("Flight needs at least one scenario")
+        self.vehicle = vehicle = vehicle or VehicleParams()
+        self.sonar = sonar = sonar or SonarConfig()
+        world = world or World.from_environments([s.env for s in scenarios])
+        self.guidance = guidance = guidance or Guidance()
+        self.seed = seed
+        self.batch = batch = _Batch(scenarios, world, vehicle, sonar, max_time_s, seed, guidance)
+        self.state = batch.initial_state()
+        self.plant = plant or make_plant(vehicle)
+        self.plant.reset(self.state)
+        self.rec = _Recorder(batch.max_steps, batch.n, hasattr(self.plant, "actuators")) if record else None
+        self.ranges, self.altitude, self.clearance = batch.sense(self.state)
+        if self.rec is not None:
+            self.rec.put_state(0, self.state, self.clearance, self.plant)
+        self.ends = _Ends(batch.n, self.clearance)
+        self.delayed = _Delay(latency_steps, self.state.speed)
+        self.log = _VelocityLog(batch, seed) if velocity else None
+        self.t = 0  # control periods flown by the batch
+        self._target = self._velocity = None
+        self._restarts = 0
+
+    @property
+    def scenarios(self) -> tuple[Scenario, ...]:
+        return self.batch.scenarios
+
+    @property
+    def max_steps(self) -> int:
+        """The longest flight's time limit in control periods."""
+        return self.batch.max_steps
+
+    @property
+    def context(self) -> SimContext:
+        """What a controller's ``reset`` hook is told."""
+        b = self.batch
+        return SimContext(b.scenarios, b.world, self.vehicle, self.sonar, self.guidance)
+
+    @property
+    def done(self) -> np.ndarray:
+        """(N,) bool: the vehicles whose flight has ended (goal, collision or time limit)."""
+        return self.ends.done
+
+    def readings(self) -> Readings:
+        """This period's readings (call once per period: the guidance advances along each track)."""
+        state = self.state
+        self._target = self.batch.track(state.pos, state.heading, state.pitch)
+        self._segment = self.batch.track.segment.copy()  # where the guidance left each vehicle this period
+        self._velocity = None if self.log is None else self.log.read(state, self.t, self.plant)
+        return self._readings()
+
+    def _readings(self) -> Readings:
+        return Readings(self.ranges, self._target, self.state.speed, self.altitude, self._velocity)
+
+    def advance(self, command: np.ndarray) -> None:
+        """Fly one control period under ``command`` (N, 3) H deg, P deg, V m/s; vehicles that are done stay."""
+        if self._target is None:
+            raise RuntimeError("Flight.advance: call readings() first, once per period")
+        batch, state, ends, t = self.batch, self.state, self.ends, self.t
+        if self.rec is not None:
+            self.rec.put_obs(t, self.ranges, self.altitude, self._target, command)
+        new = self.plant.step(state, self.delayed(command), current=batch.current_at(t), plane=batch.planes,
+                              hold_heading=batch.hold_heading)
         new = _frozen(state, new, ~ends.done)  # finished vehicles stay where they ended
         ranges, altitude, clearance = batch.sense(new, still=ends.done)  # the next period's readings, and the
         # clearance here (a finished vehicle's pose has not moved: its clean readings are reused)
-        swept = _swept_clearance(world, batch.env, state.pos, new.pos, rec.clearance[t], clearance, vehicle.radius_m,
-                                 ~ends.done)
-        ends.update(rec.pos[t], new.pos, swept, batch)
-        state = new
-        rec.put_state(t + 1, state, clearance, plant)
-        if ends.done.all():
-            break
-    out = rec.finish(scenarios, vehicle.dt_s, ends.n_steps)
-    out.metrics = _metrics(out, ends.reached, ends.collided, ends.min_swept, vehicle, sonar, path_ratio)
-    out.metrics |= (_track_errors(out, batch.track) if path_ratio
-                    else {k: np.full(len(scenarios), np.nan) for k in TRACK_METRICS})
-    return out
+        swept = _swept_clearance(batch.world, batch.env, state.pos, new.pos, self.clearance, clearance,
+                                 self.vehicle.radius_m, ~ends.done)
+        ends.update(state.pos, new.pos, swept, batch)
+        self.state, self.ranges, self.altitude, self.clearance = new, ranges, altitude, clearance
+        self.t, self._target = t + 1, None
+        if self.rec is not None:
+            self.rec.put_state(t + 1, new, clearance, self.plant)
+
+    def restart(self, which: np.ndarray, scenarios: Sequence[Scenario], world: World | None = None,
+                env: np.ndarray | None = None) -> Readings | None:
+        """New flights on the vehicles ``which`` ((N,) bool), each in its scenario of ``scenarios`` (one per
+        vehicle of ``which``), from its start; the others fly on as they were. ``world`` and ``env`` (N,): a
+        world that holds every vehicle's environment, vehicle i's at ``env[i]`` (default: the N environments
+        packed again). The new flights' first readings draw their faults from a stream of their own, so the
+        others' draws stay those of an unbroken flight. Called after ``readings()``, it returns this period's
+        readings with the new flights' in them. Only without recording (``record=False``) and without the
+        velocity log."""
+        which = np.asarray(which, dtype=bool)
+        if self.rec is not None or self.log is not None:
+            raise ValueError("Flight.restart needs a flight made with record=False and velocity=False")
+        idx = np.flatnonzero(which)
+        new = tuple(scenarios)
+        if len(new) != len(idx):
+            raise ValueError(f"Flight.restart: {len(idx)} vehicles restart, but {len(new)} scenarios were given")
+        if len(idx):
+            if world is None:
+                merged = list(self.batch.scenarios)
+                for i, s in zip(idx, new, strict=True):
+                    merged[i] = s
+                world, env = World.from_environments([s.env for s in merged]), np.arange(len(merged))
+            self._restart(idx, new, world, env)
+        return None if self._target is None else self._readings()
+
+    def _restart(self, idx, new, world, env) -> None:
+        self.batch.restart(idx, new, world, env, self.t)
+        start = self.batch.initial_state()
+        for name in ("pos", "heading", "pitch", "speed"):
+            getattr(self.state, name)[idx] = getattr(start, name)[idx]
+        which = np.zeros(len(self.state), dtype=bool)
+        which[idx] = True
+        _reset_rows(self.plant, self.state, which)
+        self._restarts += 1
+        rng = np.random.default_rng([self.seed, 0x7E57, self._restarts])
+        ranges, altitude, clearance = self.batch.sense_rows(self.state, idx, rng)
+        self.ranges[idx], self.altitude[idx], self.clearance[idx] = ranges, altitude, clearance
+        self.ends.restart(idx, clearance)
+        self.delayed.restart(idx, self.state.speed)
+        if self._target is not None:  # this period's target angles of the new flights, from their start
+            track = self.batch.track
+            self._target[idx] = track(self.state.pos, self.state.heading, self.state.pitch)[idx]
+            track.segment[~which] = self._segment[~which]  # the others were guided this period already
+
+    def result(self, path_ratio: bool = True) -> EpisodeBatch:
+        """The flights as an ``EpisodeBatch`` with ``run_episodes``' metrics (only with recording)."""
+        if self.rec is None:
+            raise ValueError("Flight.result needs a flight made with record=True")
+        b, v = self.batch, self.vehicle
+        out = self.rec.finish(b.scenarios, v.dt_s, self.ends.n_steps)
+        out.metrics = _metrics(out, self.ends.reached, self.ends.collided, self.ends.min_swept, v, self.sonar,
+                               path_ratio)
+        out.metrics |= (_track_errors(out, b.track) if path_ratio
+                        else {k: np.full(len(b.scenarios), np.nan) for k in TRACK_METRICS})
+        return out
+
+
+def _splice_track(track, rows: np.ndarray, own) -> None:
+    """``track``'s vehicles ``rows`` on the polylines of ``own`` (a ``track.Track`` of len(rows) vehicles), from
+    their first segment on; the other vehicles keep their polylines and segments. Both pad their polylines by
+    repeating the goal, so the wider one's width serves both."""
+    width = max(track.points.shape[1], own.points.shape[1])
+
+    def padded(points):
+        return np.concatenate([points, np.repeat(points[:, -1:], width - points.shape[1], axis=1)], axis=1)
+
+    points = padded(track.points) if len(track.points) == len(track.segment) else padded(
+        np.repeat(track.points, len(track.segment), axis=0))  # a Track of one shared polyline: one row each
+    points[rows] = padded(own.points)
+    track.points, track.n_seg = points, np.broadcast_to(track.n_seg, (len(points),)).copy()
+    track.n_seg[rows] = own.n_seg
+    track.segment[rows] = own.segment
+    track._straight = bool((track.n_seg == 1).all())
+
+
+def _reset_rows(plant, state: VehicleState, which: np.ndarray) -> None:
+    """``plant.reset`` for the vehicles ``which`` alone: a plant's per-vehicle state is the arrays among its
+    attributes whose first axis is the batch; the other vehicles' rows are put back after the reset."""
+    n = len(state)
+    kept = {k: v.copy() for k, v in vars(plant).items() if isinstance(v, np.ndarray) and v.ndim and len(v) == n}
+    plant.reset(state)
+    for k, old in kept.items():
+        now = getattr(plant, k)
+        if isinstance(now, np.ndarray) and now.shape == old.shape:
+            now[~which] = old[~which]
 
 
 class _Batch:
@@ -240,29 +400,68 @@ class _Batch:
 
     def __init__(self, scenarios, world: World, vehicle: VehicleParams, sonar: SonarConfig, max_time_s, seed,
                  guidance: Guidance) -> None:
-        self.scenarios, self.world, self.vehicle, self.sonar = scenarios, world, vehicle, sonar
+        self.vehicle, self.sonar, self.max_time_s, self.guidance = vehicle, sonar, max_time_s, guidance
+        self.scenarios, self.world = scenarios, world
         self.n = len(scenarios)
-        self.env = np.arange(self.n)
+        self.env = np.arange(self.n)  # vehicle i flies the world's environment env[i]
         self.rng = np.random.default_rng(seed)
-        self.start = np.array([s.start for s in scenarios])
-        self.goal = np.array([s.goal for s in scenarios])
-        _check_starts(scenarios, world, self.env, self.start, self.goal, vehicle)
-        self.planes = np.array([PLANES.index(s.plane) for s in scenarios])
-        self.tol = np.array([s.goal_tol_m for s in scenarios])
-        limits = np.array([max_time_s or s.max_time_s for s in scenarios])
-        self.max_steps = int(np.ceil(limits.max() / vehicle.dt_s))
-        self.step_limit = np.ceil(limits / vehicle.dt_s).astype(int)
-        self.noise, self.dropout, self.spurious = fault_levels(scenarios, sonar)
-        self.faulty = bool(np.any(self.noise > 0) or np.any(self.dropout > 0) or np.any(self.spurious > 0))
         self.clean_sonar = dataclasses.replace(sonar, noise_std_m=0.0, dropout_prob=0.0, spurious_prob=0.0)
-        currents = [(i, s.disturbance) for i, s in enumerate(scenarios)
+        self.t0 = np.zeros(self.n, dtype=int)  # the period each vehicle's flight began (``restart``)
+        for name, value in self._per_vehicle(scenarios).items():
+            setattr(self, name, value)
+        _check_starts(scenarios, world, self.env, self.start, self.goal, vehicle)
+        self.max_steps = int(self.step_limit.max())
+        self._faults_and_currents()
+        self.track = guidance.track([s.track for s in scenarios])
+
+    def _per_vehicle(self, scenarios) -> dict[str, np.ndarray]:
+        """The arrays, one row per vehicle, that follow from each vehicle's scenario."""
+        limits = np.array([self.max_time_s or s.max_time_s for s in scenarios])
+        noise, dropout, spurious = fault_levels(scenarios, self.sonar)
+        return {"start": np.array([s.start for s in scenarios]), "goal": np.array([s.goal for s in scenarios]),
+                "planes": np.array([PLANES.index(s.plane) for s in scenarios]),
+                "tol": np.array([s.goal_tol_m for s in scenarios]),
+                "step_limit": np.ceil(limits / self.vehicle.dt_s).astype(int),
+                "noise": noise, "dropout": dropout, "spurious": spurious,
+                "hold_heading": np.deg2rad([s.heading_deg for s in scenarios])}  # a vertical-plane flight keeps it
+
+    def _faults_and_currents(self) -> None:
+        self.faulty = bool(np.any(self.noise > 0) or np.any(self.dropout > 0) or np.any(self.spurious > 0))
+        currents = [(i, s.disturbance) for i, s in enumerate(self.scenarios)
                     if any(s.disturbance.current_mps) or s.disturbance.current_swing_mps]
         self.swinging = [(i, d) for i, d in currents if d.current_swing_mps]  # current_at(t) changes with t
         steady = [(i, d) for i, d in currents if not d.current_swing_mps]
         self.steady = np.array([i for i, _ in steady], dtype=np.intp)
         self.steady_current = np.array([d.current_at(0.0) for _, d in steady]).reshape(-1, 3)
-        self.hold_heading = np.deg2rad([s.heading_deg for s in scenarios])  # a vertical-plane flight keeps it
-        self.track = guidance.track([s.track for s in scenarios])
+
+    def restart(self, rows: np.ndarray, scenarios, world: World, env: np.ndarray, t: int) -> None:
+        """The vehicles ``rows`` fly ``scenarios`` (one each) from period ``t`` on, in ``world``, where vehicle i
+        flies environment ``env[i]`` (the others' environments the same as before); the others fly on."""
+        self.world, self.env = world, np.asarray(env, dtype=np.intp)
+        merged = list(self.scenarios)
+        for i, s in zip(rows, scenarios, strict=True):
+            merged[i] = s
+        self.scenarios = tuple(merged)
+        for name, value in self._per_vehicle(scenarios).items():
+            getattr(self, name)[rows] = value
+        _check_starts(scenarios, world, self.env[rows], self.start[rows], self.goal[rows], self.vehicle)
+        self.max_steps = max(self.max_steps, int(self.step_limit[rows].max()))
+        self._faults_and_currents()
+        _splice_track(self.track, rows, self.guidance.track([s.track for s in scenarios]))
+        self.t0[rows] = t
+
+    def sense_rows(self, state: VehicleState, rows: np.ndarray, rng) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``sense`` for the vehicles ``rows`` alone, their faults drawn from ``rng``; the clean readings of the
+        other vehicles and the batch's own fault stream stay as they were."""
+        cast = read_sonars(self.world, self.env[rows], state.pos[rows], state.heading[rows], state.pitch[rows],
+                           self.clean_sonar, clearance=True)
+        for whole, part in zip(self.clean, cast, strict=True):
+            whole[rows] = part
+        ranges, altitude, clearance = (a.copy() for a in cast)
+        if self.faulty:
+            ranges = apply_faults(ranges, self.sonar.range_m, rng, self.noise[rows], self.dropout[rows],
+                                  self.spurious[rows], self.sonar.spurious_max_m, self.sonar.noise_without_echo)
+        return ranges, altitude, clearance
 
     def initial_state(self) -> VehicleState:
         v, sc = self.vehicle, self.scenarios
@@ -297,8 +496,8 @@ class _Batch:
             return None
         current = np.zeros((self.n, 3))
         current[self.steady] = self.steady_current
-        for i, d in self.swinging:
-            current[i] = d.current_at(t * self.vehicle.dt_s)
+        for i, d in self.swinging:  # each at its own flight's time
+            current[i] = d.current_at((t - self.t0[i]) * self.vehicle.dt_s)
         return current
 
 
@@ -324,6 +523,12 @@ class _Ends:
         self.done |= now_collided | now_reached | (self.n_steps >= batch.step_limit)
         self.min_swept = np.where(active, np.minimum(self.min_swept, swept), self.min_swept)
 
+    def restart(self, rows: np.ndarray, clearance: np.ndarray) -> None:
+        """New flights on ``rows``, starting at ``clearance`` (len(rows),) m."""
+        self.done[rows] = self.reached[rows] = self.collided[rows] = False
+        self.n_steps[rows] = 0
+        self.min_swept[rows] = clearance
+
 
 class _Delay:
     """``latency_steps`` periods of control latency: each command is applied that many periods later; until
@@ -337,6 +542,12 @@ class _Delay:
             return command
         self.pending.append(command)
         return self.pending.pop(0)
+
+    def restart(self, rows: np.ndarray, speed: np.ndarray) -> None:
+        """New flights on ``rows``: until their first command arrives they hold their course and speed."""
+        hold = np.column_stack([np.zeros((len(speed), 2)), speed])
+        mask = np.isin(np.arange(len(speed)), rows)[:, None]
+        self.pending = [np.where(mask, hold, pending) for pending in self.pending]  # new arrays: never the caller's
 
 
 class _VelocityLog:
