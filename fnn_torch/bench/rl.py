@@ -14,8 +14,10 @@ controller and against the policy it was made of, and flown exactly as ``evaluat
 (``runtime.flown``: behind the 2-period sonar hold and the trap escape), next to the run's ``controller.onnx``
 and ``expert.onnx``: the suite (84 flights), the fault sweep (``faults.fault_sweep``, each level ``--repeats``
 times), and ``--worlds`` fresh worlds of every family the stage never trained on, calm and under the combined
-fault (``bench.generalise``). Also: vehicle-steps and wall time of the training, parameters, and the step
-latency of each file (``OnnxController.step``, batch 1, best of interleaved rounds). Writes ``rl.json`` and
+fault (``bench.generalise``). Also: vehicle-steps and wall time of the training (the fuzzy controller's: its
+stage's, as the run's ``result.json`` recorded them; PPO's: measured here), parameters (the fuzzy networks' c,
+sigma and w; PPO's actor, which is what the file holds), the numbers each file stores, and the step latency of
+each file (``OnnxController.step``, batch 1, best of interleaved rounds). Writes ``rl.json`` and
 ``rl.md`` into ``-o`` (default: a new folder under runs/bench_rl/); ``python -m fnn_torch.report record rl --
 python -m fnn_torch.bench.rl ...`` keeps the JSON as docs/data/rl.json.
 """

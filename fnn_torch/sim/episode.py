@@ -385,7 +385,8 @@ def _splice_track(track, rows: np.ndarray, own) -> None:
 
 def _reset_rows(plant, state: VehicleState, which: np.ndarray) -> None:
     """``plant.reset`` for the vehicles ``which`` alone: a plant's per-vehicle state is the arrays among its
-    attributes whose first axis is the batch; the other vehicles' rows are put back after the reset."""
+    attributes whose first axis is the batch; the other vehicles' rows are put back after the reset (an array
+    that only happens to be as long, and that the reset does not change, is put back as it was)."""
     n = len(state)
     kept = {k: v.copy() for k, v in vars(plant).items() if isinstance(v, np.ndarray) and v.ndim and len(v) == n}
     plant.reset(state)
