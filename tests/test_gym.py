@@ -26,9 +26,11 @@ FAULTS = Disturbance(noise_std_m=1.0, dropout_prob=0.1, spurious_prob=0.02, curr
 
 def flights(max_time_s: float = 200.0) -> list:
     """Eight flights of different lengths (some collide early, some reach, some time out), half with sonar faults
-    and a current: the vehicles that end first restart while the others fly on."""
+    and a current, one along a track with waypoints: the vehicles that end first restart while the others fly
+    on."""
+    dogleg = dataclasses.replace(single_obstacle(-8.0, 12.0), waypoints=((150.0, 300.0, 200.0), (330.0, 210.0, 200.0)))
     base = [paper("horizontal"), single_obstacle(5.0), wall_gap(), u_trap(), clutter(3), sphere("vertical"),
-            single_obstacle(-8.0, 12.0), paper("vertical")]
+            dogleg, paper("vertical")]  # a track with waypoints among straight ones: the guidance restarts too
     out = [dataclasses.replace(s, max_time_s=max_time_s) for s in base]
     return [s.with_disturbance(FAULTS) if k % 2 else s for k, s in enumerate(out)]
 

@@ -254,7 +254,7 @@ class Flight:
         self.delayed = _Delay(latency_steps, self.state.speed)
         self.log = _VelocityLog(batch, seed) if velocity else None
         self.t = 0  # control periods flown by the batch
-        self._target = self._velocity = None
+        self._target = self._velocity = self._segment = None  # this period's readings, once read
         self._restarts = 0
 
     @property
@@ -412,28 +412,36 @@ class _Batch:
             setattr(self, name, value)
         _check_starts(scenarios, world, self.env, self.start, self.goal, vehicle)
         self.max_steps = int(self.step_limit.max())
-        self._faults_and_currents()
+        self.swinging: dict = {}
+        self._swinging(range(self.n), scenarios)
         self.track = guidance.track([s.track for s in scenarios])
 
     def _per_vehicle(self, scenarios) -> dict[str, np.ndarray]:
         """The arrays, one row per vehicle, that follow from each vehicle's scenario."""
         limits = np.array([self.max_time_s or s.max_time_s for s in scenarios])
         noise, dropout, spurious = fault_levels(scenarios, self.sonar)
+        steady = np.array([bool(any(s.disturbance.current_mps)) and not s.disturbance.current_swing_mps
+                           for s in scenarios], dtype=bool)  # a constant current (m/s): steady_current
         return {"start": np.array([s.start for s in scenarios]), "goal": np.array([s.goal for s in scenarios]),
                 "planes": np.array([PLANES.index(s.plane) for s in scenarios]),
                 "tol": np.array([s.goal_tol_m for s in scenarios]),
                 "step_limit": np.ceil(limits / self.vehicle.dt_s).astype(int),
                 "noise": noise, "dropout": dropout, "spurious": spurious,
-                "hold_heading": np.deg2rad([s.heading_deg for s in scenarios])}  # a vertical-plane flight keeps it
+                "hold_heading": np.deg2rad([s.heading_deg for s in scenarios]),  # a vertical-plane flight keeps it
+                "steady": steady, "steady_current": np.array([s.disturbance.current_at(0.0) if on else np.zeros(3)
+                                                              for s, on in zip(scenarios, steady, strict=True)])}
 
-    def _faults_and_currents(self) -> None:
-        self.faulty = bool(np.any(self.noise > 0) or np.any(self.dropout > 0) or np.any(self.spurious > 0))
-        currents = [(i, s.disturbance) for i, s in enumerate(self.scenarios)
-                    if any(s.disturbance.current_mps) or s.disturbance.current_swing_mps]
-        self.swinging = [(i, d) for i, d in currents if d.current_swing_mps]  # current_at(t) changes with t
-        steady = [(i, d) for i, d in currents if not d.current_swing_mps]
-        self.steady = np.array([i for i, _ in steady], dtype=np.intp)
-        self.steady_current = np.array([d.current_at(0.0) for _, d in steady]).reshape(-1, 3)
+    def _swinging(self, rows, scenarios) -> None:
+        """The currents of ``rows`` (their ``scenarios``) that swing: ``current_at(t)`` changes with t."""
+        for i, sc in zip(rows, scenarios, strict=True):
+            self.swinging.pop(i, None)
+            if sc.disturbance.current_swing_mps:
+                self.swinging[i] = sc.disturbance
+
+    @property
+    def faulty(self) -> bool:
+        """Whether any flight's sonar has faults to draw."""
+        return bool(np.any(self.noise > 0) or np.any(self.dropout > 0) or np.any(self.spurious > 0))
 
     def restart(self, rows: np.ndarray, scenarios, world: World, env: np.ndarray, t: int) -> None:
         """The vehicles ``rows`` fly ``scenarios`` (one each) from period ``t`` on, in ``world``, where vehicle i
@@ -447,7 +455,7 @@ class _Batch:
             getattr(self, name)[rows] = value
         _check_starts(scenarios, world, self.env[rows], self.start[rows], self.goal[rows], self.vehicle)
         self.max_steps = max(self.max_steps, int(self.step_limit[rows].max()))
-        self._faults_and_currents()
+        self._swinging(rows, scenarios)
         _splice_track(self.track, rows, self.guidance.track([s.track for s in scenarios]))
         self.t0[rows] = t
 
@@ -493,11 +501,10 @@ class _Batch:
 
     def current_at(self, t: int) -> np.ndarray | None:
         """Water current (N, 3) m/s during period ``t``; None when no flight has one."""
-        if not self.swinging and not self.steady.size:
+        if not self.swinging and not self.steady.any():
             return None
-        current = np.zeros((self.n, 3))
-        current[self.steady] = self.steady_current
-        for i, d in self.swinging:  # each at its own flight's time
+        current = self.steady_current.copy()  # 0 where the current is none or swings
+        for i, d in self.swinging.items():  # each at its own flight's time
             current[i] = d.current_at((t - self.t0[i]) * self.vehicle.dt_s)
         return current
 
