@@ -141,12 +141,13 @@ def test_reset_with_a_seed_gives_the_same_flights(vector):
     assert a.shape != c.shape or not np.array_equal(a, c)
 
 
-def test_options_of_reset_replace_the_constructor_s_and_stay():
+def test_options_of_reset_replace_the_constructor_s_and_stay_and_resets_take_the_next_flight():
     env = AUVAvoidEnv()
     _, info = env.reset(seed=0, options={"scenarios": "suite", "vehicle": "remus100"})
     assert info["scenario"] == "paper_horizontal" and env.settings.vehicle.dynamics == "remus100"
+    assert [env.reset()[1]["scenario"] for _ in range(2)] == ["paper_vertical", "paper_free"]  # the suite in order
     _, info = env.reset(seed=1)
-    assert info["scenario"] == "paper_horizontal"  # the first of the pool again: a new environment per reset
+    assert info["scenario"] == "paper_horizontal"  # a seed starts the order again
     assert env.settings.vehicle.dynamics == "remus100"
 
 

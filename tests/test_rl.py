@@ -65,3 +65,32 @@ def test_evaluate_flies_the_ppo_file(ppo_file, tmp_path, capsys):
     said = capsys.readouterr().out
     assert "controller: " in said and "of 1" in said
     assert list(tmp_path.glob("*/*/metrics.json")) or list(tmp_path.glob("*/metrics.json"))
+
+
+def test_the_sb3_adapter_passes_ended_flights_as_sb3_expects():
+    """Unit boxes both ways; a flight that ends hands SB3 its last observation, and a timeout is marked truncated
+    (SB3 bootstraps it) while a collision is not."""
+    import dataclasses
+
+    from fnn_torch.gym import AUVAvoidVectorEnv
+    from fnn_torch.gym.sb3 import SB3VecEnv
+    from fnn_torch.sim.scenarios import open_water, wall
+
+    flights = [dataclasses.replace(open_water(), max_time_s=20.0), dataclasses.replace(wall(), max_time_s=200.0)]
+    venv = SB3VecEnv(AUVAvoidVectorEnv(2, scenarios=flights), seed=0)
+    assert venv.observation_space.low.min() == -1.0 and venv.action_space.high.max() == 1.0
+    np.testing.assert_allclose(venv.physical([[-1.0, 1.0, 1.0]]), [[-10.0, 10.0, 4.0]])
+    obs = venv.reset()
+    assert obs.shape == (2, 9) and np.abs(obs).max() <= 1.0
+    ended = {}
+    for _ in range(120):
+        venv.step_async(np.array([[0.0, 0.0, 1.0]] * 2, dtype=np.float32))  # straight on at full speed
+        _, _, dones, infos = venv.step_wait()
+        for i in np.flatnonzero(dones):
+            ended.setdefault(i, infos[i])
+        if len(ended) == 2:
+            break
+    assert ended[0]["outcome"] == "timeout" and ended[0]["TimeLimit.truncated"]
+    assert ended[1]["outcome"] == "collision" and not ended[1]["TimeLimit.truncated"]
+    assert all(np.abs(e["terminal_observation"]).max() <= 1.0 for e in ended.values())
+    assert ended[1]["terminal_observation"][2] < -0.9  # S3 sees the wall it hit: ~0 m, scaled to ~-1

@@ -16,11 +16,12 @@ import numpy as np
 
 from fnn_torch.gym.fleet import Fleet
 from fnn_torch.gym.spaces import action_space, observation_space
-from fnn_torch.gym.worlds import settings
+from fnn_torch.gym.worlds import Draws, settings
 
 
 class AUVAvoidEnv(gymnasium.Env):
-    """One vehicle; ``reset(seed=k)`` gives the same world, faults and flight for the same k."""
+    """One vehicle; ``reset(seed=k)`` gives the same world, faults and flight for the same k, and each reset
+    without a seed the next flight (the next scenario of ``scenarios``, or a fresh world)."""
 
     metadata: ClassVar[dict] = {"render_modes": []}
 
@@ -29,6 +30,7 @@ class AUVAvoidEnv(gymnasium.Env):
         self.observation_space = observation_space(self.settings.vehicle, self.settings.sonar)
         self.action_space = action_space(self.settings.vehicle)
         self.fleet: Fleet | None = None
+        self.draws: Draws | None = None  # the flights of the episodes, kept from reset to reset
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -36,7 +38,9 @@ class AUVAvoidEnv(gymnasium.Env):
             self.settings = settings(options, self.settings)
             self.observation_space = observation_space(self.settings.vehicle, self.settings.sonar)
             self.action_space = action_space(self.settings.vehicle)
-        self.fleet = Fleet(1, self.settings, int(self.np_random.integers(2**31 - 1)))
+        if self.draws is None or seed is not None or options:  # a seed starts the order of the flights again
+            self.draws = Draws(self.settings, np.random.default_rng(int(self.np_random.integers(2**31 - 1))))
+        self.fleet = Fleet(1, self.settings, int(self.np_random.integers(2**31 - 1)), self.draws)
         return self.fleet.observation()[0], _one(self.fleet.info())
 
     def step(self, action):

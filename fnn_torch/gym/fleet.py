@@ -23,9 +23,9 @@ class Fleet:
     swept between samples), ``time_s`` (the flight's time so far), ``position_m`` (x, y, z) and ``scenario``.
     """
 
-    def __init__(self, n: int, s: Settings, seed: int) -> None:
+    def __init__(self, n: int, s: Settings, seed: int, draws: Draws | None = None) -> None:
         self.n, self.s = n, s
-        self.draws = Draws(s, np.random.default_rng([seed, 0xA0F]))
+        self.draws = draws or Draws(s, np.random.default_rng([seed, 0xA0F]))  # the flights' order, from the seed
         scenarios, self.lagged = self.draws.take(n)
         self.flight = Flight(scenarios, s.vehicle, s.sonar, seed=seed, record=False)
         self.obs_low, self.obs_high = observation_bounds(s.vehicle, s.sonar)
