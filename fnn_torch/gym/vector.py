@@ -3,8 +3,9 @@
 
 Each sub-environment is one vehicle as in ``AUVAvoidEnv``; all N fly one ``sim.episode.Flight``, so a step
 is one batched simulator period, not N. ``reset(seed=k)`` seeds the whole batch (every world draw and every
-fault draw): the same k gives the same flights. Sub-environment i's first flight is the one ``run_episodes``
-flies as vehicle i of the same scenarios with the same seed.
+fault draw): the same k gives the same flights; a reset without a seed goes on with the next flights.
+Sub-environment i's first flight is the one ``run_episodes`` flies as vehicle i of the same scenarios with the
+same seed.
 
 Autoreset: ``AutoresetMode.SAME_STEP``. When a flight ends, the same ``step`` starts the vehicle's next
 flight and returns its first observation; the last observation and ``info`` of the ended flight are in
@@ -24,7 +25,7 @@ from gymnasium.vector.utils import batch_space
 
 from fnn_torch.gym.fleet import Fleet
 from fnn_torch.gym.spaces import action_space, observation_space
-from fnn_torch.gym.worlds import settings
+from fnn_torch.gym.worlds import Draws, settings
 
 
 class AUVAvoidVectorEnv(VectorEnv):
@@ -40,6 +41,7 @@ class AUVAvoidVectorEnv(VectorEnv):
         self.settings = settings(options)
         self._spaces()
         self.fleet: Fleet | None = None
+        self.draws: Draws | None = None  # the flights, in order, kept from reset to reset
 
     def _spaces(self) -> None:
         self.single_observation_space = observation_space(self.settings.vehicle, self.settings.sonar)
@@ -52,8 +54,10 @@ class AUVAvoidVectorEnv(VectorEnv):
         if options:
             self.settings = settings(options, self.settings)
             self._spaces()
-        self.fleet = Fleet(self.num_envs, self.settings, int(self.np_random.integers(2**31 - 1)) if seed is None
-                           else int(seed))
+        flight_seed = int(self.np_random.integers(2**31 - 1)) if seed is None else int(seed)
+        if self.draws is None or seed is not None or options:  # a seed starts the order of the flights again
+            self.draws = Draws(self.settings, np.random.default_rng([flight_seed, 0xA0F]))
+        self.fleet = Fleet(self.num_envs, self.settings, flight_seed, self.draws)
         return self.fleet.observation(), _masked(self.fleet.info())
 
     def step(self, actions):
@@ -64,8 +68,9 @@ class AUVAvoidVectorEnv(VectorEnv):
         infos = _masked(fleet.info())
         ended = terminated | truncated
         if ended.any():
-            final_obs = np.empty(self.num_envs, dtype=object)
-            final_obs[:] = list(obs)
+            final_obs = np.full(self.num_envs, None, dtype=object)  # as gymnasium's own vector envs hold them
+            for i in np.flatnonzero(ended):
+                final_obs[i] = obs[i]
             final_info = {k: v for k, v in infos.items() if not k.startswith("_")}
             final_info |= {f"_{k}": ended.copy() for k in list(final_info)}
             fleet.restart(ended)
