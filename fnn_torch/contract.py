@@ -270,3 +270,26 @@ def limit_command(command, lo, hi, lift, sonar, altitude, min_altitude_m: float,
     floor = lo if altitude is None else command_floor(lo, lift, altitude, min_altitude_m)
     ceiling = hi if stop is None else command_ceiling(hi, sonar, range_m, *stop)
     return xp.minimum(xp.maximum(command, floor), ceiling)
+
+
+#: ``caution``'s ramp: the expert's evasion (H deg, P deg, V m/s) at which its bound holds in full
+CAUTION_RAMP = (1.0, 1.0, 0.1)
+
+
+def caution(command, reference, open_water, ramp):
+    """The networks' command (N, 3) made at least as evasive as the reference rules' (``net.caution``).
+
+    The reference (the expert rules) evades by e = reference - open_water, its command less the one it gives
+    in open water for the same target angles and speed: a climb (e > 0 in P), a turn, a slowing (e < 0 in V).
+    Where the command falls short of the reference's in the direction of e, it is moved towards the
+    reference's, in full once |e| reaches ``ramp`` (per column, (3,); inf: the column is free) and in part
+    below it, so that the law is continuous and holds nothing where the reference does not evade (open water):
+
+        command + min(|e| / ramp, 1) * (max(reference - command, 0) if e > 0 else min(reference - command, 0))
+
+    So learning may climb, turn and slow earlier or harder than its rules, never less than they do, and what
+    it learns carries no loss of their evasion to a world it never flew."""
+    xp = _xp(command)
+    e, gap = reference - open_water, reference - command
+    short = xp.where(e > 0, xp.clip(gap, 0.0, None), xp.clip(gap, None, 0.0))
+    return command + xp.clip(xp.abs(e) / ramp, None, 1.0) * short

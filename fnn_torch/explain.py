@@ -73,6 +73,9 @@ def explain(run_dir: str | Path, top: int = 5) -> str:
                 mirror.residual_consequents(wa, table, b.config.n_mfs, group)
             lines.append(f"{net} network: mirror-symmetric by construction ({', '.join(new.net_config.mirror)}); "
                          "each consequent below is the mean over the rule's mirror images")
+        if net in new.reference:
+            lines.append(f"{net} network: never less evasive than the expert rules (net.caution): where they climb, "
+                         "turn or slow, a command short of theirs flies as theirs")
         order = np.argsort(-np.abs(wb - wa))[:top]
         unit = "m/s" if net == "speed" else "deg"
         lines.append(f"{net} network: rules whose consequent changed most ({rb.output}, {unit})")

@@ -498,9 +498,10 @@ def test_the_mean_of_the_last_safe_estimates_is_one_more_candidate(tmp_path):
     from fnn_torch.sim.scenarios import validation_set
     from fnn_torch.training.closed_loop.flights import training_sonar, validation_flights
 
-    # four validations: at least two are safe (the mechanism, on the unpinned, untied vector)
+    # four validations, at least two of them safe (the mechanism, on the unpinned, untied vector; a search seed
+    # whose tiny run gives them: the averaging is under test here, not the search)
     cfg = dataclasses.replace(TINY, average_last=2, generations=4, exact_open_water=False, mirror=False,
-                              mirror_vertical=False)
+                              mirror_vertical=False, seed=2)
     validation = validation_set(clutter_seeds=1)
     model = expert()
     pv = ParameterVector(model, cfg)

@@ -25,7 +25,7 @@ def test_a_lost_echo_is_held_and_closed_by_the_travel_then_believed():
 
 
 def test_nan_passes_through_and_an_echo_after_a_hold_restarts_it():
-    hold = SonarHold(D, period_s=1.0, hold_periods=1)
+    hold = SonarHold(D, period_s=1.0, hold_periods=1, stopped_periods=1)  # at rest as under way
     hold(np.array([10.0, 10.0, 10.0, 10.0, 10.0]), 0.0)
     out = hold(np.array([np.nan, D, 30.0, D, D]), 0.0)
     assert np.isnan(out[0])  # the controller reads NaN as an obstacle at 0 m: left to it
@@ -59,10 +59,54 @@ def test_copies_and_pickles_of_a_held_controller_work():
 
 
 def test_with_confirm_a_single_glimpse_is_not_held():
-    hold = SonarHold(D, period_s=1.0, hold_periods=2, confirm=2)
+    hold = SonarHold(D, period_s=1.0, hold_periods=2, confirm=2, stopped_periods=2)
     seq = [49.0, D, 30.0, 31.0, D, D, D]  # noise once (49), then an echo seen twice (30, 31), then lost
     out = [float(hold(np.array([r, D, D, D, D]), 0.0)[0]) for r in seq]
     assert out == [49.0, D, 30.0, 31.0, 31.0, 31.0, D]
+
+
+def test_a_vehicle_at_rest_holds_its_echo_through_a_run_of_dropouts():
+    """Stopped 2.5 m from a face (the stop envelope), three dropouts in a row are no open water: at a speed of at
+    most stopped_mps an echo seen 3 periods in a row is held up to stopped_periods (10), and the eleventh silence
+    is believed; under way the same run is believed after hold_periods (2); a single glimpse (a spurious echo) is
+    held no longer at rest than under way; a hold that is off stays off at rest."""
+    for path in ("one", "batch"):
+        seen = {}
+        for name, v, echoes, periods in (("rest", 0.2, 3, 2), ("moving", 0.5, 3, 2), ("glimpse", 0.2, 1, 2),
+                                         ("off", 0.0, 3, 0)):
+            hold, seen[name] = SonarHold(D, 1.0, periods), []
+            for r in [2.5] * echoes + [D] * 11:
+                x = np.array([D, D, r, D, D])
+                out = hold(x, v)[2] if path == "one" else hold(x[None], np.array([v]))[0, 2]
+                seen[name].append(float(out))
+        assert seen["rest"] == pytest.approx([2.5] * 3 + [2.5 - 0.2 * k for k in range(1, 11)] + [D])
+        assert seen["moving"] == pytest.approx([2.5] * 3 + [2.0, 1.5] + [D] * 9)
+        assert seen["glimpse"] == pytest.approx([2.5, 2.3, 2.1] + [D] * 9)
+        assert seen["off"] == [2.5] * 3 + [D] * 11
+    assert (SonarHold(D, 1.0, 2).stopped_periods, SonarHold(D, 1.0, 12).stopped_periods) == (10, 12)
+
+
+def test_the_periods_an_echo_was_held_count_towards_its_streak_at_rest():
+    """An echo with 20-30 % dropouts, as a stopped vehicle's sonar reads its face: echo, lost, echo, lost, lost,
+    echo, then a run of 4 dropouts. The streak counts the held periods too (6 by the end), so the run is held."""
+    hold = SonarHold(D, 1.0, 2)
+    seq = [4.0, D, 4.0, D, D, 4.0, D, D, D, D]
+    assert [float(hold(np.array([D, D, D, D, r]), 0.0)[4]) for r in seq] == [4.0] * len(seq)
+
+
+def test_a_vehicle_that_gets_under_way_believes_a_long_silence():
+    """The age counts at rest too: held 5 periods at rest, a vehicle that moves off (faster than stopped_mps)
+    believes the silence at once, since it has lasted longer than hold_periods."""
+    hold = SonarHold(D, 1.0, 2)
+    seq = [(8.0, 0.0)] * 3 + [(D, 0.0)] * 5 + [(D, 1.0)]
+    assert [float(hold(np.array([D, D, r, D, D]), v)[2]) for r, v in seq] == [8.0] * 8 + [D]
+
+
+@pytest.mark.parametrize("bad", [{"stopped_periods": 1}, {"stopped_periods": 2.5}, {"stopped_mps": -0.1},
+                                 {"stopped_mps": float("nan")}, {"stopped_mps": True}, {"stopped_confirm": 0}])
+def test_bad_settings_of_the_hold_at_rest_are_refused_by_name(bad):
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        SonarHold(D, 1.0, 2, **bad)
 
 
 def test_the_held_range_never_goes_below_zero_and_reset_forgets():

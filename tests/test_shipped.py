@@ -136,12 +136,7 @@ def test_the_shipped_file_is_no_less_mirror_symmetric_than_its_expert(default_ru
     x)| of the shipped file is at most its expert's, point by point and so in the mean and the 99th percentile
     (to float32 rounding, 1e-4 deg); P and V are unchanged by the mirror. What the expert does not mirror is
     its tie-breaks (hemmed in dead ahead it turns left), which the shipped file keeps."""
-    rng = np.random.default_rng(seed)
-    n = 5000
-    sonar = rng.uniform(0.0, 50.0, (n, 5)).astype(np.float32)
-    sonar[rng.random((n, 5)) < 0.4] = 50.0
-    target = np.c_[rng.uniform(-180.0, 180.0, n), rng.uniform(-60.0, 60.0, n)].astype(np.float32)
-    speed, alt = rng.uniform(0.0, 4.0, (n, 1)).astype(np.float32), np.full((n, 1), 1e3, np.float32)
+    sonar, target, speed, alt = random_inputs(seed)
     mirrored_sonar, mirrored_target = sonar[:, [1, 0, 2, 3, 4]], target * np.float32([-1.0, 1.0])
     sums = {}
     for name in ("controller", "expert"):
@@ -155,6 +150,37 @@ def test_the_shipped_file_is_no_less_mirror_symmetric_than_its_expert(default_ru
     assert sums["controller"].mean() <= sums["expert"].mean() + 1e-4
     assert np.percentile(sums["controller"], 99) <= np.percentile(sums["expert"], 99) + 1e-4
     assert sums["expert"].mean() > 0.1  # the expert's tie-breaks: the comparison is not between two zeros
+
+
+def random_inputs(seed: int, n: int = 5000):
+    """n random inputs (float32): 40 % of the beams at D, bearings +-180 deg, elevations +-60 deg, 0-4 m/s, far
+    above the bottom."""
+    rng = np.random.default_rng(seed)
+    sonar = rng.uniform(0.0, 50.0, (n, 5)).astype(np.float32)
+    sonar[rng.random((n, 5)) < 0.4] = 50.0
+    target = np.c_[rng.uniform(-180.0, 180.0, n), rng.uniform(-60.0, 60.0, n)].astype(np.float32)
+    return sonar, target, rng.uniform(0.0, 4.0, (n, 1)).astype(np.float32), np.full((n, 1), 1e3, np.float32)
+
+
+@settings(max_examples=5, derandomize=True)
+@given(st.integers(0, 2**32 - 1))
+def test_the_shipped_file_is_never_less_evasive_than_its_expert(default_run, seed):
+    """The caution law through onnxruntime (``net.caution``, ``contract.caution``): on 5,000 random inputs as
+    above, wherever the expert rules evade by at least the ramp (their command less their open-water command: 1 deg
+    of turn or pitch, 0.1 m/s of slowing), the shipped command lies at or beyond theirs in the direction of their
+    evasion (to float32 rounding, 1e-4). The law that makes the climbs of a family it never trained on its
+    rules' climbs or better (``bench.generalise --leave-out``)."""
+    sonar, target, speed, alt = random_inputs(seed)
+    got = {}
+    for name in ("controller", "expert"):
+        f = OnnxController.load(default_run / f"{name}.onnx")
+        got[name] = f.step(sonar, target, speed, alt)
+        f.reset()  # each batch a mission's first period: the law of the networks, nothing held
+        got[f"{name} open"] = f.step(np.full_like(sonar, 50.0), target, speed, alt)
+    e = got["expert"] - got["expert open"]
+    full = np.abs(e) >= np.array([1.0, 1.0, 0.1])
+    assert full.sum(axis=0).min() > 100  # the rules evade on many inputs, on every axis
+    assert (np.sign(e) * (got["controller"] - got["expert"]))[full].min() >= -1e-4
 
 
 def test_the_shipped_stack_passes_under_ledges_no_worse_than_its_expert(default_run):

@@ -18,13 +18,15 @@ from fnn_torch.contract import CONTRACT_V2, CONTRACT_V3, STATE, STATE_INITIAL
 from fnn_torch.export.onnx import export_controller
 from fnn_torch.models.auv import AUVController
 from fnn_torch.rules import parse_rule_bases
-from fnn_torch.runtime import ContractError, HeldController, OnnxController, TrapEscape, flown
+from fnn_torch.runtime import ContractError, HeldController, OnnxController, SonarHold, TrapEscape, flown
+from fnn_torch.runtime.controller import ControllerMetadata
 from fnn_torch.sim.episode import run_episodes
 from fnn_torch.sim.scenarios import edge_set, suite, trap_set
 from fnn_torch.sim.vehicle import VehicleParams
 from tests.test_export_runtime import ROOT
 
 RULES = yaml.safe_load((ROOT / "configs/rule_base/expert.yaml").read_text())
+D = 50.0  # the sonar range (m)
 
 
 def moved(vehicle: VehicleParams | None = None) -> AUVController:
@@ -120,7 +122,19 @@ def test_the_file_states_its_state_and_its_stages(files):
     assert m.contract == CONTRACT_V3 and m.state_layout.split(",") == list(STATE)
     assert m.initial_state().tolist() == list(STATE_INITIAL)
     assert (m.hold_periods, m.hold_confirm) == (2, 1)
+    assert [m.hold_settings()[k] for k in ("stopped_periods", "stopped_mps", "stopped_confirm")] == [10, 0.25, 3]
     assert m.escape_settings() == TrapEscape.wrap(OnnxController.load(files[0])).settings
+
+
+def test_a_file_written_before_the_hold_at_rest_holds_as_long_at_rest_as_under_way(files):
+    """Its metadata has no hold_stopped_* keys, and its graph holds hold_periods at any speed: the numpy stack
+    the runtime and the parity check build from that metadata must hold the same."""
+    props = {p.key: p.value for p in onnx.load(files[1]).metadata_props}
+    old = {k: v for k, v in props.items() if not k.startswith("hold_stopped")}
+    m = ControllerMetadata.from_props(old, "an older file")
+    hold = SonarHold(**m.hold_settings())
+    assert (hold.hold_periods, hold.stopped_periods) == (2, 2)
+    assert [float(hold(np.array([D, D, r, D, D]), 0.0)[2]) for r in (8.0,) * 3 + (D,) * 3] == [8.0] * 5 + [D]
 
 
 def test_reset_starts_a_new_mission_and_a_batch_keeps_each_vehicles_state(files):

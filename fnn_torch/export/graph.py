@@ -25,6 +25,9 @@ per node on one vehicle, so the graph is arranged to have few nodes (29 with the
                                             z, the firing and [num, den] are computed block by block, (B, N, .)
                                             with batched MatMuls (a sixth of the dense incidence's work), and a
                                             Mul and a ReduceSum weigh the blocks' outputs into the command
+    with ``net.caution``          (N, 9)    the expert rules fire as blocks too, on the readings and in open
+                                            water (their range units at u = 2), and the command is made no less
+                                            evasive than theirs (``contract.caution``) before its limits
     ceiling = [H_max, P_max, r - a dt]  (N, 3)  the stop envelope: the nearest echo in the path is the
                                             least max(g, 2^100 (d - reach)) of the beams (a beam off the path
                                             reads far above any g: one Max, no comparison and no Where); one
@@ -142,6 +145,8 @@ class CompactController(nn.Module):
         self.register_buffer("lift", model.lift.clone())
         self._input_buffers()
         self._network_buffers()
+        if self.ramp is not None:
+            self.register_buffer("caution_ramp", self.ramp.clone())
 
     def _mirror_blocks(self, model: AUVController, per_network) -> None:
         """The networks' mirror images and the expert's tie-breaks (``models.mirror``) as ``extra`` blocks after
@@ -170,6 +175,27 @@ class CompactController(nn.Module):
                                    "centre": torch.tensor([float(c[i, j] * scale[i, j]) for i, j in units]),
                                    "consequents": r.w.detach()[:, 0].clone()})
             lo += len(units)
+        self.ramp = None
+        if model.reference:  # the expert rules of the cautious networks, and the same in open water
+            self.ramp = model.caution_ramp()
+            lo = 0
+            for k, name in enumerate(NETWORKS):
+                base, units = list(range(lo, lo + len(per_network[k]))), per_network[k]
+                lo += len(units)
+                if name not in model.reference:
+                    continue
+                rules = model.reference[name]
+                with torch.no_grad():
+                    scale = 1.0 / rules.sigma.detach().double()
+                    c = rules.c.detach().double()
+                for output, open_water in ((3 + k, False), (6 + k, True)):
+                    # in open water a range unit reads no feature (sign 0) and sits at u = 2
+                    sign = [0.0 if open_water and self.select[u] < 5 else 1.0 for u in base]
+                    self.extra.append({"network": output, "rules": k, "coef": 1.0, "gather": None,
+                                       "select": [self.select[u] for u in base], "sign": sign,
+                                       "scale": torch.tensor([float(scale[i, j]) for i, j in units]),
+                                       "centre": torch.tensor([float(c[i, j] * scale[i, j]) for i, j in units]),
+                                       "consequents": rules.w.detach()[:, 0].clone()})
 
     def blocks(self):
         """Every block of rules the graph fires, the three networks first: (select, sign, scale, centre,
@@ -184,8 +210,9 @@ class CompactController(nn.Module):
             k, g = b["network"], b.get("gather")
             scale = self.unit_scale[g] if g is not None else b["scale"]
             centre = self.unit_centre[g] if g is not None else b["centre"]
-            yield (b["select"], b["sign"], scale, centre, self.incidence[k],
-                   self.consequents[k] if g is not None else b["consequents"], k, b["coef"])
+            rules = b.get("rules", k)
+            yield (b["select"], b["sign"], scale, centre, self.incidence[rules],
+                   self.consequents[rules] if g is not None else b["consequents"], k, b["coef"])
 
     # ---- the buffers -------------------------------------------------------------------------------------
 
@@ -241,8 +268,9 @@ class CompactController(nn.Module):
                 if sg < 0 and col < 5:
                     raise ValueError("CompactController: a mirror image negates angles, never a range")
                 p[col, unit + s] = sg * g
-                # f holds u - 1 for a range: z = (u - c) / sigma = (u - 1) / sigma - (c - 1) / sigma
-                p[7, unit + s] = -(cg - (g if col < 5 else 0.0))
+                # f holds u - 1 for a range: z = (u - c) / sigma = (u - 1) / sigma - (c - 1) / sigma; a range unit
+                # of sign 0 reads no feature and sits at u = 2 (open water): z = (2 - c) / sigma
+                p[7, unit + s] = -(cg - (g if col < 5 else 0.0)) + (g if col < 5 and sg == 0 else 0.0)
             neg_inc[unit:unit + n_units, rule:rule + n_rules] = -inc  # the sign makes log mu = -z^2
             w[rule:rule + n_rules, b], w[rule:rule + n_rules, n_blocks + b] = wk, 1.0
             unit, rule = unit + n_units, rule + n_rules
@@ -267,7 +295,8 @@ class CompactController(nn.Module):
         padded unit reads 0 and no rule uses it, a padded rule fires exp(0) = 1 and weighs 0 in both sums."""
         k_max, r_max = max(len(b[0]) for b in blocks), max(b[4].shape[1] for b in blocks)
         p3, inc3 = torch.zeros(len(blocks), QUOTIENTS, k_max), torch.zeros(len(blocks), k_max, r_max)
-        w3, mix3 = torch.zeros(len(blocks), r_max, 2), torch.zeros(len(blocks), 1, 3)
+        outputs = 9 if self.ramp is not None else 3  # the command, and with caution the rules' in and out of open water
+        w3, mix3 = torch.zeros(len(blocks), r_max, 2), torch.zeros(len(blocks), 1, outputs)
         unit = 0
         for b, (_, _, _, _, inc, wk, network, coef) in enumerate(blocks):
             n_units, n_rules = inc.shape
@@ -313,7 +342,9 @@ class CompactController(nn.Module):
             z = torch.matmul(q, self.p_blocks)  # (B, N, K_max)
             firing = torch.exp(torch.clamp(torch.matmul(z * z, self.neg_incidence_blocks), min=LOG_FIRING_FLOOR))
             num, den = torch.matmul(firing, self.w_blocks).split(1, dim=2)  # (B, N, 1) each
-            command = (num / den * self.mix_blocks).sum(dim=0)  # (N, 3)
+            command = (num / den * self.mix_blocks).sum(dim=0)  # (N, 3), with caution (N, 9)
+            if self.ramp is not None:  # no less evasive than the expert rules (contract.caution)
+                command = contract.caution(*command.split(3, dim=1), self.caution_ramp)
         else:
             z = q @ self.p_graph  # (N, K)
             firing = torch.exp(torch.clamp((z * z) @ self.neg_incidence, min=LOG_FIRING_FLOOR))  # (N, R)

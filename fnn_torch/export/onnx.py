@@ -63,14 +63,16 @@ def metadata(model: AUVController, run: str = "", contract: str = CONTRACT) -> d
     }
 
 
-def stages(meta, hold_periods: int, escape: dict | None = None):
+def stages(meta, hold_periods: int, escape: dict | None = None, hold: dict | None = None):
     """(SonarHold, TrapEscape) of a file's ``ControllerMetadata``, made as the runtime makes its numpy stages from
-    a file's metadata (``TrapEscape.wrap``): a hold of ``hold_periods``, an escape of ``escape``'s settings."""
+    a file's metadata (``TrapEscape.wrap``): a hold of ``hold_periods`` (and of ``hold``'s other settings, e.g. a
+    written file's ``meta.hold_settings()``; default: ``SonarHold``'s), an escape of ``escape``'s settings."""
     from fnn_torch.runtime.escape import TrapEscape
     from fnn_torch.runtime.hold import SonarHold
 
-    return (SonarHold(meta.sonar_range_m, meta.control_period_s, hold_periods),
-            TrapEscape.for_metadata(None, meta, **(escape or {})))
+    hold = {"range_m": meta.sonar_range_m, "period_s": meta.control_period_s, **(hold or {}),
+            "hold_periods": hold_periods}
+    return SonarHold(**hold), TrapEscape.for_metadata(None, meta, **(escape or {}))
 
 
 def model_stages(model: AUVController, hold_periods: int = HOLD_PERIODS, escape: dict | None = None):
@@ -152,14 +154,16 @@ def parity_check(model: AUVController, onnx_bytes: bytes, batches=PARITY_BATCHES
     is compared too (within ``tol`` times the size of each value, at least 1: the escape's turn counts grow); a
     contract-4 file is fed velocities over ground around the drift correction's limits, NaN among them, and is
     held to ``REFORMULATION_TOL``: onnxruntime's Atan and torch's differ by an ulp of the drift angle, which a
-    target angle of 400 deg rounds to 3e-5 deg before the networks read it.
+    target angle of 400 deg rounds to 3e-5 deg before the networks read it. A file of cautious networks
+    (``net.caution``) is held to ``REFORMULATION_TOL`` too: the bound's ramp multiplies the shortfall by |e| / 1 deg
+    (0.1 m/s), so the rules' evasion e, rounded in float32 by a few 1e-6 deg, moves a shortfall of 10 deg by 3e-5.
     """
     import onnxruntime as ort
 
     sess = ort.InferenceSession(onnx_bytes, providers=["CPUExecutionProvider"])
     names = [i.name for i in sess.get_inputs()]
     stateful = "state" in names
-    if "velocity" in names:
+    if "velocity" in names or model.reference:
         tol = max(tol, REFORMULATION_TOL)
     graph = exported_graph(model)
     outer = None
@@ -167,7 +171,8 @@ def parity_check(model: AUVController, onnx_bytes: bytes, batches=PARITY_BATCHES
         from fnn_torch.runtime.controller import ControllerMetadata
 
         meta = ControllerMetadata.from_props(sess.get_modelmeta().custom_metadata_map, "the exported file")
-        outer = exported_graph(model, stages(meta, int(meta.hold_periods), meta.escape_settings()),
+        outer = exported_graph(model, stages(meta, int(meta.hold_periods), meta.escape_settings(),
+                                             meta.hold_settings()),
                                drift="velocity" in names)
     rng = np.random.default_rng(seed)
     velocity_rng = np.random.default_rng([seed, 4])  # its own draws: the other inputs are contract 3's

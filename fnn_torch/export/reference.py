@@ -51,10 +51,15 @@ class NumpyGraph:
         self.image_sign = np.array([s for b in images for s in b["sign"]], dtype=dtype)
         self.image_gather = np.array([u for b in images for u in b["gather"]], dtype=np.intp)
         self.image_units = [len(b["select"]) for b in images]
-        self.residuals = [(b["network"], dtype(b["coef"]), np.asarray(b["select"], dtype=np.intp),
-                           (arr(b["centre"]) / arr(b["scale"])).astype(dtype), arr(b["scale"]).astype(dtype),
-                           arr(b["consequents"]).astype(dtype)[None])
-                          for b in compact.extra if b["gather"] is None]
+        fixed = [(b["network"], dtype(b["coef"]), np.asarray(b["select"], dtype=np.intp),
+                  (arr(b["centre"]) / arr(b["scale"])).astype(dtype), arr(b["scale"]).astype(dtype),
+                  arr(b["consequents"]).astype(dtype)[None], np.asarray(b["sign"]) == 0)
+                 for b in compact.extra if b["gather"] is None]
+        self.residuals = [f[:6] for f in fixed if f[0] < 3]
+        # the expert rules of the cautious networks (``contract.caution``): output 3 + k on the features, 6 + k
+        # in open water (the units of sign 0 read u = 2)
+        self.references = [self._open_water(f) if f[0] >= 6 else f for f in fixed if f[0] >= 3]
+        self.ramp = None if compact.ramp is None else arr(compact.ramp).astype(dtype)
 
     def set_params(self, c, sigma, w) -> None:
         """Load a population: c, sigma (P, K) and w, a list of three (P, R_k) arrays."""
@@ -88,9 +93,63 @@ class NumpyGraph:
             for k, coef, select, centre, scale, w in self.residuals:
                 zz = ((x[:, select] - centre) * scale) ** 2
                 out[k] = out[k] + coef * _output(zz, self.neg_incidence[k], w, self.grids[k], alone, len(x) > 0)
-        return contract.limit_command(np.stack(out, axis=1), self.lo, self.hi, self.lift, np.asarray(sonar, self.dtype),
+        command = np.stack(out, axis=1)
+        if self.ramp is not None:
+            command = contract.caution(command, *self._references(x), self.ramp)
+        return contract.limit_command(command, self.lo, self.hi, self.lift, np.asarray(sonar, self.dtype),
                                       None if altitude is None else np.asarray(altitude, self.dtype),
                                       self.min_altitude_m, self.limits[0], self.stop)
+
+
+    def _references(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """The expert rules' commands (N, 3) on the features x (N, 7) and in open water (``contract.caution``);
+        0 in the columns of networks that are not cautious (the law then moves nothing there)."""
+        out = np.zeros((2, len(x), 3), dtype=self.dtype)
+        alone = np.zeros(len(x), dtype=np.intp)
+        for output, _, select, centre, scale, w, open_water in self.references:
+            k = (output - 3) % 3
+            if open_water is None:  # the open-water command of a full grid: w holds its target-angle labels' means
+                if len(select) == 0:
+                    out[1, :, k] = w[0]
+                    continue
+                zz = ((x[:, select] - centre) * scale) ** 2
+                mu = np.exp(zz.min(axis=1, keepdims=True) - zz)  # shifted by the nearest label, as the grid's
+                out[1, :, k] = (mu @ w) / mu.sum(axis=1)
+                continue
+            xs = np.where(open_water, 2.0, x[:, select])
+            out[(output - 3) // 3, :, k] = _output(((xs - centre) * scale) ** 2, self.neg_incidence[k], w,
+                                                   self.grids[k], alone, len(x) > 0)
+        return out[0], out[1]
+
+
+    def _open_water(self, block):
+        """An open-water reference block of a full-grid network in closed form: every range unit sits at u = 2,
+        so its labels' normalised memberships are constants, and the network is sum_l mu_l(T) Wbar_l / sum_l
+        mu_l(T) over its target angle's labels l (Wbar_l: the mean consequent of label l's rules, weighed by
+        those constants), or the constant Wbar for a network without an angle input. Other rule bases keep
+        the block as it is."""
+        output, coef, select, centre, scale, w, open_water = block
+        k = (output - 3) % 3
+        if self.grids[k] is None:
+            return block
+        slots, order = self.grids[k]
+        wk = w[0, order]  # the consequents in grid (C) order, one label per input
+        weights, angle = [], None
+        for s in slots:
+            if open_water[s[0]]:
+                mu = np.exp(-(((2.0 - centre[s]) * scale[s]) ** 2))
+                weights.append(mu / mu.sum())
+            else:
+                weights.append(None)
+                angle = s
+        dims = [len(s) for s in slots]
+        grid = wk.reshape(dims)
+        for axis in reversed(range(len(slots))):  # contract the range inputs with their constant weights
+            if weights[axis] is not None:
+                grid = np.tensordot(grid, weights[axis], axes=([axis], [0]))
+        if angle is None:
+            return output, coef, np.zeros(0, dtype=np.intp), centre[:0], scale[:0], np.reshape(grid, (1,)), None
+        return output, coef, select[angle], centre[angle], scale[angle], np.reshape(grid, (-1,)), None
 
 
 def _output(zz, inc, w, grid, member, blocks: bool) -> np.ndarray:

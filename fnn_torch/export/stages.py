@@ -6,8 +6,8 @@ and out (and for contract 4 the drift correction in front, ``contract.correct_ta
 implementation, and the runtime of contract 1 and 2 files), from the same readings and the state
 ``contract.STATE`` that the previous period answered:
 
-    held, hold state  = the hold of ``sonar`` (each lost echo kept up to ``hold_periods`` periods, closed by
-                        the travel |speed| period; -1 m where nothing is held)
+    held, hold state  = the hold of ``sonar`` (each lost echo kept up to ``hold_periods`` periods, at rest
+                        ``stopped_periods``, closed by the travel |speed| period; -1 m where nothing is held)
     command           = the compact graph's command for the held sonar (the networks, the floor, the envelope)
     command, escape   = the escape's rules on the held sonar, the target angle, |speed| and that command
 
@@ -41,6 +41,8 @@ class StatefulGraph(nn.Module):
         self.compact = compact
         self.range_m, self.period_s = float(hold.range_m), float(hold.period_s)
         self.hold_periods, self.confirm = float(hold.hold_periods), float(hold.confirm)
+        self.stopped_periods, self.stopped_mps = float(hold.stopped_periods), float(hold.stopped_mps)
+        self.stopped_confirm, self.rests = float(hold.stopped_confirm), hold.rests
         self.max_turn, self.max_speed = escape.max_turn, escape.max_speed
         self.accel, self.margin, self.way = escape.accel, escape.margin, escape.way
         self.settings, self.abeam_range = dict(escape.settings), escape.abeam_range
@@ -69,10 +71,12 @@ class StatefulGraph(nn.Module):
         invalid = torch.isnan(x)
         silent = x >= self.range_m  # no return; NaN compares False
         held = torch.clamp(last - v * self.period_s, min=0.0)
-        hold = (silent | invalid) & (last >= 0.0) & (age < self.hold_periods)
+        rest = (v <= self.stopped_mps) & (streak >= self.stopped_confirm)  # held longer at rest
+        hold = (silent | invalid) & (last >= 0.0) & (age < torch.where(rest, self.stopped_periods, self.hold_periods))
         out = torch.where(hold & ~invalid, held, x)  # NaN stays NaN (0 m to the networks)
         echo = ~(silent | invalid)
-        streak = torch.where(echo, torch.clamp(streak + 1.0, max=self.confirm), 0.0)
+        count = torch.clamp(streak + 1.0, max=max(self.confirm, self.stopped_confirm))
+        streak = torch.where(echo, count, torch.where(hold, streak, 0.0) if self.rests else 0.0)
         confirmed = echo & (streak >= self.confirm)
         last = torch.where(hold, held, torch.where(confirmed, torch.clamp(x, min=0.0), contract.NOTHING_HELD))
         return out, (last, torch.where(hold, age + 1.0, 0.0), streak)
@@ -152,4 +156,7 @@ def stages_metadata(hold: SonarHold, escape: TrapEscape) -> dict[str, str]:
     settings (all strings)."""
     settings = ",".join(f"{k}={(int(v) if k in PERIODS else v)!r}" for k, v in escape.settings.items())
     return {"state_layout": ",".join(contract.STATE), "state_initial": ",".join(map(repr, contract.STATE_INITIAL)),
-            "hold_periods": repr(hold.hold_periods), "hold_confirm": repr(hold.confirm), "escape": settings}
+            "hold_periods": repr(hold.hold_periods), "hold_confirm": repr(hold.confirm),
+            "hold_stopped_periods": repr(hold.stopped_periods), "hold_stopped_mps": repr(hold.stopped_mps),
+            "hold_stopped_confirm": repr(hold.stopped_confirm),
+            "escape": settings}

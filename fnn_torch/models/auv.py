@@ -57,6 +57,9 @@ class AUVNetConfig:
     # mirror symmetry by construction (``models.mirror``): "horizontal" (S1 <-> S2, T_H -> -T_H gives H -> -H),
     # "vertical" (S4 <-> S5, T_V -> -T_V gives P -> -P); the shipped networks are exactly as symmetric as the rules
     mirror: tuple[str, ...] = ()
+    # the networks whose command is never less evasive than the expert rules' (``contract.caution``): heading,
+    # pitch, speed; the rules, as the rule bases give them, are kept beside the networks for that bound
+    caution: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for c, s, what in ((self.distance_centres, self.distance_sigmas, "distance"),
@@ -69,6 +72,10 @@ class AUVNetConfig:
         if self.monotone_speed and self.order != 0:
             raise ValueError(f"AUVNetConfig: monotone_speed needs order 0 (got order={self.order}); first-order "
                              "consequents cannot guarantee it, so set monotone_speed=false with order=1")
+        unknown = [name for name in self.caution if name not in NETWORKS]
+        if unknown or len(set(self.caution)) != len(self.caution):
+            raise ValueError(f"AUVNetConfig: caution names each of the networks {list(NETWORKS)} at most once, got "
+                             f"{list(self.caution)}")
         mirrors.check_planes(self.mirror)
         if self.mirror:
             if self.order != 0:
@@ -114,6 +121,9 @@ class AUVController(nn.Module):
                     fnn.w.zero_()
                     fnn.w[:, -1, 0] = w0  # constant term only: the same expert controller
             self.nets[name] = fnn
+        # the expert rules that bound the cautious networks (``contract.caution``): plain attributes, rebuilt from
+        # the rule bases, outside the state dict
+        self.reference = {name: copy.deepcopy(self.nets[name]).requires_grad_(False) for name in n.caution}
         # the mirror group of each network and the expert's part that is not equivariant (``models.mirror``):
         # plain attributes, rebuilt from the rule bases, outside the state dict
         self.images = {name: mirrors.images(name, inputs, n.mirror) for name, (inputs, _) in NETWORKS.items()}
@@ -166,9 +176,32 @@ class AUVController(nn.Module):
         """command (N, 3); with ``altitude`` (N, 1) m, P >= 0 below ``vehicle.min_altitude_m`` (contract 2)."""
         feats = self.features(sonar, target_angle, speed)
         raw = torch.cat([self.network(name, feats[name]) for name in NETWORKS], dim=1)  # (N, 3)
+        if self.reference:
+            raw = self.cautious(feats, raw)
         v = self.vehicle
         return contract.limit_command(raw, self.lo, self.hi, self.lift, sonar, altitude, v.min_altitude_m,
                                       self.sonar.range_m, v.stop(self.sonar))
+
+    def cautious(self, feats: dict, raw: torch.Tensor) -> torch.Tensor:
+        """The networks' command ``raw`` (N, 3) no less evasive than the expert rules' (``contract.caution``) in
+        the networks of ``net.caution``: the rules' command on the features and on the same features in open
+        water (every distance feature at u = 2, every beam at D)."""
+        ref, open_water = [], []
+        for k, (name, (inputs, _)) in enumerate(NETWORKS.items()):
+            if name not in self.reference:
+                ref.append(raw[:, k:k + 1])
+                open_water.append(raw[:, k:k + 1])
+                continue
+            x, rules = feats[name], self.reference[name]
+            distance = x.new_tensor([i in SONAR_INDEX for i in inputs], dtype=torch.bool)
+            ref.append(rules(x))
+            open_water.append(rules(torch.where(distance, 2.0, x)))
+        return contract.caution(raw, torch.cat(ref, dim=1), torch.cat(open_water, dim=1), self.caution_ramp())
+
+    def caution_ramp(self) -> torch.Tensor:
+        """``contract.caution``'s ramp (3,): ``CAUTION_RAMP`` in the cautious networks' columns, inf elsewhere."""
+        return torch.tensor([r if name in self.reference else math.inf
+                             for name, r in zip(NETWORKS, contract.CAUTION_RAMP, strict=True)])
 
     def network(self, name: str, x: torch.Tensor) -> torch.Tensor:
         """Network ``name``'s output (N, 1) on its features x (N, n_in): the mean of chi(g) f(g x) over its mirror

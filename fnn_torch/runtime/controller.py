@@ -51,6 +51,9 @@ class ControllerMetadata:
     state_initial: str | None = None  # contract 3: the state that starts a mission, comma-separated
     hold_periods: float | None = None  # contract 3: the sonar hold in the file (runtime.SonarHold)
     hold_confirm: float | None = None
+    hold_stopped_periods: float | None = None  # the hold of a vehicle at rest (absent: hold_periods, at rest too)
+    hold_stopped_mps: float | None = None
+    hold_stopped_confirm: float | None = None
     escape: str | None = None  # contract 3: the trap escape's settings in the file ("hemmed_m=25.0,...")
     drift_min_mps: float | None = None  # contract 4: the drift correction's floor and limit (contract.drift_angles)
     drift_max_deg: float | None = None
@@ -60,6 +63,8 @@ class ControllerMetadata:
         contract = props.get("contract")
         required = [f.name for f in fields(cls) if f.default is MISSING]
         required += [k for k in ("max_brake_mps2", "min_steerage_mps") if k in props]  # written since contract 3
+        required += [k for k in ("hold_stopped_periods", "hold_stopped_mps", "hold_stopped_confirm")
+                     if k in props]  # written since the hold at rest
         if contract != CONTRACT_V1:
             required.append("min_altitude_m")
         if contract in STATEFUL:
@@ -105,6 +110,19 @@ class ControllerMetadata:
         if self.state_initial is None:
             raise ValueError(f"a {self.contract} file has no state")
         return np.array([float(x) for x in self.state_initial.split(",")], dtype=np.float32)
+
+    def hold_settings(self) -> dict:
+        """Contract 3: the sonar hold's settings in the file (``runtime.SonarHold``'s keywords): a file written
+        before the hold at rest holds as long at rest as under way."""
+        if self.hold_periods is None:
+            raise ValueError(f"a {self.contract} file has no sonar hold")
+        periods = int(self.hold_periods)
+        at_rest = {} if self.hold_stopped_mps is None else {"stopped_mps": self.hold_stopped_mps}
+        if self.hold_stopped_confirm is not None:
+            at_rest["stopped_confirm"] = int(self.hold_stopped_confirm)
+        return {"range_m": self.sonar_range_m, "period_s": self.control_period_s, "hold_periods": periods,
+                "confirm": int(self.hold_confirm), **at_rest,
+                "stopped_periods": periods if self.hold_stopped_periods is None else int(self.hold_stopped_periods)}
 
     def escape_settings(self) -> dict:
         """Contract 3: the trap escape's settings in the file (``runtime.TrapEscape``'s keywords)."""

@@ -124,8 +124,7 @@ class TrapEscape(Stage):
         escape goes behind its hold: the result is a hold of the same settings (a new one: the two never share a
         state) around the escape around the wrapped controller."""
         if isinstance(controller, HeldController):
-            h = controller.hold
-            hold = SonarHold(h.range_m, h.period_s, h.hold_periods, h.confirm)
+            hold = SonarHold(**controller.hold.settings())
             return HeldController(cls.wrap(controller.controller, **settings), hold)
         return cls.for_metadata(controller, controller.metadata, **settings)
 

@@ -6,7 +6,13 @@ keeps each beam's last echo through up to ``hold_periods`` missing returns, clos
 vehicle travels meanwhile (``speed * period``, the fastest a static obstacle can approach along a beam). So
 for a static obstacle and the speed over ground the held reading is never farther than the truth; a
 current across the beam or a turn can close a side beam faster, which the hold does not model (pass the
-speed over ground where the vehicle knows it). A beam that stays silent longer than that is believed.
+speed over ground where the vehicle knows it). A beam that stays silent longer than that is believed,
+except by a vehicle at rest: at a speed of at most ``stopped_mps`` an echo seen at least ``stopped_confirm``
+periods in a row (3; the periods it was held in between count) is held up to ``stopped_periods`` (10). A vehicle
+stopped in front of an obstacle by the stop envelope closes nothing, so its echo is as true after ten periods
+as after two, while believing a run of dropouts there means accelerating into the obstacle (the fault sweep's
+last collisions: three dropouts in a row at 30 %). A spurious echo, a glimpse of one period, is held no longer
+at rest than under way: held ten periods, spurious echoes kept vehicles that start at rest waiting.
 With ``confirm`` > 1 only an echo seen that many periods in a row is held, so that a spurious short
 echo or noise on an open-water reading (D minus a metre, once) never becomes a phantom obstacle. The
 default is 1: confirm = 2 leaves single glimpses of an obstacle at the edge of the range unheld, so in a
@@ -23,11 +29,17 @@ from __future__ import annotations
 
 import numpy as np
 
+STOPPED_PERIODS = 10  # the hold of a vehicle at rest (periods), ...
+STOPPED_MPS = 0.25  # ... at a speed of at most this (m/s; the trap escape's stuck_mps), ...
+STOPPED_CONFIRM = 3  # ... of an echo seen at least this many periods in a row
+
 
 class SonarHold:
     """``held = hold(sonar, speed)``: sonar (5,) or (N, 5) metres, speed scalar, (N,) or (N, 1) m/s."""
 
-    def __init__(self, range_m: float, period_s: float, hold_periods: int = 2, confirm: int = 1) -> None:
+    def __init__(self, range_m: float, period_s: float, hold_periods: int = 2, confirm: int = 1,
+                 stopped_periods: int | None = None, stopped_mps: float = STOPPED_MPS,
+                 stopped_confirm: int = STOPPED_CONFIRM) -> None:
         if not (np.isfinite(range_m) and range_m > 0):
             raise ValueError(f"SonarHold: range_m must be a positive number of metres, got {range_m!r}")
         if not (np.isfinite(period_s) and period_s > 0):
@@ -36,15 +48,42 @@ class SonarHold:
             raise ValueError(f"SonarHold: hold_periods must be an integer >= 0, got {hold_periods!r}")
         if int(confirm) != confirm or confirm < 1:
             raise ValueError(f"SonarHold: confirm must be an integer >= 1 (periods), got {confirm!r}")
+        if stopped_periods is None:  # a hold that is off stays off at rest
+            stopped_periods = max(STOPPED_PERIODS, hold_periods) if hold_periods > 0 else 0
+        if int(stopped_periods) != stopped_periods or stopped_periods < hold_periods:
+            raise ValueError(f"SonarHold: stopped_periods must be an integer >= hold_periods ({hold_periods}), got "
+                             f"{stopped_periods!r}")
+        if isinstance(stopped_mps, bool) or not (np.isfinite(stopped_mps) and stopped_mps >= 0):
+            raise ValueError(f"SonarHold: stopped_mps must be a speed >= 0 m/s, got {stopped_mps!r}")
+        if int(stopped_confirm) != stopped_confirm or stopped_confirm < 1:
+            raise ValueError(f"SonarHold: stopped_confirm must be an integer >= 1 (periods), got {stopped_confirm!r}")
         self.range_m, self.period_s, self.hold_periods = float(range_m), float(period_s), int(hold_periods)
-        self.confirm = int(confirm)
+        self.confirm, self.stopped_periods, self.stopped_mps = int(confirm), int(stopped_periods), float(stopped_mps)
+        self.stopped_confirm = int(stopped_confirm)
         self.reset()
+
+    def settings(self) -> dict:
+        """The keywords that make an equal hold (with a fresh state): ``SonarHold(**hold.settings())``."""
+        return {"range_m": self.range_m, "period_s": self.period_s, "hold_periods": self.hold_periods,
+                "confirm": self.confirm, "stopped_periods": self.stopped_periods, "stopped_mps": self.stopped_mps,
+                "stopped_confirm": self.stopped_confirm}
+
+    @property
+    def rests(self) -> bool:
+        """Whether it holds longer at rest (a hold written before that, or one set so, holds alike)."""
+        return self.stopped_periods > self.hold_periods
 
     @classmethod
     def for_controller(cls, controller, hold_periods: int = 2) -> SonarHold:
         """A hold matched to an ``OnnxController``'s sonar range and control period (its metadata)."""
         meta = controller.metadata
         return cls(meta.sonar_range_m, meta.control_period_s, hold_periods)
+
+    def limit(self, v, streak):
+        """The periods an echo is held at speed ``v`` (m/s, >= 0) after ``streak`` periods in a row with it:
+        ``stopped_periods`` at rest after ``stopped_confirm``."""
+        rest = (v <= self.stopped_mps) & (streak >= self.stopped_confirm)
+        return np.where(rest, self.stopped_periods, self.hold_periods)
 
     def reset(self) -> None:
         """Forget every held echo (a new episode, or a new set of vehicles)."""
@@ -82,11 +121,12 @@ class SonarHold:
         silent = x >= self.range_m  # no return (reads D or +inf); NaN compares False
         with np.errstate(invalid="ignore"):  # inf - inf when a NaN speed closes an unheld beam
             held = np.maximum(self._last - v * self.period_s, 0.0)
-        hold = (silent | invalid) & np.isfinite(self._last) & (self._age < self.hold_periods)
+        hold = (silent | invalid) & np.isfinite(self._last) & (self._age < self.limit(v, self._streak))
         out = np.where(hold & ~invalid, held, x)  # NaN stays NaN (0 m to the controller)
         self._age = np.where(hold, self._age + 1, 0)
         echo = ~silent & ~invalid
-        self._streak = np.where(echo, self._streak + 1, 0)
+        # the streak of a held echo lives on through its hold (the rest hold reads it), unless the hold never rests
+        self._streak = np.where(echo, self._streak + 1, np.where(hold & self.rests, self._streak, 0))
         confirmed = echo & (self._streak >= self.confirm)
         self._last = np.where(hold, held, np.where(confirmed, np.maximum(x, 0.0), np.inf))
         return out.astype(raw.dtype if raw.dtype.kind == "f" else float, copy=False)
@@ -97,17 +137,21 @@ class SonarHold:
         last, age, streak = self._last, self._age, self._streak
         out = raw.astype(raw.dtype if raw.dtype.kind == "f" else float)  # a copy
         closing = v * self.period_s
+        at_rest = v <= self.stopped_mps
         for k, x in enumerate(raw.tolist()):
             invalid = x != x  # NaN
             if x >= self.range_m or invalid:  # no return, or no valid one: a lost echo for the hold
-                streak[k] = 0
-                if last[k] != np.inf and age[k] < self.hold_periods:
+                rest = at_rest and streak[k] >= self.stopped_confirm
+                limit = self.stopped_periods if rest else self.hold_periods
+                if last[k] != np.inf and age[k] < limit:
+                    if not self.rests:
+                        streak[k] = 0
                     held = max(last[k] - closing, 0.0)
                     last[k], age[k] = held, age[k] + 1
                     if not invalid:  # NaN stays NaN (0 m to the controller)
                         out[k] = held
                     continue
-                last[k], age[k] = np.inf, 0
+                last[k], age[k], streak[k] = np.inf, 0, 0
             else:
                 age[k] = 0
                 streak[k] += 1
