@@ -8,7 +8,7 @@ import numpy as np
 from fnn_torch import contract
 from fnn_torch.gym.reward import StepObjective
 from fnn_torch.gym.spaces import action_bounds, observation_bounds, observe
-from fnn_torch.gym.worlds import Draws, Settings
+from fnn_torch.gym.worlds import AUVAvoidSettings, Draws
 from fnn_torch.sim.episode import Flight
 from fnn_torch.sim.world import World
 
@@ -23,7 +23,7 @@ class Fleet:
     swept between samples), ``time_s`` (the flight's time so far), ``position_m`` (x, y, z) and ``scenario``.
     """
 
-    def __init__(self, n: int, s: Settings, seed: int, draws: Draws | None = None) -> None:
+    def __init__(self, n: int, s: AUVAvoidSettings, seed: int, draws: Draws | None = None) -> None:
         self.n, self.s = n, s
         self.draws = draws or Draws(s, np.random.default_rng([seed, 0xA0F]))  # the flights' order, from the seed
         scenarios, self.lagged = self.draws.take(n)

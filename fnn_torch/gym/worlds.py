@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fnn_torch import checks
 from fnn_torch.sim.families import FAMILIES, draw
 from fnn_torch.sim.scenarios import SCENARIOS, Scenario, make_scenarios
 from fnn_torch.sim.sonar import SonarConfig
@@ -49,59 +50,64 @@ FAULT_LEVELS = ("noise_std_m", "dropout_prob", "spurious_prob", "current_mps", "
 
 
 @dataclass(frozen=True)
-class Settings:
-    """The checked settings of an environment (the module's table)."""
+class AUVAvoidSettings:
+    """The checked settings of an environment (the module's table); ``settings`` makes them from what was given."""
 
-    families: tuple[str, ...] | None
-    pool: tuple[Scenario, ...] | None
-    faults: dict | None
-    lagged: float | np.ndarray
+    families: tuple[str, ...] | None  # fresh worlds of these families, or
+    pool: tuple[Scenario, ...] | None  # these scenarios in turn
+    faults: dict | None  # ``faults.disturbance``'s levels on every flight; None: each scenario's own
+    lagged: float | np.ndarray  # the chance that a flight lags a period, or one flag per scenario of ``pool``
     vehicle: VehicleParams
     sonar: SonarConfig
     limits: bool
-    objective: object
+    objective: object  # with ``Objective``'s weights
+
+    def __post_init__(self) -> None:
+        checks.boolean(self, "limits")
+        if isinstance(self.lagged, np.ndarray):
+            if self.lagged.dtype != bool or self.pool is None or self.lagged.shape != (len(self.pool),):
+                raise ValueError(f"AUVAvoidSettings.lagged as a list must hold one flag (True or False) per "
+                                 f"scenario, got {self.lagged.tolist()} for "
+                                 f"{'families' if self.pool is None else f'{len(self.pool)} scenarios'}")
+        else:
+            checks.probability(self, "lagged")
+        for name, kind in (("vehicle", VehicleParams), ("sonar", SonarConfig)):
+            if not isinstance(getattr(self, name), kind):
+                raise ValueError(f"AUVAvoidSettings.{name} must be a {kind.__name__}, got {getattr(self, name)!r}")
+        missing = [w for w in WEIGHTS if not hasattr(self.objective, w)]
+        if missing:
+            raise ValueError(f"AUVAvoidSettings.objective must have the Objective's weights; {self.objective!r} "
+                             f"lacks {missing}")
 
 
-def settings(given: dict, base: Settings | None = None) -> Settings:
-    """``given`` (constructor keywords or reset options) over ``base``, each checked; a bad one is a ValueError
-    that names it."""
+WEIGHTS = ("goal", "collision", "time", "clearance", "margin_m", "effort", "progress")
+
+
+def settings(given: dict, base: AUVAvoidSettings | None = None) -> AUVAvoidSettings:
+    """``given`` (constructor keywords or reset options) over ``base``: names made into what they name
+    (families, a scenario set, "combined", a vehicle's dynamics), then each field checked; a bad one is a
+    ValueError that names it."""
     unknown = sorted(set(given) - set(SETTINGS))
     if unknown:
         raise ValueError(f"AUVAvoid: unknown option(s) {unknown}; the options are {list(SETTINGS)}")
+    if "families" in given and "scenarios" in given:
+        raise ValueError("AUVAvoid: give families or scenarios, not both")
     if base is None:
         from fnn_torch.gym.reward import default_objective
 
-        base = Settings(TRAINED, None, None, 0.0, VehicleParams(), SonarConfig(), False, None)
-        if given.get("objective") is None:
-            given = {**given, "objective": default_objective()}
-    changes = {k: v for k, v in given.items() if v is not None or k in ("faults",)}
-    if "families" in changes and "scenarios" in changes:
-        raise ValueError("AUVAvoid: give families or scenarios, not both")
-    out = dataclasses.replace(base)
-    if "families" in changes:
-        out = dataclasses.replace(out, families=_families(changes["families"]), pool=None)
-    if "scenarios" in changes:
-        out = dataclasses.replace(out, pool=_pool(changes["scenarios"]), families=None)
-    if "faults" in changes:
-        out = dataclasses.replace(out, faults=_faults(changes["faults"]))
-    if "lagged" in changes:
-        out = dataclasses.replace(out, lagged=_lagged(changes["lagged"]))
-    if "vehicle" in changes:
-        out = dataclasses.replace(out, vehicle=_vehicle(changes["vehicle"]))
-    if "sonar" in changes:
-        if not isinstance(changes["sonar"], SonarConfig):
-            raise ValueError(f"AUVAvoid: sonar must be a SonarConfig, got {changes['sonar']!r}")
-        out = dataclasses.replace(out, sonar=changes["sonar"])
-    if "limits" in changes:
-        if not isinstance(changes["limits"], bool):
-            raise ValueError(f"AUVAvoid: limits must be True or False, got {changes['limits']!r}")
-        out = dataclasses.replace(out, limits=changes["limits"])
-    if "objective" in changes:
-        out = dataclasses.replace(out, objective=_objective(changes["objective"]))
-    if isinstance(out.lagged, np.ndarray) and (out.pool is None or len(out.lagged) != len(out.pool)):
-        raise ValueError("AUVAvoid: lagged as a list needs scenarios of the same length (one flag per scenario), "
-                         f"got {len(out.lagged)} flags for {'families' if out.pool is None else len(out.pool)}")
-    return out
+        base = AUVAvoidSettings(TRAINED, None, None, 0.0, VehicleParams(), SonarConfig(), False,
+                                given.get("objective") or default_objective())
+    made = {"families": lambda v: {"families": _families(v), "pool": None},
+            "scenarios": lambda v: {"pool": _pool(v), "families": None},
+            "faults": lambda v: {"faults": _faults(v)},
+            "lagged": lambda v: {"lagged": np.asarray(v) if isinstance(v, list | tuple | np.ndarray) else v},
+            "vehicle": lambda v: {"vehicle": _vehicle(v)}}
+    changes = {}
+    for key, value in given.items():
+        if value is None and key != "faults":
+            continue  # not given
+        changes |= made[key](value) if key in made else {key: value}
+    return dataclasses.replace(base, **changes)
 
 
 def _families(names) -> tuple[str, ...]:
@@ -125,7 +131,9 @@ def _pool(scenarios) -> tuple[Scenario, ...]:
 
 
 def _faults(faults) -> dict | None:
-    from fnn_torch.faults import COMBINED
+    """The levels of ``faults`` (None, "combined" or a dict of them), checked by the ``Disturbance`` they make."""
+    from fnn_torch.faults import COMBINED, disturbance
+    from fnn_torch.sim.scenarios import open_water
 
     if faults is None:
         return None
@@ -136,22 +144,11 @@ def _faults(faults) -> dict | None:
     unknown = sorted(set(faults) - set(FAULT_LEVELS))
     if unknown:
         raise ValueError(f"AUVAvoid: unknown fault levels {unknown}; the levels are {list(FAULT_LEVELS)}")
-    bad = {k: v for k, v in faults.items() if isinstance(v, bool) or not isinstance(v, int | float)
-           or not np.isfinite(v) or (k != "current_mps" and v < 0)}
-    if bad:
-        raise ValueError(f"AUVAvoid: fault levels must be finite numbers (>= 0 but the current), got {bad}")
+    try:
+        disturbance(open_water(), **faults)  # the Disturbance's own checks, in its wording
+    except TypeError:
+        raise ValueError(f"AUVAvoid: fault levels must be numbers, got {faults!r}") from None
     return dict(faults)
-
-
-def _lagged(lagged) -> float | np.ndarray:
-    if isinstance(lagged, int | float) and not isinstance(lagged, bool):
-        if not 0.0 <= lagged <= 1.0:
-            raise ValueError(f"AUVAvoid: lagged as a chance must be in [0, 1], got {lagged!r}")
-        return float(lagged)
-    flags = np.asarray(lagged)
-    if flags.ndim != 1 or flags.dtype != bool:
-        raise ValueError(f"AUVAvoid: lagged must be a chance in [0, 1] or a list of booleans, got {lagged!r}")
-    return flags
 
 
 def _vehicle(vehicle) -> VehicleParams:
@@ -162,18 +159,10 @@ def _vehicle(vehicle) -> VehicleParams:
     return VehicleParams(dynamics=vehicle)
 
 
-def _objective(objective):
-    weights = ("goal", "collision", "time", "clearance", "margin_m", "effort", "progress")
-    missing = [w for w in weights if not hasattr(objective, w)]
-    if missing:
-        raise ValueError(f"AUVAvoid: objective must have the Objective's weights; {objective!r} lacks {missing}")
-    return objective
-
-
 class Draws:
     """The scenarios (with their faults) and the lag flags of the flights, in the order they begin."""
 
-    def __init__(self, s: Settings, rng: np.random.Generator) -> None:
+    def __init__(self, s: AUVAvoidSettings, rng: np.random.Generator) -> None:
         self.s, self.rng, self.next = s, rng, 0
 
     def take(self, n: int) -> tuple[list[Scenario], np.ndarray]:
