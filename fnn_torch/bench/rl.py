@@ -205,16 +205,23 @@ def fly_files(paths: dict[str, Path], worlds: int, repeats: int, families) -> di
     return out
 
 
-def latency_us(paths: dict[str, Path], rounds: int = 15) -> dict[str, float]:
-    """``OnnxController.step`` of each file, one vehicle, float32 readings: best microseconds per call."""
+def latency_us(paths: dict[str, Path], rounds: int = 15) -> dict[str, dict[str, float]]:
+    """Best microseconds per call of one vehicle's command, float32 readings, each file in turns with the others:
+    ``file``, its ``OnnxController.step``; ``flown``, the whole stack ``evaluate`` flies (``runtime.flown``: a
+    contract-4 file holds its hold and escape, a contract-2 file flies behind the numpy ones), called as the
+    simulator calls it, with a batch of one."""
     from fnn_torch.bench.runtime import best_interleaved
-    from fnn_torch.runtime import OnnxController
+    from fnn_torch.runtime import OnnxController, flown
 
     sonar, target = np.array([50, 50, 22.5, 50, 50], np.float32), np.array([12, -3], np.float32)
     speed, altitude = np.array([3.2], np.float32), np.array([35.0], np.float32)
     ctrls = {k: OnnxController.load(p) for k, p in paths.items()}
-    fns = {k: (lambda c=c: c.step(sonar, target, speed, altitude)) for k, c in ctrls.items()}
-    return {k: s * 1e6 for k, s in best_interleaved(fns, 2000, rounds).items()}
+    stacks = {k: flown(c) for k, c in ctrls.items()}
+    fns = {(k, "file"): (lambda c=c: c.step(sonar, target, speed, altitude)) for k, c in ctrls.items()}
+    fns |= {(k, "flown"): (lambda c=c: c(sonar[None], target[None], speed[None], altitude[None]))
+            for k, c in stacks.items()}
+    best = best_interleaved(fns, 2000, rounds)
+    return {k: {how: best[(k, how)] * 1e6 for how in ("file", "flown")} for k in paths}
 
 
 def stored_values(path: Path) -> int:
@@ -241,13 +248,15 @@ def table(r: dict) -> str:
     """One row per controller: suite, fault sweep, held-out families, training and the file."""
     lines = ["| controller | suite: goals / collisions / timeouts | fault sweep: goals / collisions | held-out "
              "families: goals / collisions / timeouts | vehicle-steps trained | wall time, s | parameters | "
-             "values in the file | step latency, us |", "|---|---|---|---|---:|---:|---:|---:|---:|"]
+             "values in the file | step latency, us: the file / as flown |",
+             "|---|---|---|---|---:|---:|---:|---:|---:|"]
     for c in r["controllers"].values():
         s, f, h = c["suite"], c["faults"], c["held_out"]
         lines.append(f"| {c['label']} | {s['goals']} / {s['collisions']} / {s['timeouts']} of {s['flights']} | "
                      f"{f['goals']} / {f['collisions']} of {f['flights']} | {h['goals']} / {h['collisions']} / "
                      f"{h['timeouts']} of {h['flights']} | {c['vehicle_steps']:,} | {c['train_s']:.0f} | "
-                     f"{c['parameters']:,} | {c['stored_values']:,} | {c['latency_us']:.1f} |")
+                     f"{c['parameters']:,} | {c['stored_values']:,} | {c['latency_us']['file']:.1f} / "
+                     f"{c['latency_us']['flown']:.1f} |")
     return "\n".join(lines)
 
 
