@@ -86,12 +86,20 @@ def test_a_vehicle_at_rest_holds_its_echo_through_a_run_of_dropouts():
     assert (SonarHold(D, 1.0, 2).stopped_periods, SonarHold(D, 1.0, 12).stopped_periods) == (10, 12)
 
 
-def test_the_periods_an_echo_was_held_count_towards_its_streak_at_rest():
-    """An echo with 20-30 % dropouts, as a stopped vehicle's sonar reads its face: echo, lost, echo, lost, lost,
-    echo, then a run of 4 dropouts. The streak counts the held periods too (6 by the end), so the run is held."""
-    hold = SonarHold(D, 1.0, 2)
+def test_at_rest_a_hold_bridges_the_run_of_an_echo_and_under_way_it_ends_it():
+    """An echo with dropouts, as a stopped vehicle's sonar reads its face: echo, lost, echo, lost, lost, echo, then
+    4 dropouts. At rest the holds bridge the run (its streak is 3 by the last echo), so the 4 dropouts are held;
+    two echoes in one run are not enough; under way (1 m/s) each loss ends the run, as before the rest hold."""
     seq = [4.0, D, 4.0, D, D, 4.0, D, D, D, D]
+    hold = SonarHold(D, 1.0, 2)
     assert [float(hold(np.array([D, D, D, D, r]), 0.0)[4]) for r in seq] == [4.0] * len(seq)
+    assert hold._streak[4] == 3
+    short = SonarHold(D, 1.0, 2)
+    assert [float(short(np.array([D, D, D, D, r]), 0.0)[4]) for r in seq[3:]] == [D, D, 4.0, 4.0, 4.0, D, D]
+    moving = SonarHold(D, 1.0, 2)
+    for r in seq[:6]:
+        moving(np.array([D, D, D, D, r]), 1.0)
+    assert moving._streak[4] == 1
 
 
 def test_a_vehicle_that_gets_under_way_believes_a_long_silence():

@@ -146,9 +146,11 @@ def adversarial_speed(net: AUVNetConfig | None = None) -> AUVController:
     return model.eval()
 
 
-@pytest.fixture(scope="module")
-def trained_speed():
-    return adversarial_speed()
+@pytest.fixture(scope="module", params=[(), ("speed",)], ids=["free", "cautious"])
+def trained_speed(request):
+    """The adversarial fit, flown free and with ``net.caution`` on the speed (the bound blends the network's V
+    towards the rules' where they slow, which a closer echo only deepens: the law must survive it)."""
+    return adversarial_speed(AUVNetConfig(caution=request.param))
 
 
 def test_without_the_constraint_the_same_training_breaks_the_law():

@@ -137,6 +137,23 @@ def test_a_file_written_before_the_hold_at_rest_holds_as_long_at_rest_as_under_w
     assert [float(hold(np.array([D, D, r, D, D]), 0.0)[2]) for r in (8.0,) * 3 + (D,) * 3] == [8.0] * 5 + [D]
 
 
+def test_the_parity_check_passes_a_file_written_before_the_hold_at_rest(monkeypatch):
+    """Such a file, made as the export made it then (a hold that never rests, its streak counted up to confirm)
+    with the hold_stopped_* keys taken out: the parity check rebuilds its stages from that metadata, and its graph
+    and state agree with the file's."""
+    import fnn_torch.runtime.hold as hold_module
+    from fnn_torch.export.onnx import parity_check, to_onnx_bytes
+
+    model = moved()
+    monkeypatch.setattr(hold_module, "STOPPED_PERIODS", 2)
+    proto = to_onnx_bytes(model, contract=CONTRACT_V3)
+    monkeypatch.undo()
+    keep = [p for p in proto.metadata_props if not p.key.startswith("hold_stopped")]
+    del proto.metadata_props[:]
+    proto.metadata_props.extend(keep)
+    assert parity_check(model, proto.SerializeToString(), steps=60)["ort_vs_exported"] <= 1e-4
+
+
 def test_reset_starts_a_new_mission_and_a_batch_keeps_each_vehicles_state(files):
     whole = OnnxController.load(files[1])
     echo, lost = np.array([20.0, 50, 50, 50, 50], np.float32), np.full(5, 50.0, np.float32)

@@ -13,7 +13,8 @@ implementation, and the runtime of contract 1 and 2 files), from the same readin
 
 Every rule is elementwise (Where, comparisons, one ReduceMin for the echo in the way), so the file needs no
 loop and no control flow: a vehicle's state moves only its own row. Counts are float32, exact up to 2^24
-periods; the streak of echoes stops counting at ``confirm``, where it has done its work.
+periods; the streak of echoes stops counting at ``confirm`` (or ``stopped_confirm``, the rest hold's), where it
+has done its work.
 """
 
 from __future__ import annotations
@@ -75,8 +76,9 @@ class StatefulGraph(nn.Module):
         hold = (silent | invalid) & (last >= 0.0) & (age < torch.where(rest, self.stopped_periods, self.hold_periods))
         out = torch.where(hold & ~invalid, held, x)  # NaN stays NaN (0 m to the networks)
         echo = ~(silent | invalid)
-        count = torch.clamp(streak + 1.0, max=max(self.confirm, self.stopped_confirm))
-        streak = torch.where(echo, count, torch.where(hold, streak, 0.0) if self.rests else 0.0)
+        count = torch.clamp(streak + 1.0, max=max(self.confirm, self.stopped_confirm) if self.rests else self.confirm)
+        kept = torch.where(hold & (v <= self.stopped_mps), streak, 0.0) if self.rests else 0.0  # SonarHold's rule
+        streak = torch.where(echo, count, kept)
         confirmed = echo & (streak >= self.confirm)
         last = torch.where(hold, held, torch.where(confirmed, torch.clamp(x, min=0.0), contract.NOTHING_HELD))
         return out, (last, torch.where(hold, age + 1.0, 0.0), streak)

@@ -7,8 +7,9 @@ vehicle travels meanwhile (``speed * period``, the fastest a static obstacle can
 for a static obstacle and the speed over ground the held reading is never farther than the truth; a
 current across the beam or a turn can close a side beam faster, which the hold does not model (pass the
 speed over ground where the vehicle knows it). A beam that stays silent longer than that is believed,
-except by a vehicle at rest: at a speed of at most ``stopped_mps`` an echo seen at least ``stopped_confirm``
-periods in a row (3; the periods it was held in between count) is held up to ``stopped_periods`` (10). A vehicle
+except by a vehicle at rest: at a speed of at most ``stopped_mps`` an echo seen in at least ``stopped_confirm``
+periods of one run (3; at rest a hold bridges the run, it does not break it) is held up to ``stopped_periods``
+(10). A vehicle
 stopped in front of an obstacle by the stop envelope closes nothing, so its echo is as true after ten periods
 as after two, while believing a run of dropouts there means accelerating into the obstacle (the fault sweep's
 last collisions: three dropouts in a row at 30 %). A spurious echo, a glimpse of one period, is held no longer
@@ -75,9 +76,16 @@ class SonarHold:
 
     @classmethod
     def for_controller(cls, controller, hold_periods: int = 2) -> SonarHold:
-        """A hold matched to an ``OnnxController``'s sonar range and control period (its metadata)."""
+        """A hold matched to an ``OnnxController``'s sonar range and control period (its metadata), with the hold
+        at rest that a contract-3 or -4 file states (one written before it holds as long at rest as under way); a
+        contract-1 or -2 file, which holds no hold, gets this version's (``STOPPED_PERIODS``)."""
         meta = controller.metadata
-        return cls(meta.sonar_range_m, meta.control_period_s, hold_periods)
+        if meta.hold_periods is None:
+            return cls(meta.sonar_range_m, meta.control_period_s, hold_periods)
+        own = meta.hold_settings()
+        rests = own["stopped_periods"] > own["hold_periods"]
+        own["stopped_periods"] = max(own["stopped_periods"], hold_periods) if rests else hold_periods
+        return cls(**own | {"hold_periods": hold_periods})
 
     def limit(self, v, streak):
         """The periods an echo is held at speed ``v`` (m/s, >= 0) after ``streak`` periods in a row with it:
@@ -125,8 +133,10 @@ class SonarHold:
         out = np.where(hold & ~invalid, held, x)  # NaN stays NaN (0 m to the controller)
         self._age = np.where(hold, self._age + 1, 0)
         echo = ~silent & ~invalid
-        # the streak of a held echo lives on through its hold (the rest hold reads it), unless the hold never rests
-        self._streak = np.where(echo, self._streak + 1, np.where(hold & self.rests, self._streak, 0))
+        # at rest the streak of a held echo lives on through its hold (the rest hold reads it); under way, or for a
+        # hold that never rests, a lost echo ends it
+        self._streak = np.where(echo, self._streak + 1, np.where(hold & (v <= self.stopped_mps) & self.rests,
+                                                                 self._streak, 0))
         confirmed = echo & (self._streak >= self.confirm)
         self._last = np.where(hold, held, np.where(confirmed, np.maximum(x, 0.0), np.inf))
         return out.astype(raw.dtype if raw.dtype.kind == "f" else float, copy=False)
@@ -144,7 +154,7 @@ class SonarHold:
                 rest = at_rest and streak[k] >= self.stopped_confirm
                 limit = self.stopped_periods if rest else self.hold_periods
                 if last[k] != np.inf and age[k] < limit:
-                    if not self.rests:
+                    if not (self.rests and at_rest):
                         streak[k] = 0
                     held = max(last[k] - closing, 0.0)
                     last[k], age[k] = held, age[k] + 1

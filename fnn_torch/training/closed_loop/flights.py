@@ -318,7 +318,18 @@ def _same_mirror(a, b) -> bool:
             and all(np.array_equal(getattr(a, k), getattr(b, k))
                     for k in ("image_select", "image_sign", "image_gather"))
             and all(ra[:2] == rb[:2] and all(np.array_equal(x, y) for x, y in zip(ra[2:], rb[2:], strict=True))
-                    for ra, rb in zip(a.residuals, b.residuals, strict=True)))
+                    for ra, rb in zip(a.residuals, b.residuals, strict=True))
+            and _same_caution(a, b))
+
+
+def _same_caution(a, b) -> bool:
+    """Whether numpy graphs ``a`` and ``b`` are bound by the same expert rules (``net.caution``), or both free."""
+    if (a.ramp is None) != (b.ramp is None) or len(a.references) != len(b.references):
+        return False
+    return (a.ramp is None or np.array_equal(a.ramp, b.ramp)) and all(
+        ra[:2] == rb[:2] and all(np.array_equal(x, y) if x is not None else y is None
+                                 for x, y in zip(ra[2:], rb[2:], strict=True))
+        for ra, rb in zip(a.references, b.references, strict=True))
 
 
 #: what selection reads of each validation flight
