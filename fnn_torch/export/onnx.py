@@ -34,6 +34,10 @@ HOLD_PERIODS = 2
 PARITY_BATCHES = (1, 7, 1024)
 PARITY_TOL = 1e-5
 REFORMULATION_TOL = 1e-4
+#: a file of cautious networks (``net.caution``): the bound's ramp multiplies the shortfall of a command by |e| / 1
+#: deg (0.1 m/s), so onnxruntime's float32 rounding of the rules' evasion e (a firing strength exp(-z^2) rounds to
+#: a few 1e-6 of itself) moves a shortfall of 20 deg by up to 1e-4 or so: measured 1.8e-4 on a trained run
+CAUTION_TOL = 1e-3
 
 
 def metadata(model: AUVController, run: str = "", contract: str = CONTRACT) -> dict[str, str]:
@@ -155,16 +159,17 @@ def parity_check(model: AUVController, onnx_bytes: bytes, batches=PARITY_BATCHES
     contract-4 file is fed velocities over ground around the drift correction's limits, NaN among them, and is
     held to ``REFORMULATION_TOL``: onnxruntime's Atan and torch's differ by an ulp of the drift angle, which a
     target angle of 400 deg rounds to 3e-5 deg before the networks read it. A file of cautious networks
-    (``net.caution``) is held to ``REFORMULATION_TOL`` too: the bound's ramp multiplies the shortfall by |e| / 1 deg
-    (0.1 m/s), so the rules' evasion e, rounded in float32 by a few 1e-6 deg, moves a shortfall of 10 deg by 3e-5.
+    (``net.caution``) is held to ``CAUTION_TOL``: the bound's ramp amplifies float32 rounding (see there).
     """
     import onnxruntime as ort
 
     sess = ort.InferenceSession(onnx_bytes, providers=["CPUExecutionProvider"])
     names = [i.name for i in sess.get_inputs()]
     stateful = "state" in names
-    if "velocity" in names or model.reference:
+    if "velocity" in names:
         tol = max(tol, REFORMULATION_TOL)
+    if model.reference:
+        tol = max(tol, CAUTION_TOL)
     graph = exported_graph(model)
     outer = None
     if stateful:  # the stages as the file's metadata states them, read as the runtime reads them
