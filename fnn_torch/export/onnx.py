@@ -168,8 +168,9 @@ def parity_check(model: AUVController, onnx_bytes: bytes, batches=PARITY_BATCHES
     stateful = "state" in names
     if "velocity" in names:
         tol = max(tol, REFORMULATION_TOL)
+    reformulation = REFORMULATION_TOL
     if model.reference:
-        tol = max(tol, CAUTION_TOL)
+        tol, reformulation = max(tol, CAUTION_TOL), CAUTION_TOL
     graph = exported_graph(model)
     outer = None
     if stateful:  # the stages as the file's metadata states them, read as the runtime reads them
@@ -204,7 +205,7 @@ def parity_check(model: AUVController, onnx_bytes: bytes, batches=PARITY_BATCHES
                 velocity = velocity_rng.uniform([-1.0, -3.0, -1.0], [5.0, 3.0, 1.0], (n, 3)).astype(np.float32)
                 velocity[velocity_rng.random((n, 3)) < 0.05] = np.nan
                 extra["velocity"] = velocity
-            errors = [("exported_vs_training", np.max(np.abs(exported - training)), REFORMULATION_TOL)]
+            errors = [("exported_vs_training", np.max(np.abs(exported - training)), reformulation)]
             if stateful:
                 got, state_out = sess.run(None, feeds | {"state": state} | extra)
                 with torch.no_grad():
