@@ -124,6 +124,12 @@ def generalise_section(d: dict) -> str:
     return "\n\n".join(text)
 
 
+def rl_section(d: dict) -> str:
+    from fnn_torch.bench.rl import table
+
+    return table(d)
+
+
 def bench_section(d: dict) -> str:
     from fnn_torch.bench.__main__ import table
 
@@ -171,6 +177,11 @@ SECTIONS = (
     Section("traps_velocity", "The same traps with the Doppler log",
             "The trap set flown with `evaluate --velocity`: the simulator's log gives the velocity over ground, "
             "and the file's drift correction points the course, not the nose, at the goal.", evaluation("traps")),
+    Section("rl", "Deep RL as the baseline: PPO on the same worlds",
+            "A PPO policy (stable-baselines3, an MLP on the contract's inputs) trained on `fnn_torch/AUVAvoid-v0` with "
+            "the run's own training flights and faults, for the closed-loop stage's vehicle-steps and for ten times "
+            "as many, exported under the controller contract and flown as `evaluate` flies the fuzzy files, beside "
+            "the run's shipped controller and its expert rules.", rl_section),
     Section("bench", "Speed",
             "Every benchmark in one process, each next to its reference in the same process: compare ratios, "
             "not absolute numbers, across machines. A goal this run did not reach reads **missed**.",
