@@ -6,4 +6,5 @@ angle_sigmas: [40.0, 12.0, 6.0, 5.0, 6.0, 12.0, 40.0]
 order: 0
 monotone_speed: true  # a closer obstacle on any sonar never raises the trained V (order 0 only)
 mirror: [horizontal, vertical]  # mirror symmetry by construction (fnn_torch.models.mirror): [], [horizontal], [horizontal, vertical]
-caution: [heading, pitch, speed]  # never less evasive than the expert rules (fnn_torch.contract.caution); [] frees them
+caution: [pitch, speed]  # never less evasive than the expert rules (fnn_torch.contract.caution); [] frees them
+# (heading too breaks the mirror law where the rules' tie-breaks saturate: docs/training.md)
