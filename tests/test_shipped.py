@@ -165,10 +165,10 @@ def random_inputs(seed: int, n: int = 5000):
 @settings(max_examples=5, derandomize=True)
 @given(st.integers(0, 2**32 - 1))
 def test_the_shipped_file_is_never_less_evasive_than_its_expert(default_run, seed):
-    """The caution law through onnxruntime (``net.caution``, ``contract.caution``): on 5,000 random inputs as
-    above, wherever the expert rules evade by at least the ramp (their command less their open-water command: 1 deg
-    of turn or pitch, 0.1 m/s of slowing), the shipped command lies at or beyond theirs in the direction of their
-    evasion (to float32 rounding, 1e-4). The law that makes the climbs of a family it never trained on its
+    """The caution law through onnxruntime (``net.caution``, ``contract.caution``; pitch and speed by default): on
+    5,000 random inputs as above, wherever the expert rules evade by at least the ramp (their command less their
+    open-water command: 1 deg of pitch, 0.1 m/s of slowing), the shipped command lies at or beyond theirs in the
+    direction of their evasion (to float32 rounding, 1e-4). The law that makes the climbs of a family it never trained on its
     rules' climbs or better (``bench.generalise --leave-out``)."""
     sonar, target, speed, alt = random_inputs(seed)
     got = {}
@@ -177,10 +177,15 @@ def test_the_shipped_file_is_never_less_evasive_than_its_expert(default_run, see
         got[name] = f.step(sonar, target, speed, alt)
         f.reset()  # each batch a mission's first period: the law of the networks, nothing held
         got[f"{name} open"] = f.step(np.full_like(sonar, 50.0), target, speed, alt)
-    e = got["expert"] - got["expert open"]
-    full = np.abs(e) >= np.array([1.0, 1.0, 0.1])
-    assert full.sum(axis=0).min() > 100  # the rules evade on many inputs, on every axis
-    assert (np.sign(e) * (got["controller"] - got["expert"]))[full].min() >= -1e-4
+    from fnn_torch.models.auv import NETWORKS
+    from fnn_torch.training.checkpoint import load_checkpoint
+
+    cautious = [NETWORKS[name][1] for name in load_checkpoint(default_run / "model.pt")[0].net_config.caution]
+    assert cautious == [1, 2]  # the default: pitch and speed
+    e = (got["expert"] - got["expert open"])[:, cautious]
+    full = np.abs(e) >= np.array([1.0, 1.0, 0.1])[cautious]
+    assert full.sum(axis=0).min() > 100  # the rules evade on many inputs, on every cautious axis
+    assert (np.sign(e) * (got["controller"] - got["expert"])[:, cautious])[full].min() >= -1e-4
 
 
 def test_the_shipped_stack_passes_under_ledges_no_worse_than_its_expert(default_run):
