@@ -168,8 +168,8 @@ def test_the_shipped_file_is_never_less_evasive_than_its_expert(default_run, see
     """The caution law through onnxruntime (``net.caution``, ``contract.caution``; pitch and speed by default): on
     5,000 random inputs as above, wherever the expert rules evade by at least the ramp (their command less their
     open-water command: 1 deg of pitch, 0.1 m/s of slowing), the shipped command lies at or beyond theirs in the
-    direction of their evasion (to float32 rounding, 1e-4). The law that makes the climbs of a family it never trained on its
-    rules' climbs or better (``bench.generalise --leave-out``)."""
+    direction of their evasion (to float32 rounding, 1e-4). The law that makes the climbs of a family it never
+    trained on its rules' climbs or better (``bench.generalise --leave-out``)."""
     sonar, target, speed, alt = random_inputs(seed)
     got = {}
     for name in ("controller", "expert"):
