@@ -21,11 +21,13 @@ angle wrap          degrees into (-180, 180], the paper's range of theta_St and 
                     exactly astern is +180 (PB: turn left); non-finite -> 0 (hold the course)
 altitude floor      (contract 2) altimeter range NaN (invalid) -> 0 m (fail safe), +inf -> no bottom in
                     range; below ``min_altitude_m`` the pitch command is at least 0: never nose down
-stop envelope       (optional, metadata ``stop_margin_m``, ``stop_beams``, ``stop_width_m``) V <= sqrt(a^2 dt^2
-                    + 2 a max(0, d - d0)) - a dt, d the distance ahead of the nearest echo it reads
-                    (``nearest_echo``; ``path``: the echoes within ``stop_width_m`` of the line of travel, at
-                    their distance along it): the vehicle flies V dt this period and can still stop d0 short
-                    of the echo (a the deceleration limit, dt the control period)
+stop envelope       (optional, metadata ``stop_margin_m``, ``stop_beams``, ``stop_width_m``, ``stop_height_m``)
+                    V <= sqrt(a^2 dt^2 + 2 a max(0, d - d0)) - a dt, d the distance ahead of the nearest echo it
+                    reads (``nearest_echo``; ``path``: the echoes of S1 and S2 within ``stop_width_m`` and those
+                    of S4 and S5 within ``stop_height_m`` of the line of travel, at their distance along it;
+                    a file without ``stop_height_m`` reads S4 and S5 within ``stop_width_m``): the vehicle flies
+                    V dt this period and can still stop d0 short of the echo (a the deceleration limit, dt the
+                    control period)
 drift correction    (contract 4) the velocity over ground in the body frame (forward, left, up) m/s, as a
                     Doppler velocity log measures it: T_H -= atan2(left, forward), T_V -= atan2(up, forward),
                     each clipped to +-``DRIFT_MAX_DEG``, so that the course over ground, not the nose, points
@@ -199,30 +201,34 @@ STOP_BEAMS = ("path", "all", "forward")
 LEGACY_STOP_RULE = {"stop_beams": "forward", "stop_width_m": 0.0}
 
 
-def stop_beams(beams: str, side_angle_deg: float, width_m: float) -> tuple[list[float], list[float]]:
+def stop_beams(beams: str, side_angle_deg: float, width_m: float,
+               height_m: float | None = None) -> tuple[list[float], list[float]]:
     """(ahead, within) of the five beams for ``nearest_echo``: cos of each beam's angle off the nose, and the
-    range up to which its echo counts (d sin(theta) <= width_m for ``path``; every echo for ``all``; S3
-    alone for ``forward``)."""
+    range up to which its echo counts (``path``: d sin(theta) <= width_m for S1 and S2, <= height_m for S4 and
+    S5, None: width_m; every echo for ``all``; S3 alone for ``forward``)."""
     if beams not in STOP_BEAMS:
         raise ValueError(f"stop_beams must be one of {STOP_BEAMS}, got {beams!r}")
     if beams == "all":
         return [1.0] * 5, [math.inf] * 5
     if beams == "forward":
         return [1.0] * 5, [-math.inf, -math.inf, math.inf, -math.inf, -math.inf]
-    c, reach = math.cos(math.radians(side_angle_deg)), width_m / math.sin(math.radians(side_angle_deg))
-    return [c, c, 1.0, c, c], [reach, reach, math.inf, reach, reach]
+    c, sin = math.cos(math.radians(side_angle_deg)), math.sin(math.radians(side_angle_deg))
+    side, up = width_m / sin, (width_m if height_m is None else height_m) / sin
+    return [c, c, 1.0, c, c], [side, side, math.inf, up, up]
 
 
-def nearest_echo(sonar, range_m: float, beams: str = "path", side_angle_deg: float = 30.0, width_m: float = 0.0):
+def nearest_echo(sonar, range_m: float, beams: str = "path", side_angle_deg: float = 30.0, width_m: float = 0.0,
+                 height_m: float | None = None):
     """The clean distance (N, 1) m ahead that the stop envelope keeps the vehicle short of:
 
     ``path``     the nearest echo inside the path: a beam at angle theta off the nose whose echo at range d
-                 lies within ``width_m`` of the line of travel (d sin theta <= width_m) counts at its distance
-                 along that line, d cos theta; S3 always counts (theta = 0)
+                 lies within ``width_m`` (S1, S2) or ``height_m`` (S4, S5; None: ``width_m``) of the line of
+                 travel (d sin theta <= width_m) counts at its distance along that line, d cos theta; S3
+                 always counts (theta = 0)
     ``all``      the nearest echo of the five beams
     ``forward``  the forward beam S3
     """
-    ahead, within = stop_beams(beams, side_angle_deg, width_m)
+    ahead, within = stop_beams(beams, side_angle_deg, width_m, height_m)
     if beams == "forward":
         return clean_sonar(sonar[:, 2:3], range_m)
     d = clean_sonar(sonar, range_m)
@@ -233,11 +239,12 @@ def nearest_echo(sonar, range_m: float, beams: str = "path", side_angle_deg: flo
 
 
 def command_ceiling(hi, sonar, range_m: float, accel_mps2: float, dt_s: float, margin_m: float,
-                    beams: str = "path", side_angle_deg: float = 30.0, width_m: float = 2.0):
+                    beams: str = "path", side_angle_deg: float = 30.0, width_m: float = 2.0,
+                    height_m: float | None = None):
     """The upper bound (N, 3) of the command [H, P, V] under the stop envelope: ``hi`` (3,) with V's bound
     lowered to ``stop_speed`` of ``nearest_echo`` (NaN reads as 0 m: the vehicle stops)."""
     xp = _xp(sonar)
-    near = nearest_echo(sonar, range_m, beams, side_angle_deg, width_m)
+    near = nearest_echo(sonar, range_m, beams, side_angle_deg, width_m, height_m)
     stop = stop_speed(near, accel_mps2, dt_s, margin_m)  # (N, 1)
     only_v = xp.asarray([0.0, 0.0, 1.0], dtype=stop.dtype)
     return xp.minimum(hi, stop * only_v + xp.asarray([math.inf, math.inf, 0.0], dtype=stop.dtype))

@@ -76,22 +76,27 @@ class VehicleParams:
     stop_envelope: bool = True
     stop_margin_m: float = 3.0
     stop_beams: str = "path"
-    stop_width_m: float = 2.0  # path: an echo this close to the line of travel is in the vehicle's way
+    stop_width_m: float = 2.0  # path: an echo of S1 or S2 this close to the line of travel is in the vehicle's way
+    # path: an echo of S4 or S5 this close above or below the line of travel is in the way. Taller than the width:
+    # at its pitch limit the vehicle cannot steer its path further up or down, and an edge between S3 and S4 or S5
+    # is in the beams' blind cone (README "The stop envelope")
+    stop_height_m: float = 4.5
     dynamics: str = "kinematic"  # one of DYNAMICS; "remus100" flies fnn_torch.sim.remus
     hull: Remus100 | None = None  # the REMUS 100's parameters (None: Prestero's); only with "remus100"
 
-    def stop(self, sonar: SonarConfig) -> tuple[float, float, float, str, float, float] | None:
-        """The stop envelope's (deceleration, control period, margin, beams, side angle, path half-width) with
-        ``sonar``'s layout (``contract.command_ceiling``), or None when it is off."""
+    def stop(self, sonar: SonarConfig) -> tuple[float, float, float, str, float, float, float] | None:
+        """The stop envelope's (deceleration, control period, margin, beams, side angle, path half-width, path
+        half-height) with ``sonar``'s layout (``contract.command_ceiling``), or None when it is off."""
         if not self.stop_envelope:
             return None
         return (float(self.braking_mps2), float(self.dt_s), float(self.stop_margin_m), self.stop_beams,
-                float(sonar.side_angle_deg), float(self.stop_width_m))
+                float(sonar.side_angle_deg), float(self.stop_width_m), float(self.stop_height_m))
 
     def __post_init__(self) -> None:
         checks.positive(self, "max_speed_mps", "max_accel_mps2", "max_heading_rate_dps", "max_pitch_rate_dps",
                         "max_pitch_deg", "length_m", "radius_m", "dt_s")
-        checks.non_negative(self, "min_altitude_m", "stop_margin_m", "stop_width_m", "min_steerage_mps")
+        checks.non_negative(self, "min_altitude_m", "stop_margin_m", "stop_width_m", "stop_height_m",
+                            "min_steerage_mps")
         if self.brake_mps2 is not None:
             checks.positive(self, "brake_mps2")
         if not self.min_steerage_mps < self.max_speed_mps:

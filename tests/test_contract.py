@@ -92,22 +92,23 @@ def test_the_graphs_arrangement_of_the_inputs_is_the_contracts_features(inputs):
     assert np.isfinite(f.numpy()).all() and (q.abs() <= 1.0).all()
     assert f.numpy() == pytest.approx(np.concatenate([u - 1.0, a, np.ones((len(u), 1))], axis=1), abs=2e-5)
     d = contract.clean_sonar(inputs[0].astype(np.float32), D)  # off the path exactly where d exceeds the reach
-    reach = np.float32(contract.stop_beams("path", 30.0, 2.0)[1])
+    reach = np.float32(contract.stop_beams("path", 30.0, 2.0, 4.5)[1])  # the default path: 2 m wide, 4.5 m high
     assert np.array_equal(beyond.numpy() > 0.0, d > reach)
     assert (beyond.numpy()[d > reach] > 1e20).all()  # far above every g (<= 20.25 here)
 
 
-@pytest.mark.parametrize("beams, width", [("path", 2.0), ("path", 0.5), ("all", 2.0), ("forward", 0.0)])
-def test_the_graphs_nearest_echo_is_the_contracts_for_every_rule_of_the_beams(beams, width):
+@pytest.mark.parametrize("beams, width, height", [("path", 2.0, 4.5), ("path", 0.5, 0.5), ("path", 3.0, 1.0),
+                                                   ("all", 2.0, 4.5), ("forward", 0.0, 0.0)])
+def test_the_graphs_nearest_echo_is_the_contracts_for_every_rule_of_the_beams(beams, width, height):
     """The graph's least max(g, 2^100 (d - reach)) over the beams is g of ``contract.nearest_echo`` (within the
-    root's clip), for each ``stop_beams`` rule, on readings that include NaN, +-inf and echoes at the path's
-    edge and one float32 step either side of it."""
-    vehicle = VehicleParams(stop_beams=beams, stop_width_m=width)
+    root's clip), for each ``stop_beams`` rule and path width and height, on readings that include NaN, +-inf
+    and echoes at the path's edges and one float32 step either side of them."""
+    vehicle = VehicleParams(stop_beams=beams, stop_width_m=width, stop_height_m=height)
     graph = CompactController(AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")), vehicle))
     rng = np.random.default_rng(5)
     sonar = rng.uniform(-5.0, 60.0, (4000, 5)).astype(np.float32)
-    reach = np.float32(width / math.sin(math.radians(30.0)))
-    edge = np.array([reach, np.nextafter(reach, np.float32(0)), np.nextafter(reach, np.float32(99))])
+    reach = np.float32([width / math.sin(math.radians(30.0)), height / math.sin(math.radians(30.0))])
+    edge = np.concatenate([reach, np.nextafter(reach, np.float32(0)), np.nextafter(reach, np.float32(99))])
     at_edge = rng.random(sonar.shape) < 0.3
     sonar[at_edge] = rng.choice(edge, size=int(at_edge.sum()))
     sonar[rng.random(sonar.shape) < 0.05] = np.nan
@@ -116,7 +117,7 @@ def test_the_graphs_nearest_echo_is_the_contracts_for_every_rule_of_the_beams(be
         _, beyond, g = graph.features(torch.from_numpy(sonar), torch.zeros(4000, 2), torch.full((4000, 1), 2.0))
         got = torch.clamp(torch.maximum(g, beyond).amin(dim=1), graph.g_min, graph.g_max).numpy()
     accel, dt, margin = vehicle.max_accel_mps2, vehicle.dt_s, vehicle.stop_margin_m
-    near = contract.nearest_echo(sonar.astype(np.float64), D, beams, 30.0, width)[:, 0]
+    near = contract.nearest_echo(sonar.astype(np.float64), D, beams, 30.0, width, height)[:, 0]
     want = np.clip(2.0 * accel * (near - margin) + (accel * dt) ** 2, graph.g_min, graph.g_max)
     assert got == pytest.approx(want, abs=1e-4)
 
@@ -285,6 +286,12 @@ def test_stop_speed_hand_computed():
     for path in both(contract.command_ceiling, hi.tolist(), sonar.tolist(), D, 0.5, 1.0, 3.0, "path", 30.0, 2.0):
         assert np.asarray(path)[:, 2] == pytest.approx([math.sqrt(7.25) - 0.5, 0.0, 4.0, 4.0,
                                                         math.sqrt(0.25 + (ahead - 3.0)) - 0.5])
+    # a path 2 m wide and 4.5 m high: S5's echo at 8 m lies 4 m below the line, inside: it counts at 8 cos 30 =
+    # 6.93 m ahead; S1's at 8 m lies 4 m beside it, outside: ignored
+    tall = np.array([[D, D, D, D, 8.0], [8.0, D, D, D, D], [D, D, D, 9.0, D], [D, D, D, 9.5, D]])
+    near = contract.nearest_echo(tall, D, "path", 30.0, 2.0, 4.5)[:, 0]
+    assert near == pytest.approx([8.0 * math.cos(math.radians(30.0)), D, 9.0 * math.cos(math.radians(30.0)), D])
+    assert contract.nearest_echo(tall, D, "path", 30.0, 2.0)[:, 0] == pytest.approx([D] * 4)  # no height: the width
     with pytest.raises(ValueError, match="stop_beams must be one of"):
         contract.nearest_echo(sonar, D, "left")
 

@@ -208,7 +208,7 @@ def test_wrap_reads_the_file_and_goes_behind_the_hold(enveloped):
     assert (esc.max_turn, esc.range_m, esc.period_s, esc.max_speed, esc.accel, esc.margin) == (
         m.max_heading_change_deg, m.sonar_range_m, m.control_period_s, m.max_speed_mps, m.max_accel_mps2,
         m.stop_margin_m)
-    assert esc.way == (m.stop_beams, m.sonar_side_angle_deg, m.stop_width_m)
+    assert esc.way == (m.stop_beams, m.sonar_side_angle_deg, m.stop_width_m, m.stop_height_m)
     # behind the hold, a lost echo is still an echo for the escape: hemmed in (the envelope holds V below
     # 1.8 m/s), one dropout, still hemmed
     sonar, at_rest = np.array([[12.0, 9.0, 8.0, D, D]], dtype=np.float32), np.zeros((1, 1), np.float32)

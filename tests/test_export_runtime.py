@@ -351,19 +351,19 @@ def test_the_stop_envelope_is_in_the_exported_graph(stop_file, case):
 
     n, seed = case
     ctrl = OnnxController.load(stop_file)
-    assert (ctrl.metadata.stop_margin_m, ctrl.metadata.stop_beams, ctrl.metadata.stop_width_m) == (4.0, "path", 2.0)
+    m = ctrl.metadata
+    assert (m.stop_margin_m, m.stop_beams, m.stop_width_m, m.stop_height_m) == (4.0, "path", 2.0, 4.5)
     rng = np.random.default_rng(seed)
     sonar = rng.uniform(-5.0, 70.0, (n, 5)).astype(np.float32)
     sonar[rng.random((n, 5)) < 0.1] = rng.choice([np.nan, np.inf, -np.inf])
-    reach = np.float32(contract.stop_beams("path", 30.0, 2.0)[1][0])  # a side echo 2 m off the line, and beyond
-    sonar[rng.random((n, 5)) < 0.1] = rng.choice([reach, np.nextafter(reach, np.float32(np.inf))])
+    reach = np.float32(contract.stop_beams("path", 30.0, 2.0, 4.5)[1])[[0, 3]]  # echoes at the path's edges
+    sonar[rng.random((n, 5)) < 0.1] = rng.choice(np.concatenate([reach, np.nextafter(reach, np.float32(np.inf))]))
     target = rng.uniform(-200, 200, (n, 2)).astype(np.float32)
     speed = rng.uniform(0, 4, (n, 1)).astype(np.float32)
     altitude = np.full((n, 1), 40.0, np.float32)
     out = ctrl.step(sonar, target, speed, altitude)
-    m = ctrl.metadata
     nearest = contract.nearest_echo(sonar.astype(float), m.sonar_range_m, "path", m.sonar_side_angle_deg,
-                                    m.stop_width_m)
+                                    m.stop_width_m, m.stop_height_m)
     stop = contract.stop_speed(nearest, m.max_accel_mps2, m.control_period_s, m.stop_margin_m)[:, 0]
     assert (out[:, 2] <= stop + 1e-5).all()
     with torch.no_grad():
@@ -375,12 +375,16 @@ def test_the_stop_envelope_is_in_the_exported_graph(stop_file, case):
 def test_the_default_vehicle_has_the_envelope_and_a_file_without_it_has_no_margin(v2_file):
     assert VehicleParams().stop_envelope and VehicleParams().stop_beams == "path"
     assert OnnxController.load(v2_file).metadata.stop_margin_m is None
-    assert not {"stop_margin_m", "stop_beams", "stop_width_m"} & {p.key for p in onnx.load(v2_file).metadata_props}
+    keys = {p.key for p in onnx.load(v2_file).metadata_props}
+    assert not {"stop_margin_m", "stop_beams", "stop_width_m", "stop_height_m"} & keys
 
 
 def test_files_and_checkpoints_from_before_the_envelopes_rule_keep_their_meaning(tmp_path):
-    """A file that states only ``stop_margin_m`` read S3 alone; a checkpoint without ``stop_envelope`` had none."""
+    """A file that states only ``stop_margin_m`` read S3 alone; one without ``stop_height_m`` read S4 and S5
+    within the path's width, and so does its escape; a checkpoint without ``stop_envelope`` had none, one without
+    ``stop_height_m`` keeps its width for S4 and S5."""
     from fnn_torch.runtime.controller import ControllerMetadata
+    from fnn_torch.runtime.escape import TrapEscape
     from fnn_torch.training.checkpoint import build_model, model_spec
 
     props = {p.key: p.value for p in onnx.load(export_controller(expert(), tmp_path / "c.onnx",
@@ -388,8 +392,16 @@ def test_files_and_checkpoints_from_before_the_envelopes_rule_keep_their_meaning
     old = {k: v for k, v in props.items() if k not in ("stop_beams", "stop_width_m")}
     meta = ControllerMetadata.from_props(old, "old.onnx")
     assert (meta.stop_margin_m, meta.stop_beams, meta.stop_width_m) == (3.0, "forward", 0.0)
+    no_height = ControllerMetadata.from_props({k: v for k, v in props.items() if k != "stop_height_m"}, "h.onnx")
+    assert (no_height.stop_beams, no_height.stop_width_m, no_height.stop_height_m) == ("path", 2.0, None)
+    assert TrapEscape.for_metadata(None, no_height).way == ("path", 30.0, 2.0, 2.0)
+    now = ControllerMetadata.from_props(props, "c.onnx")
+    assert TrapEscape.for_metadata(None, now).way == ("path", 30.0, 2.0, 4.5)
     spec = model_spec(VehicleParams(), expert().sonar, AUVNetConfig(), RULES)
     del spec["vehicle"]["stop_envelope"], spec["vehicle"]["stop_beams"]
     assert build_model(spec).vehicle.stop_envelope is False
     spec["vehicle"]["stop_envelope"] = True
     assert build_model(spec).vehicle.stop_beams == "forward"
+    spec = model_spec(VehicleParams(stop_width_m=2.5), expert().sonar, AUVNetConfig(), RULES)
+    del spec["vehicle"]["stop_height_m"]
+    assert build_model(spec).vehicle.stop_height_m == 2.5

@@ -88,8 +88,16 @@ def test_the_generalisation_bench_counts_what_the_flights_show(smoke, tmp_path):
     assert (row["goals"], row["collisions"], row["timeouts"]) == (
         int(here["reached"].sum()), int(here["collided"].sum()), int(here["timeout"].sum()))
     table = (tmp_path / "generalise.md").read_text()
-    # the smoke run trains on passages (experiment/smoke.yaml), never on overhangs
+    # the smoke run trains on passages (experiment/smoke.yaml), never on overhangs: only the overhangs are judged
     assert "| overhang | pass_under | yes | 4 |" in table and "| passage | thread_gap | no | 4 |" in table
+    verdict = saved["never_trained_verdicts"]
+    assert set(verdict) == {"overhang"} and verdict["overhang"]["expert"]["goals"] == row["goals"]
+    trained = saved["results"][0]["families"]["overhang"]["controller"]
+    met = trained["collisions"] <= row["collisions"] and trained["goals"] >= row["goals"]
+    assert verdict["overhang"]["met"] == met
+    assert [line.rstrip().endswith("| yes |" if met else "| **no** |") for line in table.splitlines()
+            if line.startswith("| overhang |")] == [True]
+    assert [line.rstrip().endswith("|  |") for line in table.splitlines() if line.startswith("| passage |")] == [True]
 
 
 def test_the_generalisation_bench_refuses_an_unknown_family_and_a_folder_that_is_no_run(tmp_path, capsys):

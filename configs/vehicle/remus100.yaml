@@ -15,4 +15,5 @@ stop_envelope: true
 stop_margin_m: 3.0
 stop_beams: path
 stop_width_m: 2.0
+stop_height_m: 4.5
 hull: {}               # overrides of fnn_torch.hull.Remus100, e.g. hull.fin_max_deg=20

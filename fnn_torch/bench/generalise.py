@@ -92,15 +92,23 @@ def collect(sweep_dir: Path, worlds: int, draws: int = 1) -> list[dict]:
             for job in leave_out.jobs_of(sweep_dir)]
 
 
+def never_trained(results: list[dict]) -> dict:
+    """``leave_out.verdicts`` of the families that runs of ``results`` never trained on, over those runs: the
+    same line as a held-out family's (mean collisions at most the expert's, mean goals at least the expert's)."""
+    return leave_out.verdicts([{"hold_out": [f for f in r["families"] if f not in r["trained_on"]],
+                                "families": r["families"]} for r in results])
+
+
 def table(results: list[dict]) -> str:
     """Per family: trained against expert over the runs; "held out" when no run trained on it ("k of n" when
-    some did)."""
+    some did), and then whether the line is met over the runs that never trained on it."""
     from fnn_torch.sim.families import FAMILIES
 
     lines = ["| family | demands | held out | flights | goals: trained | expert | collisions: trained | expert "
              "| timeouts: trained | expert | mean time to goal, s: trained | expert | p5 clearance, m: trained "
-             "| expert |",
-             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "| expert | line met |",
+             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+    verdicts = never_trained(results)
     for fam in results[0]["families"]:
         cells = []
         for what in ("goals", "collisions", "timeouts", "mean_time_s", "p5_clearance_m"):
@@ -110,8 +118,9 @@ def table(results: list[dict]) -> str:
         flights = results[0]["families"][fam]["expert"]["flights"]
         held = sum(fam not in r["trained_on"] for r in results)
         held = "yes" if held == len(results) else "no" if held == 0 else f"{held} of {len(results)}"
+        met = "" if fam not in verdicts else "yes" if verdicts[fam]["met"] else "**no**"
         lines.append(f"| {fam} | {', '.join(FAMILIES[fam].demands)} | {held} | "
-                     f"{flights} | " + " | ".join(cells) + " |")
+                     f"{flights} | " + " | ".join(cells) + f" | {met} |")
     return "\n".join(lines)
 
 
@@ -160,6 +169,7 @@ def main(argv=None) -> dict:
     if args.runs:
         results = [compare_run(r, args.worlds, args.families, args.draws) for r in args.runs]
         payload["results"] = results
+        payload["never_trained_verdicts"] = never_trained(results)
         text.append(table(results))
     if args.leave_out is not None or args.sweep:
         sweep = Path(args.sweep) if args.sweep else out / "leave_out"

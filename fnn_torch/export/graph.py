@@ -247,8 +247,8 @@ class CompactController(nn.Module):
             mix[j, 5 + j], mix[j + 3, 5 + j], offset[den + 5 + j] = 1.0, -360.0, 180.0
         offset[[12, den + 12]] = 1.0  # the constant column: 1 / 1, which carries the units' centres
         if self.stop is not None:
-            accel, dt, margin, beams, side_deg, width_m = self.stop
-            ahead, reach = contract.stop_beams(beams, side_deg, width_m)
+            accel, dt, margin, beams, side_deg, width_m, height_m = self.stop
+            ahead, reach = contract.stop_beams(beams, side_deg, width_m, height_m)
             for i in range(5):  # beyond = 2^100 (d - reach) > 0 off the path; g = 2 a (d cos theta - d0) + (a dt)^2
                 if math.isfinite(reach[i]):
                     mix[i, 2 * den + i], offset[2 * den + i] = BEYOND_SCALE, -BEYOND_SCALE * reach[i]

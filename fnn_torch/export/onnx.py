@@ -52,6 +52,7 @@ def metadata(model: AUVController, run: str = "", contract: str = CONTRACT) -> d
         floor["stop_margin_m"] = repr(v.stop_margin_m)
         floor["stop_beams"] = v.stop_beams
         floor["stop_width_m"] = repr(v.stop_width_m)
+        floor["stop_height_m"] = repr(v.stop_height_m)
     return {
         "contract": contract,
         "sonar_range_m": repr(s.range_m),

@@ -45,6 +45,7 @@ class ControllerMetadata:
     stop_margin_m: float | None = None  # the stop envelope, if the file has one (contract.stop_speed)
     stop_beams: str | None = None  # the echoes it reads: "path", "all" five or "forward" (contract.nearest_echo)
     stop_width_m: float | None = None  # the half-width of the path (stop_beams "path")
+    stop_height_m: float | None = None  # its half-height (S4, S5; absent: stop_width_m, as files before it read)
     max_brake_mps2: float | None = None  # the deceleration the envelope brakes with (absent: max_accel_mps2)
     min_steerage_mps: float | None = None  # below this speed the vehicle cannot turn (absent: 0, it turns at rest)
     state_layout: str | None = None  # contract 3: the names of the state's columns, comma-separated
@@ -74,7 +75,7 @@ class ControllerMetadata:
         if "stop_margin_m" in props:  # a file with the stop envelope states its margin (and its rule, but one
             required.append("stop_margin_m")  # written before the rule was a key read S3 alone)
             props = {k: str(v) for k, v in LEGACY_STOP_RULE.items()} | props
-            required += ["stop_beams", "stop_width_m"]
+            required += ["stop_beams", "stop_width_m"] + (["stop_height_m"] if "stop_height_m" in props else [])
         missing = [name for name in required if name not in props]
         if missing:
             raise ContractError(f"{path}: metadata_props lack {missing} (contract {contract})")

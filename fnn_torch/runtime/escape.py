@@ -10,8 +10,9 @@ does not see. ``TrapEscape`` wraps such a controller with a small state machine 
             the measured speed are at most ``slow_mps`` (the vehicle is slowing in front of something that
             closes ahead and on both sides); when, for ``stuck_periods`` periods in a row, both speeds are at
             most ``stuck_mps`` with an echo in the way (the stop envelope's own reading: ``contract.nearest_echo``
-            with the file's ``stop_beams`` and ``stop_width_m``); or when its commands have turned it a full
-            circle, net, since the mission began or it last followed a wall (its networks circle inside a trap).
+            with the file's ``stop_beams``, ``stop_width_m`` and ``stop_height_m``); or when its commands have
+            turned it a full circle, net, since the mission began or it last followed a wall (its networks
+            circle inside a trap).
             An invalid measured speed (NaN, inf) is never slow, as the contract reads it as the top speed.
 ``follow``  it keeps the obstacle on one side and follows its wall, counting its turns (Pledge's algorithm,
             as in Abelson and diSessa, *Turtle Geometry*, 1980):
@@ -81,7 +82,7 @@ class TrapEscape(Stage):
     def __init__(self, controller, max_heading_change_deg: float, range_m: float, period_s: float,
                  max_speed_mps: float, accel_mps2: float, margin_m: float, beams: str = "path",
                  side_angle_deg: float = 30.0, width_m: float = 2.0, steerage_mps: float = 0.0,
-                 **settings) -> None:
+                 height_m: float | None = None, **settings) -> None:
         unknown = sorted(set(settings) - set(SETTINGS) - set(PERIODS))
         if unknown:
             raise ValueError(f"TrapEscape: unknown settings {unknown}; known: {sorted(SETTINGS | PERIODS)}")
@@ -94,9 +95,10 @@ class TrapEscape(Stage):
         for name in PERIODS:
             if isinstance(values[name], bool) or int(values[name]) != values[name] or values[name] < 1:
                 raise ValueError(f"TrapEscape: {name} must be an integer >= 1, got {values[name]!r}")
-        if beams not in contract.STOP_BEAMS or not (np.isfinite(width_m) and width_m >= 0):
-            raise ValueError(f"TrapEscape: beams must be one of {contract.STOP_BEAMS} and width_m >= 0, got "
-                             f"{beams!r}, {width_m!r}")
+        height_m = width_m if height_m is None else height_m  # None: S4 and S5 within width_m (older files)
+        if beams not in contract.STOP_BEAMS or not all(np.isfinite(w) and w >= 0 for w in (width_m, height_m)):
+            raise ValueError(f"TrapEscape: beams must be one of {contract.STOP_BEAMS} and width_m, height_m >= 0, "
+                             f"got {beams!r}, {width_m!r}, {height_m!r}")
         if not (np.isfinite(margin_m) and margin_m >= 0):
             raise ValueError(f"TrapEscape: margin_m must be a number >= 0, got {margin_m!r}")
         if isinstance(steerage_mps, bool) or not (np.isfinite(steerage_mps) and 0 <= steerage_mps < max_speed_mps):
@@ -111,7 +113,7 @@ class TrapEscape(Stage):
         self.max_turn, self.range_m, self.period_s = float(max_heading_change_deg), float(range_m), float(period_s)
         self.max_speed, self.accel, self.margin = float(max_speed_mps), float(accel_mps2), float(margin_m)
         self.steerage = float(steerage_mps)
-        self.way = (beams, float(side_angle_deg), float(width_m))
+        self.way = (beams, float(side_angle_deg), float(width_m), float(height_m))
         self.settings = {k: (int(v) if k in PERIODS else float(v)) for k, v in values.items()}
         # the side beam's range with the wall follow_m abeam (rounded: 1 / sin 30 deg is 2 only to 1e-16)
         self.abeam_range = round(self.settings["follow_m"] / math.sin(math.radians(side_angle_deg)), 9)
@@ -135,7 +137,7 @@ class TrapEscape(Stage):
         margin)."""
         margin = m.stop_margin_m if m.stop_margin_m is not None else m.vehicle_length_m
         way = {"beams": m.stop_beams or "path", "side_angle_deg": m.sonar_side_angle_deg,
-               "width_m": m.stop_width_m if m.stop_width_m is not None else 2.0}
+               "width_m": m.stop_width_m if m.stop_width_m is not None else 2.0, "height_m": m.stop_height_m}
         return cls(controller, m.max_heading_change_deg, m.sonar_range_m, m.control_period_s, m.max_speed_mps,
                    m.braking_mps2, margin, **way, steerage_mps=m.steerage_mps, **settings)
 

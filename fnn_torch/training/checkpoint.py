@@ -39,12 +39,15 @@ def _net(fields: dict) -> dict:
 
 
 def _vehicle(fields: dict) -> dict:
-    """A checkpoint's vehicle as it was trained: one written before the stop envelope had none, and one with
-    the envelope but without its rule read S3 alone."""
+    """A checkpoint's vehicle as it was trained: one written before the stop envelope had none, one with
+    the envelope but without its rule read S3 alone, and one without the path's height read S4 and S5 within
+    its width."""
     if "stop_envelope" not in fields:
         return {**fields, "stop_envelope": False}
     if "stop_beams" not in fields:
-        return {**fields, **contract.LEGACY_STOP_RULE}
+        fields = {**fields, **contract.LEGACY_STOP_RULE}
+    if "stop_height_m" not in fields:
+        fields = {**fields, "stop_height_m": fields.get("stop_width_m", 2.0)}
     return fields
 
 
