@@ -1,13 +1,14 @@
 """The paper's qualitative results, flown through the ONNX path exactly as another program would fly them,
-by the controller that ``python train.py`` ships (its default run, ``conftest.default_run``), behind the
-sonar hold as the project flies it; and that controller is trained, not the expert rules."""
+by the controller that ``python train.py`` ships (its default run, ``conftest.default_run``): the file alone,
+its own sonar hold and trap escape inside it, as the README embeds it; and that controller is trained, not the
+expert rules."""
 
 import json
 
 import numpy as np
 import pytest
 
-from fnn_torch.runtime import HeldController, OnnxController
+from fnn_torch.runtime import OnnxController
 from fnn_torch.sim.controllers import PotentialField
 from fnn_torch.sim.episode import run_episodes
 from fnn_torch.sim.scenarios import paper, suite
@@ -17,14 +18,15 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def trained(default_run):
-    """The shipped controller.onnx of the default run, behind the default 2-period SonarHold, fed no velocity over
-    ground (as it was trained)."""
-    return HeldController.wrap(OnnxController.load(default_run / "controller.onnx", velocity=False))
+    """The shipped controller.onnx of the default run: the whole controller in the file (its 2-period sonar hold
+    and its trap escape, as it was trained), fed no velocity over ground (as it was trained). Not behind a
+    second, numpy hold: a contract-4 file holds its own."""
+    return OnnxController.load(default_run / "controller.onnx", velocity=False)
 
 
 @pytest.fixture(scope="module")
 def expert(default_run):
-    return HeldController.wrap(OnnxController.load(default_run / "expert.onnx", velocity=False))
+    return OnnxController.load(default_run / "expert.onnx", velocity=False)
 
 
 @pytest.fixture(scope="module")
