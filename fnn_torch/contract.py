@@ -222,9 +222,9 @@ def nearest_echo(sonar, range_m: float, beams: str = "path", side_angle_deg: flo
     """The clean distance (N, 1) m ahead that the stop envelope keeps the vehicle short of:
 
     ``path``     the nearest echo inside the path: a beam at angle theta off the nose whose echo at range d
-                 lies within ``width_m`` (S1, S2) or ``height_m`` (S4, S5; None: ``width_m``) of the line of
-                 travel (d sin theta <= width_m) counts at its distance along that line, d cos theta; S3
-                 always counts (theta = 0)
+                 lies within ``width_m`` (S1, S2: d sin theta <= width_m) or ``height_m`` (S4, S5: d sin theta
+                 <= height_m; None: ``width_m``) of the line of travel counts at its distance along that line,
+                 d cos theta; S3 always counts (theta = 0)
     ``all``      the nearest echo of the five beams
     ``forward``  the forward beam S3
     """
@@ -272,7 +272,7 @@ def command_floor(lo, lift, altitude, min_altitude_m: float):
 def limit_command(command, lo, hi, lift, sonar, altitude, min_altitude_m: float, range_m: float, stop=None):
     """The command (N, 3) within its limits: at least ``lo`` (raised by the altitude floor when ``altitude``
     is given), at most ``hi`` (lowered by the stop envelope when ``stop`` = (deceleration, period, margin,
-    beams, side angle, path half-width))."""
+    beams, side angle, path half-width, path half-height): ``VehicleParams.stop``)."""
     xp = _xp(command)
     floor = lo if altitude is None else command_floor(lo, lift, altitude, min_altitude_m)
     ceiling = hi if stop is None else command_ceiling(hi, sonar, range_m, *stop)

@@ -14,6 +14,6 @@ dt_s: 1.0
 min_altitude_m: 3.0
 stop_envelope: true    # V never above what stops the vehicle stop_margin_m short of the nearest echo in its path
 stop_margin_m: 3.0
-stop_beams: path       # the echoes it reads: path (within stop_width_m of the line of travel), all five, or forward (S3)
+stop_beams: path       # the echoes it reads: path (S1, S2 within stop_width_m, S4, S5 within stop_height_m of the line of travel), all five, or forward (S3)
 stop_width_m: 2.0      # the path's half-width (S1, S2): the vehicle's 1 m radius and 1 m to spare
 stop_height_m: 4.5     # its half-height (S4, S5): at the pitch limit an edge between S3 and S4/S5 is unseen

@@ -64,7 +64,8 @@ MAX_TURNS = float(2**119)
 QUOTIENTS = 13
 #: the stop envelope's scale of how far an echo lies beyond the path, 2^100 (d - reach): exact in float32, and
 #: above every g in the graph (g <= (V_max + a dt)^2) for any d one float32 step beyond a reach of 1e-18 m or more
-#: (``stop_width_m=0`` makes the side beams' reach 0: a range below 2^-100 g, under 1e-28 m, counts as 0 m does)
+#: (``stop_width_m=0`` makes S1's and S2's reach 0, ``stop_height_m=0`` S4's and S5's: a range below 2^-100 g,
+#: under 1e-28 m, counts as 0 m does)
 BEYOND_SCALE = 2.0 ** 100
 #: the value of a beam that never counts (every echo of S1, S2, S4, S5 with ``stop_beams=forward``), and the
 #: negative of the one that always does (S3): far above any g and any 2^100 (d - reach) with d <= D

@@ -48,10 +48,11 @@ file's largest heading change. The escape decides on the readings it is given:
 way for it either. A flight that the simulator holds in its vertical plane (``Scenario.plane == "vertical"``,
 told by ``reset(ctx)``) cannot turn, and never starts to follow. It **creeps** instead where it would have
 started for being stopped: with the forward beam S3 clear to ``front_m`` and every other beam's echo at least
-``creep_abeam_m`` abeam of the line of travel (r sin 30 deg; the path is 2 m wide and 4.5 m high: an echo off
-the nose in the path, not on it), it flies at ``creep_mps``, within ``stuck_mps`` so that it stays stopped in the
-count. (At its pitch limit over the top of a sphere, the echo of S5 3.2 m away stops it, pitching can lift it
-no further, and it waits out the mission; creeping, it passes 1.6 m from that echo and goes over.) State per
+``creep_abeam_m`` abeam of the line of travel (r sin 30 deg; within the file's path, by default 2 m either side
+and 4.5 m above and below: an echo off the nose in the path, not on it), it flies at ``creep_mps``, within
+``stuck_mps`` so that it stays stopped in the count. (At its pitch limit over the top of a sphere, the echo of S5
+3.2 m away stops it, pitching can lift it no further, and it waits out the mission; creeping, it passes 1.6 m
+from that echo and goes over.) State per
 vehicle: call ``reset()`` between episodes.
 """
 
