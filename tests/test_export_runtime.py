@@ -372,6 +372,28 @@ def test_the_stop_envelope_is_in_the_exported_graph(stop_file, case):
     assert np.abs(out[:, 2] - np.minimum(free[:, 2], stop)).max() <= 1e-4
 
 
+def test_the_paths_height_keeps_a_vehicle_at_its_pitch_limit_off_an_overhangs_edge(tmp_path):
+    """Diving under an overhang at its pitch limit, the vehicle cannot steer its path further down, and the
+    overhang's lower edge lies in the blind cone between S3 and S4. With a path as high as it is wide (2 m) the
+    envelope ignores S4's echo of the face 2.8-4.2 m above the line, and the expert rules fly into the edge in
+    some of the twenty calm overhang worlds; with the default height (4.5 m) they collide in none, stopping
+    short instead, and with the same rules and the same worlds."""
+    from fnn_torch.bench.generalise import SEED
+    from fnn_torch.runtime import flown
+    from fnn_torch.sim.episode import run_episodes
+    from fnn_torch.sim.families import draw
+
+    worlds = draw("overhang", SEED, 20)
+    hits = {}
+    for height in (2.0, VehicleParams().stop_height_m):
+        path = export_controller(expert(stop_height_m=height), tmp_path / f"h{height}.onnx",
+                                 contract=CONTRACT_V2)["path"]
+        flights = run_episodes(worlds, flown(OnnxController.load(path)), seed=SEED, path_ratio=False)
+        hits[height] = int(flights.metrics["collided"].sum())
+    assert VehicleParams().stop_height_m == 4.5
+    assert hits[2.0] >= 3 and hits[4.5] == 0, hits
+
+
 def test_the_default_vehicle_has_the_envelope_and_a_file_without_it_has_no_margin(v2_file):
     assert VehicleParams().stop_envelope and VehicleParams().stop_beams == "path"
     assert OnnxController.load(v2_file).metadata.stop_margin_m is None
