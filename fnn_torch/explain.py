@@ -82,7 +82,7 @@ def explain(run_dir: str | Path, top: int = 5) -> str:
         if net in new.reference:
             lines.append(f"{net} network: never less evasive than the expert rules (net.caution): where they climb, "
                          "turn or slow, a command short of theirs flies as theirs")
-            if net in new.net_config.tie_bound and net in new.residual:
+            if new.bounds_ties(net):
                 lines.append(f"{net} network: the {'turn' if net == 'heading' else 'climb'} is measured on the rules' "
                              "mirror-symmetric part, so their tie-breaks bind nothing and a mirror pair is bound alike")
         order = np.argsort(-np.abs(wb - wa))[:top]

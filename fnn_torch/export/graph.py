@@ -198,7 +198,7 @@ class CompactController(nn.Module):
                     continue
                 rules = model.reference[name]
                 blocks = [(rules, 3 + k, False, 1.0), (rules, 6 + k, True, 1.0)]
-                if name in model.net_config.tie_bound and name in model.residual:  # AUVController._tie_evasion
+                if model.bounds_ties(name):  # AUVController._tie_evasion: + r(x) - r(x_open)
                     blocks += [(model.residual[name], 6 + k, False, 1.0), (model.residual[name], 6 + k, True, -1.0)]
                 for net, output, open_water, coef in blocks:
                     # in open water a range unit reads no feature (sign 0) and sits at u = 2

@@ -182,7 +182,7 @@ class NumpyGraph:
             xr = x[rows]
             if open_water is None:  # the open-water command of a full grid: w holds its target-angle labels' means
                 zz = penalty((xr[:, select] - centre) * scale)
-                out[1, rows, k] += coef * _open_water_output(zz, rows * 0, w[None],
+                out[1, rows, k] += coef * _open_water_output(zz, None, w[None],  # one member: none to pick
                                                              np.arange(len(select)) if len(select) else None)
                 continue
             xs = np.where(open_water, 2.0, xr[:, select])
@@ -262,7 +262,8 @@ def _open_means(zz, w, grid, columns):
 
 
 def _open_water_output(zz, member, wbar, angle) -> np.ndarray:
-    """A full-grid block's output (N,) on rows in open water, from its closed form (``_open_means``)."""
+    """A full-grid block's output (N,) on rows in open water, from its closed form (``_open_means``); ``member``
+    (N,) picks each row's Wbar, and is not read when Wbar has one member."""
     m = member if len(wbar) > 1 else np.zeros(len(zz), dtype=np.intp)
     if angle is None:
         return wbar[m, 0]

@@ -232,13 +232,18 @@ class AUVController(nn.Module):
             open_water.append(rules(x_open) + self._tie_evasion(name, x, x_open))
         return contract.caution(raw, torch.cat(ref, dim=1), torch.cat(open_water, dim=1), self.caution_ramp())
 
+    def bounds_ties(self, name: str) -> bool:
+        """Whether network ``name``'s caution bound reads the rules' evasion less their tie-breaks'
+        (``net.tie_bound``, with the mirror that gives it residual rules): ``_tie_evasion``."""
+        return name in self.net_config.tie_bound and name in self.residual
+
     def _tie_evasion(self, name: str, x: torch.Tensor, x_open: torch.Tensor):
         """What of the rules' evasion is their tie-breaks (``models.mirror``), r(x) - r(x_open), for the networks
         of ``net.tie_bound`` (the heading with the horizontal mirror, the pitch with the vertical one), else 0.
         Added to the open-water command, it measures the rules' evasion on their equivariant part alone: the bound
         then moves the learned equivariant part, never the tie-breaks, and the shipped heading (pitch) stays exactly
         as mirror-symmetric as the rules (a mirror pair's commands are bound alike)."""
-        if name not in self.net_config.tie_bound or name not in self.residual:
+        if not self.bounds_ties(name):
             return 0.0
         r = self.residual[name]
         return r(x) - r(x_open)
