@@ -1,7 +1,8 @@
 """Export a trained controller to ONNX: ``python export.py <run dir or checkpoint> [-o out.onnx] [--per-network]``.
 
-Writes ``exported.onnx`` (contract fnn_torch.controller/4, the whole controller with its state and the velocity
-over ground; /3 with ``--contract 3``, without the velocity input; /2 with ``--contract 2``, the networks alone,
+Writes ``exported.onnx`` (contract fnn_torch.controller/5, the whole controller with its state and the velocity
+over ground; /4 with ``--contract 4``, without the escape's memory of a lost side echo; /3 with ``--contract 3``,
+without the velocity input either; /2 with ``--contract 2``, the networks alone,
 for the runtime's numpy stages; /1 with ``--contract 1`` for a vehicle
 without an altimeter; ``exported-1.onnx``, ... when taken) beside the checkpoint after the parity check, or to
 ``-o``; never overwrites an existing file. ``--fis`` and ``--fcl`` also write the three networks as Sugeno fuzzy
@@ -28,10 +29,11 @@ def main(argv=None) -> int:
     ap.add_argument("--fcl", action="store_true",
                     help="also write the networks as IEC 61131-7 FCL function blocks (heading.fcl, pitch.fcl, "
                          "speed.fcl) and README-fcl.txt")
-    ap.add_argument("--contract", type=int, choices=(1, 2, 3, 4),
-                    help="4 (the default for zero-order networks): the whole controller, the drift correction, "
-                         "the sonar hold and the trap escape included, with state in and out and the velocity over "
-                         "ground as an input; 3: the same without the velocity input; 2 (the default for "
+    ap.add_argument("--contract", type=int, choices=(1, 2, 3, 4, 5),
+                    help="5 (the default for zero-order networks): the whole controller, the drift correction, "
+                         "the sonar hold and the trap escape with its memory of a lost side echo included, with "
+                         "state in and out and the velocity over ground as an input; 4: the same without the "
+                         "memory; 3: without the velocity input either; 2 (the default for "
                          "first-order networks): the networks alone, inputs sonar, target_angle, speed, altitude "
                          "with the altitude floor; "
                          "1: without the altimeter")
@@ -42,15 +44,15 @@ def main(argv=None) -> int:
                     help="the speed below which the vehicle cannot turn, m/s (default: the run's vehicle): the "
                          "escape gains way before it turns")
     ap.add_argument("--hold", type=int, metavar="N",
-                    help="contract 3 or 4: the sonar hold in the file, in control periods (default 2, as python "
+                    help="contracts 3 to 5: the sonar hold in the file, in control periods (default 2, as python "
                          "train.py flies it; 0 = off)")
     args = ap.parse_args(argv)
     if args.hold is not None and args.hold < 0:
         ap.error(f"--hold must be >= 0 control periods, got {args.hold}")
     if args.hold is not None and args.contract in (1, 2):
-        ap.error(f"--hold sets the hold inside a contract-3 or -4 file; a contract-{args.contract} file has none (the "
-                 "runtime's numpy SonarHold holds for it)")
-    from fnn_torch.contract import CONTRACT_V1, CONTRACT_V2, CONTRACT_V3, CONTRACT_V4
+        ap.error(f"--hold sets the hold inside a contract-3, -4 or -5 file; a contract-{args.contract} file has none "
+                 "(the runtime's numpy SonarHold holds for it)")
+    from fnn_torch.contract import CONTRACT_V1, CONTRACT_V2, CONTRACT_V3, CONTRACT_V4, CONTRACT_V5
     from fnn_torch.export import interchange
     from fnn_torch.export.onnx import export_controller, export_networks
     from fnn_torch.training.checkpoint import load_checkpoint
@@ -72,7 +74,7 @@ def main(argv=None) -> int:
         if taken:  # checked up front, so an export is never left half done
             raise FileExistsError(f"{', '.join(taken)} already exist(s); pass -o with a new path (nothing was "
                                   f"written)")
-        contract = (None, CONTRACT_V1, CONTRACT_V2, CONTRACT_V3, CONTRACT_V4)[args.contract or 0]
+        contract = (None, CONTRACT_V1, CONTRACT_V2, CONTRACT_V3, CONTRACT_V4, CONTRACT_V5)[args.contract or 0]
         info = export_controller(model, out, run=run_id(ckpt.parent), contract=contract,
                                  hold_periods=2 if args.hold is None else args.hold)
         print(f"wrote {info['path']} ({info['compute_nodes']} compute nodes, opset {info['opset']}, "

@@ -34,12 +34,18 @@ drift correction    (contract 4) the velocity over ground in the body frame (for
                     at the goal (a cross current no longer carries the vehicle off its line). Where a component
                     is not finite (NaN: no bottom lock) or the forward speed over ground is below
                     ``DRIFT_MIN_MPS``, no correction: the contract-3 command
+lost side echo      (contract 5, the escape's) per side beam S1 / S2, m = the travel left until the echo it last
+                    read within S_c(V) and within ``memory_m`` is astern: d cos(theta) + l when it reads one, else
+                    m - V dt, at least 0; while every beam reads D and m > 0, H never turns towards that side
+                    (S1: H <= 0, S2: H >= 0)
 ==================  =====================================================================================
 
-Four versions of the ONNX file's inputs exist; every loader accepts each (``INPUTS``). Contract 3 carries
-the runtime stages' state (``STATE``): the file holds the sonar hold and the trap escape too, reads
+Five versions of the ONNX file's inputs exist; every loader accepts each (``INPUTS``). Contract 3 carries
+the runtime stages' state (``STATE_V3``): the file holds the sonar hold and the trap escape too, reads
 ``state`` and answers ``state_out``, which the caller feeds back next period. Contract 4 adds ``velocity``,
-the velocity over ground, NaN where it is unknown (the contract-3 command).
+the velocity over ground, NaN where it is unknown (the contract-3 command). Contract 5 adds two state columns
+(``STATE``): the escape's memory of a side echo it lost (``lost_echo``), so that a vehicle whose beams all read
+open water does not turn back into the obstacle it has just turned away from.
 """
 
 from __future__ import annotations
@@ -56,8 +62,11 @@ CONTRACT_V1 = "fnn_torch.controller/1"
 CONTRACT_V2 = "fnn_torch.controller/2"  # adds the altimeter and the altitude floor
 CONTRACT_V3 = "fnn_torch.controller/3"  # adds the state: the sonar hold and the trap escape inside the file
 CONTRACT_V4 = "fnn_torch.controller/4"  # adds the velocity over ground: the drift correction
-CONTRACT = CONTRACT_V4  # what the export writes
-STATEFUL = (CONTRACT_V3, CONTRACT_V4)  # the contracts whose file holds the hold and the escape, with state
+CONTRACT_V5 = "fnn_torch.controller/5"  # adds the escape's memory of a lost side echo to the state
+CONTRACT = CONTRACT_V5  # what the export writes
+#: the contracts whose file holds the hold and the escape, with state
+STATEFUL = (CONTRACT_V3, CONTRACT_V4, CONTRACT_V5)
+VELOCITY = (CONTRACT_V4, CONTRACT_V5)  # the contracts whose file reads the velocity over ground
 
 #: the drift correction's forward speed over ground below which it corrects nothing (m/s; a vehicle at rest in
 #: a current has no course to correct) and its largest correction of each angle (deg)
@@ -70,26 +79,35 @@ DRIFT_MAX_DEG = 30.0
 #: count of the turn from the goal (deg), periods hemmed in, stopped and without the wall, net turn while
 #: cruising (deg; ``runtime.TrapEscape``); whether the vehicle may turn (0 for a flight held in its vertical
 #: plane, which never follows a wall and creeps instead); and whether the escape is on (0: the hold alone)
-STATE = (*(f"hold_echo_{b}" for b in ("S1", "S2", "S3", "S4", "S5")),
-         *(f"hold_age_{b}" for b in ("S1", "S2", "S3", "S4", "S5")),
-         *(f"hold_streak_{b}" for b in ("S1", "S2", "S3", "S4", "S5")),
-         "escape_mode", "escape_side", "escape_turned", "escape_hemmed", "escape_stuck", "escape_lost",
-         "escape_circling", "can_turn", "escape_on")
-STATE_INITIAL = (-1.0,) * 5 + (0.0,) * 10 + (0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0)
+STATE_V3 = (*(f"hold_echo_{b}" for b in ("S1", "S2", "S3", "S4", "S5")),
+            *(f"hold_age_{b}" for b in ("S1", "S2", "S3", "S4", "S5")),
+            *(f"hold_streak_{b}" for b in ("S1", "S2", "S3", "S4", "S5")),
+            "escape_mode", "escape_side", "escape_turned", "escape_hemmed", "escape_stuck", "escape_lost",
+            "escape_circling", "can_turn", "escape_on")
+STATE_INITIAL_V3 = (-1.0,) * 5 + (0.0,) * 10 + (0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0)
+#: contract 5's state: contract 3's, then per side beam (S1, S2) the travel left before the side echo it last read
+#: within S_c is astern (m, 0: none; ``lost_echo``)
+STATE = (*STATE_V3, "memory_S1", "memory_S2")
+STATE_INITIAL = (*STATE_INITIAL_V3, 0.0, 0.0)
 NOTHING_HELD = -1.0  # a held echo below 0 m: no echo held
 
 #: the ONNX inputs (name, width) of each contract, float32 [N, width]
 INPUTS = {
     CONTRACT_V1: (("sonar", 5), ("target_angle", 2), ("speed", 1)),
     CONTRACT_V2: (("sonar", 5), ("target_angle", 2), ("speed", 1), ("altitude", 1)),
-    CONTRACT_V3: (("sonar", 5), ("target_angle", 2), ("speed", 1), ("altitude", 1), ("state", len(STATE))),
-    CONTRACT_V4: (("sonar", 5), ("target_angle", 2), ("speed", 1), ("altitude", 1), ("state", len(STATE)),
+    CONTRACT_V3: (("sonar", 5), ("target_angle", 2), ("speed", 1), ("altitude", 1), ("state", len(STATE_V3))),
+    CONTRACT_V4: (("sonar", 5), ("target_angle", 2), ("speed", 1), ("altitude", 1), ("state", len(STATE_V3)),
+                  ("velocity", 3)),
+    CONTRACT_V5: (("sonar", 5), ("target_angle", 2), ("speed", 1), ("altitude", 1), ("state", len(STATE)),
                   ("velocity", 3)),
 }
+#: each stateful contract's state columns and the state that starts a mission
+STATES = {CONTRACT_V3: STATE_V3, CONTRACT_V4: STATE_V3, CONTRACT_V5: STATE}
+STATES_INITIAL = {CONTRACT_V3: STATE_INITIAL_V3, CONTRACT_V4: STATE_INITIAL_V3, CONTRACT_V5: STATE_INITIAL}
 OUTPUT = ("command", 3)
 #: the ONNX outputs (name, width) of each contract
-OUTPUTS = {CONTRACT_V1: (OUTPUT,), CONTRACT_V2: (OUTPUT,), CONTRACT_V3: (OUTPUT, ("state_out", len(STATE))),
-           CONTRACT_V4: (OUTPUT, ("state_out", len(STATE)))}
+OUTPUTS = {CONTRACT_V1: (OUTPUT,), CONTRACT_V2: (OUTPUT,)} | {c: (OUTPUT, ("state_out", len(STATES[c])))
+                                                              for c in STATEFUL}
 
 
 def _xp(x):
@@ -277,6 +295,30 @@ def limit_command(command, lo, hi, lift, sonar, altitude, min_altitude_m: float,
     floor = lo if altitude is None else command_floor(lo, lift, altitude, min_altitude_m)
     ceiling = hi if stop is None else command_ceiling(hi, sonar, range_m, *stop)
     return xp.minimum(xp.maximum(command, floor), ceiling)
+
+
+def remember_lost_echo(memory, d, speed, max_heading_rate_dps: float, length_m: float, period_s: float,
+                       side_angle_deg: float, within_m: float):
+    """Contract 5's memory (N, 2) of each side beam's echo (S1, S2): the travel in metres left before the echo it
+    last read within S_c(V) (eq. 7: an echo it could turn into) and within ``within_m`` is astern of the vehicle,
+    d cos(theta) + l; 0 when none is. ``memory`` is the previous period's, ``d`` the clean ranges (N, 5), ``speed``
+    the clean |V| (N, 1)."""
+    xp = _xp(d)
+    side = d[:, :2]
+    near = (side <= limit_distance(speed, max_heading_rate_dps, length_m)) & (side <= within_m)
+    astern = side * math.cos(math.radians(side_angle_deg)) + length_m
+    return xp.where(near, astern, xp.clip(memory - speed * period_s, 0.0, None))
+
+
+def keep_off_lost_echo(h, memory, d, range_m: float):
+    """The heading command H (N, 1) kept from turning towards a side echo still remembered (``memory`` > 0) while
+    every beam reads open water (``d`` (N, 5) clean, all at D): the beams no longer see the obstacle it has just
+    turned away from, which is not open water (S1 remembered: H <= 0; S2: H >= 0; both: H = 0)."""
+    xp = _xp(d)
+    nearest = d.min(axis=-1, keepdims=True) if xp is np else d.amin(dim=-1, keepdim=True)
+    open_water = nearest >= range_m
+    h = xp.where(open_water & (memory[:, :1] > 0.0), xp.clip(h, None, 0.0), h)
+    return xp.where(open_water & (memory[:, 1:] > 0.0), xp.clip(h, 0.0, None), h)
 
 
 #: ``caution``'s ramp: the expert's evasion (H deg, P deg, V m/s) at which its bound holds in full

@@ -158,7 +158,7 @@ def main(argv=None) -> None:
     from fnn_torch.sim.scenarios import make_scenarios
 
     ap = argparse.ArgumentParser(description="Fly an ONNX controller through scenarios next to the baselines.")
-    ap.add_argument("onnx", help="a controller.onnx (contract fnn_torch.controller/4, /3, /2 or /1)")
+    ap.add_argument("onnx", help="a controller.onnx (contract fnn_torch.controller/5, /4, /3, /2 or /1)")
     ap.add_argument("--expert", help="another ONNX controller to fly alongside (e.g. the run's expert.onnx)")
     add_scenario_argument(ap, "suite")
     ap.add_argument("--out", default="runs/eval", help="parent folder; a new dated folder is made inside "

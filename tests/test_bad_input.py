@@ -319,11 +319,12 @@ def test_unreadable_onnx_is_a_contract_error_naming_the_file(tmp_path, onnx_file
 
 @pytest.mark.parametrize(("make", "match"), [
     (lambda p, f: tiny_onnx(p), r"plain\.onnx: contract is None, expected one of \['fnn_torch\.controller/1', "
-                                r"'fnn_torch\.controller/2', 'fnn_torch\.controller/3', 'fnn_torch\.controller/4'\]"),
+                                r"'fnn_torch\.controller/2', 'fnn_torch\.controller/3', 'fnn_torch\.controller/4', "
+                                r"'fnn_torch\.controller/5'\]"),
     (lambda p, f: tiny_onnx(p, contract="fnn_torch.controller/1"),
      r"plain\.onnx: inputs are \['x'\], expected \['sonar', 'target_angle', 'speed'\]"),
-    (lambda p, f: edited(f, p, contract="fnn_torch.controller/5"),
-     r"plain\.onnx: contract is 'fnn_torch\.controller/5', expected one of"),
+    (lambda p, f: edited(f, p, contract="fnn_torch.controller/6"),
+     r"plain\.onnx: contract is 'fnn_torch\.controller/6', expected one of"),
     (lambda p, f: edited(f, p, contract="fnn_torch.controller/1"),  # a version-2 graph labelled version 1
      r"plain\.onnx: inputs are \['sonar', 'target_angle', 'speed', 'altitude'\], expected \['sonar', "
      r"'target_angle', 'speed'\]"),

@@ -1,6 +1,7 @@
 """Tests for fnn_torch.runtime.TrapEscape: the state machine by hand, its limits on random readings, and
 escapes from the dead end and the U-trap in closed loop."""
 
+import math
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -161,12 +162,64 @@ def test_every_command_keeps_the_limits_and_the_stop_envelope():
     assert seen > n  # the law was tried on many following vehicles
 
 
+class Pursuer:
+    """A controller that turns towards the goal at the full rate (H = T_H within +-10 deg) and keeps its speed."""
+
+    def __call__(self, sonar, target_angle, speed):
+        return np.column_stack([np.clip(target_angle[:, 0], -10.0, 10.0), np.zeros(len(sonar)), speed[:, 0]])
+
+
+def remembering() -> TrapEscape:
+    """An escape with the memory of a lost side echo (a 3 m vehicle) around the ``Pursuer``."""
+    return TrapEscape(Pursuer(), 10.0, D, 1.0, **STOP, length_m=3.0)
+
+
+@pytest.mark.parametrize("side", [0, 1])  # S1 on the left, the goal left (T_H > 0); S2 on the right, mirrored
+def test_it_does_not_turn_back_towards_a_side_echo_it_lost_until_the_echo_is_astern(side):
+    """At 1 m/s, S_c = 1 / radians(10) + 3 = 8.73 m. S1 reads 4 m (within S_c), then every beam reads open water:
+    the travel left until the echo is astern is 4 cos 30 + 3 = 6.46 m, 1 m less each period, so for six periods
+    (5.46 ... 0.46 m left) the vehicle may not turn left towards the goal 70 deg off its nose; the seventh it turns."""
+    esc, sign = remembering(), 1.0 if side == 0 else -1.0
+    goal, speed = np.array([[70.0 * sign, 0.0]]), np.ones((1, 1))
+    echo = reading(s1=4.0) if side == 0 else reading(s2=4.0)
+    assert esc(echo, goal, speed)[0, 0] == 10.0 * sign  # the echo is seen: the controller's own command
+    assert esc.memory[0, side] == pytest.approx(4.0 * math.cos(math.radians(30.0)) + 3.0)
+    turns = [float(esc(reading(), goal, speed)[0, 0]) for _ in range(7)]
+    assert turns == [0.0] * 6 + [10.0 * sign]
+    assert esc.memory.tolist() == [[0.0, 0.0]]
+
+
+def test_the_memory_keeps_only_an_echo_within_s_c_and_memory_m_and_bounds_only_open_water():
+    """At 0.5 m/s S_c = 0.5 / radians(10) + 3 = 5.86 m: an echo at 6 m is not remembered, one at 5.8 m is, but while
+    another beam reads an echo (S3 at 30 m) the controller sees the obstacle and is not bounded. At 2 m/s (S_c =
+    14.5 m) ``memory_m`` (8 m) keeps an echo at 8 m and not one at 8.5 m. An invalid speed reads as the top speed:
+    the travel closes 4 m a period."""
+    goal, slow, fast = np.array([[70.0, 0.0]]), np.full((1, 1), 0.5), np.full((1, 1), 2.0)
+    esc = remembering()
+    esc(reading(s1=6.0), goal, slow)
+    assert esc.memory.tolist() == [[0.0, 0.0]] and esc(reading(), goal, slow)[0, 0] == 10.0
+    esc(reading(s1=5.8), goal, slow)
+    assert esc(reading(s3=30.0), goal, slow)[0, 0] == 10.0  # an echo ahead: not open water
+    assert esc(reading(), goal, slow)[0, 0] == 0.0  # open water, the echo at 5.8 m not yet astern
+    for r, kept in ((8.5, False), (8.0, True)):
+        esc = remembering()
+        esc(reading(s1=r), goal, fast)
+        assert (esc.memory[0, 0] > 0.0) == kept and (esc(reading(), goal, fast)[0, 0] == 0.0) == kept
+    esc = remembering()
+    esc(reading(s1=7.0), goal, np.full((1, 1), np.nan))
+    assert esc.memory[0, 0] == pytest.approx(7.0 * math.cos(math.radians(30.0)) + 3.0)
+    esc(reading(), goal, np.full((1, 1), np.nan))
+    assert esc.memory[0, 0] == pytest.approx(7.0 * math.cos(math.radians(30.0)) - 1.0)
+    assert TrapEscape(Pursuer(), 10.0, D, 1.0, **STOP).length is None  # without the length: no memory
+
+
 @pytest.mark.parametrize(("kw", "match"), [
     ({"hemmed_periods": 0}, "hemmed_periods"), ({"lost_periods": 1.5}, "lost_periods"),
     ({"follow_mps": float("nan")}, "follow_mps"), ({"hemmed_m": -1.0}, "hemmed_m"),
     ({"margin_m": -1.0}, "margin_m"), ({"leave_m": 50.0}, "unknown settings"), ({"beams": "left"}, "beams"),
     ({"hemmed_m": 60.0}, "hemmed_m must not exceed the sonar range"), ({"front_m": 51.0}, "front_m"),
-    ({"side_angle_deg": 90.0}, "side_angle_deg")])
+    ({"side_angle_deg": 90.0}, "side_angle_deg"), ({"length_m": 0.0}, "length_m"),
+    ({"length_m": float("inf")}, "length_m"), ({"memory_m": 60.0}, "memory_m must not exceed")])
 def test_bad_settings_are_refused(kw, match):
     base = {"max_speed_mps": 4.0, "accel_mps2": 0.5, "margin_m": 3.0}
     with pytest.raises(ValueError, match=match):

@@ -105,7 +105,7 @@ def test_the_embedding_snippet_shows_a_normal_command_and_its_comment_on_nan_hol
         as_nan = ctrl.step(blind, angles, speed, alt)
         ctrl.reset()
         assert np.array_equal(as_nan, ctrl.step(at_zero, angles, speed, alt)) and as_nan[2] == 0.0, beam
-    assert scope["commands"].shape == (64, 3) and scope["fleet"].state.shape == (64, 24)
+    assert scope["commands"].shape == (64, 3) and scope["fleet"].state.shape == (64, 26)
     assert abs(scope["pitch"]) <= scope["max_pitch"]
     assert capsys.readouterr().out.startswith("H ")
 

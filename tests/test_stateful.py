@@ -1,7 +1,9 @@
-"""Contract 3: the sonar hold and the trap escape inside the ONNX file, with state in and state out.
+"""Contracts 3 and 5: the sonar hold and the trap escape inside the ONNX file, with state in and state out.
 
 The numpy stages (``runtime.hold``, ``runtime.escape``) are the reference: the file must give their commands on
-any sequence of readings, and fly the same flights."""
+any sequence of readings, and fly the same flights. The module's files are the current contract's (5: the escape
+remembers a lost side echo), flown without the velocity over ground (contract 4's input, ``tests/test_velocity.py``);
+a contract-3 file keeps the escape it was written with, without that memory."""
 
 import pickle
 from types import SimpleNamespace
@@ -14,7 +16,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fnn_torch.contract import CONTRACT_V2, CONTRACT_V3, STATE, STATE_INITIAL
+from fnn_torch.contract import CONTRACT_V2, CONTRACT_V3, CONTRACT_V5, STATE, STATE_INITIAL, STATE_V3
 from fnn_torch.export.onnx import export_controller
 from fnn_torch.models.auv import AUVController
 from fnn_torch.rules import parse_rule_bases
@@ -39,16 +41,33 @@ def moved(vehicle: VehicleParams | None = None) -> AUVController:
     return m
 
 
-def pair(folder, vehicle=None):
-    """(contract-2 file, contract-3 file) of the same networks."""
+def pair(folder, vehicle=None, contract=CONTRACT_V5):
+    """(contract-2 file, stateful file of ``contract``) of the same networks."""
     model = moved(vehicle)
     return (export_controller(model, folder / "c2.onnx", contract=CONTRACT_V2)["path"],
-            export_controller(model, folder / "c3.onnx", contract=CONTRACT_V3)["path"])
+            export_controller(model, folder / f"c{contract[-1]}.onnx", contract=contract)["path"])
+
+
+def whole_file(path) -> OnnxController:
+    """A stateful file as the numpy stack of a contract-2 file flies: without the velocity over ground."""
+    return OnnxController.load(path, velocity=False)
+
+
+def numpy_stack(path, memory: bool = True):
+    """``TrapEscape.wrap(HeldController.wrap(file/2))``, with the escape's memory of a lost side echo or without
+    it (as a contract-3 or -4 file's escape is)."""
+    return TrapEscape.wrap(HeldController.wrap(OnnxController.load(path)), memory=memory)
 
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
     return pair(tmp_path_factory.mktemp("stateful"))
+
+
+@pytest.fixture(scope="module")
+def v3_files(tmp_path_factory):
+    """The pair with a contract-3 file: its escape has no memory of a lost side echo."""
+    return pair(tmp_path_factory.mktemp("stateful3"), contract=CONTRACT_V3)
 
 
 @pytest.fixture(scope="module")
@@ -82,25 +101,28 @@ def readings(rng, n: int, steps: int, dropout: float, nan: float, slow_share: fl
                                                     rng.uniform(-1.0, 20.0, (n, 1))))
 
 
-@pytest.mark.parametrize("batch, vehicle", [(1, "files"), (64, "files"), (64, "finned_files"), (64, "vertical")])
+@pytest.mark.parametrize("batch, vehicle", [(1, "files"), (64, "files"), (64, "finned_files"), (64, "vertical"),
+                                            (64, "v3_files")])
 @settings(max_examples=1, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(seed=st.integers(0, 2**31 - 1), dropout=st.floats(0.0, 0.4), nan=st.floats(0.0, 0.05),
        slow_share=st.floats(0.2, 0.8), reset_every=st.integers(500, 5000))
 def test_the_file_gives_the_numpy_stacks_commands_on_any_sequence(request, batch, vehicle, seed, dropout, nan,
                                                                   slow_share, reset_every):
     """10,000 periods of readings with dropouts, NaN, +-inf, echoes appearing and vanishing and resets in the
-    middle: the contract-3 file through onnxruntime commands what ``TrapEscape.wrap(HeldController.wrap(file/2))``
+    middle: the stateful file through onnxruntime commands what ``TrapEscape.wrap(HeldController.wrap(file/2))``
     commands, to 1e-4 in every component, and the escape did follow walls along the way (for the fin-steered
-    vehicle too, whose escape does not turn at rest and picks its side by its braking)."""
+    vehicle too, whose escape does not turn at rest and picks its side by its braking); the escape's memory of a
+    lost side echo was held too (a contract-3 file's, without the memory, against the stack without it)."""
     files = request.getfixturevalue("files" if vehicle == "vertical" else vehicle)
-    stack = TrapEscape.wrap(HeldController.wrap(OnnxController.load(files[0])))
-    whole = OnnxController.load(files[1])
+    memory = vehicle != "v3_files"
+    stack = numpy_stack(files[0], memory)
+    whole = whole_file(files[1])
     # "vertical": every second vehicle held in its vertical plane, as the simulator tells it (no escape, a creep)
     ctx = SimpleNamespace(scenarios=[SimpleNamespace(plane="vertical" if k % 2 else "free") for k in range(batch)]) \
         if vehicle == "vertical" else None
     stack.reset(ctx)
     whole.reset(ctx)
-    rng, worst, followed = np.random.default_rng(seed), 0.0, 0
+    rng, worst, followed, remembered = np.random.default_rng(seed), 0.0, 0, 0
     for t, (sonar, target, speed, altitude) in enumerate(readings(rng, batch, 10_000, dropout, nan, slow_share)):
         if t and t % reset_every == 0:
             stack.reset(ctx)
@@ -108,22 +130,68 @@ def test_the_file_gives_the_numpy_stacks_commands_on_any_sequence(request, batch
         args = (sonar, target, speed, altitude) if batch > 1 else (sonar[0], target[0], speed[0], altitude[0])
         worst = max(worst, float(np.abs(np.asarray(stack(*args)) - whole.step(*args)).max()))
         followed += int((stack.controller.mode == 1).sum())
+        remembered += int((stack.controller.memory > 0.0).sum()) if memory else 0
     assert worst <= 1e-4
     assert followed > 100 * batch  # the escape's rules were exercised, not only the cruise
+    assert (remembered > 100 * batch) == memory
 
 
 def test_the_file_states_its_state_and_its_stages(files):
     proto = onnx.load(files[1])
-    assert [i.name for i in proto.graph.input] == ["sonar", "target_angle", "speed", "altitude", "state"]
+    assert [i.name for i in proto.graph.input] == ["sonar", "target_angle", "speed", "altitude", "state", "velocity"]
     assert [o.name for o in proto.graph.output] == ["command", "state_out"]
     dims = [[d.dim_param or d.dim_value for d in i.type.tensor_type.shape.dim] for i in proto.graph.input]
-    assert dims[4] == ["N", len(STATE)] == ["N", 24]
+    assert dims[4] == ["N", len(STATE)] == ["N", 26]
     m = OnnxController.load(files[1]).metadata
-    assert m.contract == CONTRACT_V3 and m.state_layout.split(",") == list(STATE)
+    assert m.contract == CONTRACT_V5 and m.state_layout.split(",") == list(STATE)
+    assert m.state_layout.split(",")[-2:] == ["memory_S1", "memory_S2"]
     assert m.initial_state().tolist() == list(STATE_INITIAL)
     assert (m.hold_periods, m.hold_confirm) == (2, 1)
     assert [m.hold_settings()[k] for k in ("stopped_periods", "stopped_mps", "stopped_confirm")] == [10, 0.25, 3]
     assert m.escape_settings() == TrapEscape.wrap(OnnxController.load(files[0])).settings
+
+
+def test_a_contract_3_file_states_its_state_without_the_memory(v3_files):
+    proto = onnx.load(v3_files[1])
+    assert [i.name for i in proto.graph.input] == ["sonar", "target_angle", "speed", "altitude", "state"]
+    dims = [[d.dim_param or d.dim_value for d in i.type.tensor_type.shape.dim] for i in proto.graph.input]
+    assert dims[4] == ["N", len(STATE_V3)] == ["N", 24]
+    m = OnnxController.load(v3_files[1]).metadata
+    assert m.contract == CONTRACT_V3 and m.state_layout.split(",") == list(STATE_V3) == list(STATE[:24])
+
+
+@pytest.fixture(scope="module")
+def expert_files(tmp_path_factory):
+    """The expert rules as a contract-5 file and as a contract-3 file."""
+    folder = tmp_path_factory.mktemp("expert")
+    model = AUVController(parse_rule_bases(RULES, ("heading", "pitch", "speed")))
+    return tuple(export_controller(model, folder / f"c{c[-1]}.onnx", contract=c)["path"]
+                 for c in (CONTRACT_V5, CONTRACT_V3))
+
+
+def test_a_contract_5_file_does_not_turn_back_into_a_side_echo_it_has_lost(expert_files):
+    """At 1 m/s the file reads S1 at 4 m once (within S_c = 8.73 m), then open water on every beam. Its hold keeps
+    the echo two periods (3 m, 2 m: the travel closes it), so the memory is 2 cos 30 + 3 = 4.73 m of travel when
+    the beams first read open water; it closes 1 m a period, so for four periods the vehicle does not turn left
+    towards the goal 70 deg off its nose, and the fifth it turns as in open water. The contract-3 file, whose
+    escape has no memory, turns back as soon as the hold lets the echo go; with the echo on S2 and the goal on the
+    right, the file keeps off the right alike."""
+    new, old = (OnnxController.load(p) for p in expert_files)
+    one = np.ones(1, np.float32)
+    for sign, beam in ((1.0, 0), (-1.0, 1)):
+        new.reset(), old.reset()
+        echo = np.full(5, D, np.float32)
+        echo[beam] = 4.0
+        goal, lost = np.array([70.0 * sign, 0.0], np.float32), np.full(5, D, np.float32)
+        for c in (new, old):
+            c.step(echo, goal, one, 30.0 * one)
+        turns = {k: [float(c.step(lost, goal, one, 30.0 * one)[0]) for _ in range(7)] for k, c in
+                 (("new", new), ("old", old))}
+        assert np.sign(turns["new"][:2]).tolist() == [-sign] * 2  # the held echo: turning away from it
+        pursuit = turns["old"][-1]  # the rules' open-water turn towards the goal (9.7 deg)
+        assert sign * pursuit > 9.0 and turns["old"][2:] == pytest.approx([pursuit] * 5, abs=1e-4)
+        assert turns["new"][2:] == pytest.approx([0.0] * 4 + [pursuit], abs=1e-4)
+        assert new.state[0, -2:].tolist() == [0.0, 0.0]
 
 
 def test_a_file_written_before_the_hold_at_rest_holds_as_long_at_rest_as_under_way(files):
@@ -176,7 +244,7 @@ def test_reset_starts_a_new_mission_and_a_batch_keeps_each_vehicles_state(files)
 
 
 def test_a_file_flown_with_its_escape_off_never_follows_a_wall_and_flown_refuses_another_hold(files):
-    whole = OnnxController.load(files[1])
+    whole = whole_file(files[1])
     assert flown(whole, velocity=False) is whole
     with pytest.raises(ValueError, match="holds a sonar hold of 2 periods, not 3"):
         flown(whole, hold_periods=3)
@@ -203,14 +271,16 @@ def test_a_file_whose_state_layout_is_not_the_contracts_is_refused(files, tmp_pa
 
 
 @pytest.mark.parametrize("name, scenarios", [("suite", suite), ("edge", edge_set), ("traps", trap_set)])
-def test_the_raw_file_flies_the_same_flights_as_the_numpy_stack(files, name, scenarios):
-    """The simulator flies the contract-3 file alone (it resets the file's state per batch, and tells it which
-    flights are held in their vertical plane) and the contract-2 file behind the numpy stages (without the
-    velocity over ground, which a contract-3 file does not read): same outcomes, same times, the same closest
-    approach."""
-    flights = scenarios()
-    a = run_episodes(flights, flown(OnnxController.load(files[0]), velocity=False), path_ratio=False).metrics
-    b = run_episodes(flights, OnnxController.load(files[1]), path_ratio=False).metrics
+@pytest.mark.parametrize("pair_of", ["files", "v3_files"])
+def test_the_raw_file_flies_the_same_flights_as_the_numpy_stack(request, pair_of, name, scenarios):
+    """The simulator flies the stateful file alone (it resets the file's state per batch, and tells it which
+    flights are held in their vertical plane) and the contract-2 file behind the numpy stages (both without the
+    velocity over ground; a contract-3 file's stages without the escape's memory): same outcomes, same times, the
+    same closest approach."""
+    files, flights = request.getfixturevalue(pair_of), scenarios()
+    stack = numpy_stack(files[0], memory=pair_of == "files")
+    a = run_episodes(flights, stack, path_ratio=False).metrics
+    b = run_episodes(flights, whole_file(files[1]), path_ratio=False).metrics
     assert_same_flights(a, b)
     assert np.allclose(a["min_clearance_m"], b["min_clearance_m"], atol=0.05)
 
@@ -219,8 +289,8 @@ def test_a_vehicle_held_in_its_plane_creeps_in_the_file_as_in_the_numpy_stack(fi
     """Over the top of a sphere at its pitch limit (S5 3.2 m away, nothing on the nose), held in its vertical plane:
     the file and the numpy stack stop it, count it stuck, and let it creep at 0.25 m/s, period by period alike."""
     ctx = SimpleNamespace(scenarios=[SimpleNamespace(plane="vertical")])
-    stack = TrapEscape.wrap(HeldController.wrap(OnnxController.load(files[0])))
-    whole = OnnxController.load(files[1])
+    stack = numpy_stack(files[0])
+    whole = whole_file(files[1])
     stack.reset(ctx)
     whole.reset(ctx)
     sonar, target = np.array([50.0, 50.0, 50.0, 50.0, 3.2], np.float32), np.array([0.0, -34.0], np.float32)

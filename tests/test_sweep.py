@@ -194,7 +194,7 @@ def test_export_without_o_writes_a_free_name_and_no_absolute_path_ships(single_r
     assert export.main([str(out)]) == 0
     assert f"wrote {out / 'exported-1.onnx'}" in capsys.readouterr().out
     assert export.main([str(out), "--contract", "1", "-o", str(out / "v1.onnx")]) == 0
-    for f, contract in (("controller.onnx", "/4"), ("exported.onnx", "/4"), ("exported-1.onnx", "/4"),
+    for f, contract in (("controller.onnx", "/5"), ("exported.onnx", "/5"), ("exported-1.onnx", "/5"),
                         ("v1.onnx", "/1")):
         props = {p.key: p.value for p in onnx.load(out / f).metadata_props}
         assert props["run"] == out.name  # the run's id, not the training machine's absolute path

@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fnn_torch import contract
-from fnn_torch.contract import CONTRACT_V2, CONTRACT_V3, CONTRACT_V4
+from fnn_torch.contract import CONTRACT_V2, CONTRACT_V3, CONTRACT_V4, CONTRACT_V5
 from fnn_torch.export.onnx import export_controller
 from fnn_torch.models.auv import AUVController
 from fnn_torch.rules import parse_rule_bases
@@ -34,10 +34,10 @@ def expert(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
-    """(contract-2, -3 and -4 files) of the same networks."""
+    """(contract-2, -3, -4 and -5 files) of the same networks."""
     folder, model = tmp_path_factory.mktemp("velocity"), moved()
     return tuple(export_controller(model, folder / f"c{k}.onnx", contract=c)["path"]
-                 for k, c in ((2, CONTRACT_V2), (3, CONTRACT_V3), (4, CONTRACT_V4)))
+                 for k, c in ((2, CONTRACT_V2), (3, CONTRACT_V3), (4, CONTRACT_V4), (5, CONTRACT_V5)))
 
 
 def test_the_drift_angles_are_the_course_over_grounds_off_the_nose_by_hand():
@@ -82,7 +82,8 @@ def test_the_file_gives_the_numpy_stacks_commands_with_any_velocity(files, batch
     """5,000 periods of readings (dropouts, NaN, +-inf) and velocities over ground (losses of bottom lock among
     them): the contract-4 file through onnxruntime commands what ``DriftCorrection(TrapEscape.wrap(
     HeldController.wrap(file/2)))`` commands, to 1e-4, and the correction moved the commands."""
-    stack = DriftCorrection(TrapEscape.wrap(HeldController.wrap(OnnxController.load(files[0]))))
+    # a contract-4 file's escape has no memory of a lost side echo (contract 5's)
+    stack = DriftCorrection(TrapEscape.wrap(HeldController.wrap(OnnxController.load(files[0])), memory=False))
     whole, blind = OnnxController.load(files[2]), OnnxController.load(files[1])
     rng, worst, moved_by = np.random.default_rng(seed), 0.0, 0.0
     walk = zip(readings(rng, batch, 5_000, dropout, nan, 0.4), velocities(rng, batch, 5_000, loss), strict=True)
@@ -133,7 +134,8 @@ def test_velocity_given_to_a_file_without_the_input_or_in_the_wrong_shape_is_ref
 
 
 def test_flown_puts_the_numpy_correction_in_front_of_a_file_that_lacks_it(files):
-    c2, c3, c4 = (OnnxController.load(f) for f in files)
+    c2, c3, c4, c5 = (OnnxController.load(f) for f in files)
+    assert flown(c5, velocity=True) is c5 and c5.reads_velocity
     assert isinstance(flown(c2, velocity=True), DriftCorrection) and isinstance(flown(c3, velocity=True),
                                                                                  DriftCorrection)
     assert flown(c4, velocity=True) is c4 and c4.reads_velocity
@@ -246,10 +248,14 @@ def test_the_dead_end_that_a_cross_current_carries_the_vehicle_into_is_passed_wi
     assert not corrected["collided"][0]
 
 
-def test_the_file_flies_the_same_flights_as_the_numpy_stack_with_the_log(files):
-    """The trap set (currents, sonar and log faults): the contract-4 file alone and the contract-2 file behind the
-    numpy stages, both given the log, fly the same flights."""
+@pytest.mark.parametrize("contract_file", [2, 3])  # files[2]: contract 4, files[3]: contract 5
+def test_the_file_flies_the_same_flights_as_the_numpy_stack_with_the_log(files, contract_file):
+    """The trap set (currents, sonar and log faults): the contract-4 or -5 file alone and the contract-2 file behind
+    the numpy stages (the escape's memory of a lost side echo as the file has it), both given the log, fly the same
+    flights."""
     flights = trap_set()
-    a = run_episodes(flights, flown(OnnxController.load(files[0]), velocity=True), path_ratio=False).metrics
-    b = run_episodes(flights, OnnxController.load(files[2]), path_ratio=False).metrics
+    memory = contract_file == 3
+    stack = DriftCorrection(TrapEscape.wrap(HeldController.wrap(OnnxController.load(files[0])), memory=memory))
+    a = run_episodes(flights, stack, path_ratio=False).metrics
+    b = run_episodes(flights, OnnxController.load(files[contract_file]), path_ratio=False).metrics
     assert_same_flights(a, b)

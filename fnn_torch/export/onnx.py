@@ -1,11 +1,12 @@
 """Export an ``AUVController`` to one ONNX file holding the three networks and all preprocessing.
 
-The contract ``fnn_torch.controller/4`` (README): inputs ``sonar`` [N, 5] m, ``target_angle`` [N, 2] deg,
-``speed`` [N, 1] m/s, ``altitude`` [N, 1] m, ``state`` [N, 24] and ``velocity`` [N, 3] m/s (over ground, body
-frame; NaN: unknown), outputs ``command`` [N, 3] (H deg, P deg, V m/s) and ``state_out`` [N, 24], float32,
+The contract ``fnn_torch.controller/5`` (README): inputs ``sonar`` [N, 5] m, ``target_angle`` [N, 2] deg,
+``speed`` [N, 1] m/s, ``altitude`` [N, 1] m, ``state`` [N, 26] and ``velocity`` [N, 3] m/s (over ground, body
+frame; NaN: unknown), outputs ``command`` [N, 3] (H deg, P deg, V m/s) and ``state_out`` [N, 26], float32,
 dynamic batch N, and metadata_props describing the vehicle and sonar it was trained for, the state's layout
 and initial value, and the settings of the drift correction, the sonar hold and the trap escape that the
-file holds (``export.stages``). ``contract=CONTRACT_V3`` writes the file without the velocity input,
+file holds (``export.stages``). ``contract=CONTRACT_V4`` writes the file without the escape's memory of a lost
+side echo (a state of 24 columns), ``CONTRACT_V3`` that without the velocity input,
 ``CONTRACT_V2`` the stateless file of the networks alone (the hold and the escape are then the runtime's
 numpy stages), ``CONTRACT_V1`` that without the altimeter, for vehicles that have none.
 """
@@ -21,7 +22,17 @@ import torch
 
 import fnn_torch
 from fnn_torch import contract as rules
-from fnn_torch.contract import CONTRACT, CONTRACT_V1, CONTRACT_V2, CONTRACT_V4, INPUTS, OUTPUTS, STATE_INITIAL, STATEFUL
+from fnn_torch.contract import (
+    CONTRACT,
+    CONTRACT_V1,
+    CONTRACT_V2,
+    CONTRACT_V5,
+    INPUTS,
+    OUTPUTS,
+    STATEFUL,
+    STATES_INITIAL,
+    VELOCITY,
+)
 from fnn_torch.export.graph import CompactController
 from fnn_torch.export.stages import StatefulGraph, stages_metadata
 from fnn_torch.io import atomic_write_bytes
@@ -72,35 +83,39 @@ def metadata(model: AUVController, run: str = "", contract: str = CONTRACT) -> d
     }
 
 
-def stages(meta, hold_periods: int, escape: dict | None = None, hold: dict | None = None):
+def stages(meta, hold_periods: int, escape: dict | None = None, hold: dict | None = None,
+           memory: bool | None = None):
     """(SonarHold, TrapEscape) of a file's ``ControllerMetadata``, made as the runtime makes its numpy stages from
     a file's metadata (``TrapEscape.wrap``): a hold of ``hold_periods`` (and of ``hold``'s other settings, e.g. a
-    written file's ``meta.hold_settings()``; default: ``SonarHold``'s), an escape of ``escape``'s settings."""
+    written file's ``meta.hold_settings()``; default: ``SonarHold``'s), an escape of ``escape``'s settings, with the
+    memory of a lost side echo if ``memory`` (None: as ``TrapEscape.for_metadata`` reads ``meta``'s contract)."""
     from fnn_torch.runtime.escape import TrapEscape
     from fnn_torch.runtime.hold import SonarHold
 
     hold = {"range_m": meta.sonar_range_m, "period_s": meta.control_period_s, **(hold or {}),
             "hold_periods": hold_periods}
-    return SonarHold(**hold), TrapEscape.for_metadata(None, meta, **(escape or {}))
+    return SonarHold(**hold), TrapEscape.for_metadata(None, meta, memory, **(escape or {}))
 
 
-def model_stages(model: AUVController, hold_periods: int = HOLD_PERIODS, escape: dict | None = None):
-    """``stages`` of a contract-3 file of ``model``, from the metadata the export writes for it."""
+def model_stages(model: AUVController, hold_periods: int = HOLD_PERIODS, escape: dict | None = None,
+                 memory: bool = True):
+    """``stages`` of a stateful file of ``model``, from the metadata the export writes for it (``memory``: with the
+    memory of a lost side echo, as contract 5 holds it)."""
     from fnn_torch.runtime.controller import ControllerMetadata
 
     return stages(ControllerMetadata.from_props(metadata(model, contract=CONTRACT_V2), "the model"), hold_periods,
-                  escape)
+                  escape, memory=memory)
 
 
 def default_contract(model: AUVController) -> str:
-    """The newest contract ``model`` can be written to: contracts 3 and 4 hold the compact graph of zero-order
+    """The newest contract ``model`` can be written to: contracts 3 to 5 hold the compact graph of zero-order
     networks; first-order networks go to contract 2 (the stages are then the runtime's numpy ones)."""
     return CONTRACT if model.net_config.order == 0 else CONTRACT_V2
 
 
 def exported_graph(model: AUVController, held=None, drift: bool = False):
     """The torch module a file of ``model`` computes: the compact graph, inside the stages ``held`` (a
-    ``stages`` pair) for contracts 3 and 4 (``drift``: with contract 4's drift correction in front)."""
+    ``stages`` pair) for contracts 3 to 5 (``drift``: with contract 4's drift correction in front)."""
     graph = CompactController(model) if model.net_config.order == 0 else model
     if held is None:
         return graph
@@ -113,19 +128,20 @@ def exported_graph(model: AUVController, held=None, drift: bool = False):
 def to_onnx_bytes(model: AUVController, run: str = "", contract: str | None = None,
                   hold_periods: int = HOLD_PERIODS, escape: dict | None = None):
     """The ONNX ModelProto of ``model`` (checked) for ``contract`` (default: ``default_contract``), metadata
-    attached; contracts 3 and 4 hold a sonar hold of ``hold_periods`` and a trap escape of ``escape``'s settings
-    (``runtime.TrapEscape``; its defaults), contract 4 the drift correction too."""
+    attached; contracts 3 to 5 hold a sonar hold of ``hold_periods`` and a trap escape of ``escape``'s settings
+    (``runtime.TrapEscape``; its defaults), contract 4 the drift correction too, contract 5 the escape's memory of a
+    lost side echo."""
     import onnx
 
     contract = contract or default_contract(model)
     if contract not in INPUTS:
         raise ValueError(f"unknown contract {contract!r}; one of {sorted(INPUTS)}")
     model = model.eval()
-    held = model_stages(model, hold_periods, escape) if contract in STATEFUL else None
-    graph = exported_graph(model, held, drift=contract == CONTRACT_V4)
+    held = model_stages(model, hold_periods, escape, contract == CONTRACT_V5) if contract in STATEFUL else None
+    graph = exported_graph(model, held, drift=contract in VELOCITY)
     args = tuple(torch.zeros(2, width) for _, width in INPUTS[contract])
     if contract in STATEFUL:
-        args = (*args[:4], torch.tensor([STATE_INITIAL] * 2), *args[5:])
+        args = (*args[:4], torch.tensor([STATES_INITIAL[contract]] * 2), *args[5:])
     buf = io.BytesIO()
     names = [n for n, _ in INPUTS[contract]]
     outputs = [n for n, _ in OUTPUTS[contract]]
@@ -144,7 +160,7 @@ def to_onnx_bytes(model: AUVController, run: str = "", contract: str | None = No
     props = metadata(model, run, contract)
     if contract in STATEFUL:
         props |= stages_metadata(*held)
-    if contract == CONTRACT_V4:
+    if contract in VELOCITY:
         props |= {"drift_min_mps": repr(rules.DRIFT_MIN_MPS), "drift_max_deg": repr(rules.DRIFT_MAX_DEG)}
     for k, v in props.items():
         proto.metadata_props.add(key=k, value=v)
@@ -191,7 +207,7 @@ def parity_check(model: AUVController, onnx_bytes: bytes, batches=PARITY_BATCHES
     worst = {"ort_vs_exported": 0.0, "exported_vs_training": 0.0}
     d = model.sonar.range_m
     for n in batches:
-        state = np.tile(np.asarray(STATE_INITIAL, dtype=np.float32), (n, 1))
+        state = np.tile(meta.initial_state(), (n, 1)) if stateful else None
         for _ in range(max(1, min(steps, PARITY_STATE_SAMPLES // n)) if stateful else 1):
             sonar = rng.uniform(0.0, 1.2 * d, (n, 5)).astype(np.float32)
             sonar[rng.random((n, 5)) < 0.05] = d

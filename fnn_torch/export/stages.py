@@ -9,7 +9,8 @@ implementation, and the runtime of contract 1 and 2 files), from the same readin
     held, hold state  = the hold of ``sonar`` (each lost echo kept up to ``hold_periods`` periods, at rest
                         ``stopped_periods``, closed by the travel |speed| period; -1 m where nothing is held)
     command           = the compact graph's command for the held sonar (the networks, the floor, the envelope)
-    command, escape   = the escape's rules on the held sonar, the target angle, |speed| and that command
+    command, escape   = the escape's rules on the held sonar, the target angle, |speed| and that command (with
+                        the escape's memory of a lost side echo first, for contract 5: ``STATE``'s last columns)
 
 Every rule is elementwise (Where, comparisons, one ReduceMin for the echo in the way), so the file needs no
 loop and no control flow: a vehicle's state moves only its own row. Counts are float32, exact up to 2^24
@@ -30,8 +31,9 @@ from fnn_torch.runtime.hold import SonarHold
 
 
 class StatefulGraph(nn.Module):
-    """forward(sonar, target_angle, speed, altitude, state[, velocity]) -> (command (N, 3), state_out (N, 24));
-    ``velocity`` (contract 4, ``drift=True``) corrects the target angles for the drift first."""
+    """forward(sonar, target_angle, speed, altitude, state[, velocity]) -> (command (N, 3), state_out (N, S));
+    ``velocity`` (contract 4 and 5, ``drift=True``) corrects the target angles for the drift first; an escape with
+    the memory of a lost side echo (``escape.length``, contract 5) carries it in two more columns (S = 26, else 24)."""
 
     def __init__(self, compact: nn.Module, hold: SonarHold, escape: TrapEscape, drift: bool = False) -> None:
         super().__init__()
@@ -48,6 +50,8 @@ class StatefulGraph(nn.Module):
         self.accel, self.margin, self.way = escape.accel, escape.margin, escape.way
         self.settings, self.abeam_range = dict(escape.settings), escape.abeam_range
         self.steerage = escape.steerage
+        self.length = escape.length  # None: no memory of a lost side echo (contracts 3 and 4)
+        self.state_names = contract.STATE if self.length is not None else contract.STATE_V3
         cos, within = contract.stop_beams(*self.way)
         self.register_buffer("path_cos", torch.tensor([cos]))
         self.register_buffer("path_within", torch.tensor([within]))
@@ -59,12 +63,16 @@ class StatefulGraph(nn.Module):
         if self.drift:
             target_angle = contract.correct_target(target_angle, velocity)
         v = torch.where(torch.abs(speed) < math.inf, torch.abs(speed), math.inf)  # NaN and +-inf: inf, never slow
-        parts = torch.split(state, [5, 5, 5] + [1] * 9, dim=1)  # one Split node: contract.STATE's columns
+        memory = [] if self.length is None else [2]
+        parts = torch.split(state, [5, 5, 5] + [1] * 9 + memory, dim=1)  # one Split node: the state's columns
         held, hold_state = self._hold(sonar, v, *parts[:3])
         command, d, angles, stop = self.compact.run(held, target_angle, speed, altitude)
         t_h = torch.clamp(angles[:, :1], -180.0, 180.0)  # the networks' wrap (beyond 1.3e8 deg, float32's own)
-        command, escape_state = self._escape(d, t_h, v, command, stop, *parts[3:])
-        return command, torch.cat([*hold_state, *escape_state], dim=1)
+        kept = []
+        if memory:
+            command, kept = self._remember(d, v, command, parts[12], parts[11])
+        command, escape_state = self._escape(d, t_h, v, command, stop, *parts[3:12])
+        return command, torch.cat([*hold_state, *escape_state, *kept], dim=1)
 
     # ---- runtime.SonarHold ---------------------------------------------------------------------------------
 
@@ -84,6 +92,15 @@ class StatefulGraph(nn.Module):
         return out, (last, torch.where(hold, age + 1.0, 0.0), streak)
 
     # ---- runtime.TrapEscape --------------------------------------------------------------------------------
+
+    def _remember(self, d, v, command, memory, on):
+        """The escape's memory of a lost side echo (``TrapEscape._remember``), where the escape is on."""
+        speed = torch.clamp(v, max=self.max_speed)
+        remembered = contract.remember_lost_echo(memory, d, speed, self.max_turn / self.period_s, self.length,
+                                                 self.period_s, self.way[1], self.settings["memory_m"])
+        remembered = torch.where(on > 0.5, remembered, memory)
+        h = contract.keep_off_lost_echo(command[:, :1], remembered, d, self.range_m)
+        return torch.cat([torch.where(on > 0.5, h, command[:, :1]), command[:, 1:]], dim=1), [remembered]
 
     def _escape(self, d, t_h, v, command, stop, mode, side, turned, hemmed, stuck, lost, circling, can_turn, on):
         """The escape on the clean ranges ``d`` and the wrapped T_H ``t_h`` that the compact graph computed (and
@@ -157,7 +174,10 @@ def stages_metadata(hold: SonarHold, escape: TrapEscape) -> dict[str, str]:
     """Contract 3's metadata_props of the stages: the state's layout and initial value, the hold's and the escape's
     settings (all strings)."""
     settings = ",".join(f"{k}={(int(v) if k in PERIODS else v)!r}" for k, v in escape.settings.items())
-    return {"state_layout": ",".join(contract.STATE), "state_initial": ",".join(map(repr, contract.STATE_INITIAL)),
+    memory = escape.length is not None
+    names, initial = (contract.STATE, contract.STATE_INITIAL) if memory else (contract.STATE_V3,
+                                                                           contract.STATE_INITIAL_V3)
+    return {"state_layout": ",".join(names), "state_initial": ",".join(map(repr, initial)),
             "hold_periods": repr(hold.hold_periods), "hold_confirm": repr(hold.confirm),
             "hold_stopped_periods": repr(hold.stopped_periods), "hold_stopped_mps": repr(hold.stopped_mps),
             "hold_stopped_confirm": repr(hold.stopped_confirm),

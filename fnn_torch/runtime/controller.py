@@ -1,12 +1,13 @@
-"""``OnnxController``: load a ``controller.onnx`` (contract ``fnn_torch.controller/4``, ``/3``, ``/2`` or ``/1``) and
-run it.
+"""``OnnxController``: load a ``controller.onnx`` (contract ``fnn_torch.controller/5``, ``/4``, ``/3``, ``/2`` or
+``/1``) and run it.
 
 Numpy and onnxruntime only. ``step`` takes one vehicle's readings (1-D arrays) or a batch (2-D arrays);
 the single-vehicle path reuses preallocated input buffers so a control loop allocates nothing per call.
 A contract-2 or -3 file also reads the altimeter (``step(..., altitude)``); a contract-1 file has no such
 input. A contract-3 file holds the sonar hold and the trap escape: the controller keeps the file's state for
 the batch it flies (``state``), feeds it back each call, and ``reset()`` starts a new mission. A contract-4
-file also reads the velocity over ground (``step(..., velocity=...)``; NaN, or none given: unknown).
+file also reads the velocity over ground (``step(..., velocity=...)``; NaN, or none given: unknown). A contract-5
+file is a contract-4 file whose state also holds the escape's memory of a lost side echo.
 """
 
 from __future__ import annotations
@@ -16,7 +17,18 @@ from pathlib import Path
 
 import numpy as np
 
-from fnn_torch.contract import CONTRACT_V1, CONTRACT_V4, INPUTS, LEGACY_STOP_RULE, OUTPUT, OUTPUTS, STATE, STATEFUL
+from fnn_torch.contract import (
+    CONTRACT_V1,
+    CONTRACT_V4,
+    INPUTS,
+    LEGACY_STOP_RULE,
+    OUTPUT,
+    OUTPUTS,
+    STATE,
+    STATEFUL,
+    STATES,
+    VELOCITY,
+)
 
 CONTRACTS = tuple(INPUTS)
 
@@ -56,7 +68,8 @@ class ControllerMetadata:
     hold_stopped_mps: float | None = None
     hold_stopped_confirm: float | None = None
     escape: str | None = None  # contract 3: the trap escape's settings in the file ("hemmed_m=25.0,...")
-    drift_min_mps: float | None = None  # contract 4: the drift correction's floor and limit (contract.drift_angles)
+    # contracts 4 and 5: the drift correction's floor and limit (contract.drift_angles)
+    drift_min_mps: float | None = None
     drift_max_deg: float | None = None
 
     @classmethod
@@ -70,7 +83,7 @@ class ControllerMetadata:
             required.append("min_altitude_m")
         if contract in STATEFUL:
             required += ["state_layout", "state_initial", "hold_periods", "hold_confirm", "escape"]
-        if contract == CONTRACT_V4:
+        if contract in VELOCITY:
             required += ["drift_min_mps", "drift_max_deg"]
         if "stop_margin_m" in props:  # a file with the stop envelope states its margin (and its rule, but one
             required.append("stop_margin_m")  # written before the rule was a key read S3 alone)
@@ -92,8 +105,9 @@ class ControllerMetadata:
             else:
                 values[f.name] = raw
         meta = cls(**values)
-        if contract in STATEFUL and tuple(meta.state_layout.split(",")) != STATE:
-            raise ContractError(f"{path}: state_layout is {meta.state_layout!r}, expected {','.join(STATE)!r}")
+        if contract in STATEFUL and tuple(meta.state_layout.split(",")) != STATES[contract]:
+            raise ContractError(f"{path}: state_layout is {meta.state_layout!r}, expected "
+                                f"{','.join(STATES[contract])!r}")
         return meta
 
     @property
@@ -155,7 +169,7 @@ class OnnxController:
         self.stateful = metadata.contract in STATEFUL
         self.inputs = INPUTS[metadata.contract][:4 if self.stateful else None]  # what step takes: no state
         self.reads_altitude = metadata.contract != CONTRACT_V1
-        self.has_velocity = metadata.contract == CONTRACT_V4
+        self.has_velocity = metadata.contract in VELOCITY
         self.velocity = bool(velocity)  # False: the file is fed NaN (unknown) whatever the caller gives
         self.escape = bool(escape)  # contract 3: False starts every mission with the escape off (escape_on 0)
         self._out = [name for name, _ in OUTPUTS[metadata.contract]]
@@ -178,7 +192,7 @@ class OnnxController:
             self._initial = metadata.initial_state()
             if not self.escape:
                 self._initial[STATE.index("escape_on")] = 0.0
-            self._one_state, self._one_state_out = (np.zeros((1, len(STATE)), np.float32) for _ in range(2))
+            self._one_state, self._one_state_out = (np.zeros((1, len(self._initial)), np.float32) for _ in range(2))
             self._binding.bind_cpu_input("state", self._one_state)
             self._binding.bind_output("state_out", "cpu", 0, np.float32, list(self._one_state.shape),
                                       self._one_state_out.ctypes.data)
@@ -192,14 +206,14 @@ class OnnxController:
 
     @property
     def reads_velocity(self) -> bool:
-        """Whether a simulator should pass the velocity over ground (a contract-4 file flown with it)."""
+        """Whether a simulator should pass the velocity over ground (a contract-4 or -5 file flown with it)."""
         return self.has_velocity and self.velocity
 
     @classmethod
     def load(cls, path: str | Path, threads: int = 1, escape: bool = True, velocity: bool = True) -> OnnxController:
         """Open and validate ``path``; ``threads`` = onnxruntime intra-op threads (1 suits a control loop);
         ``escape=False``: a contract-3 or -4 file flies with its trap escape off (its sonar hold still on);
-        ``velocity=False``: a contract-4 file is fed no velocity over ground (NaN, as with no bottom lock)."""
+        ``velocity=False``: a contract-4 or -5 file is fed no velocity over ground (NaN, as with no bottom lock)."""
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"controller file not found: {path}")
@@ -268,7 +282,7 @@ class OnnxController:
     def step(self, sonar, target_angle, speed, altitude=None, velocity=None) -> np.ndarray:
         """Command(s) for one vehicle (1-D inputs -> (3,)) or a batch ((N, 5), (N, 2), (N, 1) [, (N, 1)] ->
         (N, 3)). ``altitude`` is required by a contract-2, -3 or -4 file and refused by a contract-1 file;
-        ``velocity`` ((3,) or (N, 3) m/s) is read by a contract-4 file and refused by another."""
+        ``velocity`` ((3,) or (N, 3) m/s) is read by a contract-4 or -5 file and refused by another."""
         values = (sonar, target_angle, speed) if altitude is None else (sonar, target_angle, speed, altitude)
         if len(values) != len(self._one_in):
             raise self._altitude_error()
@@ -298,7 +312,7 @@ class OnnxController:
         name."""
         if velocity is not None and not self.has_velocity:
             raise ValueError(f"{self.path or 'this controller'} is a {self.metadata.contract} file, which has no "
-                             f"velocity input (a {CONTRACT_V4} file has); call it without velocity")
+                             f"velocity input (a {CONTRACT_V4} or later file has); call it without velocity")
         values = tuple(map(np.asarray, values))
         sonar = values[0]
         if sonar.ndim == 1:  # one vehicle, as other arrays or numbers: checked, with its name, and copied in

@@ -41,6 +41,16 @@ does not see. ``TrapEscape`` wraps such a controller with a small state machine 
             at least as far as it turned away), or when neither the wall's beam nor the way ahead has had an
             echo for ``lost_periods`` periods (the wall is behind it, or it was a phantom).
 
+In ``cruise``, an escape given the vehicle's length (``length_m``; a contract-5 file's) also **remembers a lost
+side echo** (``contract.remember_lost_echo``): the travel left before the last echo that S1 or S2 read within the
+limit distance S_c(V) and within ``memory_m`` is astern. While every beam reads open water and that travel is not
+done, H never turns towards the remembered side (``contract.keep_off_lost_echo``). A slow vehicle turning away from
+an obstacle beside it loses the obstacle from the side beam within a period or two; with every beam at D its
+networks turn back towards the goal at the full rate, and the hull sweeps into the obstacle the beams no longer
+see. ``memory_m`` (8 m: 4 m abeam on a 30 degree beam) keeps the memory to that close quarter: held for every echo
+within S_c(V) (24 m at 3.7 m/s), it kept fast vehicles from turning back to the goal for 20 m of travel after an
+echo far abeam, straight into a pillar in the blind cone between the beams (docs/embedding.md).
+
 Every command it gives is within the contract's limits: 0 <= V <= the file's top speed and within its stop
 envelope (but for the creep below, which passes an echo off the nose that the envelope counts), |H| at most the
 file's largest heading change. The escape decides on the readings it is given:
@@ -70,7 +80,7 @@ CRUISE, FOLLOW = 0, 1
 #: the settings and their defaults (``TrapEscape(..., **settings)``); each must be a positive number
 SETTINGS = {"hemmed_m": 25.0, "slow_mps": 2.5, "stuck_mps": 0.25, "follow_m": 10.0, "front_m": 20.0,
             "gain": 0.5, "follow_mps": 2.0, "turn_mps": 1.0, "tried_deg": 10.0, "creep_mps": 0.25,
-            "creep_abeam_m": 1.5}
+            "creep_abeam_m": 1.5, "memory_m": 8.0}
 #: the counts of periods and their defaults; each must be an integer >= 1
 PERIODS = {"hemmed_periods": 2, "stuck_periods": 5, "lost_periods": 5}
 
@@ -83,7 +93,7 @@ class TrapEscape(Stage):
     def __init__(self, controller, max_heading_change_deg: float, range_m: float, period_s: float,
                  max_speed_mps: float, accel_mps2: float, margin_m: float, beams: str = "path",
                  side_angle_deg: float = 30.0, width_m: float = 2.0, steerage_mps: float = 0.0,
-                 height_m: float | None = None, **settings) -> None:
+                 height_m: float | None = None, length_m: float | None = None, **settings) -> None:
         unknown = sorted(set(settings) - set(SETTINGS) - set(PERIODS))
         if unknown:
             raise ValueError(f"TrapEscape: unknown settings {unknown}; known: {sorted(SETTINGS | PERIODS)}")
@@ -104,16 +114,19 @@ class TrapEscape(Stage):
             raise ValueError(f"TrapEscape: margin_m must be a number >= 0, got {margin_m!r}")
         if isinstance(steerage_mps, bool) or not (np.isfinite(steerage_mps) and 0 <= steerage_mps < max_speed_mps):
             raise ValueError(f"TrapEscape: steerage_mps must be a speed >= 0 below max_speed_mps, got {steerage_mps!r}")
-        for name in ("hemmed_m", "front_m"):  # an echo beyond the sonar's range is never read
+        for name in ("hemmed_m", "front_m", "memory_m"):  # an echo beyond the sonar's range is never read
             if values[name] > range_m:
                 raise ValueError(f"TrapEscape: {name} must not exceed the sonar range {range_m!r} m, got "
                                  f"{values[name]!r}")
         if not side_angle_deg < 90.0:
             raise ValueError(f"TrapEscape: side_angle_deg must be below 90, got {side_angle_deg!r}")
+        if length_m is not None and (isinstance(length_m, bool) or not (np.isfinite(length_m) and length_m > 0)):
+            raise ValueError(f"TrapEscape: length_m must be a positive number of metres or None, got {length_m!r}")
         self.controller = controller
         self.max_turn, self.range_m, self.period_s = float(max_heading_change_deg), float(range_m), float(period_s)
         self.max_speed, self.accel, self.margin = float(max_speed_mps), float(accel_mps2), float(margin_m)
         self.steerage = float(steerage_mps)
+        self.length = None if length_m is None else float(length_m)  # None: no memory of a lost side echo
         self.way = (beams, float(side_angle_deg), float(width_m), float(height_m))
         self.settings = {k: (int(v) if k in PERIODS else float(v)) for k, v in values.items()}
         # the side beam's range with the wall follow_m abeam (rounded: 1 / sin 30 deg is 2 only to 1e-16)
@@ -132,21 +145,26 @@ class TrapEscape(Stage):
         return cls.for_metadata(controller, controller.metadata, **settings)
 
     @classmethod
-    def for_metadata(cls, controller, m, **settings):
+    def for_metadata(cls, controller, m, memory: bool | None = None, **settings):
         """An escape around ``controller`` with the limits, braking, steerage and stop envelope of metadata ``m``
         (a ``ControllerMetadata``; a file without the envelope gets its rule with the vehicle's length as the
-        margin)."""
+        margin), with the memory of a lost side echo if ``memory`` (None: unless ``m`` is a contract-3 or -4
+        file's, whose escape has none; a contract-1 or -2 file's numpy stages are this version's)."""
         margin = m.stop_margin_m if m.stop_margin_m is not None else m.vehicle_length_m
         way = {"beams": m.stop_beams or "path", "side_angle_deg": m.sonar_side_angle_deg,
                "width_m": m.stop_width_m if m.stop_width_m is not None else 2.0, "height_m": m.stop_height_m}
+        if memory is None:
+            memory = m.contract not in (contract.CONTRACT_V3, contract.CONTRACT_V4)
         return cls(controller, m.max_heading_change_deg, m.sonar_range_m, m.control_period_s, m.max_speed_mps,
-                   m.braking_mps2, margin, **way, steerage_mps=m.steerage_mps, **settings)
+                   m.braking_mps2, margin, **way, steerage_mps=m.steerage_mps,
+                   length_m=m.vehicle_length_m if memory else None, **settings)
 
     def reset(self, ctx=None) -> None:
         """Every vehicle back to ``cruise``, and the wrapped controller reset: with the simulator's ``ctx`` when
         given (which also says which flights are held in their vertical plane), else a wrapped hold or escape
         (``resets_alone``)."""
         self.mode = self.side = self.turned = self.hemmed = self.stuck = self.lost = self.circling = None
+        self.memory = None  # (N, 2) the travel left before the lost side echo of S1, S2 is astern (m)
         # per flight, from the simulator's ctx: False where the flight is held in its vertical plane
         self.planes_can_turn = None if ctx is None else np.array([s.plane != "vertical" for s in ctx.scenarios])
         reset_wrapped(self.controller, ctx)
@@ -157,6 +175,7 @@ class TrapEscape(Stage):
             self.side, self.turned = np.ones(n), np.zeros(n)
             self.hemmed, self.stuck, self.lost = (np.zeros(n, dtype=int) for _ in range(3))
             self.circling = np.zeros(n)  # the net turn in cruise since the mission's start or the last escape
+            self.memory = np.zeros((n, 2))
 
     def __call__(self, sonar, target_angle, speed, *altitude, **velocity) -> np.ndarray:
         """Commands (N, 3) for N vehicles, or (3,) for one vehicle's sonar (5,) (then each input is one
@@ -177,6 +196,8 @@ class TrapEscape(Stage):
         ahead = contract.nearest_echo(d, self.range_m, *self.way)[:, 0]  # d is clean already: cleaning is idempotent
         t_h = np.asarray(target_angle, dtype=float).reshape(-1, 2)[:, 0]
         t_h = contract.wrap_deg(np.where(np.isfinite(t_h), t_h, 0.0))
+        if self.length is not None:  # the memory of a lost side echo bounds the controller's H first
+            self._remember(command, d, v)
         self._stop_following(d, ahead)
         self._start_following(command, v, d, ahead, t_h)
         self._creep(command, d)
@@ -187,6 +208,13 @@ class TrapEscape(Stage):
             command[following, 2] = speed_cap[following]
             self.turned = np.where(following, self.turned + h, self.turned)
         return command[0] if one else command
+
+    def _remember(self, command, d, v) -> None:
+        """The memory of a lost side echo (the module's docstring), at the clean speed (an invalid one is the top)."""
+        speed = np.minimum(v, self.max_speed)[:, None]
+        self.memory = contract.remember_lost_echo(self.memory, d, speed, self.max_turn / self.period_s, self.length,
+                                                  self.period_s, self.way[1], self.settings["memory_m"])
+        command[:, :1] = contract.keep_off_lost_echo(command[:, :1], self.memory, d, self.range_m)
 
     def _wall(self, d) -> np.ndarray:
         return np.where(self.side > 0, d[:, 1], d[:, 0])  # following with the wall on the right reads S2
