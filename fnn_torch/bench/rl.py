@@ -208,7 +208,7 @@ def fly_files(paths: dict[str, Path], worlds: int, repeats: int, families) -> di
 def latency_us(paths: dict[str, Path], rounds: int = 15) -> dict[str, dict[str, float]]:
     """Best microseconds per call of one vehicle's command, float32 readings, each file in turns with the others:
     ``file``, its ``OnnxController.step``; ``flown``, the whole stack ``evaluate`` flies (``runtime.flown``: a
-    contract-4 file holds its hold and escape, a contract-2 file flies behind the numpy ones), called as the
+    stateful file holds its hold and escape, a contract-2 file flies behind the numpy ones), called as the
     simulator calls it, with a batch of one."""
     from fnn_torch.bench.runtime import best_interleaved
     from fnn_torch.runtime import OnnxController, flown

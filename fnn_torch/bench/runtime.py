@@ -97,7 +97,7 @@ def bench_runtime(onnx_path: str | Path | None = None) -> dict:
     one = (np.full(5, 30.0, np.float32), np.zeros(2, np.float32), np.array([3.0], np.float32),
            np.array([40.0], np.float32))
     lat_fns = {}
-    # a contract-4 file and its numpy stack are fed the velocity over ground (in a cross current)
+    # the stateful file and its numpy stack are fed the velocity over ground (in a cross current)
     drift = stateful is not None and stateful.has_velocity
     kw1 = {"velocity": np.array([3.0, 0.3, 0.0], np.float32)} if drift else {}
     if ctrl is not None:
@@ -178,7 +178,7 @@ def main(argv=None) -> dict:
         print(f"behind SonarHold {lat['held_step_us']:.1f} us, behind SonarHold and TrapEscape (the numpy stack) "
               f"{lat['escape_step_us']:.1f} us ({lat['escape_step_us'] / lat['one_node_onnx_us']:.1f}x the one-node)")
     if "drift_step_us" in lat:
-        print(f"behind the drift correction too (the numpy stack of contract 4) {lat['drift_step_us']:.1f} us")
+        print(f"behind the drift correction too (the numpy stack of contracts 4 and 5) {lat['drift_step_us']:.1f} us")
     if "stateful_step_us" in lat:
         print(f"{r['contract']} (the stack in the file): {lat['stateful_step_us']:.1f} us "
               f"({lat['ratio_stateful_to_one_node']:.1f}x the one-node ONNX, target <= 4)")
