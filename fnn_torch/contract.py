@@ -38,6 +38,8 @@ lost side echo      (contract 5, the escape's) per side beam S1 / S2, m = the tr
                     read within S_c(V) and within ``memory_m`` is astern: d cos(theta) + l when it reads one, else
                     m - V dt, at least 0; while every beam reads D and m > 0, H never turns towards that side
                     (S1: H <= 0, S2: H >= 0)
+side echo in the    (contract 5, the escape's) a commanded V <= ``stuck_mps`` with S3 clear and an echo of S1 or S2
+way                 in the stop envelope's path: H = the full turn away from the nearer of them
 ==================  =====================================================================================
 
 Five versions of the ONNX file's inputs exist; every loader accepts each (``INPUTS``). Contract 3 carries
@@ -319,6 +321,24 @@ def keep_off_lost_echo(h, memory, d, range_m: float):
     open_water = nearest >= range_m
     h = xp.where(open_water & (memory[:, :1] > 0.0), xp.clip(h, None, 0.0), h)
     return xp.where(open_water & (memory[:, 1:] > 0.0), xp.clip(h, 0.0, None), h)
+
+
+def turn_off_side_echo(command, d, range_m: float, within, stuck_mps: float, max_turn_deg: float):
+    """Contract 5's turn of a vehicle stopped by a side echo: where the commanded speed (``command`` (N, 3)) is at most
+    ``stuck_mps``, S3 reads no echo and S1 or S2 reads one within the stop envelope's path (``d`` (N, 5) clean;
+    ``within`` (2,) the side beams' ranges of ``stop_beams``), H is the full turn away from the nearer of the two
+    (S1's: right, -``max_turn_deg``; S2's: left; the two as near: left, the rule base's tie-break). Stopped, the
+    vehicle leaves only by turning, and a current carries it onto the echo while a half turn points it away; the
+    command's other columns pass unchanged."""
+    xp = _xp(d)
+    h, v = command[:, :1], command[:, 2:3]
+    s1, s2 = d[:, :1], d[:, 1:2]
+    in_way_1, in_way_2 = s1 <= within[0], s2 <= within[1]
+    left = in_way_1 & (~in_way_2 | (s1 < s2))  # S1's to avoid; as near as S2's: turn left, the rules' tie-break
+    right = in_way_2 & ~left
+    turn = (v <= stuck_mps) & (d[:, 2:3] >= range_m)
+    h = xp.where(turn & left, -max_turn_deg, xp.where(turn & right, max_turn_deg, h))
+    return xp.concatenate([h, command[:, 1:]], axis=1) if xp is np else xp.cat([h, command[:, 1:]], dim=1)
 
 
 #: ``caution``'s ramp: the expert's evasion (H deg, P deg, V m/s) at which its bound holds in full

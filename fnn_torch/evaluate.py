@@ -179,7 +179,7 @@ def main(argv=None) -> None:
                     "or stopped in front of an obstacle follows its wall out; --no-escape flies without it")
     ap.add_argument("--velocity", action=argparse.BooleanOptionalAction, default=False,
                     help="give the controllers the Doppler log's velocity over ground: the drift correction "
-                    "points the course, not the nose, at the goal (in a contract-4 file; numpy's DriftCorrection "
+                    "points the course, not the nose, at the goal (in a contract-4 or -5 file; numpy's DriftCorrection "
                     "in front of another). Default --no-velocity: as python train.py trains and flies them")
     ap.add_argument("--vehicle", choices=DYNAMICS, default="kinematic",
                     help="what flies the commands: kinematic (the rate-limited point, default) or remus100 (a 6-DOF "

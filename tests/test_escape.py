@@ -213,6 +213,26 @@ def test_the_memory_keeps_only_an_echo_within_s_c_and_memory_m_and_bounds_only_o
     assert TrapEscape(Pursuer(), 10.0, D, 1.0, **STOP).length is None  # without the length: no memory
 
 
+@pytest.mark.parametrize(("s1", "s2", "s3", "h"), [
+    (3.0, D, D, -10.0),  # S1 at 3 m, 1.5 m abeam: in the 2 m path, so the full turn right, away from it
+    (D, 3.5, D, 10.0),  # S2: left
+    (3.9, 3.5, D, 10.0),  # both in the path: away from the nearer, S2's
+    (3.5, 3.9, D, -10.0),  # S1's the nearer
+    (3.5, 3.5, D, 10.0),  # as near: left, the rule base's tie-break (hemmed in dead ahead, it turns left)
+    (3.0, D, 20.0, 0.0),  # an echo ahead on S3: not this rule's (the networks' own, and the escape's hemmed count)
+    (4.1, D, D, 0.0),  # 2.05 m abeam: outside the path
+])
+def test_stopped_by_a_side_echo_in_its_path_it_turns_away_from_it_at_the_full_rate(s1, s2, s3, h):
+    """Contract 5: the controller commands a stop (Parked: H = V = 0) with an echo of S1 or S2 in the stop envelope's
+    path (r sin 30 <= 2 m) and S3 clear; the escape turns away from the side echo at the full rate, 10 deg. A moving
+    command (V above stuck_mps) is left alone, and an escape without the length (contracts 3 and 4) never turns."""
+    esc = TrapEscape(Parked(), 10.0, D, 1.0, **STOP, length_m=3.0)
+    assert esc(reading(s1, s2, s3), AHEAD, STILL).tolist() == [[h, 0.0, 0.0]]
+    moving = TrapEscape(Pursuer(), 10.0, D, 1.0, **STOP, length_m=3.0)
+    assert moving(reading(s1, s2, s3), AHEAD, np.ones((1, 1)))[0, 0] == 0.0  # the goal dead ahead, V = 1 m/s
+    assert escape()(reading(s1, s2, s3), AHEAD, STILL)[0, 0] == 0.0
+
+
 @pytest.mark.parametrize(("kw", "match"), [
     ({"hemmed_periods": 0}, "hemmed_periods"), ({"lost_periods": 1.5}, "lost_periods"),
     ({"follow_mps": float("nan")}, "follow_mps"), ({"hemmed_m": -1.0}, "hemmed_m"),

@@ -151,7 +151,9 @@ def test_reported_flights_are_the_checkpoints(trained, base_job):
         # the samples carry no altimeter reading: a random one around the floor, so the floor is compared too
         altitude = np.random.default_rng(0).uniform(0.0, 10.0, (len(ds.speed), 1))
         torch_cmd = TorchController(model)(ds.sonar, ds.target_angle, ds.speed, altitude)
-        assert onnx(ds.sonar, ds.target_angle, ds.speed, altitude) == pytest.approx(torch_cmd, abs=1e-4), kind
+        bare = onnx.with_escape(False)  # a new mission's first period, the escape off: the hold holds nothing yet,
+        # and the escape's turn off a side echo in the way (a stopped vehicle's first period) is not the networks'
+        assert bare(ds.sonar, ds.target_angle, ds.speed, altitude) == pytest.approx(torch_cmd, abs=1e-4), kind
         summary = run_episodes(list(base_job.eval_scenarios), evaluated(base_job, onnx), base_job.vehicle,
                                base_job.sonar, seed=base_job.seed).summary()
         want = result["eval"][kind]

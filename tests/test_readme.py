@@ -92,7 +92,7 @@ def test_the_embedding_snippet_shows_a_normal_command_and_its_comment_on_nan_hol
     scope: dict = {}
     exec(compile(code, "README.md embedding", "exec"), scope)
     ctrl, sonar, angles, speed = scope["ctrl"], scope["sonar"], np.array([12.0, -3.0]), np.array([3.2])
-    assert ctrl.stateful and ctrl.reads_velocity  # what train.py writes: contract 4
+    assert ctrl.stateful and ctrl.reads_velocity  # what train.py writes: contract 5
     alt = scope["altitude"]
     assert not np.isnan(sonar).any() and scope["v_mps"] > 0.5  # a normal command
     ctrl.reset()

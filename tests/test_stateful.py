@@ -130,10 +130,16 @@ def test_the_file_gives_the_numpy_stacks_commands_on_any_sequence(request, batch
         args = (sonar, target, speed, altitude) if batch > 1 else (sonar[0], target[0], speed[0], altitude[0])
         worst = max(worst, float(np.abs(np.asarray(stack(*args)) - whole.step(*args)).max()))
         followed += int((stack.controller.mode == 1).sum())
-        remembered += int((stack.controller.memory > 0.0).sum()) if memory else 0
+        if memory:  # the file's memory is the numpy escape's, period by period
+            kept = stack.controller.memory
+            worst = max(worst, float(np.abs(whole.state[:, -2:] - kept).max()))
+            remembered += int((kept > 0.0).sum())
     assert worst <= 1e-4
     assert followed > 100 * batch  # the escape's rules were exercised, not only the cruise
-    assert (remembered > 100 * batch) == memory
+    if memory:
+        assert remembered > 100 * batch  # and the memory of lost side echoes
+    else:
+        assert whole.state.shape[1] == 24 and stack.controller.length is None
 
 
 def test_the_file_states_its_state_and_its_stages(files):
@@ -158,6 +164,7 @@ def test_a_contract_3_file_states_its_state_without_the_memory(v3_files):
     assert dims[4] == ["N", len(STATE_V3)] == ["N", 24]
     m = OnnxController.load(v3_files[1]).metadata
     assert m.contract == CONTRACT_V3 and m.state_layout.split(",") == list(STATE_V3) == list(STATE[:24])
+    assert len(m.initial_state()) == 24 and "memory_m" not in m.escape_settings()  # a setting it does not have
 
 
 @pytest.fixture(scope="module")
@@ -170,12 +177,12 @@ def expert_files(tmp_path_factory):
 
 
 def test_a_contract_5_file_does_not_turn_back_into_a_side_echo_it_has_lost(expert_files):
-    """At 1 m/s the file reads S1 at 4 m once (within S_c = 8.73 m), then open water on every beam. Its hold keeps
-    the echo two periods (3 m, 2 m: the travel closes it), so the memory is 2 cos 30 + 3 = 4.73 m of travel when
-    the beams first read open water; it closes 1 m a period, so for four periods the vehicle does not turn left
-    towards the goal 70 deg off its nose, and the fifth it turns as in open water. The contract-3 file, whose
-    escape has no memory, turns back as soon as the hold lets the echo go; with the echo on S2 and the goal on the
-    right, the file keeps off the right alike."""
+    """At 1 m/s the file reads S1 at 4 m once (within S_c = 8.73 m), then open water on every beam. Its hold keeps the
+    echo two periods (3 m, 2 m: the travel closes it), so the memory is 2 cos 30 + 3 = 4.73 m of travel in the last
+    held period and 3.73 m when the beams first read open water; it closes 1 m a period, so for four periods the
+    vehicle does not turn left towards the goal 70 deg off its nose, and the fifth it turns as in open water. The
+    contract-3 file, whose escape has no memory, turns back as soon as the hold lets the echo go; with the echo on
+    S2 and the goal on the right, the file keeps off the right alike."""
     new, old = (OnnxController.load(p) for p in expert_files)
     one = np.ones(1, np.float32)
     for sign, beam in ((1.0, 0), (-1.0, 1)):

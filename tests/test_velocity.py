@@ -73,18 +73,19 @@ def velocities(rng, n: int, steps: int, loss: float):
         yield out.astype(np.float32)
 
 
-@pytest.mark.parametrize("batch", [1, 64])
+@pytest.mark.parametrize("batch, contract_file", [(1, 2), (64, 2), (64, 3)])  # files[2]: contract 4, [3]: 5
 @settings(max_examples=1, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(seed=st.integers(0, 2**31 - 1), dropout=st.floats(0.0, 0.4), nan=st.floats(0.0, 0.05),
        loss=st.floats(0.0, 0.3), reset_every=st.integers(500, 2000))
-def test_the_file_gives_the_numpy_stacks_commands_with_any_velocity(files, batch, seed, dropout, nan, loss,
-                                                                     reset_every):
+def test_the_file_gives_the_numpy_stacks_commands_with_any_velocity(files, batch, contract_file, seed, dropout, nan,
+                                                                     loss, reset_every):
     """5,000 periods of readings (dropouts, NaN, +-inf) and velocities over ground (losses of bottom lock among
-    them): the contract-4 file through onnxruntime commands what ``DriftCorrection(TrapEscape.wrap(
-    HeldController.wrap(file/2)))`` commands, to 1e-4, and the correction moved the commands."""
-    # a contract-4 file's escape has no memory of a lost side echo (contract 5's)
-    stack = DriftCorrection(TrapEscape.wrap(HeldController.wrap(OnnxController.load(files[0])), memory=False))
-    whole, blind = OnnxController.load(files[2]), OnnxController.load(files[1])
+    them): the contract-4 or -5 file through onnxruntime commands what ``DriftCorrection(TrapEscape.wrap(
+    HeldController.wrap(file/2)))`` commands, to 1e-4, and the correction moved the commands (a contract-4 file's
+    escape without the memory of a lost side echo, contract 5's with it)."""
+    memory = contract_file == 3
+    stack = DriftCorrection(TrapEscape.wrap(HeldController.wrap(OnnxController.load(files[0])), memory=memory))
+    whole, blind = OnnxController.load(files[contract_file]), OnnxController.load(files[1])
     rng, worst, moved_by = np.random.default_rng(seed), 0.0, 0.0
     walk = zip(readings(rng, batch, 5_000, dropout, nan, 0.4), velocities(rng, batch, 5_000, loss), strict=True)
     for t, ((sonar, target, speed, altitude), velocity) in enumerate(walk):

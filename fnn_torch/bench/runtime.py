@@ -2,14 +2,14 @@
 
     python -m fnn_torch.bench.runtime [controller.onnx]
 
-- latency at batch 1: ``OnnxController.step`` of the contract-3 file (the whole controller, its state fed
+- latency at batch 1: ``OnnxController.step`` of the stateful file (the whole controller, its state fed
   back) and of the contract-2 file of the same networks, alone and behind the numpy stack (``SonarHold`` and
   ``TrapEscape``), vs a one-node ONNX model (Identity on the same inputs, so the same feeds are bound) run by
   the same onnxruntime in the same process, vs torch eager;
 - throughput at batch 1, 64, 1024, 16384: onnxruntime (one intra-op thread per core) for each file, the
   numpy stack, and a numpy implementation of the networks' math (numpy's BLAS uses every core too).
 Without a path it exports the untrained expert controller of ``python train.py``'s defaults (its network
-structure, mirror blocks included) to temporary files first; given a contract-3 file, the contract-2 file
+structure, mirror blocks included) to temporary files first; given a stateful file, the contract-2 file
 comes from the ``model.pt`` beside it.
 """
 

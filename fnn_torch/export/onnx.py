@@ -129,8 +129,8 @@ def to_onnx_bytes(model: AUVController, run: str = "", contract: str | None = No
                   hold_periods: int = HOLD_PERIODS, escape: dict | None = None):
     """The ONNX ModelProto of ``model`` (checked) for ``contract`` (default: ``default_contract``), metadata
     attached; contracts 3 to 5 hold a sonar hold of ``hold_periods`` and a trap escape of ``escape``'s settings
-    (``runtime.TrapEscape``; its defaults), contract 4 the drift correction too, contract 5 the escape's memory of a
-    lost side echo."""
+    (``runtime.TrapEscape``; its defaults), contracts 4 and 5 the drift correction too, contract 5 the escape's
+    memory of a lost side echo."""
     import onnx
 
     contract = contract or default_contract(model)
@@ -175,13 +175,13 @@ def parity_check(model: AUVController, onnx_bytes: bytes, batches=PARITY_BATCHES
     Two comparisons: ORT against the torch module that was exported (``CompactController``: the same
     float32 operations, so ``tol``), and that module against the training module (the same math arranged
     differently, which float32 rounding alone moves by ~2e-5 on outputs of +-10: ``REFORMULATION_TOL``).
-    A contract-3 or -4 file flies ``steps`` periods per batch (at most ``PARITY_STATE_SAMPLES`` vehicle-periods
-    each), its ``state_out`` fed back to both, and its state
-    is compared too (within ``tol`` times the size of each value, at least 1: the escape's turn counts grow); a
-    contract-4 file is fed velocities over ground around the drift correction's limits, NaN among them, and is
-    held to ``REFORMULATION_TOL``: onnxruntime's Atan and torch's differ by an ulp of the drift angle, which a
-    target angle of 400 deg rounds to 3e-5 deg before the networks read it. A file of cautious networks
-    (``net.caution``) is held to ``CAUTION_TOL``: the bound's ramp amplifies float32 rounding (see there).
+    A stateful file (contract 3 to 5) flies ``steps`` periods per batch (at most ``PARITY_STATE_SAMPLES``
+    vehicle-periods each), its ``state_out`` fed back to both, and its state is compared too (within ``tol`` times
+    the size of each value, at least 1: the escape's turn counts grow); a contract-4 or -5 file is fed velocities
+    over ground around the drift correction's limits, NaN among them, and is held to ``REFORMULATION_TOL``:
+    onnxruntime's Atan and torch's differ by an ulp of the drift angle, which a target angle of 400 deg rounds to
+    3e-5 deg before the networks read it. A file of cautious networks (``net.caution``) is held to
+    ``CAUTION_TOL``: the bound's ramp amplifies float32 rounding (see there).
     """
     import onnxruntime as ort
 

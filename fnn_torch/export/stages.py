@@ -1,10 +1,10 @@
-"""Contract 3's and 4's graph: the sonar hold, the networks and the trap escape in one module, with state in
-and out (and for contract 4 the drift correction in front, ``contract.correct_target``).
+"""The stateful contracts' graph (3 to 5): the sonar hold, the networks and the trap escape in one module, with
+state in and out (and for contracts 4 and 5 the drift correction in front, ``contract.correct_target``).
 
 ``StatefulGraph(compact, hold, escape)`` computes, per vehicle and period, what the numpy stack
 ``HeldController(TrapEscape(controller))`` computes (``runtime.hold``, ``runtime.escape``: the reference
 implementation, and the runtime of contract 1 and 2 files), from the same readings and the state
-``contract.STATE`` that the previous period answered:
+(``contract.STATES``: 24 columns, 26 with contract 5's memory) that the previous period answered:
 
     held, hold state  = the hold of ``sonar`` (each lost echo kept up to ``hold_periods`` periods, at rest
                         ``stopped_periods``, closed by the travel |speed| period; -1 m where nothing is held)
@@ -51,7 +51,7 @@ class StatefulGraph(nn.Module):
         self.settings, self.abeam_range = dict(escape.settings), escape.abeam_range
         self.steerage = escape.steerage
         self.length = escape.length  # None: no memory of a lost side echo (contracts 3 and 4)
-        self.state_names = contract.STATE if self.length is not None else contract.STATE_V3
+        self.side_within = escape.side_within
         cos, within = contract.stop_beams(*self.way)
         self.register_buffer("path_cos", torch.tensor([cos]))
         self.register_buffer("path_within", torch.tensor([within]))
@@ -94,13 +94,17 @@ class StatefulGraph(nn.Module):
     # ---- runtime.TrapEscape --------------------------------------------------------------------------------
 
     def _remember(self, d, v, command, memory, on):
-        """The escape's memory of a lost side echo (``TrapEscape._remember``), where the escape is on."""
+        """Contract 5's close quarters, where the escape is on: the memory of a lost side echo
+        (``TrapEscape._remember``), then the turn off a side echo in the way (``contract.turn_off_side_echo``)."""
         speed = torch.clamp(v, max=self.max_speed)
         remembered = contract.remember_lost_echo(memory, d, speed, self.max_turn / self.period_s, self.length,
                                                  self.period_s, self.way[1], self.settings["memory_m"])
         remembered = torch.where(on > 0.5, remembered, memory)
         h = contract.keep_off_lost_echo(command[:, :1], remembered, d, self.range_m)
-        return torch.cat([torch.where(on > 0.5, h, command[:, :1]), command[:, 1:]], dim=1), [remembered]
+        kept = torch.cat([h, command[:, 1:]], dim=1)
+        kept = contract.turn_off_side_echo(kept, d, self.range_m, self.side_within, self.settings["stuck_mps"],
+                                           self.max_turn)
+        return torch.where(on > 0.5, kept, command), [remembered]
 
     def _escape(self, d, t_h, v, command, stop, mode, side, turned, hemmed, stuck, lost, circling, can_turn, on):
         """The escape on the clean ranges ``d`` and the wrapped T_H ``t_h`` that the compact graph computed (and
@@ -171,10 +175,11 @@ class StatefulGraph(nn.Module):
 
 
 def stages_metadata(hold: SonarHold, escape: TrapEscape) -> dict[str, str]:
-    """Contract 3's metadata_props of the stages: the state's layout and initial value, the hold's and the escape's
-    settings (all strings)."""
-    settings = ",".join(f"{k}={(int(v) if k in PERIODS else v)!r}" for k, v in escape.settings.items())
-    memory = escape.length is not None
+    """A stateful file's metadata_props of the stages: the state's layout and initial value, the hold's and the
+    escape's settings (all strings; ``memory_m`` only for an escape with the memory, contract 5)."""
+    memory = escape.length is not None  # a file without the memory states no memory_m
+    settings = ",".join(f"{k}={(int(v) if k in PERIODS else v)!r}" for k, v in escape.settings.items()
+                        if memory or k != "memory_m")
     names, initial = (contract.STATE, contract.STATE_INITIAL) if memory else (contract.STATE_V3,
                                                                            contract.STATE_INITIAL_V3)
     return {"state_layout": ",".join(names), "state_initial": ",".join(map(repr, initial)),

@@ -3,7 +3,7 @@
 
 Numpy and onnxruntime only. ``step`` takes one vehicle's readings (1-D arrays) or a batch (2-D arrays);
 the single-vehicle path reuses preallocated input buffers so a control loop allocates nothing per call.
-A contract-2 or -3 file also reads the altimeter (``step(..., altitude)``); a contract-1 file has no such
+A contract-2 or later file also reads the altimeter (``step(..., altitude)``); a contract-1 file has no such
 input. A contract-3 file holds the sonar hold and the trap escape: the controller keeps the file's state for
 the batch it flies (``state``), feeds it back each call, and ``reset()`` starts a new mission. A contract-4
 file also reads the velocity over ground (``step(..., velocity=...)``; NaN, or none given: unknown). A contract-5
@@ -24,7 +24,6 @@ from fnn_torch.contract import (
     LEGACY_STOP_RULE,
     OUTPUT,
     OUTPUTS,
-    STATE,
     STATEFUL,
     STATES,
     VELOCITY,
@@ -108,6 +107,9 @@ class ControllerMetadata:
         if contract in STATEFUL and tuple(meta.state_layout.split(",")) != STATES[contract]:
             raise ContractError(f"{path}: state_layout is {meta.state_layout!r}, expected "
                                 f"{','.join(STATES[contract])!r}")
+        if contract in STATEFUL and len(meta.state_initial.split(",")) != len(STATES[contract]):
+            raise ContractError(f"{path}: state_initial has {len(meta.state_initial.split(','))} values, expected "
+                                f"{len(STATES[contract])} (one per column of state_layout)")
         return meta
 
     @property
@@ -191,7 +193,7 @@ class OnnxController:
         if self.stateful:  # one vehicle's state in and out, bound once too: each call copies out to in
             self._initial = metadata.initial_state()
             if not self.escape:
-                self._initial[STATE.index("escape_on")] = 0.0
+                self._initial[STATES[metadata.contract].index("escape_on")] = 0.0
             self._one_state, self._one_state_out = (np.zeros((1, len(self._initial)), np.float32) for _ in range(2))
             self._binding.bind_cpu_input("state", self._one_state)
             self._binding.bind_output("state_out", "cpu", 0, np.float32, list(self._one_state.shape),
@@ -212,7 +214,7 @@ class OnnxController:
     @classmethod
     def load(cls, path: str | Path, threads: int = 1, escape: bool = True, velocity: bool = True) -> OnnxController:
         """Open and validate ``path``; ``threads`` = onnxruntime intra-op threads (1 suits a control loop);
-        ``escape=False``: a contract-3 or -4 file flies with its trap escape off (its sonar hold still on);
+        ``escape=False``: a stateful file (contract 3 to 5) flies with its trap escape off (its sonar hold still on);
         ``velocity=False``: a contract-4 or -5 file is fed no velocity over ground (NaN, as with no bottom lock)."""
         path = Path(path)
         if not path.is_file():
@@ -246,7 +248,7 @@ class OnnxController:
         return OnnxController._from_bytes, (self._model, self.path, self._threads, self.escape, self.velocity)
 
     def with_escape(self, escape: bool) -> OnnxController:
-        """This controller with its trap escape on or off (contract 3 and 4), sharing the session; itself if
+        """This controller with its trap escape on or off (contracts 3 to 5), sharing the session; itself if
         unchanged."""
         return self.with_stages(escape, self.velocity)
 
@@ -267,7 +269,7 @@ class OnnxController:
         self.state = None
         if self.stateful and ctx is not None:
             state = np.tile(self._initial, (len(ctx.scenarios), 1))
-            state[:, STATE.index("can_turn")] *= [s.plane != "vertical" for s in ctx.scenarios]
+            state[:, STATES[self.metadata.contract].index("can_turn")] *= [s.plane != "vertical" for s in ctx.scenarios]
             self.state = state
 
     def _state_for(self, n: int) -> np.ndarray:
@@ -281,7 +283,7 @@ class OnnxController:
 
     def step(self, sonar, target_angle, speed, altitude=None, velocity=None) -> np.ndarray:
         """Command(s) for one vehicle (1-D inputs -> (3,)) or a batch ((N, 5), (N, 2), (N, 1) [, (N, 1)] ->
-        (N, 3)). ``altitude`` is required by a contract-2, -3 or -4 file and refused by a contract-1 file;
+        (N, 3)). ``altitude`` is required by a contract-2 or later file and refused by a contract-1 file;
         ``velocity`` ((3,) or (N, 3) m/s) is read by a contract-4 or -5 file and refused by another."""
         values = (sonar, target_angle, speed) if altitude is None else (sonar, target_angle, speed, altitude)
         if len(values) != len(self._one_in):

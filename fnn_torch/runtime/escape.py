@@ -41,10 +41,14 @@ does not see. ``TrapEscape`` wraps such a controller with a small state machine 
             at least as far as it turned away), or when neither the wall's beam nor the way ahead has had an
             echo for ``lost_periods`` periods (the wall is behind it, or it was a phantom).
 
-In ``cruise``, an escape given the vehicle's length (``length_m``; a contract-5 file's) also **remembers a lost
-side echo** (``contract.remember_lost_echo``): the travel left before the last echo that S1 or S2 read within the
+An escape given the vehicle's length (``length_m``; a contract-5 file's) also **remembers a lost side echo**
+(``contract.remember_lost_echo``), every period: the travel left before the last echo that S1 or S2 read within the
 limit distance S_c(V) and within ``memory_m`` is astern. While every beam reads open water and that travel is not
-done, H never turns towards the remembered side (``contract.keep_off_lost_echo``). A slow vehicle turning away from
+done, the controller's H never turns towards the remembered side (``contract.keep_off_lost_echo``; a follower
+steers by its own rules). And where the command stops the vehicle (V at most ``stuck_mps``) with S3 clear and an echo
+of S1 or S2 in the stop envelope's path, it **turns away from the side echo** at the full rate
+(``contract.turn_off_side_echo``): stopped, the vehicle leaves only by turning, and at the half turn its networks
+gave, a cross current carried it onto the echo (the fault sweep's last collision). A slow vehicle turning away from
 an obstacle beside it loses the obstacle from the side beam within a period or two; with every beam at D its
 networks turn back towards the goal at the full rate, and the hull sweeps into the obstacle the beams no longer
 see. ``memory_m`` (8 m: 4 m abeam on a 30 degree beam) keeps the memory to that close quarter: held for every echo
@@ -128,6 +132,7 @@ class TrapEscape(Stage):
         self.steerage = float(steerage_mps)
         self.length = None if length_m is None else float(length_m)  # None: no memory of a lost side echo
         self.way = (beams, float(side_angle_deg), float(width_m), float(height_m))
+        self.side_within = contract.stop_beams(*self.way)[1][:2]  # the ranges up to which S1, S2 are in the way
         self.settings = {k: (int(v) if k in PERIODS else float(v)) for k, v in values.items()}
         # the side beam's range with the wall follow_m abeam (rounded: 1 / sin 30 deg is 2 only to 1e-16)
         self.abeam_range = round(self.settings["follow_m"] / math.sin(math.radians(side_angle_deg)), 9)
@@ -196,8 +201,10 @@ class TrapEscape(Stage):
         ahead = contract.nearest_echo(d, self.range_m, *self.way)[:, 0]  # d is clean already: cleaning is idempotent
         t_h = np.asarray(target_angle, dtype=float).reshape(-1, 2)[:, 0]
         t_h = contract.wrap_deg(np.where(np.isfinite(t_h), t_h, 0.0))
-        if self.length is not None:  # the memory of a lost side echo bounds the controller's H first
+        if self.length is not None:  # contract 5: the memory of a lost side echo and the turn off one in the way
             self._remember(command, d, v)
+            command[:] = contract.turn_off_side_echo(command, d, self.range_m, self.side_within,
+                                                     self.settings["stuck_mps"], self.max_turn)
         self._stop_following(d, ahead)
         self._start_following(command, v, d, ahead, t_h)
         self._creep(command, d)

@@ -77,8 +77,8 @@ class SonarHold:
     @classmethod
     def for_controller(cls, controller, hold_periods: int = 2) -> SonarHold:
         """A hold matched to an ``OnnxController``'s sonar range and control period (its metadata), with the hold
-        at rest that a contract-3 or -4 file states (one written before it holds as long at rest as under way); a
-        contract-1 or -2 file, which holds no hold, gets this version's (``STOPPED_PERIODS``)."""
+        at rest that a stateful file (contract 3 to 5) states (one written before it holds as long at rest as under
+        way); a contract-1 or -2 file, which holds no hold, gets this version's (``STOPPED_PERIODS``)."""
         meta = controller.metadata
         if meta.hold_periods is None:
             return cls(meta.sonar_range_m, meta.control_period_s, hold_periods)

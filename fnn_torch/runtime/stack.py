@@ -1,7 +1,8 @@
 """``flown``: a controller file as ``python train.py``'s evaluation flies it, whatever its contract.
 
-A contract-4 file holds the drift correction, the sonar hold and the trap escape itself: it flies as it is
-(with its escape off for ``escape=False``, fed the velocity over ground for ``velocity=True``). A contract-3
+A contract-4 or -5 file holds the drift correction, the sonar hold and the trap escape itself (contract 5's
+with its memory of a lost side echo): it flies as it is (with its escape off for ``escape=False``, fed the velocity
+over ground for ``velocity=True``). A contract-3
 file holds the hold and the escape (and flies behind the numpy drift correction for ``velocity=True``); a
 contract-1 or -2 file flies behind the numpy stages, ``TrapEscape.wrap(HeldController.wrap(file))`` (in
 ``DriftCorrection`` for ``velocity=True``), which compute the same commands (``tests/test_stateful.py``,
@@ -17,7 +18,7 @@ from fnn_torch.runtime.hold import HeldController
 
 
 def flown(controller: OnnxController, hold_periods: int | None = None, escape: bool = True, velocity: bool = False):
-    """``controller`` behind a ``hold_periods`` sonar hold (None: a contract-3 or -4 file's own, 2 periods for
+    """``controller`` behind a ``hold_periods`` sonar hold (None: a stateful file's own, 2 periods for
     another, as python train.py flies it), with ``escape`` the trap escape, and with ``velocity`` the drift
     correction (it reads the velocity over ground that the simulator's Doppler log passes; off by default, as
     the networks are trained: without it); a stateful file whose own hold differs from ``hold_periods`` is

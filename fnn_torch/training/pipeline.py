@@ -450,7 +450,7 @@ def held(job: TrainJob, controller):
 
 def evaluated(job: TrainJob, controller):
     """An ``OnnxController`` as the evaluation flies it (``runtime.flown``): with the job's sonar hold and, with
-    ``trap_escape``, the trap escape (a contract-3 or -4 file holds both; another flies behind the numpy
+    ``trap_escape``, the trap escape (a stateful file, contract 3 to 5, holds both; another flies behind the numpy
     stages), without the velocity over ground, as the networks were trained."""
     from fnn_torch.runtime import flown
 
