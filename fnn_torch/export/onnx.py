@@ -88,7 +88,7 @@ def stages(meta, hold_periods: int, escape: dict | None = None, hold: dict | Non
     """(SonarHold, TrapEscape) of a file's ``ControllerMetadata``, made as the runtime makes its numpy stages from
     a file's metadata (``TrapEscape.wrap``): a hold of ``hold_periods`` (and of ``hold``'s other settings, e.g. a
     written file's ``meta.hold_settings()``; default: ``SonarHold``'s), an escape of ``escape``'s settings, with the
-    memory of a lost side echo if ``memory`` (None: as ``TrapEscape.for_metadata`` reads ``meta``'s contract)."""
+    close quarters if ``memory`` (None: as ``TrapEscape.for_metadata`` reads ``meta``'s contract)."""
     from fnn_torch.runtime.escape import TrapEscape
     from fnn_torch.runtime.hold import SonarHold
 
@@ -100,7 +100,7 @@ def stages(meta, hold_periods: int, escape: dict | None = None, hold: dict | Non
 def model_stages(model: AUVController, hold_periods: int = HOLD_PERIODS, escape: dict | None = None,
                  memory: bool = True):
     """``stages`` of a stateful file of ``model``, from the metadata the export writes for it (``memory``: with the
-    memory of a lost side echo, as contract 5 holds it)."""
+    escape's close quarters, as contract 5 holds them)."""
     from fnn_torch.runtime.controller import ControllerMetadata
 
     return stages(ControllerMetadata.from_props(metadata(model, contract=CONTRACT_V2), "the model"), hold_periods,

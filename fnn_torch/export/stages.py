@@ -50,7 +50,7 @@ class StatefulGraph(nn.Module):
         self.accel, self.margin, self.way = escape.accel, escape.margin, escape.way
         self.settings, self.abeam_range = dict(escape.settings), escape.abeam_range
         self.steerage = escape.steerage
-        self.length = escape.length  # None: no memory of a lost side echo (contracts 3 and 4)
+        self.length = escape.length  # None: no close quarters (contracts 3 and 4)
         self.side_within = escape.side_within
         cos, within = contract.stop_beams(*self.way)
         self.register_buffer("path_cos", torch.tensor([cos]))
@@ -70,7 +70,7 @@ class StatefulGraph(nn.Module):
         t_h = torch.clamp(angles[:, :1], -180.0, 180.0)  # the networks' wrap (beyond 1.3e8 deg, float32's own)
         kept = []
         if memory:
-            command, kept = self._remember(d, v, command, parts[12], parts[11])
+            command, kept = self._close_quarters(d, v, command, parts[12], parts[11])
         command, escape_state = self._escape(d, t_h, v, command, stop, *parts[3:12])
         return command, torch.cat([*hold_state, *escape_state, *kept], dim=1)
 
@@ -93,9 +93,9 @@ class StatefulGraph(nn.Module):
 
     # ---- runtime.TrapEscape --------------------------------------------------------------------------------
 
-    def _remember(self, d, v, command, memory, on):
+    def _close_quarters(self, d, v, command, memory, on):
         """Contract 5's close quarters, where the escape is on: the memory of a lost side echo
-        (``TrapEscape._remember``), then the turn off a side echo in the way (``contract.turn_off_side_echo``)."""
+        (``TrapEscape._close_quarters``), then the turn off a side echo in the way (``contract.turn_off_side_echo``)."""
         speed = torch.clamp(v, max=self.max_speed)
         remembered = contract.remember_lost_echo(memory, d, speed, self.max_turn / self.period_s, self.length,
                                                  self.period_s, self.way[1], self.settings["memory_m"])

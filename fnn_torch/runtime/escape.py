@@ -41,19 +41,22 @@ does not see. ``TrapEscape`` wraps such a controller with a small state machine 
             at least as far as it turned away), or when neither the wall's beam nor the way ahead has had an
             echo for ``lost_periods`` periods (the wall is behind it, or it was a phantom).
 
-An escape given the vehicle's length (``length_m``; a contract-5 file's) also **remembers a lost side echo**
-(``contract.remember_lost_echo``), every period: the travel left before the last echo that S1 or S2 read within the
-limit distance S_c(V) and within ``memory_m`` is astern. While every beam reads open water and that travel is not
-done, the controller's H never turns towards the remembered side (``contract.keep_off_lost_echo``; a follower
-steers by its own rules). And where the command stops the vehicle (V at most ``stuck_mps``) with S3 clear and an echo
-of S1 or S2 in the stop envelope's path, it **turns away from the side echo** at the full rate
-(``contract.turn_off_side_echo``): stopped, the vehicle leaves only by turning, and at the half turn its networks
-gave, a cross current carried it onto the echo (the fault sweep's last collision). A slow vehicle turning away from
-an obstacle beside it loses the obstacle from the side beam within a period or two; with every beam at D its
-networks turn back towards the goal at the full rate, and the hull sweeps into the obstacle the beams no longer
-see. ``memory_m`` (8 m: 4 m abeam on a 30 degree beam) keeps the memory to that close quarter: held for every echo
-within S_c(V) (24 m at 3.7 m/s), it kept fast vehicles from turning back to the goal for 20 m of travel after an
-echo far abeam, straight into a pillar in the blind cone between the beams (docs/embedding.md).
+An escape given the vehicle's length (``length_m``; a contract-5 file's) also keeps **close quarters**, two rules on
+the controller's command before its own (a follower steers by those):
+
+- it **remembers a lost side echo** (``contract.remember_lost_echo``), every period: the travel left before the last
+  echo that S1 or S2 read within the limit distance S_c(V) and within ``memory_m`` is astern. While every beam reads
+  open water and that travel is not done, H never turns towards the remembered side (``contract.keep_off_lost_echo``).
+  A slow vehicle turning away from an obstacle beside it loses the obstacle from the side beam within a period or
+  two; with every beam at D its networks turn back towards the goal at the full rate, and the hull sweeps into the
+  obstacle the beams no longer see. ``memory_m`` (8 m: 4 m abeam on a 30 degree beam) keeps the memory to that
+  close quarter: held for every echo within S_c(V) (24 m at 3.7 m/s), it kept fast vehicles from turning back to
+  the goal for 20 m of travel after an echo far abeam, straight into a pillar in the blind cone between the beams
+  (docs/embedding.md);
+- where the command stops the vehicle (V at most ``stuck_mps``) with S3 clear and an echo of S1 or S2 in the stop
+  envelope's path, it **turns away from the side echo** at the full rate (``contract.turn_off_side_echo``):
+  stopped, the vehicle leaves only by turning, and at the half turn its networks gave, a cross current carried it
+  onto the echo (the fault sweep's last collision).
 
 Every command it gives is within the contract's limits: 0 <= V <= the file's top speed and within its stop
 envelope (but for the creep below, which passes an echo off the nose that the envelope counts), |H| at most the
@@ -130,7 +133,7 @@ class TrapEscape(Stage):
         self.max_turn, self.range_m, self.period_s = float(max_heading_change_deg), float(range_m), float(period_s)
         self.max_speed, self.accel, self.margin = float(max_speed_mps), float(accel_mps2), float(margin_m)
         self.steerage = float(steerage_mps)
-        self.length = None if length_m is None else float(length_m)  # None: no memory of a lost side echo
+        self.length = None if length_m is None else float(length_m)  # None: no close quarters (contracts 3, 4)
         self.way = (beams, float(side_angle_deg), float(width_m), float(height_m))
         self.side_within = contract.stop_beams(*self.way)[1][:2]  # the ranges up to which S1, S2 are in the way
         self.settings = {k: (int(v) if k in PERIODS else float(v)) for k, v in values.items()}
@@ -153,8 +156,9 @@ class TrapEscape(Stage):
     def for_metadata(cls, controller, m, memory: bool | None = None, **settings):
         """An escape around ``controller`` with the limits, braking, steerage and stop envelope of metadata ``m``
         (a ``ControllerMetadata``; a file without the envelope gets its rule with the vehicle's length as the
-        margin), with the memory of a lost side echo if ``memory`` (None: unless ``m`` is a contract-3 or -4
-        file's, whose escape has none; a contract-1 or -2 file's numpy stages are this version's)."""
+        margin), with the close quarters (the memory of a lost side echo and the turn off one in the way) if
+        ``memory`` (None: unless ``m`` is a contract-3 or -4 file's, whose escape has none; a contract-1 or -2 file's
+        numpy stages are this version's)."""
         margin = m.stop_margin_m if m.stop_margin_m is not None else m.vehicle_length_m
         way = {"beams": m.stop_beams or "path", "side_angle_deg": m.sonar_side_angle_deg,
                "width_m": m.stop_width_m if m.stop_width_m is not None else 2.0, "height_m": m.stop_height_m}
@@ -201,10 +205,8 @@ class TrapEscape(Stage):
         ahead = contract.nearest_echo(d, self.range_m, *self.way)[:, 0]  # d is clean already: cleaning is idempotent
         t_h = np.asarray(target_angle, dtype=float).reshape(-1, 2)[:, 0]
         t_h = contract.wrap_deg(np.where(np.isfinite(t_h), t_h, 0.0))
-        if self.length is not None:  # contract 5: the memory of a lost side echo and the turn off one in the way
-            self._remember(command, d, v)
-            command[:] = contract.turn_off_side_echo(command, d, self.range_m, self.side_within,
-                                                     self.settings["stuck_mps"], self.max_turn)
+        if self.length is not None:  # contract 5: the close quarters bound the controller's command first
+            command[:] = self._close_quarters(command, d, v)
         self._stop_following(d, ahead)
         self._start_following(command, v, d, ahead, t_h)
         self._creep(command, d)
@@ -216,12 +218,15 @@ class TrapEscape(Stage):
             self.turned = np.where(following, self.turned + h, self.turned)
         return command[0] if one else command
 
-    def _remember(self, command, d, v) -> None:
-        """The memory of a lost side echo (the module's docstring), at the clean speed (an invalid one is the top)."""
+    def _close_quarters(self, command, d, v) -> np.ndarray:
+        """The command under the close quarters (the module's docstring): the memory of a lost side echo, at the
+        clean speed (an invalid one is the top), then the turn off a side echo in the way."""
         speed = np.minimum(v, self.max_speed)[:, None]
         self.memory = contract.remember_lost_echo(self.memory, d, speed, self.max_turn / self.period_s, self.length,
                                                   self.period_s, self.way[1], self.settings["memory_m"])
-        command[:, :1] = contract.keep_off_lost_echo(command[:, :1], self.memory, d, self.range_m)
+        h = contract.keep_off_lost_echo(command[:, :1], self.memory, d, self.range_m)
+        return contract.turn_off_side_echo(np.concatenate([h, command[:, 1:]], axis=1), d, self.range_m,
+                                           self.side_within, self.settings["stuck_mps"], self.max_turn)
 
     def _wall(self, d) -> np.ndarray:
         return np.where(self.side > 0, d[:, 1], d[:, 0])  # following with the wall on the right reads S2
