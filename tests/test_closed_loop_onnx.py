@@ -20,7 +20,7 @@ pytestmark = pytest.mark.slow
 def trained(default_run):
     """The shipped controller.onnx of the default run: the whole controller in the file (its 2-period sonar hold,
     as it was trained, and its trap escape, as the main job's evaluation flies it), fed no velocity over ground
-    (as it was trained). Not behind a second, numpy hold: a contract-4 file holds its own."""
+    (as it was trained). Not behind a second, numpy hold: a stateful file holds its own."""
     return OnnxController.load(default_run / "controller.onnx", velocity=False)
 
 
